@@ -1,0 +1,12 @@
+"""The one place that sets numba JIT flags. Kernels import ``jit`` (inner, serial) and ``pjit``
+(parallel drivers) from here; ``NUMBA_DISABLE_JIT=1`` turns every kernel into plain Python."""
+
+from __future__ import annotations
+
+import numba
+
+FLAGS = dict(cache=True, nogil=True, fastmath=True, error_model="numpy")
+
+jit = numba.njit(**FLAGS)
+pjit = numba.njit(parallel=True, **FLAGS)
+prange = numba.prange

@@ -1,0 +1,102 @@
+"""Every knob of the GI system, and the ``low`` / ``medium`` / ``high`` presets.
+
+Numbers come from the seed talk ("Lighting in Enlisted", GDC 2019) and the notes on its original
+implementation (``../shared/notes/original-implementation.md``); each field says where. Nothing else in
+clipgi hard-codes a GI parameter: pass overrides to ``GI(scene, quality, **overrides)`` by field name,
+e.g. ``GI(scene, "medium", voxel_cell_size=0.01, probe_cell_size=0.02)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+
+PRESETS = ("low", "medium", "high")
+
+
+@dataclass(frozen=True)
+class GIConfig:
+    # --- scene voxel clipmap (seed: "Each cascade is 128x64x128, cell 0.25 m * 3^i (0.5 m on low-end)")
+    voxel_resolution: tuple[int, int, int] = (128, 64, 128)  # (x, y, z), y up
+    voxel_cell_size: float = 0.25  # metres, finest cascade
+    voxel_cascades: int = 3
+    voxel_ratio: int = 3  # cell size ratio between cascades (the talk: 3; the shipped code: 2)
+    voxel_scroll_cells: int = 4  # the scene moves once the camera is this many voxels off centre (notes)
+    # --- irradiance clipmap (seed: "~64x32x64, cell 0.45 m * 3^i (0.9 m on low-end)")
+    probe_resolution: tuple[int, int, int] = (64, 32, 64)
+    probe_cell_size: float = 0.45
+    probe_cascades: int = 3
+    probe_ratio: int = 3
+    probe_scroll_cells: int = 2  # notes: "moves when the camera has moved 2 probes"
+    # --- probe queues (seed slide "computation queues"; notes "Rays and queues")
+    rays_initial: int = 256  # never-computed probes: fast, lower quality
+    queue_initial: int = 4096
+    rays_intersecting: int = 1024  # probes whose cell holds geometry
+    queue_intersecting: int = 512
+    rays_free: int = 1024  # free-space probes (for dynamic objects, volumetrics)
+    queue_free: int = 128
+    rays_new_probe: int = 64  # notes: new cascade-intersecting / coarsest probes trace 64 rays at once
+    ray_group_size: int = 64  # 1024 directions traced in groups of 64 (clustered for coherence)
+    ray_budget: int = 600_000  # rays per frame across all queues (bounded per-frame cost)
+    max_distance: float = 35.0  # metres (notes: maximum trace distance 35 m)
+    transmittance_cutoff: float = 0.05  # stop marching below this transmittance (notes)
+    probe_blend_min: float = 0.24  # notes: new = lerp(old, traced, 0.24 + 0.25 / (1 + tag))
+    probe_blend_extra: float = 0.25
+    # --- g-buffer feedback (seed: "constantly updated with stochastically chosen 32k g-buffer pixels")
+    feedback: bool = True  # False = single bounce (the voxels keep their fill-time light)
+    feedback_pixels: int = 32768
+    feedback_coarse_fraction: float = 0.25  # notes: 25 % of samples go to a coarser cascade
+    feedback_alpha_blend: float = 0.125  # notes
+    feedback_color_blend: float = 0.075  # notes: 0.075 + 0.02 x brightness-difference term
+    feedback_color_blend_extra: float = 0.02
+    alpha_transparent_cap: float = 0.992  # notes: transparent alpha capped; opaque stays opaque
+    # --- lighting of new voxels
+    fill_point_lights: int = 8  # "the most important lights in the area"
+    # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
+    border_fade_cells_xz: float = 10.0
+    border_fade_cells_y: float = 4.0
+    normal_bias_cells: float = 0.2
+    # --- teleport: camera jumps farther than this (metres; None = the finest voxel cascade's half extent)
+    teleport_distance: float | None = None
+    # --- g-buffer the GI renders for itself when none is handed in
+    gbuffer_size: tuple[int, int] = (320, 180)
+
+    def __post_init__(self):
+        for name in ("voxel_resolution", "probe_resolution"):
+            r = tuple(int(x) for x in getattr(self, name))
+            if len(r) != 3 or min(r) < 4 or any(x % 2 for x in r):
+                raise ValueError(f"{name} must be 3 even integers >= 4, got {getattr(self, name)}")
+            object.__setattr__(self, name, r)
+        for name in ("voxel_cell_size", "probe_cell_size", "max_distance"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def with_overrides(self, **overrides) -> "GIConfig":
+        known = {f.name for f in fields(self)}
+        bad = sorted(set(overrides) - known)
+        if bad:
+            raise ValueError(f"unknown GI setting(s) {bad}; known settings: {sorted(known)}")
+        return replace(self, **overrides)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+_PRESET_OVERRIDES: dict[str, dict] = {
+    # low-end: double cell sizes (the seed's numbers), fewer rays and pixels.
+    "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=1024, queue_intersecting=48,
+                queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=8192, ray_budget=60_000),
+    "medium": dict(),
+    # high: 2048 rays per probe (the seed: "1024-2048 rays depending on settings"), more feedback.
+    "high": dict(rays_intersecting=2048, rays_free=2048, queue_intersecting=768, feedback_pixels=65536,
+                 ray_budget=2_000_000, gbuffer_size=(640, 360)),
+}
+
+
+def preset(quality: str = "medium", **overrides) -> GIConfig:
+    """The config for a named preset, with field overrides applied."""
+    if quality not in _PRESET_OVERRIDES:
+        raise ValueError(f"unknown quality {quality!r}; choose one of {', '.join(PRESETS)}")
+    return GIConfig(**_PRESET_OVERRIDES[quality]).with_overrides(**overrides)

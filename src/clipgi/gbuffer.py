@@ -1,0 +1,59 @@
+"""The g-buffer: per-pixel surface data as numpy arrays.
+
+Our renderer produces one (``Renderer.render_gbuffer``); users with their own renderer build one with
+``GBuffer(...)`` and hand it to ``GI.update``. Row 0 is the top of the image. Background pixels have
+``object_id == -1`` and ``depth == inf``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+_RGB = ("position", "normal", "albedo", "emission")
+
+
+@dataclass(eq=False)
+class GBuffer:
+    position: np.ndarray  # (H, W, 3) float32 world position, metres
+    normal: np.ndarray  # (H, W, 3) float32 unit shading normal, facing the camera on double-sided surfaces
+    albedo: np.ndarray  # (H, W, 3) float32 linear diffuse reflectance (base colour x (1 - metalness))
+    emission: np.ndarray | None = None  # (H, W, 3) float32 emitted radiance W/(m^2 sr)
+    roughness: np.ndarray | None = None  # (H, W) float32
+    metalness: np.ndarray | None = None  # (H, W) float32
+    object_id: np.ndarray | None = None  # (H, W) int32, -1 = background
+    depth: np.ndarray | None = None  # (H, W) float32 distance along the view axis, inf = background
+    direct_irradiance: np.ndarray | None = None  # (H, W, 3) float32 W/m^2 from sun + punctual lights, if known
+    sun_visibility: np.ndarray | None = None  # (H, W) float32 in [0, 1] (shadow-map result), if known
+    camera: object | None = None  # the clipgi.Camera it was rendered with, if known
+
+    def __post_init__(self):
+        p = np.asarray(self.position)
+        if p.ndim != 3 or p.shape[2] != 3:
+            raise ValueError(f"GBuffer position must be (H, W, 3), got {p.shape}")
+        h, w = p.shape[:2]
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is None or f.name == "camera":
+                continue
+            dtype = np.int32 if f.name == "object_id" else np.float32
+            a = np.ascontiguousarray(np.asarray(v, dtype=dtype))
+            want = (h, w, 3) if f.name in _RGB or f.name == "direct_irradiance" else (h, w)
+            if a.shape != want:
+                raise ValueError(f"GBuffer {f.name} must be {want}, got {a.shape}")
+            setattr(self, f.name, a)
+        if self.object_id is None:
+            finite = np.all(np.isfinite(self.position), axis=2)
+            self.object_id = np.where(finite, 0, -1).astype(np.int32)
+        if self.emission is None:
+            self.emission = np.zeros((h, w, 3), np.float32)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.position.shape[:2]
+
+    @property
+    def mask(self) -> np.ndarray:
+        """True where a surface was hit."""
+        return self.object_id >= 0

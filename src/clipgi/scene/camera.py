@@ -1,0 +1,113 @@
+"""A pinhole camera (OpenGL conventions: right-handed, looks along -Z in camera space)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def _vec3(v, name):
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.size != 3 or not np.all(np.isfinite(a)):
+        raise ValueError(f"Camera {name} must be 3 finite numbers, got {v!r}")
+    return a
+
+
+class Camera:
+    """Camera(position, target, up=(0,1,0), fov_deg=60, width=640, height=360).
+
+    ``fov_deg`` is the vertical field of view. ``camera_from_world`` (the view matrix) and
+    ``clip_from_camera`` (the projection) are 4x4 float64 in OpenGL conventions.
+    """
+
+    def __init__(self, position, target, up=(0.0, 1.0, 0.0), fov_deg: float = 60.0, width: int = 640,
+                 height: int = 360, near: float = 0.05, far: float = 5000.0):
+        self.position = _vec3(position, "position")
+        self.target = _vec3(target, "target")
+        self.up = _vec3(up, "up")
+        if np.linalg.norm(self.target - self.position) < 1e-9:
+            raise ValueError("Camera target must differ from position")
+        f = self.target - self.position
+        if np.linalg.norm(np.cross(f / np.linalg.norm(f), self.up / max(np.linalg.norm(self.up), 1e-12))) < 1e-6:
+            raise ValueError("Camera up must not be parallel to the view direction")
+        if not (0.0 < float(fov_deg) < 180.0):
+            raise ValueError(f"Camera fov_deg must be in (0, 180), got {fov_deg}")
+        self.fov_deg = float(fov_deg)
+        self.width, self.height = int(width), int(height)
+        if self.width < 1 or self.height < 1:
+            raise ValueError(f"Camera size must be positive, got {width}x{height}")
+        if not (0 < near < far):
+            raise ValueError("Camera needs 0 < near < far")
+        self.near, self.far = float(near), float(far)
+
+    # -- frame ----------------------------------------------------------------------------------
+    @property
+    def forward(self) -> np.ndarray:
+        f = self.target - self.position
+        return f / np.linalg.norm(f)
+
+    @property
+    def right(self) -> np.ndarray:
+        r = np.cross(self.forward, self.up)
+        return r / np.linalg.norm(r)
+
+    @property
+    def true_up(self) -> np.ndarray:
+        return np.cross(self.right, self.forward)
+
+    @property
+    def aspect(self) -> float:
+        return self.width / self.height
+
+    @property
+    def camera_from_world(self) -> np.ndarray:
+        """The view matrix."""
+        r, u, f = self.right, self.true_up, self.forward
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = r, u, -f
+        m[:3, 3] = -m[:3, :3] @ self.position
+        return m
+
+    @property
+    def world_from_camera(self) -> np.ndarray:
+        return np.linalg.inv(self.camera_from_world)
+
+    @property
+    def clip_from_camera(self) -> np.ndarray:
+        """OpenGL perspective projection (depth to [-1, 1])."""
+        t = 1.0 / math.tan(math.radians(self.fov_deg) / 2)
+        n, fa = self.near, self.far
+        m = np.zeros((4, 4))
+        m[0, 0] = t / self.aspect
+        m[1, 1] = t
+        m[2, 2] = (fa + n) / (n - fa)
+        m[2, 3] = 2 * fa * n / (n - fa)
+        m[3, 2] = -1.0
+        return m
+
+    @property
+    def clip_from_world(self) -> np.ndarray:
+        return self.clip_from_camera @ self.camera_from_world
+
+    view_matrix = camera_from_world
+    projection_matrix = clip_from_camera
+
+    def pixel_directions(self) -> np.ndarray:
+        """Unit world-space directions through each pixel centre, (H, W, 3) float32; row 0 is the top."""
+        t = math.tan(math.radians(self.fov_deg) / 2)
+        xs = ((np.arange(self.width) + 0.5) / self.width * 2 - 1) * t * self.aspect
+        ys = (1 - (np.arange(self.height) + 0.5) / self.height * 2) * t
+        x, y = np.meshgrid(xs, ys)
+        d = x[..., None] * self.right + y[..., None] * self.true_up + self.forward
+        return (d / np.linalg.norm(d, axis=-1, keepdims=True)).astype(np.float32)
+
+    def with_size(self, width: int, height: int) -> "Camera":
+        return Camera(self.position, self.target, self.up, self.fov_deg, width, height, self.near, self.far)
+
+    def moved_to(self, position, target) -> "Camera":
+        return Camera(position, target, self.up, self.fov_deg, self.width, self.height, self.near, self.far)
+
+    def __repr__(self) -> str:
+        p, t = np.round(self.position, 3).tolist(), np.round(self.target, 3).tolist()
+        return f"Camera(position={p}, target={t}, fov_deg={self.fov_deg:g}, size={self.width}x{self.height})"

@@ -1,0 +1,257 @@
+"""The scene: meshes, instances, heightmaps, lights, sky and (optionally) a camera.
+
+Pure data. Every object gets a stable integer id from one counter, and every edit is recorded in a
+change log (``scene.changes_since(revision)``) with the world box it touches, so the GI solver can
+re-voxelize just the dirty region and knows when the light changed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from ..errors import SceneError
+from .heightmap import Heightmap
+from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
+from .material import Material
+from .mesh import Instance, Mesh, transform_bounds
+from .texture import Texture
+
+Sky = UniformSky | EnvironmentSky
+
+
+@dataclass(frozen=True)
+class Change:
+    """One edit. kind: 'geometry' (bounds is the touched world box) or 'lighting' (bounds None: everywhere)."""
+
+    revision: int
+    object_id: int | None
+    kind: str
+    bounds: tuple[np.ndarray, np.ndarray] | None
+
+
+@dataclass(frozen=True)
+class DrawItem:
+    """One placed copy of a mesh: what the rasterizer and voxelizer iterate over."""
+
+    object_id: int  # the mesh id for the mesh itself, the instance id for an instance
+    mesh_id: int
+    mesh: Mesh
+    world_from_object: np.ndarray
+
+
+class Scene:
+    """A dynamic scene. Units: metres, Y up, linear RGB.
+
+    >>> scene = Scene()
+    >>> floor = scene.add_mesh([[-1, 0, -1], [1, 0, -1], [1, 0, 1], [-1, 0, 1]], [[0, 3, 2], [0, 2, 1]],
+    ...                        albedo=(0.5, 0.5, 0.5))
+    >>> scene.sun = Sun(direction=(0, 1, 0), irradiance=3.0)
+    """
+
+    def __init__(self, name: str = "scene"):
+        self.name = name
+        self.meshes: dict[int, Mesh] = {}
+        self.instances: dict[int, Instance] = {}
+        self.heightmaps: dict[int, Heightmap] = {}
+        self.point_lights: dict[int, PointLight] = {}
+        self.spot_lights: dict[int, SpotLight] = {}
+        self._sun: Sun | None = None
+        self._sky: Sky = UniformSky((0.0, 0.0, 0.0))
+        self.camera = None  # a clipgi.Camera when the file defines one
+        self.source: str | None = None  # the file it was loaded from
+        self._next_id = 1
+        self.revision = 0
+        self._log: list[Change] = []
+
+    # -- ids and change log ---------------------------------------------------------------------
+    def _new_id(self) -> int:
+        i = self._next_id
+        self._next_id += 1
+        return i
+
+    def _record(self, object_id, kind, bounds=None):
+        self.revision += 1
+        self._log.append(Change(self.revision, object_id, kind, bounds))
+
+    def changes_since(self, revision: int) -> list[Change]:
+        """Edits made after ``revision`` (as read from ``scene.revision`` earlier), oldest first."""
+        return [c for c in self._log if c.revision > revision]
+
+    # -- geometry -------------------------------------------------------------------------------
+    def add_mesh(self, vertices, faces, albedo=(0.8, 0.8, 0.8), emission=(0.0, 0.0, 0.0), *,
+                 normals=None, uvs=None, texture: Texture | None = None, material: Material | None = None,
+                 transform=None, name: str = "mesh", **material_args) -> int:
+        """Add a triangle mesh and return its id. ``material_args`` go to :class:`Material`
+        (roughness, metalness, opacity, alpha_cutoff, double_sided). Pass ``material`` to share one."""
+        if material is None:
+            try:
+                material = Material(name=name, base_color=albedo, base_color_texture=texture,
+                                    emission=emission, **material_args)
+            except (TypeError, ValueError) as e:
+                raise SceneError(f"mesh {name!r}: {e}") from None
+        mesh = Mesh(vertices, faces, material=material, normals=normals, uvs=uvs, name=name, transform=transform)
+        return self.add(mesh)
+
+    def add(self, obj) -> int:
+        """Add a prebuilt Mesh, Instance, Heightmap, PointLight or SpotLight; returns its id."""
+        i = self._new_id()
+        if isinstance(obj, Mesh):
+            self.meshes[i] = obj
+            self._record(i, "geometry", self._item_bounds(obj, obj.transform))
+        elif isinstance(obj, Instance):
+            if obj.mesh_id not in self.meshes:
+                raise SceneError(f"instance refers to mesh id {obj.mesh_id}, which is not in the scene")
+            self.instances[i] = obj
+            self._record(i, "geometry", self._item_bounds(self.meshes[obj.mesh_id], obj.transform))
+        elif isinstance(obj, Heightmap):
+            self.heightmaps[i] = obj
+            self._record(i, "geometry", obj.bounds)
+        elif isinstance(obj, PointLight):
+            self.point_lights[i] = obj
+            self._record(i, "lighting")
+        elif isinstance(obj, SpotLight):
+            self.spot_lights[i] = obj
+            self._record(i, "lighting")
+        else:
+            raise TypeError(f"cannot add {type(obj).__name__} to a Scene")
+        return i
+
+    def add_instance(self, mesh_id: int, transform) -> int:
+        """Place another copy of mesh ``mesh_id`` with a 4x4 world_from_object transform."""
+        return self.add(Instance(mesh_id, transform))
+
+    def add_heightmap(self, heights, cell_size: float = 1.0, origin=(0.0, 0.0), albedo=(0.3, 0.3, 0.3),
+                      color_map: Texture | None = None, name: str = "terrain") -> int:
+        try:
+            hm = Heightmap(heights, cell_size, origin, albedo, color_map, name)
+        except ValueError as e:
+            raise SceneError(str(e)) from None
+        return self.add(hm)
+
+    def add_point_light(self, position, intensity=(1.0, 1.0, 1.0), radius: float = 0.0, range=None) -> int:
+        return self.add(PointLight(position, intensity, radius, range))
+
+    def add_spot_light(self, position, direction, intensity=(1.0, 1.0, 1.0), inner_angle_deg=30.0,
+                       outer_angle_deg=45.0, radius: float = 0.0, range=None) -> int:
+        return self.add(SpotLight(position, direction, intensity, inner_angle_deg, outer_angle_deg, radius, range))
+
+    def remove(self, object_id: int) -> None:
+        """Remove the object with this id (a mesh also takes its instances with it)."""
+        if object_id in self.meshes:
+            mesh = self.meshes.pop(object_id)
+            self._record(object_id, "geometry", self._item_bounds(mesh, mesh.transform))
+            for iid in [k for k, v in self.instances.items() if v.mesh_id == object_id]:
+                inst = self.instances.pop(iid)
+                self._record(iid, "geometry", self._item_bounds(mesh, inst.transform))
+        elif object_id in self.instances:
+            inst = self.instances.pop(object_id)
+            self._record(object_id, "geometry", self._item_bounds(self.meshes[inst.mesh_id], inst.transform))
+        elif object_id in self.heightmaps:
+            hm = self.heightmaps.pop(object_id)
+            self._record(object_id, "geometry", hm.bounds)
+        elif object_id in self.point_lights:
+            del self.point_lights[object_id]
+            self._record(object_id, "lighting")
+        elif object_id in self.spot_lights:
+            del self.spot_lights[object_id]
+            self._record(object_id, "lighting")
+        else:
+            raise KeyError(f"no object with id {object_id} in the scene")
+
+    def mark_moved(self, object_id: int, old_transform=None) -> None:
+        """Tell the scene that an object's transform was edited in place (records both boxes)."""
+        if object_id in self.instances:
+            inst = self.instances[object_id]
+            mesh = self.meshes[inst.mesh_id]
+        elif object_id in self.meshes:
+            inst = mesh = self.meshes[object_id]
+        else:
+            raise KeyError(f"no mesh or instance with id {object_id}")
+        if old_transform is not None:
+            self._record(object_id, "geometry", self._item_bounds(mesh, np.asarray(old_transform, float)))
+        self._record(object_id, "geometry", self._item_bounds(mesh, inst.transform))
+
+    # -- lighting -------------------------------------------------------------------------------
+    @property
+    def sun(self) -> Sun | None:
+        return self._sun
+
+    @sun.setter
+    def sun(self, value: Sun | None):
+        if value is not None and not isinstance(value, Sun):
+            raise TypeError("scene.sun must be a clipgi.Sun or None")
+        self._sun = value
+        self._record(None, "lighting")
+
+    @property
+    def sky(self) -> Sky:
+        return self._sky
+
+    @sky.setter
+    def sky(self, value: Sky | None):
+        if value is None:
+            value = UniformSky((0.0, 0.0, 0.0))
+        if not isinstance(value, (UniformSky, EnvironmentSky)):
+            raise TypeError("scene.sky must be a clipgi.UniformSky or clipgi.EnvironmentSky")
+        self._sky = value
+        self._record(None, "lighting")
+
+    # -- queries --------------------------------------------------------------------------------
+    def draw_items(self) -> Iterator[DrawItem]:
+        """Every placed mesh: each mesh at its own transform, then each instance."""
+        for i, m in self.meshes.items():
+            yield DrawItem(i, i, m, m.transform)
+        for i, inst in self.instances.items():
+            yield DrawItem(i, inst.mesh_id, self.meshes[inst.mesh_id], inst.transform)
+
+    @staticmethod
+    def _item_bounds(mesh: Mesh, m: np.ndarray):
+        lo, hi = mesh.object_bounds()
+        return transform_bounds(lo, hi, m)
+
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """World AABB (lo, hi) of all geometry; zeros for an empty scene."""
+        boxes = [self._item_bounds(d.mesh, d.world_from_object) for d in self.draw_items() if len(d.mesh.vertices)]
+        boxes += [h.bounds for h in self.heightmaps.values()]
+        if not boxes:
+            return np.zeros(3), np.zeros(3)
+        return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+
+    @property
+    def triangle_count(self) -> int:
+        """Triangles of all placed meshes (instances counted), heightmaps excluded."""
+        return sum(d.mesh.triangle_count for d in self.draw_items())
+
+    @property
+    def materials(self) -> list[Material]:
+        seen: dict[int, Material] = {}
+        for m in self.meshes.values():
+            seen.setdefault(id(m.material), m.material)
+        return list(seen.values())
+
+    def summary(self) -> dict:
+        lo, hi = self.bounds
+        return {
+            "name": self.name,
+            "meshes": len(self.meshes),
+            "instances": len(self.instances),
+            "triangles": self.triangle_count,
+            "heightmaps": len(self.heightmaps),
+            "materials": len(self.materials),
+            "emissive_materials": sum(m.is_emissive for m in self.materials),
+            "point_lights": len(self.point_lights),
+            "spot_lights": len(self.spot_lights),
+            "sun": self.sun is not None,
+            "sky": type(self.sky).__name__,
+            "bounds_min": lo.tolist(),
+            "bounds_max": hi.tolist(),
+            "camera": self.camera is not None,
+        }
+
+    def __repr__(self) -> str:
+        return (f"Scene({self.name!r}, meshes={len(self.meshes)}, instances={len(self.instances)}, "
+                f"triangles={self.triangle_count}, heightmaps={len(self.heightmaps)})")
