@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import numba
 
-FLAGS = dict(cache=True, nogil=True, fastmath=True, error_model="numpy")
+# fastmath without "nnan"/"ninf": NaN and Inf keep their meaning, so kernels can reject or zero them.
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+FLAGS = dict(cache=True, nogil=True, fastmath=FASTMATH, error_model="numpy")
 
 jit = numba.njit(**FLAGS)
 pjit = numba.njit(parallel=True, **FLAGS)

@@ -1,0 +1,70 @@
+"""The sky as kernels see it: a small lat-long radiance map in the WORLD frame plus its ambient cube.
+
+    direction d -> u = atan2(d.x, -d.z) / (2 pi) + 0.5,  v = acos(d.y) / pi   (v = 0: zenith, top row)
+
+``sky_cube[f]`` is the sky irradiance on a surface with normal along face f (order +x, -x, +y, -y, +z, -z)
+with nothing in the way: E_f = integral of L(w) max(0, a_f . w) dw. A uniform sky of radiance L gives
+pi L on every face.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit
+from ..scene.lights import EnvironmentSky, UniformSky
+
+FACE_AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64)
+SKY_MAP_SIZE = (64, 32)  # (width, height) of the world-frame lat-long map handed to kernels
+
+
+@jit
+def sky_radiance(dx, dy, dz, sky_map):
+    """Radiance arriving from unit world direction (dx, dy, dz)."""
+    h, w = sky_map.shape[0], sky_map.shape[1]
+    if h == 1 and w == 1:
+        return sky_map[0, 0, 0], sky_map[0, 0, 1], sky_map[0, 0, 2]
+    u = math.atan2(dx, -dz) / (2.0 * math.pi) + 0.5
+    v = math.acos(min(max(dy, -1.0), 1.0)) / math.pi
+    ix = min(max(int(u * w), 0), w - 1)
+    iy = min(max(int(v * h), 0), h - 1)
+    return sky_map[iy, ix, 0], sky_map[iy, ix, 1], sky_map[iy, ix, 2]
+
+
+@jit
+def sky_irradiance(nx, ny, nz, sky_cube):
+    """Ambient-cube reconstruction of the open-sky irradiance for unit normal n: sum_a n_a^2 E_face(sign)."""
+    fx = 0 if nx >= 0.0 else 1
+    fy = 2 if ny >= 0.0 else 3
+    fz = 4 if nz >= 0.0 else 5
+    wx, wy, wz = nx * nx, ny * ny, nz * nz
+    return (wx * sky_cube[fx, 0] + wy * sky_cube[fy, 0] + wz * sky_cube[fz, 0],
+            wx * sky_cube[fx, 1] + wy * sky_cube[fy, 1] + wz * sky_cube[fz, 1],
+            wx * sky_cube[fx, 2] + wy * sky_cube[fy, 2] + wz * sky_cube[fz, 2])
+
+
+def sky_arrays(sky, size=SKY_MAP_SIZE) -> tuple[np.ndarray, np.ndarray]:
+    """(sky_map (h, w, 3) float32 world-frame radiance, sky_cube (6, 3) float64 irradiance per face)."""
+    if sky is None:
+        sky = UniformSky((0.0, 0.0, 0.0))
+    if isinstance(sky, UniformSky):
+        L = np.asarray(sky.radiance, np.float64)
+        return L.reshape(1, 1, 3).astype(np.float32), np.tile(math.pi * L, (6, 1))
+    if not isinstance(sky, EnvironmentSky):
+        raise TypeError(f"unsupported sky {type(sky).__name__}")
+    w, h = size
+    u = (np.arange(w) + 0.5) / w
+    v = (np.arange(h) + 0.5) / h
+    uu, vv = np.meshgrid(u, v)
+    phi = (uu - 0.5) * 2 * math.pi
+    theta = vv * math.pi
+    # inverse of u = atan2(x, -z)/(2 pi) + 0.5, v = acos(y)/pi
+    d = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), -np.sin(theta) * np.cos(phi)], axis=-1)
+    sky_map = sky.radiance_in(d.reshape(-1, 3)).reshape(h, w, 3).astype(np.float32)
+    # irradiance per face: sum L max(0, a.d) dOmega, dOmega = sin(theta) dtheta dphi
+    d_omega = (np.sin(theta) * (math.pi / h) * (2 * math.pi / w)).reshape(-1)
+    cos = np.clip(d.reshape(-1, 3) @ FACE_AXES.T, 0.0, None)  # (n, 6)
+    cube = (cos * d_omega[:, None]).T @ sky_map.reshape(-1, 3).astype(np.float64)
+    return sky_map, cube
