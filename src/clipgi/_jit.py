@@ -12,3 +12,6 @@ FLAGS = dict(cache=True, nogil=True, fastmath=FASTMATH, error_model="numpy")
 jit = numba.njit(**FLAGS)
 pjit = numba.njit(parallel=True, **FLAGS)
 prange = numba.prange
+
+# Note: numba's on-disk cache is keyed by each kernel's source file, not by these flags. After changing
+# FLAGS, delete the caches (find src -name '*.nbi' -o -name '*.nbc' | xargs rm) or kernels keep old flags.

@@ -1,0 +1,216 @@
+"""The ``clipgi`` command line: render, demo, info (and later bench, compare)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+        if w < 1 or h < 1:
+            raise ValueError
+        return w, h
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must look like 1280x720, got {text!r}") from None
+
+
+def _parse_camera(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    try:
+        v = [float(x) for x in text.split(",")]
+    except ValueError:
+        v = []
+    if len(v) != 6:
+        raise argparse.ArgumentTypeError(f"camera must be px,py,pz,tx,ty,tz (6 numbers), got {text!r}")
+    return tuple(v[:3]), tuple(v[3:])
+
+
+def _add_scene_args(p: argparse.ArgumentParser):
+    p.add_argument("scene", nargs="?", help="scene file (.gltf .glb .obj .ply .pbrt)")
+    p.add_argument("--builtin", metavar="NAME", help="a built-in scene: cornell_box, village, thin_wall_room")
+
+
+def _load_scene(args):
+    import clipgi
+    from clipgi.progress import progress
+
+    if bool(args.scene) == bool(args.builtin):
+        raise clipgi.SceneError("give either a scene file or --builtin NAME (not both)")
+    if args.builtin:
+        from clipgi import scenes
+
+        try:
+            return scenes.builtin(args.builtin)
+        except ValueError as e:
+            raise clipgi.SceneError(str(e)) from None
+    with progress(f"Loading {Path(args.scene).name}") as _:
+        return clipgi.load(args.scene)
+
+
+def _camera_for(scene, args):
+    import clipgi
+
+    w, h = args.size if args.size else (None, None)
+    if args.camera:
+        pos, tgt = args.camera
+        base = scene.camera
+        fov = base.fov_deg if base is not None else 60.0
+        return clipgi.Camera(pos, tgt, fov_deg=fov, width=w or 1280, height=h or 720)
+    if scene.camera is not None:
+        cam = scene.camera
+        return cam.with_size(w, h) if w else cam
+    return default_camera(scene, w or 1280, h or 720)
+
+
+def default_camera(scene, width: int, height: int):
+    """Look at the scene's bounds from the front-right, above, far enough to see it all."""
+    import numpy as np
+
+    import clipgi
+
+    lo, hi = scene.bounds
+    centre = (lo + hi) / 2
+    radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.1)
+    direction = np.array([0.6, 0.45, 1.0])
+    direction /= np.linalg.norm(direction)
+    return clipgi.Camera(centre + direction * radius * 2.2, centre, fov_deg=50.0, width=width, height=height)
+
+
+def _apply_sun(scene, args):
+    import clipgi
+
+    if args.sun_elevation is None and args.sun_azimuth is None:
+        return
+    old = scene.sun
+    el = args.sun_elevation if args.sun_elevation is not None else (old.elevation_deg if old else 45.0)
+    az = args.sun_azimuth if args.sun_azimuth is not None else 135.0
+    irr = old.irradiance if old else (1.0, 1.0, 1.0)
+    scene.sun = clipgi.Sun.from_angles(el, az, irr)
+
+
+def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: int = 0):
+    """Linear radiance (H, W, 3) of ``scene`` from ``camera``: direct light with the constant ambient, or
+    with clipgi's GI converged for ``frames`` frames."""
+    from clipgi.progress import progress
+
+    if not gi:
+        from clipgi.render import Renderer
+
+        with progress("Rendering"):
+            return Renderer().render(scene, camera)
+    from clipgi import GI
+
+    engine = GI(scene, quality=quality, seed=seed)
+    with progress("Converging GI", total=frames) as advance:
+        for _ in range(frames):
+            engine.update(camera)
+            advance()
+    return engine.render(camera)
+
+
+def cmd_render(args) -> int:
+    from clipgi.render import write_image
+
+    scene = _load_scene(args)
+    _apply_sun(scene, args)
+    camera = _camera_for(scene, args)
+    t0 = time.perf_counter()
+    image = render_image(scene, camera, gi=args.gi, frames=args.frames, quality=args.quality)
+    write_image(args.output, image, exposure=args.exposure)
+    print(f"wrote {args.output} ({camera.width}x{camera.height}, {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from clipgi import scenes
+    from clipgi.render import write_image
+
+    scene = scenes.village()
+    camera = scene.camera.with_size(*args.size) if args.size else scene.camera
+    t0 = time.perf_counter()
+    image = render_image(scene, camera, gi=not args.no_gi, frames=args.frames, quality=args.quality)
+    write_image(args.output, image, exposure=args.exposure)
+    print(f"wrote {args.output} ({camera.width}x{camera.height}, {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def cmd_info(args) -> int:
+    scene = _load_scene(args)
+    s = scene.summary()
+    print(f"scene      {s['name']}" + (f"  ({scene.source})" if scene.source else ""))
+    print(f"triangles  {s['triangles']:,}  (meshes {s['meshes']}, instances {s['instances']}, "
+          f"heightmaps {s['heightmaps']})")
+    print(f"materials  {s['materials']}  ({s['emissive_materials']} emissive)")
+    for m in scene.materials:
+        tex = " textured" if m.base_color_texture is not None else ""
+        em = f" emission {tuple(round(e, 3) for e in m.emission)}" if m.is_emissive else ""
+        print(f"  - {m.name}: albedo {tuple(round(c, 3) for c in m.base_color)}{tex} roughness {m.roughness:g} "
+              f"metalness {m.metalness:g}{em}")
+    lights = []
+    if scene.sun is not None:
+        lights.append(f"sun (elevation {scene.sun.elevation_deg:.1f} deg, irradiance {scene.sun.irradiance})")
+    lights.append(f"sky {s['sky']}")
+    lights += [f"{s['point_lights']} point light(s)"] if s["point_lights"] else []
+    lights += [f"{s['spot_lights']} spot light(s)"] if s["spot_lights"] else []
+    print("lights     " + ", ".join(lights))
+    lo, hi = s["bounds_min"], s["bounds_max"]
+    print(f"bounds     min {tuple(round(v, 3) for v in lo)}  max {tuple(round(v, 3) for v in hi)} (metres)")
+    if scene.camera is not None:
+        print(f"camera     {scene.camera}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="clipgi", description="Real-time dynamic global illumination.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("render", help="render a scene to an image (.png sRGB, .exr linear)")
+    _add_scene_args(r)
+    r.add_argument("--camera", type=_parse_camera, help="px,py,pz,tx,ty,tz (default: the file's camera)")
+    r.add_argument("--size", type=_parse_size, help="WIDTHxHEIGHT, e.g. 1280x720")
+    r.add_argument("--sun-elevation", type=float, metavar="DEG")
+    r.add_argument("--sun-azimuth", type=float, metavar="DEG", help="from +Z toward +X")
+    r.add_argument("--gi", action="store_true", help="add clipgi's global illumination")
+    r.add_argument("--frames", type=int, default=30, help="GI frames to converge before writing (with --gi)")
+    r.add_argument("--quality", default="medium", help="GI preset: low, medium, high")
+    r.add_argument("--exposure", type=float, help="exposure in stops for PNG (default: automatic)")
+    r.add_argument("-o", "--output", required=True)
+    r.set_defaults(func=cmd_render)
+
+    d = sub.add_parser("demo", help="render the built-in village with GI to demo.png")
+    d.add_argument("-o", "--output", default="demo.png")
+    d.add_argument("--size", type=_parse_size)
+    d.add_argument("--frames", type=int, default=30)
+    d.add_argument("--quality", default="medium")
+    d.add_argument("--no-gi", action="store_true", help="direct light and constant ambient only")
+    d.add_argument("--exposure", type=float)
+    d.set_defaults(func=cmd_demo)
+
+    i = sub.add_parser("info", help="print triangles, materials, lights and bounds of a scene")
+    _add_scene_args(i)
+    i.set_defaults(func=cmd_info)
+    return parser
+
+
+def main(argv=None) -> int:
+    from clipgi.errors import SceneError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SceneError as e:
+        print(f"clipgi: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as e:  # bad option values that argparse could not catch (e.g. unknown quality)
+        print(f"clipgi: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
