@@ -1,0 +1,238 @@
+"""GPU copies of a scene's geometry and textures, kept in sync incrementally.
+
+Per mesh: one interleaved vertex buffer (position, normal, uv), one index buffer, and one per-instance
+buffer holding every placed copy (the mesh itself plus its instances): world_from_object (column-major
+mat4), the normal matrix (inverse transpose of its 3x3, column-major mat3), det(3x3) (mirrored
+transforms flip the winding) and the object id. All copies of a mesh are drawn with one instanced call.
+
+Syncing reads ``scene.changes_since(revision)``: geometry is uploaded only for meshes / heightmaps that
+were added (or replaced); a moved or added / removed instance re-uploads only that mesh's small instance
+buffer. Transforms edited in place must be reported with ``scene.mark_moved(id)``; materials are plain
+uniforms read every frame, so editing them needs nothing.
+"""
+
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from ..scene.heightmap import Heightmap
+from ..scene.material import Material
+from ..scene.mesh import Mesh
+from ..scene.texture import Texture
+
+VERTEX_FORMAT = "3f 3f 2f"
+VERTEX_ATTRIBUTES = ("in_position", "in_normal", "in_uv")
+INSTANCE_FORMAT = "16f 9f 1f 1i /i"
+INSTANCE_ATTRIBUTES = ("in_world_from_object", "in_normal_matrix", "in_det", "in_id")
+INSTANCE_DTYPE = np.dtype([("world_from_object", "<f4", 16), ("normal_matrix", "<f4", 9), ("det", "<f4"),
+                           ("id", "<i4")])
+HALF_FLOAT_TEXELS = 1 << 20  # textures above this many texels are stored as 16-bit floats on the GPU
+
+
+def instance_records(items: list[tuple[int, np.ndarray]]) -> np.ndarray:
+    """Per-instance records for (object_id, world_from_object 4x4) pairs."""
+    rec = np.zeros(len(items), INSTANCE_DTYPE)
+    for k, (oid, m) in enumerate(items):
+        m = np.asarray(m, np.float64)
+        a = m[:3, :3]
+        det = float(np.linalg.det(a))
+        nm = np.linalg.inv(a).T if abs(det) > 1e-30 else np.eye(3)
+        rec["world_from_object"][k] = m.T.ravel()  # column-major for GLSL
+        rec["normal_matrix"][k] = nm.T.ravel()
+        rec["det"][k] = 1.0 if det >= 0 else -1.0
+        rec["id"][k] = oid
+    return rec
+
+
+def heightmap_vertex_normals(hm: Heightmap) -> np.ndarray:
+    """Unit normals of the height field: n = normalize(-dh/dx, 1, -dh/dz) from central differences."""
+    dh_dz, dh_dx = np.gradient(hm.heights.astype(np.float64), hm.cell_size)
+    n = np.stack([-dh_dx, np.ones_like(dh_dx), -dh_dz], axis=-1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return n.reshape(-1, 3).astype(np.float32)
+
+
+@dataclass
+class Batch:
+    """One mesh (or heightmap) on the GPU and all its placed copies."""
+
+    key: tuple  # ("mesh", id) or ("heightmap", id)
+    source: object  # the Mesh / Heightmap object uploaded (identity tells a replaced one)
+    material: Material
+    vbo: moderngl.Buffer
+    ibo: moderngl.Buffer
+    index_count: int
+    has_normals: bool
+    has_uvs: bool
+    instances: moderngl.Buffer | None = None
+    instance_count: int = 0
+    texture: moderngl.Texture | None = None
+    vaos: dict | None = None  # program glo -> vertex array (dropped when the instance buffer changes)
+
+    def vertex_array(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
+        if self.vaos is None:
+            self.vaos = {}
+        vao = self.vaos.get(program.glo)
+        if vao is None:
+            vao = ctx.vertex_array(program, [(self.vbo, VERTEX_FORMAT, *VERTEX_ATTRIBUTES),
+                                             (self.instances, INSTANCE_FORMAT, *INSTANCE_ATTRIBUTES)],
+                                   index_buffer=self.ibo, index_element_size=4, skip_errors=True)
+            self.vaos[program.glo] = vao
+        return vao
+
+    def drop_vertex_arrays(self):
+        for vao in (self.vaos or {}).values():
+            vao.release()
+        self.vaos = None
+
+    def release(self):
+        self.drop_vertex_arrays()
+        for b in (self.vbo, self.ibo, self.instances):
+            if b is not None:
+                b.release()
+        self.instances = None
+
+
+class GpuScene:
+    """The GPU resources of one Scene (see the module docstring)."""
+
+    def __init__(self, ctx: moderngl.Context, scene):
+        self.ctx = ctx
+        self.scene_ref = weakref.ref(scene)
+        self.revision = -1
+        self.batches: dict[tuple, Batch] = {}
+        self.instance_owner: dict[int, int] = {}  # instance id -> mesh id, as of the last sync
+        self.textures: dict[int, tuple[Texture, moderngl.Texture]] = {}
+        self.uploads = 0  # geometry uploads so far (tests check that unchanged scenes upload nothing)
+
+    # -- uploads ----------------------------------------------------------------------------------
+    def _texture(self, tex: Texture | None) -> moderngl.Texture | None:
+        if tex is None:
+            return None
+        hit = self.textures.get(id(tex))
+        if hit is not None and hit[0] is tex:
+            return hit[1]
+        rgba = tex.rgba[::-1]  # GL's first row is v = 0, the bottom of the image
+        h, w = rgba.shape[:2]
+        dtype = "f2" if h * w > HALF_FLOAT_TEXELS else "f4"
+        data = np.ascontiguousarray(rgba.astype(np.float16 if dtype == "f2" else np.float32))
+        g = self.ctx.texture((w, h), 4, data.tobytes(), dtype=dtype)
+        g.repeat_x = g.repeat_y = True
+        g.build_mipmaps()
+        g.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        g.anisotropy = 8.0
+        self.textures[id(tex)] = (tex, g)
+        return g
+
+    def _upload(self, key, source, vertices, faces, normals, uvs, material) -> Batch:
+        n = len(vertices)
+        data = np.zeros((n, 8), np.float32)
+        data[:, 0:3] = vertices
+        if normals is not None:
+            data[:, 3:6] = normals
+        if uvs is not None:
+            data[:, 6:8] = uvs
+        vbo = self.ctx.buffer(data.tobytes() if n else np.zeros(8, np.float32).tobytes())
+        idx = np.ascontiguousarray(faces, np.int32).ravel()
+        ibo = self.ctx.buffer(idx.tobytes() if idx.size else np.zeros(3, np.int32).tobytes())
+        self.uploads += 1
+        return Batch(key, source, material, vbo, ibo, int(idx.size), normals is not None, uvs is not None)
+
+    def _upload_mesh(self, mid: int, mesh: Mesh) -> Batch:
+        return self._upload(("mesh", mid), mesh, mesh.vertices, mesh.faces, mesh.normals, mesh.uvs, mesh.material)
+
+    def _upload_heightmap(self, hid: int, hm: Heightmap) -> Batch:
+        v, f, uv = hm.to_mesh_arrays()
+        return self._upload(("heightmap", hid), hm, v, f, heightmap_vertex_normals(hm), uv, hm.material())
+
+    def _set_instances(self, batch: Batch, items):
+        batch.drop_vertex_arrays()
+        if batch.instances is not None:
+            batch.instances.release()
+            batch.instances = None
+        batch.instance_count = len(items)
+        if items:
+            batch.instances = self.ctx.buffer(instance_records(items).tobytes())
+
+    # -- sync -------------------------------------------------------------------------------------
+    def sync(self, scene) -> None:
+        """Bring the GPU copy up to ``scene.revision``, touching only what changed."""
+        if scene.revision == self.revision:
+            return
+        if self.revision < 0 or scene.revision < self.revision:
+            dirty_meshes, dirty_hms = set(scene.meshes) | {k[1] for k in self.batches if k[0] == "mesh"}, \
+                set(scene.heightmaps) | {k[1] for k in self.batches if k[0] == "heightmap"}
+        else:
+            dirty_meshes, dirty_hms = set(), set()
+            for c in scene.changes_since(self.revision):
+                oid = c.object_id
+                if c.kind != "geometry" or oid is None:
+                    continue
+                if oid in scene.instances:
+                    dirty_meshes.add(scene.instances[oid].mesh_id)
+                if oid in self.instance_owner:
+                    dirty_meshes.add(self.instance_owner[oid])
+                if oid in scene.meshes or ("mesh", oid) in self.batches:
+                    dirty_meshes.add(oid)
+                if oid in scene.heightmaps or ("heightmap", oid) in self.batches:
+                    dirty_hms.add(oid)
+        copies: dict[int, list] = {}
+        for item in scene.draw_items():
+            if item.mesh_id in dirty_meshes:
+                copies.setdefault(item.mesh_id, []).append((item.object_id, item.world_from_object))
+        for mid in dirty_meshes:
+            key = ("mesh", mid)
+            old = self.batches.get(key)
+            mesh = scene.meshes.get(mid)
+            if old is not None and (mesh is None or old.source is not mesh):
+                old.release()
+                del self.batches[key]
+                old = None
+            if mesh is None:
+                continue
+            if old is None:
+                old = self.batches[key] = self._upload_mesh(mid, mesh)
+            old.material = mesh.material
+            self._set_instances(old, copies.get(mid, []))
+        for hid in dirty_hms:
+            key = ("heightmap", hid)
+            old = self.batches.get(key)
+            hm = scene.heightmaps.get(hid)
+            if old is not None and (hm is None or old.source is not hm):
+                old.release()
+                del self.batches[key]
+                old = None
+            if hm is None:
+                continue
+            if old is None:
+                old = self.batches[key] = self._upload_heightmap(hid, hm)
+                self._set_instances(old, [(hid, np.eye(4))])
+        self.instance_owner = {iid: inst.mesh_id for iid, inst in scene.instances.items()}
+        self.revision = scene.revision
+
+    def refresh_materials(self) -> None:
+        """Material objects may be replaced on a mesh in place: pick up the current ones and their textures."""
+        scene = self.scene_ref()
+        used = set()
+        for key, b in self.batches.items():
+            if key[0] == "mesh" and scene is not None and key[1] in scene.meshes:
+                b.material = scene.meshes[key[1]].material
+            tex = b.material.base_color_texture
+            b.texture = self._texture(tex)
+            if tex is not None:
+                used.add(id(tex))
+        for tid in [t for t in self.textures if t not in used]:
+            self.textures.pop(tid)[1].release()
+
+    def release(self) -> None:
+        for b in self.batches.values():
+            b.release()
+        for _, g in self.textures.values():
+            g.release()
+        self.batches.clear()
+        self.textures.clear()
+        self.revision = -1

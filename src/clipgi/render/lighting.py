@@ -1,0 +1,209 @@
+"""The direct-light pass: a full-screen pass over the g-buffer computing, per pixel,
+
+    E_direct = E_sun * max(0, n.l) * V_sun
+             + sum_point I * max(0, n.l) / d^2                      (d <= range when a range is set)
+             + sum_spot  I * falloff(cos to axis) * max(0, n.l) / d^2
+    V_sun    = PCF lookup in the cascaded shadow atlas, in [0, 1]; 0 where n.l <= 0 or without a sun
+
+(W/m^2, RGB). Point and spot lights are unshadowed (no cube shadow maps yet). d^2 is clamped to
+max(radius^2, MIN_DISTANCE^2) so a light on the surface does not divide by zero.
+The spot falloff is SpotLight.falloff: smoothstep in cos between cos(outer) and cos(inner).
+
+Lights travel in a float texture, LIGHT_TEXELS texels per light (row k = light k):
+  0: position xyz, range (< 0: none)   1: intensity rgb, kind (0 point, 1 spot)
+  2: spot axis xyz, cos(inner)          3: cos(outer), radius, 0, 0
+"""
+
+from __future__ import annotations
+
+import math
+
+import moderngl
+import numpy as np
+
+from .shadows import DEPTH_BIAS_TEXELS, MAX_CASCADES, NORMAL_OFFSET_TEXELS, PCF_RADIUS
+
+LIGHT_TEXELS = 4
+MIN_DISTANCE = 1e-3  # metres
+
+FULLSCREEN_VERTEX_SHADER = """
+#version 330
+out vec2 v_uv;
+void main() {
+    vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);  // one triangle covering the screen
+    v_uv = p;
+    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+}
+"""
+
+LIGHTING_FRAGMENT_SHADER = """
+#version 330
+#define MAX_CASCADES %(max_cascades)d
+#define PCF_RADIUS %(pcf_radius)d
+in vec2 v_uv;
+uniform sampler2D g_position;
+uniform sampler2D g_normal;
+uniform sampler2DShadow shadow_atlas;
+uniform sampler2D light_data;
+uniform int light_count;
+uniform bool has_sun;
+uniform vec3 sun_direction;
+uniform vec3 sun_irradiance;
+uniform int cascade_count;
+uniform mat4 cascade_ndc_from_world[MAX_CASCADES];
+uniform float cascade_texel[MAX_CASCADES];
+uniform float cascade_depth_range[MAX_CASCADES];
+uniform float shadow_size;
+layout(location = 0) out vec4 o_direct;
+
+float sun_visibility(vec3 p, vec3 n, float ndl) {
+    float sin_theta = sqrt(max(0.0, 1.0 - ndl * ndl));
+    for (int c = 0; c < cascade_count; ++c) {
+        float texel = cascade_texel[c];
+        vec3 q = p + n * ((float(PCF_RADIUS) + %(normal_offset)f) * texel * sin_theta);
+        vec3 ndc = (cascade_ndc_from_world[c] * vec4(q, 1.0)).xyz;
+        float inner = 1.0 - 2.0 * float(PCF_RADIUS + 1) / shadow_size;
+        if (any(greaterThan(abs(ndc.xy), vec2(inner)))) continue;  // outside this cascade: try the next
+        vec2 uv = ndc.xy * 0.5 + 0.5;
+        float ref = ndc.z * 0.5 + 0.5 - %(depth_bias)f * texel / cascade_depth_range[c];
+        float sum = 0.0;
+        for (int j = -PCF_RADIUS; j <= PCF_RADIUS; ++j)
+            for (int i = -PCF_RADIUS; i <= PCF_RADIUS; ++i) {
+                vec2 t = uv + vec2(i, j) / shadow_size;
+                sum += texture(shadow_atlas, vec3((float(c) + t.x) / float(cascade_count), t.y, ref));
+            }
+        return sum / float((2 * PCF_RADIUS + 1) * (2 * PCF_RADIUS + 1));
+    }
+    return 1.0;  // outside every cascade = outside the scene box: nothing can occlude
+}
+
+void main() {
+    vec3 n = texture(g_normal, v_uv).xyz;
+    if (dot(n, n) < 0.25) { o_direct = vec4(0.0); return; }  // background
+    vec3 p = texture(g_position, v_uv).xyz;
+    vec3 e = vec3(0.0);
+    float vis = 0.0;
+    if (has_sun) {
+        float ndl = dot(n, sun_direction);
+        if (ndl > 0.0) {
+            vis = sun_visibility(p, n, ndl);
+            e += sun_irradiance * (ndl * vis);
+        }
+    }
+    for (int k = 0; k < light_count; ++k) {
+        vec4 t0 = texelFetch(light_data, ivec2(0, k), 0);
+        vec4 t1 = texelFetch(light_data, ivec2(1, k), 0);
+        vec3 to_light = t0.xyz - p;
+        float d2 = dot(to_light, to_light);
+        if (t0.w >= 0.0 && d2 > t0.w * t0.w) continue;  // beyond the range
+        vec4 t3 = texelFetch(light_data, ivec2(3, k), 0);
+        vec3 l = to_light * inversesqrt(max(d2, 1e-30));
+        float ndl = dot(n, l);
+        if (ndl <= 0.0) continue;
+        float f = 1.0;
+        if (t1.w > 0.5) {
+            vec4 t2 = texelFetch(light_data, ivec2(2, k), 0);
+            float t = clamp((dot(-l, t2.xyz) - t3.x) / max(t2.w - t3.x, 1e-6), 0.0, 1.0);
+            f = t * t * (3.0 - 2.0 * t);
+        }
+        float r = max(t3.y, %(min_distance)f);
+        e += t1.rgb * (f * ndl / max(d2, r * r));
+    }
+    o_direct = vec4(e, vis);
+}
+""" % dict(max_cascades=MAX_CASCADES, pcf_radius=PCF_RADIUS, normal_offset=NORMAL_OFFSET_TEXELS,
+           depth_bias=DEPTH_BIAS_TEXELS, min_distance=MIN_DISTANCE)
+
+
+def pack_lights(point_lights, spot_lights) -> np.ndarray:
+    """(N, LIGHT_TEXELS, 4) float32 rows as described in the module docstring."""
+    rows = []
+    for L in point_lights:
+        rows.append([[*L.position, -1.0 if L.range is None else L.range], [*L.intensity, 0.0],
+                     [0.0, -1.0, 0.0, 1.0], [1.0, L.radius, 0.0, 0.0]])
+    for L in spot_lights:
+        ci, co = math.cos(math.radians(L.inner_angle_deg)), math.cos(math.radians(L.outer_angle_deg))
+        rows.append([[*L.position, -1.0 if L.range is None else L.range], [*L.intensity, 1.0],
+                     [*L.direction, ci], [co, L.radius, 0.0, 0.0]])
+    if not rows:
+        return np.zeros((0, LIGHT_TEXELS, 4), np.float32)
+    return np.asarray(rows, np.float32)
+
+
+class LightingPass:
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self.program = ctx.program(vertex_shader=FULLSCREEN_VERTEX_SHADER, fragment_shader=LIGHTING_FRAGMENT_SHADER)
+        self.vao = ctx.vertex_array(self.program, [])
+        self.size = None
+        self.target = self.fbo = None
+        self.light_tex = None
+        self.light_key = None
+
+    def _ensure_target(self, size):
+        if self.size == size:
+            return
+        if self.fbo is not None:
+            self.fbo.release()
+            self.target.release()
+        self.target = self.ctx.texture(size, 4, dtype="f4")
+        self.fbo = self.ctx.framebuffer([self.target])
+        self.size = size
+
+    def _upload_lights(self, lights: np.ndarray):
+        key = lights.tobytes()
+        if key == self.light_key:
+            return
+        if self.light_tex is not None:
+            self.light_tex.release()
+        data = lights if len(lights) else np.zeros((1, LIGHT_TEXELS, 4), np.float32)
+        self.light_tex = self.ctx.texture((LIGHT_TEXELS, len(data)), 4, np.ascontiguousarray(data).tobytes(), dtype="f4")
+        self.light_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.light_key = key
+
+    def draw(self, gbuffer_pass, shadow_pass, cascades, sun, point_lights, spot_lights):
+        """Run the pass over the g-buffer targets; returns (direct (H,W,3), sun_visibility (H,W)), row 0 top."""
+        size = gbuffer_pass.size
+        self._ensure_target(size)
+        lights = pack_lights(point_lights, spot_lights)
+        self._upload_lights(lights)
+        ctx, prog = self.ctx, self.program
+        self.fbo.use()
+        ctx.viewport = (0, 0) + size
+        ctx.disable(moderngl.DEPTH_TEST)
+        gbuffer_pass.targets[0].use(0)
+        gbuffer_pass.targets[1].use(1)
+        shadow_pass.atlas.use(2)
+        self.light_tex.use(3)
+        prog["g_position"].value = 0
+        prog["g_normal"].value = 1
+        prog["shadow_atlas"].value = 2
+        prog["light_data"].value = 3
+        prog["light_count"].value = len(lights)
+        prog["has_sun"].value = sun is not None and len(cascades) > 0
+        if sun is not None:
+            prog["sun_direction"].value = tuple(sun.direction)
+            prog["sun_irradiance"].value = tuple(sun.irradiance)
+        n = len(cascades)
+        prog["cascade_count"].value = n
+        if n:
+            mats = np.zeros((MAX_CASCADES, 4, 4), np.float32)
+            texel = np.ones(MAX_CASCADES, np.float32)
+            rng = np.ones(MAX_CASCADES, np.float32)
+            for c, cas in enumerate(cascades):
+                mats[c] = np.asarray(cas.ndc_from_world).T
+                texel[c], rng[c] = cas.texel_size, cas.depth_range
+            prog["cascade_ndc_from_world"].write(mats.tobytes())
+            prog["cascade_texel"].write(texel.tobytes())
+            prog["cascade_depth_range"].write(rng.tobytes())
+            prog["shadow_size"].value = float(shadow_pass.size)
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0)
+        self.vao.render(moderngl.TRIANGLES, vertices=3)
+        w, h = size
+        out = np.frombuffer(self.fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)[::-1]
+        return np.ascontiguousarray(out[..., :3]), np.ascontiguousarray(out[..., 3])
+
+    def release(self):
+        for r in (self.fbo, self.target, self.light_tex, self.vao, self.program):
+            if r is not None:
+                r.release()

@@ -1,0 +1,199 @@
+"""The g-buffer pass: rasterize every placed mesh and heightmap into float32 targets.
+
+Targets (RGBA32F unless noted), one sample per pixel centre:
+  0  world position xyz, view-axis depth  t = dot(p - camera.position, camera.forward)
+  1  shading normal xyz (unit, toward the viewer on double-sided surfaces), roughness
+  2  diffuse albedo = base_color * texture.rgb * (1 - metalness), metalness
+  3  emitted radiance rgb
+  4  R32I object id + 1 (0 = background: integer targets clear to 0 bits)
+
+Meshes without normals get their face normal from screen-space derivatives of the position,
+n = normalize(cross(dFdx p, dFdy p)), turned toward the viewer. Alpha cutout (material.alpha_cutoff)
+discards fragments with texture.a * opacity below the cutoff. Single-sided materials discard back
+faces in the shader (not GL culling) so mirrored instance transforms stay right.
+"""
+
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from ..gbuffer import GBuffer
+from .gpu_scene import Batch
+
+NO_CUTOFF = -1.0
+
+VERTEX_SHADER = """
+#version 330
+uniform mat4 clip_from_world;
+in vec3 in_position;
+in vec3 in_normal;
+in vec2 in_uv;
+in mat4 in_world_from_object;
+in mat3 in_normal_matrix;
+in float in_det;
+in int in_id;
+out vec3 v_world;
+out vec3 v_normal;
+out vec2 v_uv;
+flat out int v_id;
+flat out float v_det;
+void main() {
+    vec4 w = in_world_from_object * vec4(in_position, 1.0);
+    v_world = w.xyz;
+    v_normal = in_normal_matrix * in_normal;
+    v_uv = in_uv;
+    v_id = in_id;
+    v_det = in_det;
+    gl_Position = clip_from_world * w;
+}
+"""
+
+# Alpha test shared by the g-buffer and the shadow pass.
+ALPHA_GLSL = """
+uniform sampler2D base_texture;
+uniform bool has_texture;
+uniform float opacity;
+uniform float alpha_cutoff;  // < 0: no cutout
+vec4 base_texel() { return has_texture ? texture(base_texture, v_uv) : vec4(1.0); }
+bool cut_out(vec4 texel) { return alpha_cutoff >= 0.0 && texel.a * opacity < alpha_cutoff; }
+"""
+
+GBUFFER_FRAGMENT_SHADER = """
+#version 330
+in vec3 v_world;
+in vec3 v_normal;
+in vec2 v_uv;
+flat in int v_id;
+flat in float v_det;
+""" + ALPHA_GLSL + """
+uniform vec3 camera_position;
+uniform vec3 camera_forward;
+uniform vec3 base_color;
+uniform vec3 emission;
+uniform float roughness;
+uniform float metalness;
+uniform bool has_normals;
+uniform bool double_sided;
+layout(location = 0) out vec4 o_position;
+layout(location = 1) out vec4 o_normal;
+layout(location = 2) out vec4 o_albedo;
+layout(location = 3) out vec4 o_emission;
+layout(location = 4) out int o_id;
+void main() {
+    vec4 texel = base_texel();
+    if (cut_out(texel)) discard;
+    bool front = gl_FrontFacing == (v_det > 0.0);  // a mirroring transform flips the screen winding
+    if (!double_sided && !front) discard;
+    vec3 to_eye = camera_position - v_world;
+    vec3 face_n = cross(dFdx(v_world), dFdy(v_world));
+    face_n = dot(face_n, face_n) > 0.0 ? normalize(face_n) : normalize(to_eye);
+    if (dot(face_n, to_eye) < 0.0) face_n = -face_n;
+    vec3 n = face_n;
+    if (has_normals && dot(v_normal, v_normal) > 1e-20) {
+        n = normalize(v_normal);
+        if (!front) n = -n;
+    }
+    o_position = vec4(v_world, dot(v_world - camera_position, camera_forward));
+    o_normal = vec4(n, roughness);
+    o_albedo = vec4(base_color * texel.rgb * (1.0 - metalness), metalness);
+    o_emission = vec4(emission, 1.0);
+    o_id = v_id + 1;
+}
+"""
+
+
+def set_material_uniforms(prog: moderngl.Program, batch: Batch, texture_unit: int) -> None:
+    """Upload the batch's material as uniforms (names missing from a program are skipped)."""
+    m = batch.material
+    values = {
+        "base_color": tuple(m.base_color), "emission": tuple(m.emission), "roughness": m.roughness,
+        "metalness": m.metalness, "opacity": m.opacity,
+        "alpha_cutoff": NO_CUTOFF if m.alpha_cutoff is None else m.alpha_cutoff,
+        "has_texture": batch.texture is not None, "has_normals": batch.has_normals,
+        "double_sided": bool(m.double_sided), "base_texture": texture_unit,
+    }
+    for k, v in values.items():
+        if k in prog:
+            prog[k].value = v
+    if batch.texture is not None:
+        batch.texture.use(texture_unit)
+
+
+def draw_batches(ctx: moderngl.Context, prog: moderngl.Program, batches, texture_unit: int = 0) -> None:
+    """One instanced draw call per batch with its material uniforms."""
+    for b in batches:
+        if b.instance_count == 0 or b.index_count == 0:
+            continue
+        set_material_uniforms(prog, b, texture_unit)
+        b.vertex_array(ctx, prog).render(moderngl.TRIANGLES, vertices=b.index_count, instances=b.instance_count)
+
+
+def gl_matrix(m: np.ndarray) -> bytes:
+    """A 4x4 matrix as GLSL (column-major) float32 bytes."""
+    return np.ascontiguousarray(np.asarray(m, np.float64).T, np.float32).tobytes()
+
+
+class GBufferPass:
+    """Owns the g-buffer program and the per-size framebuffer."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self.program = ctx.program(vertex_shader=VERTEX_SHADER, fragment_shader=GBUFFER_FRAGMENT_SHADER)
+        self.size = None
+        self.targets: list[moderngl.Texture] = []
+        self.fbo = None
+
+    def _ensure_targets(self, size):
+        if self.size == size:
+            return
+        self.release_targets()
+        ctx = self.ctx
+        self.targets = [ctx.texture(size, 4, dtype="f4") for _ in range(4)] + [ctx.texture(size, 1, dtype="i4")]
+        for t in self.targets:
+            t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.depth = ctx.depth_texture(size)
+        self.fbo = ctx.framebuffer(self.targets, self.depth)
+        self.size = size
+
+    def draw(self, batches, camera, clip_from_world: np.ndarray) -> None:
+        """Rasterize into the g-buffer targets (left on the GPU for the lighting pass)."""
+        size = (camera.width, camera.height)
+        self._ensure_targets(size)
+        ctx, prog = self.ctx, self.program
+        self.fbo.use()
+        ctx.viewport = (0, 0) + size
+        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        ctx.enable_only(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
+        prog["clip_from_world"].write(gl_matrix(clip_from_world))
+        prog["camera_position"].value = tuple(camera.position)
+        prog["camera_forward"].value = tuple(camera.forward)
+        draw_batches(ctx, prog, batches)
+
+    def read(self, camera) -> GBuffer:
+        """Read the targets back as a GBuffer (row 0 = top). Lighting fields are left None."""
+        w, h = self.size
+
+        def rd(i, comps, dtype, np_dtype):
+            a = np.frombuffer(self.fbo.read(attachment=i, components=comps, dtype=dtype), np_dtype)
+            return a.reshape(h, w, comps)[::-1]
+
+        pos, nrm, alb, emi = (rd(i, 4, "f4", np.float32) for i in range(4))
+        oid = rd(4, 1, "i4", np.int32)[..., 0] - 1
+        bg = oid < 0
+        depth = np.where(bg, np.inf, pos[..., 3]).astype(np.float32)
+        return GBuffer(position=pos[..., :3], normal=nrm[..., :3], albedo=alb[..., :3], emission=emi[..., :3],
+                       roughness=nrm[..., 3], metalness=alb[..., 3], object_id=oid, depth=depth, camera=camera)
+
+    def release_targets(self):
+        for t in self.targets:
+            t.release()
+        if self.fbo is not None:
+            self.fbo.release()
+            self.depth.release()
+        self.targets, self.fbo, self.size = [], None, None
+
+    def release(self):
+        self.release_targets()
+        self.program.release()

@@ -1,0 +1,149 @@
+"""The deferred renderer: g-buffer pass, cascaded sun shadows, direct-light pass, NumPy composition.
+
+    renderer = Renderer()
+    image = renderer.render(scene, camera)                     # linear radiance, ambient fallback
+    image, gb = renderer.render(scene, camera, indirect=gi_fn, return_gbuffer=True)
+
+GPU copies of each scene are built on first use and then updated from the scene's change log, so
+successive frames upload only what changed (see gpu_scene.py). Nothing here prints.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+
+from ..gbuffer import GBuffer
+from ..scene.camera import Camera
+from ..scene.scene import Scene
+from .context import create_context
+from .gpu_scene import GpuScene
+from .lighting import LightingPass
+from .rasterizer import GBufferPass
+from .shading import shade
+from .shadows import ShadowPass
+
+MAX_CACHED_SCENES = 4
+NEAR_FAR_MARGIN = 1.01  # the depth range ends just beyond the scene box (tight far plane = depth precision)
+
+
+class Renderer:
+    """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3).
+
+    context: a moderngl context (None = :func:`create_context`). The renderer releases only contexts
+    it created itself (``release()`` or use it as a context manager).
+    """
+
+    def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3):
+        self._own_context = context is None
+        self.ctx = create_context() if context is None else context
+        try:
+            size, count = int(shadow_map_size), int(shadow_cascades)
+        except (TypeError, ValueError):
+            raise ValueError("shadow_map_size and shadow_cascades must be integers") from None
+        self.shadow_map_size, self.shadow_cascades = size, count
+        self._shadow = ShadowPass(self.ctx, size, count)
+        self._gbuffer = GBufferPass(self.ctx)
+        self._lighting = LightingPass(self.ctx)
+        self._scenes: dict[int, GpuScene] = {}
+        self.last_gbuffer: GBuffer | None = None
+
+    # -- scene resources ------------------------------------------------------------------------------
+    def _gpu_scene(self, scene: Scene) -> GpuScene:
+        for key in [k for k, g in self._scenes.items() if g.scene_ref() is None]:
+            self._scenes.pop(key).release()
+        g = self._scenes.get(id(scene))
+        if g is None or g.scene_ref() is not scene:
+            if g is not None:
+                g.release()
+            while len(self._scenes) >= MAX_CACHED_SCENES:
+                self._scenes.pop(next(iter(self._scenes))).release()
+            g = self._scenes[id(scene)] = GpuScene(self.ctx, scene)
+        g.sync(scene)
+        g.refresh_materials()
+        return g
+
+    def gpu_scene(self, scene: Scene) -> GpuScene:
+        """The synced GPU copy of ``scene`` (for tests and tools)."""
+        return self._gpu_scene(scene)
+
+    # -- passes ---------------------------------------------------------------------------------------
+    @staticmethod
+    def _check(scene, camera):
+        if not isinstance(scene, Scene):
+            raise ValueError(f"scene must be a clipgi.Scene, got {type(scene).__name__}")
+        if not isinstance(camera, Camera):
+            raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
+
+    @staticmethod
+    def _depth_range_camera(camera: Camera, bounds) -> Camera:
+        """The camera with its far plane pulled in to where the scene ends (never beyond camera.far)."""
+        lo, hi = bounds
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        far = float(((corners - camera.position) @ camera.forward).max()) * NEAR_FAR_MARGIN
+        far = min(camera.far, max(far, 4 * camera.near))
+        return Camera(camera.position, camera.target, camera.up, camera.fov_deg, camera.width, camera.height,
+                      camera.near, far)
+
+    def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
+        """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included."""
+        self._check(scene, camera)
+        g = self._gpu_scene(scene)
+        batches = list(g.batches.values())
+        bounds = scene.bounds
+        raster_cam = self._depth_range_camera(camera, bounds)
+        sun = scene.sun
+        cascades = []
+        if sun is not None and batches:
+            cascades = self._shadow.draw(batches, camera, bounds, sun.direction)
+        self._gbuffer.draw(batches, camera, raster_cam.clip_from_world)
+        direct, vis = self._lighting.draw(self._gbuffer, self._shadow, cascades, sun,
+                                          list(scene.point_lights.values()), list(scene.spot_lights.values()))
+        gb = self._gbuffer.read(camera)
+        gb.direct_irradiance = direct
+        gb.sun_visibility = vis
+        self.last_gbuffer = gb
+        return gb
+
+    def render(self, scene: Scene, camera: Camera, indirect=None, return_gbuffer: bool = False):
+        """Linear radiance (H, W, 3) float32 of ``scene`` from ``camera``.
+
+        indirect: None (ambient fallback pi * sky.mean_radiance), an (H, W, 3) irradiance array, or a
+        callable(points (N, 3), normals (N, 3)) -> (N, 3) irradiance evaluated on the surface pixels.
+        return_gbuffer: also return the g-buffer, as (image, gbuffer).
+        """
+        gb = self.render_gbuffer(scene, camera)
+        e = None
+        if callable(indirect):
+            mask = gb.mask
+            e = np.zeros(gb.shape + (3,), np.float32)
+            if np.any(mask):
+                vals = np.asarray(indirect(gb.position[mask], gb.normal[mask]), np.float32)
+                if vals.shape != (int(mask.sum()), 3):
+                    raise ValueError(f"indirect callable must return ({int(mask.sum())}, 3) irradiance for "
+                                     f"the surface points it was given, got {vals.shape}")
+                e[mask] = vals
+        elif indirect is not None:
+            e = np.asarray(indirect, np.float32)
+            if e.shape != gb.shape + (3,):
+                raise ValueError(f"indirect must be {gb.shape + (3,)} irradiance, a callable or None; got {e.shape}")
+        image = shade(gb, e, scene.sky)
+        return (image, gb) if return_gbuffer else image
+
+    # -- lifetime -------------------------------------------------------------------------------------
+    def release(self) -> None:
+        for g in self._scenes.values():
+            g.release()
+        self._scenes.clear()
+        for p in (self._shadow, self._gbuffer, self._lighting):
+            p.release()
+        if self._own_context:
+            self.ctx.release()
+        self.ctx = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.release()
