@@ -42,7 +42,8 @@ def __getattr__(name):  # lazy: importing clipgi does not start numba or OpenGL
 
         return GI
     if name == "scenes":
-        from . import scenes
+        # import_module, not "from . import scenes": the latter asks this __getattr__ again (recursion).
+        import importlib
 
-        return scenes
+        return importlib.import_module(f"{__name__}.scenes")
     raise AttributeError(f"module 'clipgi' has no attribute {name!r}")
