@@ -12,6 +12,8 @@ from clipgi import Camera, Scene, Sun, UniformSky
 from clipgi.render import Renderer, shade
 from clipgi.scene.texture import Texture
 
+pytestmark = pytest.mark.gl
+
 QUAD_FACES = [[0, 3, 2], [0, 2, 1]]  # counter-clockwise seen from +Y for the quads below
 
 

@@ -20,12 +20,12 @@ def create_context() -> moderngl.Context:
     context, falling back to EGL. Raises RuntimeError naming both failures when neither works.
     """
     os.environ.setdefault("MESA_SHADER_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "clipgi-mesa"))
-    attempts = [dict(backend="egl")] if _headless() else [dict(), dict(backend="egl")]
+    attempts = [{"backend": "egl"}] if _headless() else [{}, {"backend": "egl"}]
     errors = []
     for kwargs in attempts:
         try:
             ctx = moderngl.create_standalone_context(require=MIN_GL_VERSION, **kwargs)
-        except Exception as e:  # moderngl raises plain Exception subclasses per backend
+        except Exception as e:  # noqa: BLE001 -- moderngl raises plain Exception per backend
             errors.append(f"{kwargs.get('backend', 'default')}: {e}")
             continue
         return ctx

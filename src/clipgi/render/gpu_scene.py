@@ -34,17 +34,20 @@ HALF_FLOAT_TEXELS = 1 << 20  # textures above this many texels are stored as 16-
 
 
 def instance_records(items: list[tuple[int, np.ndarray]]) -> np.ndarray:
-    """Per-instance records for (object_id, world_from_object 4x4) pairs."""
+    """Per-instance records for (object_id, world_from_object 4x4) pairs (vectorised over instances)."""
     rec = np.zeros(len(items), INSTANCE_DTYPE)
-    for k, (oid, m) in enumerate(items):
-        m = np.asarray(m, np.float64)
-        a = m[:3, :3]
-        det = float(np.linalg.det(a))
-        nm = np.linalg.inv(a).T if abs(det) > 1e-30 else np.eye(3)
-        rec["world_from_object"][k] = m.T.ravel()  # column-major for GLSL
-        rec["normal_matrix"][k] = nm.T.ravel()
-        rec["det"][k] = 1.0 if det >= 0 else -1.0
-        rec["id"][k] = oid
+    if not items:
+        return rec
+    m = np.stack([np.asarray(t, np.float64) for _, t in items])
+    a = m[:, :3, :3]
+    det = np.linalg.det(a)
+    ok = np.abs(det) > 1e-30
+    nm = np.broadcast_to(np.eye(3), a.shape).copy()
+    nm[ok] = np.transpose(np.linalg.inv(a[ok]), (0, 2, 1))  # normals transform by the inverse transpose
+    rec["world_from_object"] = np.transpose(m, (0, 2, 1)).reshape(-1, 16)  # column-major for GLSL
+    rec["normal_matrix"] = np.transpose(nm, (0, 2, 1)).reshape(-1, 9)
+    rec["det"] = np.where(det >= 0, 1.0, -1.0)
+    rec["id"] = [oid for oid, _ in items]
     return rec
 
 

@@ -38,8 +38,8 @@ void main() {
 
 LIGHTING_FRAGMENT_SHADER = """
 #version 330
-#define MAX_CASCADES %(max_cascades)d
-#define PCF_RADIUS %(pcf_radius)d
+#define MAX_CASCADES {max_cascades}
+#define PCF_RADIUS {pcf_radius}
 in vec2 v_uv;
 uniform sampler2D g_position;
 uniform sampler2D g_normal;
@@ -60,12 +60,12 @@ float sun_visibility(vec3 p, vec3 n, float ndl) {
     float sin_theta = sqrt(max(0.0, 1.0 - ndl * ndl));
     for (int c = 0; c < cascade_count; ++c) {
         float texel = cascade_texel[c];
-        vec3 q = p + n * ((float(PCF_RADIUS) + %(normal_offset)f) * texel * sin_theta);
+        vec3 q = p + n * ((float(PCF_RADIUS) + {normal_offset}) * texel * sin_theta);
         vec3 ndc = (cascade_ndc_from_world[c] * vec4(q, 1.0)).xyz;
         float inner = 1.0 - 2.0 * float(PCF_RADIUS + 1) / shadow_size;
         if (any(greaterThan(abs(ndc.xy), vec2(inner)))) continue;  // outside this cascade: try the next
         vec2 uv = ndc.xy * 0.5 + 0.5;
-        float ref = ndc.z * 0.5 + 0.5 - %(depth_bias)f * texel / cascade_depth_range[c];
+        float ref = ndc.z * 0.5 + 0.5 - {depth_bias} * texel / cascade_depth_range[c];
         float sum = 0.0;
         for (int j = -PCF_RADIUS; j <= PCF_RADIUS; ++j)
             for (int i = -PCF_RADIUS; i <= PCF_RADIUS; ++i) {
@@ -106,13 +106,15 @@ void main() {
             float t = clamp((dot(-l, t2.xyz) - t3.x) / max(t2.w - t3.x, 1e-6), 0.0, 1.0);
             f = t * t * (3.0 - 2.0 * t);
         }
-        float r = max(t3.y, %(min_distance)f);
+        float r = max(t3.y, {min_distance});
         e += t1.rgb * (f * ndl / max(d2, r * r));
     }
     o_direct = vec4(e, vis);
 }
-""" % dict(max_cascades=MAX_CASCADES, pcf_radius=PCF_RADIUS, normal_offset=NORMAL_OFFSET_TEXELS,
-           depth_bias=DEPTH_BIAS_TEXELS, min_distance=MIN_DISTANCE)
+"""
+for _name, _value in {"max_cascades": MAX_CASCADES, "pcf_radius": PCF_RADIUS, "normal_offset": f"{NORMAL_OFFSET_TEXELS:.6f}",
+                      "depth_bias": f"{DEPTH_BIAS_TEXELS:.6f}", "min_distance": f"{MIN_DISTANCE:.6f}"}.items():
+    LIGHTING_FRAGMENT_SHADER = LIGHTING_FRAGMENT_SHADER.replace("{" + _name + "}", str(_value))
 
 
 def pack_lights(point_lights, spot_lights) -> np.ndarray:

@@ -10,8 +10,6 @@ successive frames upload only what changed (see gpu_scene.py). Nothing here prin
 
 from __future__ import annotations
 
-import weakref
-
 import numpy as np
 
 from ..gbuffer import GBuffer
@@ -72,9 +70,9 @@ class Renderer:
     @staticmethod
     def _check(scene, camera):
         if not isinstance(scene, Scene):
-            raise ValueError(f"scene must be a clipgi.Scene, got {type(scene).__name__}")
+            raise ValueError(f"scene must be a clipgi.Scene, got {type(scene).__name__}")  # noqa: TRY004
         if not isinstance(camera, Camera):
-            raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
+            raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")  # noqa: TRY004
 
     @staticmethod
     def _depth_range_camera(camera: Camera, bounds) -> Camera:

@@ -46,7 +46,7 @@ def shade(gbuffer: GBuffer, indirect_irradiance: np.ndarray | None = None, sky=N
     ``gbuffer.direct_irradiance`` None counts as zero.
     """
     if not isinstance(gbuffer, GBuffer):
-        raise ValueError(f"shade: gbuffer must be a clipgi.GBuffer, got {type(gbuffer).__name__}")
+        raise ValueError(f"shade: gbuffer must be a clipgi.GBuffer, got {type(gbuffer).__name__}")  # noqa: TRY004
     h, w = gbuffer.shape
     if indirect_irradiance is None:
         e = np.broadcast_to(ambient_irradiance(sky), (h, w, 3))
