@@ -6,4 +6,4 @@ from .renderer import Renderer
 from .shading import shade
 from .tonemap import tonemap
 
-__all__ = ["Renderer", "shade", "tonemap", "write_image", "read_image", "create_context"]
+__all__ = ["Renderer", "create_context", "read_image", "shade", "tonemap", "write_image"]
