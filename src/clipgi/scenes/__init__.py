@@ -1,0 +1,29 @@
+"""Built-in scenes that need no download (every number lives in the code).
+
+- :func:`cornell_box`: the measured Cornell box (metres, Mitsuba cbox.xml colours converted to RGB);
+- :func:`village`: four houses, a fence and trees on rolling heightmap terrain in sun and sky;
+- :func:`thin_wall_room`: a closed room of thin walls in full sun (light-leak tests), optional window.
+
+Each returns a :class:`clipgi.Scene` with a default ``scene.camera`` and a ``scene.metadata`` dict.
+``builtin(name, **kwargs)`` looks one up by name in ``BUILTINS``.
+"""
+
+from __future__ import annotations
+
+from .cornell_box import cornell_box
+from .thin_wall_room import thin_wall_room
+from .village import village
+
+BUILTINS = {"cornell_box": cornell_box, "village": village, "thin_wall_room": thin_wall_room}
+
+
+def builtin(name: str, **kwargs):
+    """Build the built-in scene ``name`` (a key of ``BUILTINS``) with the given keyword parameters."""
+    try:
+        factory = BUILTINS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown built-in scene {name!r}; choose one of: {', '.join(sorted(BUILTINS))}") from None
+    return factory(**kwargs)
+
+
+__all__ = ["BUILTINS", "builtin", "cornell_box", "village", "thin_wall_room"]
