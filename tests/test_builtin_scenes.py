@@ -9,11 +9,10 @@ import sys
 import numpy as np
 import pytest
 import trimesh
+from conftest import REPO, shared_scene
 
 import clipgi
 from clipgi.scenes import BUILTINS, builtin, cornell_box, shapes, thin_wall_room, village
-
-from conftest import REPO, shared_scene
 
 CORNELL = sys.modules["clipgi.scenes.cornell_box"]
 VILLAGE = sys.modules["clipgi.scenes.village"]
@@ -43,7 +42,9 @@ def cast(triangles, origins, directions):
 
     sc = rtcs.EmbreeScene()
     TriangleMesh(sc, triangles.astype(np.float32))
-    res = sc.run(np.ascontiguousarray(origins, np.float32), np.ascontiguousarray(directions, np.float32), output=1)
+    res = sc.run(
+        np.ascontiguousarray(origins, np.float32), np.ascontiguousarray(directions, np.float32), output=1
+    )
     prim = np.where(res["geomID"] >= 0, res["primID"], -1)
     return np.where(prim >= 0, res["tfar"], np.inf), prim
 
@@ -52,7 +53,7 @@ def sphere_directions(n):
     """n unit directions on a Fibonacci sphere (deterministic, well spread)."""
     k = np.arange(n) + 0.5
     z = 1 - 2 * k / n
-    phi = np.pi * (1 + 5 ** 0.5) * k
+    phi = np.pi * (1 + 5**0.5) * k
     r = np.sqrt(1 - z * z)
     return np.stack([r * np.cos(phi), z, r * np.sin(phi)], 1)
 
@@ -68,8 +69,12 @@ def all_meshes(scene):
 
 @pytest.fixture(scope="module")
 def scenes():
-    return {"cornell_box": cornell_box(), "village": village(), "thin_wall_room": thin_wall_room(),
-            "thin_wall_room_window": thin_wall_room(window=True)}
+    return {
+        "cornell_box": cornell_box(),
+        "village": village(),
+        "thin_wall_room": thin_wall_room(),
+        "thin_wall_room_window": thin_wall_room(window=True),
+    }
 
 
 # -- registry ---------------------------------------------------------------------------------------
@@ -99,8 +104,13 @@ def test_every_scene_is_finite_flat_shaded_and_has_a_camera(scenes, name):
 
 # -- Cornell box ------------------------------------------------------------------------------------
 def read_obj_vertices(path):
-    return np.array([[float(x) for x in line.split()[1:4]] for line in path.read_text().splitlines()
-                     if line.startswith("v ")])
+    return np.array(
+        [
+            [float(x) for x in line.split()[1:4]]
+            for line in path.read_text().splitlines()
+            if line.startswith("v ")
+        ]
+    )
 
 
 def test_cornell_box_bounds_and_light(scenes):
@@ -136,9 +146,16 @@ def test_cornell_box_reflectances_are_plausible(scenes):
 def test_cornell_box_uses_the_exact_cornell_coordinates(scenes):
     s = scenes["cornell_box"]
     by_name = {m.name: m for m in s.meshes.values()}
-    files = {"floor": "cbox_floor.obj", "ceiling": "cbox_ceiling.obj", "back_wall": "cbox_back.obj",
-             "red_wall": "cbox_redwall.obj", "green_wall": "cbox_greenwall.obj", "light": "cbox_luminaire.obj",
-             "short_block": "cbox_smallbox.obj", "tall_block": "cbox_largebox.obj"}
+    files = {
+        "floor": "cbox_floor.obj",
+        "ceiling": "cbox_ceiling.obj",
+        "back_wall": "cbox_back.obj",
+        "red_wall": "cbox_redwall.obj",
+        "green_wall": "cbox_greenwall.obj",
+        "light": "cbox_luminaire.obj",
+        "short_block": "cbox_smallbox.obj",
+        "tall_block": "cbox_largebox.obj",
+    }
     for name, fname in files.items():
         ref = read_obj_vertices(shared_scene(f"cornell-box/cornell-measured/meshes/{fname}")) * 0.001
         if name in ("floor", "ceiling"):
@@ -165,7 +182,10 @@ def test_cornell_box_walls_face_inward_and_blocks_are_closed(scenes):
     floor = next(m for m in s.meshes.values() if m.name == "floor")
     np.testing.assert_allclose(floor.face_normals(), [[0, 1, 0]] * 2, atol=1e-6)
     # Footprint areas by the shoelace formula x heights 0.165 m and 0.330 m.
-    for name, top, h in (("short_block", CORNELL.SHORT_BLOCK_TOP_MM, 0.165), ("tall_block", CORNELL.TALL_BLOCK_TOP_MM, 0.33)):
+    for name, top, h in (
+        ("short_block", CORNELL.SHORT_BLOCK_TOP_MM, 0.165),
+        ("tall_block", CORNELL.TALL_BLOCK_TOP_MM, 0.33),
+    ):
         xz = np.asarray(top) * 0.001
         area = 0.5 * abs(np.sum(xz[:, 0] * np.roll(xz[:, 1], -1) - np.roll(xz[:, 0], -1) * xz[:, 1]))
         assert volumes[name] == pytest.approx(area * h, rel=1e-5)
@@ -206,9 +226,8 @@ def test_thin_wall_room_solids_are_watertight(thickness):
     s = thin_wall_room(wall_thickness=thickness, window=True)
     for mid in s.metadata["room_mesh_ids"] + [s.metadata["mesh_ids"]["ground"]]:
         m = s.meshes[mid]
-        ok, tm = watertight(m.vertices, m.faces)
-        assert ok, m.name
-    w, h, d = 6.0, 3.0, 6.0
+        assert watertight(m.vertices, m.faces)[0], m.name
+    w, h = 6.0, 3.0
     t = thickness
     north = s.meshes[s.metadata["mesh_ids"]["wall_north"]]
     vol = watertight(north.vertices, north.faces)[1].volume
@@ -221,8 +240,8 @@ def test_thin_wall_room_layout_points_and_camera(scenes):
     t = md["wall_thickness"]
     np.testing.assert_allclose(md["interior_lo"], [-3, t, -3])
     np.testing.assert_allclose(md["interior_hi"], [3, 3 + t, 3])
-    inside = lambda p: np.all((p > md["interior_lo"]) & (p < md["interior_hi"]), axis=-1)  # noqa: E731
-    outside_room = lambda p: np.any((p < md["outer_lo"]) | (p > md["outer_hi"]), axis=-1)  # noqa: E731
+    inside = lambda p: np.all((p > md["interior_lo"]) & (p < md["interior_hi"]), axis=-1)
+    outside_room = lambda p: np.any((p < md["outer_lo"]) | (p > md["outer_hi"]), axis=-1)
     assert inside(md["interior_points"]).all() and outside_room(md["exterior_points"]).all()
     assert (md["exterior_points"][:, 1] > 0).all()  # above the ground
     assert inside(s.camera.position) and md["window"] is None
@@ -258,8 +277,11 @@ def test_thin_wall_room_is_closed_to_rays(thickness):
 def rectangle_solid_angle(x0, x1, y0, y1, z):
     """Solid angle of the rectangle [x0, x1] x [y0, y1] in the plane at distance z (seen from the origin):
     sum over corners of +-atan(x y / (z sqrt(x^2 + y^2 + z^2)))."""
-    return sum(sx * sy * math.atan(x * y / (z * math.sqrt(x * x + y * y + z * z)))
-               for x, sx in ((x0, -1), (x1, 1)) for y, sy in ((y0, -1), (y1, 1)))
+    return sum(
+        sx * sy * math.atan(x * y / (z * math.sqrt(x * x + y * y + z * z)))
+        for x, sx in ((x0, -1), (x1, 1))
+        for y, sy in ((y0, -1), (y1, 1))
+    )
 
 
 def test_thin_wall_room_window_lets_rays_out_only_through_the_window(scenes):
@@ -269,7 +291,7 @@ def test_thin_wall_room_window_lets_rays_out_only_through_the_window(scenes):
     room = np.isin(owner, md["room_mesh_ids"])
     p = md["interior_points"][0]
     d = sphere_directions(20000)
-    dist, prim = cast(tris, np.tile(p, (len(d), 1)), d)
+    _dist, prim = cast(tris, np.tile(p, (len(d), 1)), d)
     out = (prim < 0) | ~room[np.maximum(prim, 0)]  # reached the sky or the ground outside
     escaped = d[out]
     # Expected: the solid angle of the window tunnel = the inner opening (plane z = wlo.z) projected onto
@@ -314,7 +336,9 @@ def test_village_terrain_is_gentle_and_flat_under_houses(scenes):
     assert np.all(n[:, 1] > 0)  # terrain faces up
     for house in s.metadata["houses"]:
         m = house["world_from_house"]
-        gx, gz = np.meshgrid(np.linspace(-0.5, 0.5, 9) * house["length"], np.linspace(-0.5, 0.5, 9) * house["depth"])
+        gx, gz = np.meshgrid(
+            np.linspace(-0.5, 0.5, 9) * house["length"], np.linspace(-0.5, 0.5, 9) * house["depth"]
+        )
         pts = np.stack([gx.ravel(), np.zeros(gx.size), gz.ravel(), np.ones(gx.size)], 1) @ m.T
         h = hm.height_at(pts[:, 0], pts[:, 2])
         np.testing.assert_allclose(h, house["base_y"] - VILLAGE.FLOOR_SLAB[1], atol=1e-4)
@@ -347,7 +371,7 @@ def test_village_contents_counts_and_materials(scenes):
 def test_village_house_solids_are_closed(scenes):
     s = scenes["village"]
     for house in s.metadata["houses"]:
-        for kind, mid in house["mesh_ids"].items():
+        for mid in house["mesh_ids"].values():
             m = s.meshes[mid]
             bodies = trimesh.Trimesh(m.vertices, m.faces, process=True).split(only_watertight=False)
             assert len(bodies) >= 1
@@ -366,7 +390,7 @@ def test_village_walls_have_thickness_holes_and_a_partition(scenes):
     tris, owner = world_triangles(s, with_heightmaps=False)
     walls = tris[owner == house["mesh_ids"]["walls"]]
     m = house["world_from_house"]
-    to_world = lambda p: (m @ np.array([*p, 1.0]))[:3]  # noqa: E731
+    to_world = lambda p: (m @ np.array([*p, 1.0]))[:3]
     fwd = m[:3, :3] @ np.array([0, 0, -1.0])  # from the front (+z) toward the back
     y_win = VILLAGE.FLOOR_SLAB[1] + VILLAGE.WINDOW_SILL + 0.5 * VILLAGE.WINDOW_SIZE[1]
     hd = 0.5 * house["depth"]
@@ -393,16 +417,19 @@ def test_village_trees_stand_on_the_terrain_and_seed_moves_them(scenes):
     s = scenes["village"]
     hm = s.heightmaps[s.metadata["terrain_id"]]
     trunk_id = next(i for i, m in s.meshes.items() if m.name == "tree_trunk")
-    bases = [s.meshes[trunk_id].transform[:3, 3]] + [i.transform[:3, 3] for i in s.instances.values()
-                                                      if i.mesh_id == trunk_id]
+    bases = [s.meshes[trunk_id].transform[:3, 3]] + [
+        i.transform[:3, 3] for i in s.instances.values() if i.mesh_id == trunk_id
+    ]
     bases = np.array(bases)
     np.testing.assert_allclose(bases[:, 1], hm.height_at(bases[:, 0], bases[:, 2]), atol=1e-4)
     other = village(seed=1)
     trunk1 = next(m for m in other.meshes.values() if m.name == "tree_trunk")
     assert not np.allclose(trunk1.transform, s.meshes[trunk_id].transform)
     again = village(seed=0)
-    assert np.allclose(next(m for m in again.meshes.values() if m.name == "tree_trunk").transform,
-                       s.meshes[trunk_id].transform)
+    assert np.allclose(
+        next(m for m in again.meshes.values() if m.name == "tree_trunk").transform,
+        s.meshes[trunk_id].transform,
+    )
 
 
 def test_village_camera_is_outside_at_eye_height_and_sees_houses(scenes):
@@ -453,20 +480,31 @@ def test_renders_sun_stays_out_of_the_closed_room_and_lights_the_village(gl_cont
 def test_shapes_are_closed_with_analytic_volumes():
     cases = {
         "box": (shapes.box((0, 0, 0), (1, 2, 3)), 6.0),
-        "wall": (shapes.wall_with_openings(5, 3, 0.2, [(1, 0, 2, 2.1), (3, 1, 4, 2)]), 0.2 * (15 - 2.1 - 1.0)),
+        "wall": (
+            shapes.wall_with_openings(5, 3, 0.2, [(1, 0, 2, 2.1), (3, 1, 4, 2)]),
+            0.2 * (15 - 2.1 - 1.0),
+        ),
         "wall_segment": (shapes.wall_segment((1, 2), (1, 7), 0.5, 3, 0.2, [(1, 1, 2, 2)]), 0.2 * (15 - 1)),
         "prism_L": (shapes.prism([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)], 0, 0.5), 3 * 0.5),
         "cylinder": (shapes.cylinder(0.5, 2.0, 7), 0.5 * 7 * 0.25 * math.sin(2 * math.pi / 7) * 2.0),
         "cone": (shapes.cone(1.0, 3.0, 8, base=1.0), 0.5 * 8 * math.sin(2 * math.pi / 8) * 3.0 / 3),
         # chevron band: (span + 2 overhang) wide, t / cos(pitch) tall, (length + 2 overhang) long
-        "gable_roof": (shapes.gable_roof(8, 6, 35, 0.15, 0.4, 3), (6 + 0.8) * 0.15 / math.cos(math.radians(35)) * 8.8),
-        "gable_triangle": (shapes.gable_triangle(6, 35, 0.2, 3), 0.5 * 6 * 3 * math.tan(math.radians(35)) * 0.2),
+        "gable_roof": (
+            shapes.gable_roof(8, 6, 35, 0.15, 0.4, 3),
+            (6 + 0.8) * 0.15 / math.cos(math.radians(35)) * 8.8,
+        ),
+        "gable_triangle": (
+            shapes.gable_triangle(6, 35, 0.2, 3),
+            0.5 * 6 * 3 * math.tan(math.radians(35)) * 0.2,
+        ),
     }
     for name, (part, volume) in cases.items():
         ok, tm = watertight(part.vertices, part.faces)
         assert ok, name
         assert tm.volume == pytest.approx(volume, rel=1e-5), name
-        agree = np.einsum("ij,ij->i", clipgi.Mesh(part.vertices, part.faces).face_normals(), part.normals[part.faces[:, 0]])
+        agree = np.einsum(
+            "ij,ij->i", clipgi.Mesh(part.vertices, part.faces).face_normals(), part.normals[part.faces[:, 0]]
+        )
         assert agree.min() > 0.999, name
 
 
@@ -474,7 +512,9 @@ def test_shapes_geometry_and_errors():
     roof = shapes.gable_roof(8, 6, 35, 0.15, 0.4, 3)
     lo, hi = roof.vertices.min(0), roof.vertices.max(0)
     ridge = 3 + 3 * math.tan(math.radians(35))
-    np.testing.assert_allclose([lo[0], hi[0], lo[2], hi[2]], [-4.4, 4.4, -3.4, 3.4], atol=1e-5)  # ridge along x
+    np.testing.assert_allclose(
+        [lo[0], hi[0], lo[2], hi[2]], [-4.4, 4.4, -3.4, 3.4], atol=1e-5
+    )  # ridge along x
     assert hi[1] == pytest.approx(ridge + 0.15 / math.cos(math.radians(35)), abs=1e-5)
     m, length = shapes.frame_along((0, 0), (0, 2))
     assert length == 2 and np.linalg.det(m[:3, :3]) == pytest.approx(1.0)

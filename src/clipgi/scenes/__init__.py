@@ -22,8 +22,10 @@ def builtin(name: str, **kwargs):
     try:
         factory = BUILTINS[name]
     except (KeyError, TypeError):
-        raise ValueError(f"unknown built-in scene {name!r}; choose one of: {', '.join(sorted(BUILTINS))}") from None
+        raise ValueError(
+            f"unknown built-in scene {name!r}; choose one of: {', '.join(sorted(BUILTINS))}"
+        ) from None
     return factory(**kwargs)
 
 
-__all__ = ["BUILTINS", "builtin", "cornell_box", "village", "thin_wall_room"]
+__all__ = ["BUILTINS", "builtin", "cornell_box", "thin_wall_room", "village"]

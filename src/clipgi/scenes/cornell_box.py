@@ -65,7 +65,7 @@ def _quad(corners_mm, name):
     v = np.asarray(corners_mm, np.float64) * MM
     n = 0.5 * np.cross(v, np.roll(v, -1, axis=0)).sum(axis=0)  # Newell: area-weighted normal
     n /= np.linalg.norm(n)
-    return dict(vertices=v, faces=[[0, 1, 2], [0, 2, 3]], normals=np.tile(n, (4, 1)), name=name)
+    return {"vertices": v, "faces": [[0, 1, 2], [0, 2, 3]], "normals": np.tile(n, (4, 1)), "name": name}
 
 
 def _block(top_xz_mm, height_mm, name):
@@ -83,7 +83,7 @@ def _block(top_xz_mm, height_mm, name):
         f += [[i + len(v) * 4 for i in tri] for tri in quad["faces"]]
         v.append(quad["vertices"])
         n.append(quad["normals"])
-    return dict(vertices=np.concatenate(v), faces=f, normals=np.concatenate(n), name=name)
+    return {"vertices": np.concatenate(v), "faces": f, "normals": np.concatenate(n), "name": name}
 
 
 def cornell_box(*, resolution: int = 512, light_scale: float = 1.0, blocks: bool = True) -> Scene:
@@ -104,33 +104,54 @@ def cornell_box(*, resolution: int = 512, light_scale: float = 1.0, blocks: bool
         raise ValueError(f"cornell_box light_scale must be a finite number >= 0, got {light_scale}")
     scene = Scene("cornell_box")
     ids = {}
-    for corners, albedo, name in ((FLOOR_MM, WHITE_REFLECTANCE, "floor"),
-                                  (CEILING_MM, WHITE_REFLECTANCE, "ceiling"),
-                                  (BACK_WALL_MM, WHITE_REFLECTANCE, "back_wall"),
-                                  (RED_WALL_MM, RED_REFLECTANCE, "red_wall"),
-                                  (GREEN_WALL_MM, GREEN_REFLECTANCE, "green_wall")):
+    for corners, albedo, name in (
+        (FLOOR_MM, WHITE_REFLECTANCE, "floor"),
+        (CEILING_MM, WHITE_REFLECTANCE, "ceiling"),
+        (BACK_WALL_MM, WHITE_REFLECTANCE, "back_wall"),
+        (RED_WALL_MM, RED_REFLECTANCE, "red_wall"),
+        (GREEN_WALL_MM, GREEN_REFLECTANCE, "green_wall"),
+    ):
         q = _quad(corners, name)
         ids[name] = scene.add_mesh(q["vertices"], q["faces"], albedo=albedo, normals=q["normals"], name=name)
     if blocks:
-        for top, h, name in ((SHORT_BLOCK_TOP_MM, SHORT_BLOCK_HEIGHT_MM, "short_block"),
-                             (TALL_BLOCK_TOP_MM, TALL_BLOCK_HEIGHT_MM, "tall_block")):
+        for top, h, name in (
+            (SHORT_BLOCK_TOP_MM, SHORT_BLOCK_HEIGHT_MM, "short_block"),
+            (TALL_BLOCK_TOP_MM, TALL_BLOCK_HEIGHT_MM, "tall_block"),
+        ):
             b = _block(top, h, name)
-            ids[name] = scene.add_mesh(b["vertices"], b["faces"], albedo=WHITE_REFLECTANCE, normals=b["normals"],
-                                       name=name)
+            ids[name] = scene.add_mesh(
+                b["vertices"], b["faces"], albedo=WHITE_REFLECTANCE, normals=b["normals"], name=name
+            )
     light_mm = [(x, y - LIGHT_DROP_MM, z) for x, y, z in LIGHT_MM]
     q = _quad(light_mm, "light")
     radiance = tuple(float(light_scale) * c for c in LIGHT_RADIANCE)
     # One-sided like Mitsuba's area emitter: it emits downward only (its front face points -Y).
-    ids["light"] = scene.add_mesh(q["vertices"], q["faces"], albedo=LIGHT_REFLECTANCE, emission=radiance,
-                                  normals=q["normals"], name="light", double_sided=False)
+    ids["light"] = scene.add_mesh(
+        q["vertices"],
+        q["faces"],
+        albedo=LIGHT_REFLECTANCE,
+        emission=radiance,
+        normals=q["normals"],
+        name="light",
+        double_sided=False,
+    )
     scene.sun = None
     scene.sky = UniformSky((0.0, 0.0, 0.0))
     r = int(resolution)
-    scene.camera = Camera(CAMERA_POSITION, CAMERA_TARGET, up=(0.0, 1.0, 0.0), fov_deg=CAMERA_FOV_DEG, width=r,
-                          height=r, near=CAMERA_NEAR, far=CAMERA_FAR)
+    scene.camera = Camera(
+        CAMERA_POSITION,
+        CAMERA_TARGET,
+        up=(0.0, 1.0, 0.0),
+        fov_deg=CAMERA_FOV_DEG,
+        width=r,
+        height=r,
+        near=CAMERA_NEAR,
+        far=CAMERA_FAR,
+    )
     lo, hi = scene.bounds
     scene.metadata = {
-        "box_lo": lo, "box_hi": hi,
+        "box_lo": lo,
+        "box_hi": hi,
         "light_corners": q["vertices"].astype(np.float64),
         "light_area": LIGHT_AREA_M2,
         "light_radiance": radiance,

@@ -32,9 +32,9 @@ class Part:
 
     @property
     def triangle_count(self) -> int:
-        return int(len(self.faces))
+        return len(self.faces)
 
-    def transformed(self, world_from_object: np.ndarray) -> "Part":
+    def transformed(self, world_from_object: np.ndarray) -> Part:
         """This part moved by an affine 4x4 transform (normals by the inverse transpose)."""
         m = np.asarray(world_from_object, np.float64)
         v = self.vertices.astype(np.float64) @ m[:3, :3].T + m[:3, 3]
@@ -53,9 +53,11 @@ def merge(parts) -> Part:
     if not parts:
         return Part(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.int32), np.zeros((0, 3), np.float32))
     offsets = np.cumsum([0] + [len(p.vertices) for p in parts[:-1]])
-    return Part(np.concatenate([p.vertices for p in parts]).astype(np.float32),
-                np.concatenate([p.faces + o for p, o in zip(parts, offsets)]).astype(np.int32),
-                np.concatenate([p.normals for p in parts]).astype(np.float32))
+    return Part(
+        np.concatenate([p.vertices for p in parts]).astype(np.float32),
+        np.concatenate([p.faces + o for p, o in zip(parts, offsets)]).astype(np.int32),
+        np.concatenate([p.normals for p in parts]).astype(np.float32),
+    )
 
 
 # -- transforms --------------------------------------------------------------------------------------
@@ -124,8 +126,11 @@ class _Builder:
         self.count += k
 
     def part(self) -> Part:
-        return Part(np.concatenate(self.v).astype(np.float32), np.concatenate(self.f).astype(np.int32),
-                    np.concatenate(self.n).astype(np.float32))
+        return Part(
+            np.concatenate(self.v).astype(np.float32),
+            np.concatenate(self.f).astype(np.int32),
+            np.concatenate(self.n).astype(np.float32),
+        )
 
 
 def box(lo, hi) -> Part:
@@ -158,11 +163,20 @@ def _check_openings(length: float, height: float, openings) -> list[tuple[float,
         u0, v0, u1, v1 = o
         if not (u1 - u0 > GEOMETRY_EPS and v1 - v0 > GEOMETRY_EPS):
             raise ValueError(f"opening {k} {o!r} is empty (need u1 > u0 and v1 > v0)")
-        if u0 < -GEOMETRY_EPS or v0 < -GEOMETRY_EPS or u1 > length + GEOMETRY_EPS or v1 > height + GEOMETRY_EPS:
+        if (
+            u0 < -GEOMETRY_EPS
+            or v0 < -GEOMETRY_EPS
+            or u1 > length + GEOMETRY_EPS
+            or v1 > height + GEOMETRY_EPS
+        ):
             raise ValueError(f"opening {k} {o!r} leaves the wall (0..{length} x 0..{height})")
         for j, p in enumerate(out):  # closures must be disjoint: touching openings make non-manifold edges
-            if u0 <= p[2] + GEOMETRY_EPS and p[0] <= u1 + GEOMETRY_EPS and v0 <= p[3] + GEOMETRY_EPS \
-                    and p[1] <= v1 + GEOMETRY_EPS:
+            if (
+                u0 <= p[2] + GEOMETRY_EPS
+                and p[0] <= u1 + GEOMETRY_EPS
+                and v0 <= p[3] + GEOMETRY_EPS
+                and p[1] <= v1 + GEOMETRY_EPS
+            ):
                 raise ValueError(f"openings {j} and {k} overlap or touch")
         out.append((max(u0, 0.0), max(v0, 0.0), min(u1, length), min(v1, height)))
     return out
@@ -178,7 +192,9 @@ def wall_with_openings(length: float, height: float, thickness: float, openings=
     across the thickness, so the surface is closed and conforming (no T-junctions).
     """
     if not (length > GEOMETRY_EPS and height > GEOMETRY_EPS and thickness > GEOMETRY_EPS):
-        raise ValueError(f"wall needs positive length, height, thickness; got {length}, {height}, {thickness}")
+        raise ValueError(
+            f"wall needs positive length, height, thickness; got {length}, {height}, {thickness}"
+        )
     ops = _check_openings(length, height, openings)
     xs = np.unique(np.round([0.0, length] + [c for o in ops for c in (o[0], o[2])], 9))
     ys = np.unique(np.round([0.0, height] + [c for o in ops for c in (o[1], o[3])], 9))
@@ -238,8 +254,11 @@ def triangulate_polygon(poly2d) -> np.ndarray:
             a, b_, c = p[i0], p[i1], p[i2]
             if cross(a, b_, c) <= 0:  # reflex or degenerate corner: not an ear
                 continue
-            if any(cross(a, b_, p[m]) >= 0 and cross(b_, c, p[m]) >= 0 and cross(c, a, p[m]) >= 0
-                   for m in idx if m not in (i0, i1, i2)):
+            if any(
+                cross(a, b_, p[m]) >= 0 and cross(b_, c, p[m]) >= 0 and cross(c, a, p[m]) >= 0
+                for m in idx
+                if m not in (i0, i1, i2)
+            ):
                 continue
             tris.append((i0, i1, i2))
             idx.pop(k)
@@ -270,8 +289,14 @@ def prism(poly2d, z0: float, z1: float) -> Part:
     return b.part()
 
 
-def gable_roof(length: float, span: float, pitch_deg: float, thickness: float, overhang: float = 0.3,
-               eave_height: float = 0.0) -> Part:
+def gable_roof(
+    length: float,
+    span: float,
+    pitch_deg: float,
+    thickness: float,
+    overhang: float = 0.3,
+    eave_height: float = 0.0,
+) -> Part:
     """A pitched (gable) roof as ONE closed slab of ``thickness``: the chevron cross-section extruded
     along object X from -length/2 - overhang to length/2 + overhang, ridge on the X axis.
 
@@ -289,8 +314,14 @@ def gable_roof(length: float, span: float, pitch_deg: float, thickness: float, o
     eave = eave_height - overhang * t
     ridge = eave_height + 0.5 * span * t
     # Cross-section in (Z, Y), counter-clockwise: underside left -> ridge -> right, then the top back.
-    section = [(-half, eave), (0.0, ridge), (half, eave), (half, eave + rise), (0.0, ridge + rise),
-               (-half, eave + rise)]
+    section = [
+        (-half, eave),
+        (0.0, ridge),
+        (half, eave),
+        (half, eave + rise),
+        (0.0, ridge + rise),
+        (-half, eave + rise),
+    ]
     # Make the section in the prism's XY plane (x = Z, y = Y), extrude along the prism's Z, then turn the
     # prism so that its Z becomes object X: rotate_y(90) maps (x, y, z) -> (z, y, -x).
     hl = 0.5 * length + overhang

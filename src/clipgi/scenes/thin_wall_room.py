@@ -35,10 +35,19 @@ SKY_RADIANCE = (5.0, 6.3, 8.5)  # W/(m^2 sr): pi L ~ 20.3 W/m^2 on average, ~21 
 MIN_WALL_THICKNESS = 0.01  # m
 
 
-def thin_wall_room(wall_thickness: float = 0.10, size=(6.0, 3.0, 6.0), window: bool = False,
-                   sun_elevation_deg: float = 45.0, sun_azimuth_deg: float = 20.0, *,
-                   window_size=(1.2, 1.2), window_sill: float = 0.9, sun_irradiance=SUN_IRRADIANCE,
-                   sky_radiance=SKY_RADIANCE, resolution=(640, 360)) -> Scene:
+def thin_wall_room(
+    wall_thickness: float = 0.10,
+    size=(6.0, 3.0, 6.0),
+    window: bool = False,
+    sun_elevation_deg: float = 45.0,
+    sun_azimuth_deg: float = 20.0,
+    *,
+    window_size=(1.2, 1.2),
+    window_sill: float = 0.9,
+    sun_irradiance=SUN_IRRADIANCE,
+    sky_radiance=SKY_RADIANCE,
+    resolution=(640, 360),
+) -> Scene:
     """A closed room of ``wall_thickness`` walls, floor and ceiling on a 100 m ground, in sun and sky.
 
     Parameters
@@ -54,15 +63,18 @@ def thin_wall_room(wall_thickness: float = 0.10, size=(6.0, 3.0, 6.0), window: b
     """
     t = float(wall_thickness)
     if not (np.isfinite(t) and t >= MIN_WALL_THICKNESS):
-        raise ValueError(f"thin_wall_room wall_thickness must be >= {MIN_WALL_THICKNESS} m, got {wall_thickness}")
+        raise ValueError(
+            f"thin_wall_room wall_thickness must be >= {MIN_WALL_THICKNESS} m, got {wall_thickness}"
+        )
     sz = np.asarray(size, np.float64).reshape(-1)
     if sz.size != 3 or not np.all(np.isfinite(sz)) or np.any(sz < 1.0):
         raise ValueError(f"thin_wall_room size must be (W, H, D) interior metres, each >= 1, got {size!r}")
     w, h, d = (float(x) for x in sz)
     ww, wh = (float(x) for x in np.asarray(window_size, np.float64).reshape(2))
     if window and not (0 < ww < w - 0.2 and 0 < wh and 0 < window_sill and window_sill + wh < h - 0.05):
-        raise ValueError(f"thin_wall_room window {window_size} at sill {window_sill} does not fit the "
-                         f"{w} x {h} north wall")
+        raise ValueError(
+            f"thin_wall_room window {window_size} at sill {window_sill} does not fit the {w} x {h} north wall"
+        )
     if not (-90.0 <= sun_elevation_deg <= 90.0):
         raise ValueError(f"sun_elevation_deg must be in [-90, 90], got {sun_elevation_deg}")
 
@@ -88,8 +100,10 @@ def thin_wall_room(wall_thickness: float = 0.10, size=(6.0, 3.0, 6.0), window: b
         u0 = 0.5 * length - 0.5 * ww
         opening = (u0, window_sill, u0 + ww, window_sill + wh)
         north = shapes.wall_segment((-hw - t, hd + 0.5 * t), (hw + t, hd + 0.5 * t), y_floor, h, t, [opening])
-        window_box = (np.array([-0.5 * ww, y_floor + window_sill, hd]),
-                      np.array([0.5 * ww, y_floor + window_sill + wh, hd + t]))
+        window_box = (
+            np.array([-0.5 * ww, y_floor + window_sill, hd]),
+            np.array([0.5 * ww, y_floor + window_sill + wh, hd + t]),
+        )
     else:
         north = shapes.box((-hw - t, y_floor, hd), (hw + t, y_ceil, hd + t))
     add(north, "wall_north", PLASTER_ALBEDO)
@@ -108,23 +122,35 @@ def thin_wall_room(wall_thickness: float = 0.10, size=(6.0, 3.0, 6.0), window: b
     centre = 0.5 * (interior_lo + interior_hi)
     margin = np.minimum(0.3, 0.25 * (interior_hi - interior_lo))
     ilo, ihi = interior_lo + margin, interior_hi - margin
-    interior_points = np.array([centre] + [[x, y, z] for x in (ilo[0], ihi[0]) for y in (ilo[1], ihi[1])
-                                           for z in (ilo[2], ihi[2])])
+    interior_points = np.array(
+        [centre] + [[x, y, z] for x in (ilo[0], ihi[0]) for y in (ilo[1], ihi[1]) for z in (ilo[2], ihi[2])]
+    )
     outer_lo = np.array([-hw - t, 0.0, -hd - t])
     outer_hi = np.array([hw + t, y_ceil + t, hd + t])
     gap = 1.0  # m of open air between the exterior probes and the room
     mid_y = 0.5 * (y_floor + y_ceil)
-    exterior_points = np.array([
-        [outer_hi[0] + gap, mid_y, 0.0], [outer_lo[0] - gap, mid_y, 0.0],
-        [0.0, mid_y, outer_hi[2] + gap], [0.0, mid_y, outer_lo[2] - gap],
-        [0.0, outer_hi[1] + gap, 0.0], [outer_hi[0] + gap, 0.5, outer_hi[2] + gap],
-    ])
+    exterior_points = np.array(
+        [
+            [outer_hi[0] + gap, mid_y, 0.0],
+            [outer_lo[0] - gap, mid_y, 0.0],
+            [0.0, mid_y, outer_hi[2] + gap],
+            [0.0, mid_y, outer_lo[2] - gap],
+            [0.0, outer_hi[1] + gap, 0.0],
+            [outer_hi[0] + gap, 0.5, outer_hi[2] + gap],
+        ]
+    )
     scene.metadata = {
-        "interior_lo": interior_lo, "interior_hi": interior_hi,
-        "outer_lo": outer_lo, "outer_hi": outer_hi,
-        "interior_points": interior_points, "exterior_points": exterior_points,
-        "window": window_box, "wall_thickness": t, "mesh_ids": ids,
-        "room_mesh_ids": [ids[k] for k in ("floor", "ceiling", "wall_north", "wall_south", "wall_east",
-                                           "wall_west")],
+        "interior_lo": interior_lo,
+        "interior_hi": interior_hi,
+        "outer_lo": outer_lo,
+        "outer_hi": outer_hi,
+        "interior_points": interior_points,
+        "exterior_points": exterior_points,
+        "window": window_box,
+        "wall_thickness": t,
+        "mesh_ids": ids,
+        "room_mesh_ids": [
+            ids[k] for k in ("floor", "ceiling", "wall_north", "wall_south", "wall_east", "wall_west")
+        ],
     }
     return scene

@@ -1,8 +1,8 @@
 """A small sunlit village on rolling terrain: the outdoor GI scene.
 
 Terrain: a heightmap (256 m x 256 m at 1 m cells by default, centred on the origin) of a few long sine
-waves (gentle hills of a few metres, damped in the village's dale) plus a knoll for the camera, flattened to a level pad under each house and its yard, blended back
-into the hills over ``PAD_BLEND`` metres.
+waves (gentle hills of a few metres, damped in the village's dale) plus a knoll for the camera, flattened
+to a level pad under each house and its yard, blended back into the hills over ``PAD_BLEND`` metres.
 
 Houses (see ``HOUSES``): walls ``wall_thickness`` thick as closed solids with window and door holes cut
 through them, a floor slab, gable roofs as closed chevron slabs over closed gable triangles, or a flat roof
@@ -52,10 +52,42 @@ PAD_BLEND = 6.0  # m over which a pad blends back into the hills (the houses sta
 # -- houses: centre (x, z), yaw (deg about +Y), length (local x), depth (local z), wall height, roof,
 #    partition (an interior wall at local x = fraction * length). Doors in the +z (front) wall.
 HOUSES = (
-    dict(centre=(0.0, 0.0), yaw=0.0, length=10.0, depth=7.0, wall_height=3.0, roof="gable", partition=0.62),
-    dict(centre=(21.0, -6.0), yaw=90.0, length=8.0, depth=6.0, wall_height=2.8, roof="gable", partition=None),
-    dict(centre=(-23.0, -11.0), yaw=15.0, length=9.0, depth=6.5, wall_height=3.2, roof="flat", partition=None),
-    dict(centre=(1.0, -24.0), yaw=-25.0, length=7.0, depth=6.0, wall_height=2.7, roof="gable", partition=None),
+    {
+        "centre": (0.0, 0.0),
+        "yaw": 0.0,
+        "length": 10.0,
+        "depth": 7.0,
+        "wall_height": 3.0,
+        "roof": "gable",
+        "partition": 0.62,
+    },
+    {
+        "centre": (21.0, -6.0),
+        "yaw": 90.0,
+        "length": 8.0,
+        "depth": 6.0,
+        "wall_height": 2.8,
+        "roof": "gable",
+        "partition": None,
+    },
+    {
+        "centre": (-23.0, -11.0),
+        "yaw": 15.0,
+        "length": 9.0,
+        "depth": 6.5,
+        "wall_height": 3.2,
+        "roof": "flat",
+        "partition": None,
+    },
+    {
+        "centre": (1.0, -24.0),
+        "yaw": -25.0,
+        "length": 7.0,
+        "depth": 6.0,
+        "wall_height": 2.7,
+        "roof": "gable",
+        "partition": None,
+    },
 )
 FLOOR_SLAB = (0.30, 0.20)  # m below / above the pad level
 ROOF_PITCH_DEG = 35.0
@@ -111,7 +143,7 @@ def _local_xz(house: dict, x: np.ndarray, z: np.ndarray):
 
 
 def _terrain(size: float, cell: float, houses) -> tuple[np.ndarray, tuple[float, float], list[float]]:
-    n = int(round(size / cell)) + 1
+    n = round(size / cell) + 1
     origin = (-0.5 * (n - 1) * cell, -0.5 * (n - 1) * cell)
     xs = origin[0] + cell * np.arange(n)
     zs = origin[1] + cell * np.arange(n)
@@ -156,14 +188,19 @@ def _house_parts(house: dict, t: float) -> dict[str, list[shapes.Part]]:
     front_open = [door] + windows(L, max(2, int(L // 3)), skip=(door[0], door[2]))
     plaster.append(shapes.wall_segment((-hl, hd - 0.5 * t), (hl, hd - 0.5 * t), y0, H, t, front_open))
     # Back wall (-z), runs from +x to -x.
-    plaster.append(shapes.wall_segment((hl, -hd + 0.5 * t), (-hl, -hd + 0.5 * t), y0, H, t,
-                                       windows(L, max(2, int(L // 3.5)))))
+    plaster.append(
+        shapes.wall_segment(
+            (hl, -hd + 0.5 * t), (-hl, -hd + 0.5 * t), y0, H, t, windows(L, max(2, int(L // 3.5)))
+        )
+    )
     # Side walls between front and back, one window each.
     inner = D - 2 * t
-    plaster.append(shapes.wall_segment((hl - 0.5 * t, hd - t), (hl - 0.5 * t, -hd + t), y0, H, t,
-                                       windows(inner, 1)))
-    plaster.append(shapes.wall_segment((-hl + 0.5 * t, -hd + t), (-hl + 0.5 * t, hd - t), y0, H, t,
-                                       windows(inner, 1)))
+    plaster.append(
+        shapes.wall_segment((hl - 0.5 * t, hd - t), (hl - 0.5 * t, -hd + t), y0, H, t, windows(inner, 1))
+    )
+    plaster.append(
+        shapes.wall_segment((-hl + 0.5 * t, -hd + t), (-hl + 0.5 * t, hd - t), y0, H, t, windows(inner, 1))
+    )
     if house["partition"] is not None:  # interior wall across the depth, with a door: two rooms
         xp = -hl + house["partition"] * L
         pdoor = (0.5 * inner - 0.5 * dw, 0.0, 0.5 * inner + 0.5 * dw, dh)
@@ -174,16 +211,20 @@ def _house_parts(house: dict, t: float) -> dict[str, list[shapes.Part]]:
         # Gable triangles close the attic over the two end walls (x = +-(hl - t/2)); the ridge runs along x,
         # so the triangle spans z: gable_triangle builds it across z with thickness along x.
         for xs in (hl - 0.5 * t, -hl + 0.5 * t):
-            plaster.append(shapes.gable_triangle(D, ROOF_PITCH_DEG, t, top).transformed(shapes.translate((xs, 0, 0))))
+            plaster.append(
+                shapes.gable_triangle(D, ROOF_PITCH_DEG, t, top).transformed(shapes.translate((xs, 0, 0)))
+            )
     else:  # flat roof slab with a low parapet ring standing on its edge
         slab = ROOF_THICKNESS + 0.05
         roof.append(shapes.box((-hl - 0.2, top, -hd - 0.2), (hl + 0.2, top + slab, hd + 0.2)))
         yb, yt = top + slab, top + slab + PARAPET_HEIGHT
         e = 0.2
-        roof += [shapes.box((-hl - e, yb, hd + e - t), (hl + e, yt, hd + e)),
-                 shapes.box((-hl - e, yb, -hd - e), (hl + e, yt, -hd - e + t)),
-                 shapes.box((-hl - e, yb, -hd - e + t), (-hl - e + t, yt, hd + e - t)),
-                 shapes.box((hl + e - t, yb, -hd - e + t), (hl + e, yt, hd + e - t))]
+        roof += [
+            shapes.box((-hl - e, yb, hd + e - t), (hl + e, yt, hd + e)),
+            shapes.box((-hl - e, yb, -hd - e), (hl + e, yt, -hd - e + t)),
+            shapes.box((-hl - e, yb, -hd - e + t), (-hl - e + t, yt, hd + e - t)),
+            shapes.box((hl + e - t, yb, -hd - e + t), (hl + e, yt, hd + e - t)),
+        ]
     return {"walls": plaster, "floor": wood, "roof": roof}
 
 
@@ -193,12 +234,17 @@ def _fence_layout(house: dict) -> tuple[list[np.ndarray], list[tuple[np.ndarray,
     hz = 0.5 * house["depth"] + FENCE_OFFSET
     door_x = -0.5 * house["length"] + 0.3 * house["length"]
     # Runs of fence: the front (+z) side is split by the gate in front of the door.
-    runs = [((door_x + 0.5 * GATE_WIDTH, hz), (hx, hz)), ((hx, hz), (hx, -hz)), ((hx, -hz), (-hx, -hz)),
-            ((-hx, -hz), (-hx, hz)), ((-hx, hz), (door_x - 0.5 * GATE_WIDTH, hz))]
+    runs = [
+        ((door_x + 0.5 * GATE_WIDTH, hz), (hx, hz)),
+        ((hx, hz), (hx, -hz)),
+        ((hx, -hz), (-hx, -hz)),
+        ((-hx, -hz), (-hx, hz)),
+        ((-hx, hz), (door_x - 0.5 * GATE_WIDTH, hz)),
+    ]
     posts, rails = [], []
     for a, b in runs:
         a, b = np.asarray(a, float), np.asarray(b, float)
-        n = max(1, int(math.ceil(np.linalg.norm(b - a) / FENCE_SPACING)))
+        n = max(1, math.ceil(np.linalg.norm(b - a) / FENCE_SPACING))
         pts = [a + (b - a) * k / n for k in range(n + 1)]
         for p in pts:
             if not any(np.allclose(p, q) for q in posts):
@@ -222,15 +268,26 @@ def _in_view_wedge(p: np.ndarray, eye: np.ndarray, target: np.ndarray) -> bool:
 
 def _tree_parts() -> tuple[shapes.Part, shapes.Part]:
     """A low-poly conifer at the origin: trunk (base below ground) and a two-cone canopy."""
-    trunk = shapes.cylinder(TRUNK_RADIUS, TRUNK_HEIGHT + TREE_SINK, 6).transformed(shapes.translate((0, -TREE_SINK, 0)))
+    trunk = shapes.cylinder(TRUNK_RADIUS, TRUNK_HEIGHT + TREE_SINK, 6).transformed(
+        shapes.translate((0, -TREE_SINK, 0))
+    )
     canopy = shapes.merge([shapes.cone(1.8, 3.2, 8, base=1.4), shapes.cone(1.3, 2.6, 8, base=3.4)])
     return trunk, canopy
 
 
-def village(sun_elevation_deg: float = 35.0, sun_azimuth_deg: float = 290.0, seed: int = 0, *,
-            terrain_size: float = 256.0, cell_size: float = 1.0, wall_thickness: float = 0.15,
-            tree_count: int = 90, sun_irradiance=SUN_IRRADIANCE, sky_radiance=SKY_RADIANCE,
-            resolution=(960, 540)) -> Scene:
+def village(
+    sun_elevation_deg: float = 35.0,
+    sun_azimuth_deg: float = 290.0,
+    seed: int = 0,
+    *,
+    terrain_size: float = 256.0,
+    cell_size: float = 1.0,
+    wall_thickness: float = 0.15,
+    tree_count: int = 90,
+    sun_irradiance=SUN_IRRADIANCE,
+    sky_radiance=SKY_RADIANCE,
+    resolution=(960, 540),
+) -> Scene:
     """A village of four houses, a fence and trees on a heightmap, in sun and sky.
 
     Parameters
@@ -249,8 +306,10 @@ def village(sun_elevation_deg: float = 35.0, sun_azimuth_deg: float = 290.0, see
     if not (0.10 <= t <= 0.30):
         raise ValueError(f"village wall_thickness must be in [0.10, 0.30] m, got {wall_thickness}")
     if not (terrain_size >= 80.0 and 0.1 <= cell_size <= 4.0):
-        raise ValueError(f"village terrain_size must be >= 80 m and cell_size in [0.1, 4] m, got "
-                         f"{terrain_size}, {cell_size}")
+        raise ValueError(
+            f"village terrain_size must be >= 80 m and cell_size in [0.1, 4] m, got "
+            f"{terrain_size}, {cell_size}"
+        )
     if int(tree_count) < 0:
         raise ValueError(f"village tree_count must be >= 0, got {tree_count}")
     if not (-90.0 <= sun_elevation_deg <= 90.0):
@@ -258,35 +317,57 @@ def village(sun_elevation_deg: float = 35.0, sun_azimuth_deg: float = 290.0, see
     rng = np.random.default_rng(seed)
     scene = Scene("village")
     heights, origin, pads = _terrain(float(terrain_size), float(cell_size), HOUSES)
-    terrain_id = scene.add_heightmap(heights, cell_size=float(cell_size), origin=origin, albedo=GRASS_ALBEDO,
-                                     name="terrain")
+    terrain_id = scene.add_heightmap(
+        heights, cell_size=float(cell_size), origin=origin, albedo=GRASS_ALBEDO, name="terrain"
+    )
     hm = scene.heightmaps[terrain_id]
 
     albedo = {"walls": PLASTER_ALBEDO, "floor": WOOD_ALBEDO}
     meta_houses = []
     for k, (house, pad) in enumerate(zip(HOUSES, pads)):
-        world_from_house = shapes.translate((house["centre"][0], pad, house["centre"][1])) @ shapes.rotate_y(house["yaw"])
+        world_from_house = shapes.translate((house["centre"][0], pad, house["centre"][1])) @ shapes.rotate_y(
+            house["yaw"]
+        )
         parts = _house_parts(house, t)
         ids = {}
         for kind, plist in parts.items():
             p = shapes.merge(plist).transformed(world_from_house)
             a = albedo.get(kind, ROOF_TILE_ALBEDO if house["roof"] == "gable" else FLAT_ROOF_ALBEDO)
-            ids[kind] = scene.add_mesh(p.vertices, p.faces, albedo=a, normals=p.normals, name=f"house{k}_{kind}")
-        meta_houses.append(dict(centre=house["centre"], yaw_deg=house["yaw"], length=house["length"],
-                                depth=house["depth"], base_y=pad + FLOOR_SLAB[1], wall_height=house["wall_height"],
-                                partition=house["partition"] is not None, roof=house["roof"], mesh_ids=ids,
-                                world_from_house=world_from_house))
+            ids[kind] = scene.add_mesh(
+                p.vertices, p.faces, albedo=a, normals=p.normals, name=f"house{k}_{kind}"
+            )
+        meta_houses.append(
+            {
+                "centre": house["centre"],
+                "yaw_deg": house["yaw"],
+                "length": house["length"],
+                "depth": house["depth"],
+                "base_y": pad + FLOOR_SLAB[1],
+                "wall_height": house["wall_height"],
+                "partition": house["partition"] is not None,
+                "roof": house["roof"],
+                "mesh_ids": ids,
+                "world_from_house": world_from_house,
+            }
+        )
 
     # Fence around house 0's yard: one post mesh placed at the first post, instances for the rest.
     fence_house = HOUSES[0]
-    world_from_yard = shapes.translate((fence_house["centre"][0], pads[0], fence_house["centre"][1])) \
-        @ shapes.rotate_y(fence_house["yaw"])
+    world_from_yard = shapes.translate(
+        (fence_house["centre"][0], pads[0], fence_house["centre"][1])
+    ) @ shapes.rotate_y(fence_house["yaw"])
     posts, rails = _fence_layout(fence_house)
     px, py, pz = POST_SIZE
     post = shapes.box((-0.5 * px, -POST_SINK, -0.5 * pz), (0.5 * px, py, 0.5 * pz))
     post_transforms = [world_from_yard @ shapes.translate((p[0], 0.0, p[1])) for p in posts]
-    post_id = scene.add_mesh(post.vertices, post.faces, albedo=WOOD_ALBEDO, normals=post.normals,
-                             transform=post_transforms[0], name="fence_post")
+    post_id = scene.add_mesh(
+        post.vertices,
+        post.faces,
+        albedo=WOOD_ALBEDO,
+        normals=post.normals,
+        transform=post_transforms[0],
+        name="fence_post",
+    )
     for m in post_transforms[1:]:
         scene.add_instance(post_id, m)
     rt, rh = RAIL_SECTION
@@ -294,7 +375,9 @@ def village(sun_elevation_deg: float = 35.0, sun_azimuth_deg: float = 290.0, see
     for a, b in rails:
         for y in RAIL_HEIGHTS:
             seg, length = shapes.frame_along(a, b, y - 0.5 * rh)
-            rail_parts.append(shapes.box((0.0, 0.0, -0.5 * pz - rt), (length, rh, -0.5 * pz)).transformed(seg))
+            rail_parts.append(
+                shapes.box((0.0, 0.0, -0.5 * pz - rt), (length, rh, -0.5 * pz)).transformed(seg)
+            )
     rp = shapes.merge(rail_parts).transformed(world_from_yard)
     scene.add_mesh(rp.vertices, rp.faces, albedo=WOOD_ALBEDO, normals=rp.normals, name="fence_rails")
 
@@ -318,7 +401,10 @@ def village(sun_elevation_deg: float = 35.0, sun_azimuth_deg: float = 290.0, see
         clear = True
         for house in HOUSES:
             lx, lz = _local_xz(house, np.array(x), np.array(z))
-            if abs(lx) < 0.5 * house["length"] + FENCE_OFFSET + 2.5 and abs(lz) < 0.5 * house["depth"] + FENCE_OFFSET + 2.5:
+            if (
+                abs(lx) < 0.5 * house["length"] + FENCE_OFFSET + 2.5
+                and abs(lz) < 0.5 * house["depth"] + FENCE_OFFSET + 2.5
+            ):
                 clear = False
                 break
         if not clear or any(np.hypot(x - q[0], z - q[1]) < 3.5 for q in placed):
@@ -328,12 +414,26 @@ def village(sun_elevation_deg: float = 35.0, sun_azimuth_deg: float = 290.0, see
     for x, z in placed:
         s = rng.uniform(0.75, 1.35)
         y = float(hm.height_at(x, z))
-        tree_transforms.append(shapes.translate((x, y, z)) @ shapes.rotate_y(rng.uniform(0, 360)) @ shapes.scale(s))
+        tree_transforms.append(
+            shapes.translate((x, y, z)) @ shapes.rotate_y(rng.uniform(0, 360)) @ shapes.scale(s)
+        )
     if tree_transforms:
-        trunk_id = scene.add_mesh(trunk.vertices, trunk.faces, albedo=BARK_ALBEDO, normals=trunk.normals,
-                                  transform=tree_transforms[0], name="tree_trunk")
-        canopy_id = scene.add_mesh(canopy.vertices, canopy.faces, albedo=LEAVES_ALBEDO, normals=canopy.normals,
-                                   transform=tree_transforms[0], name="tree_canopy")
+        trunk_id = scene.add_mesh(
+            trunk.vertices,
+            trunk.faces,
+            albedo=BARK_ALBEDO,
+            normals=trunk.normals,
+            transform=tree_transforms[0],
+            name="tree_trunk",
+        )
+        canopy_id = scene.add_mesh(
+            canopy.vertices,
+            canopy.faces,
+            albedo=LEAVES_ALBEDO,
+            normals=canopy.normals,
+            transform=tree_transforms[0],
+            name="tree_canopy",
+        )
         for m in tree_transforms[1:]:
             scene.add_instance(trunk_id, m)
             scene.add_instance(canopy_id, m)
@@ -343,8 +443,20 @@ def village(sun_elevation_deg: float = 35.0, sun_azimuth_deg: float = 290.0, see
     eye_y = float(hm.height_at(cam_xz[0], cam_xz[1])) + CAMERA_EYE_HEIGHT
     target = (CAMERA_TARGET[0], pads[0] + CAMERA_TARGET[1], CAMERA_TARGET[2])
     rw, rh_ = (int(v) for v in resolution)
-    scene.camera = Camera((cam_xz[0], eye_y, cam_xz[1]), target, fov_deg=CAMERA_FOV_DEG, width=rw, height=rh_, near=0.1,
-                          far=1000.0)
-    scene.metadata = {"houses": meta_houses, "terrain_id": terrain_id, "tree_count": len(placed),
-                      "fence_post_count": len(posts), "camera_eye_height": CAMERA_EYE_HEIGHT}
+    scene.camera = Camera(
+        (cam_xz[0], eye_y, cam_xz[1]),
+        target,
+        fov_deg=CAMERA_FOV_DEG,
+        width=rw,
+        height=rh_,
+        near=0.1,
+        far=1000.0,
+    )
+    scene.metadata = {
+        "houses": meta_houses,
+        "terrain_id": terrain_id,
+        "tree_count": len(placed),
+        "fence_post_count": len(posts),
+        "camera_eye_height": CAMERA_EYE_HEIGHT,
+    }
     return scene
