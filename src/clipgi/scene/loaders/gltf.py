@@ -1,0 +1,499 @@
+"""glTF 2.0 loader (.gltf with external / data-URI buffers, and binary .glb).
+
+Parsed straight from the JSON (the spec is small and this keeps every default explicit); accessors are
+decoded with NumPy (byteStride, normalized integers, sparse accessors).
+
+Mapping to clipgi:
+- One :class:`Mesh` per primitive (triangles, strips and fans; points and lines are skipped with a
+  warning). A glTF mesh referenced by several nodes becomes one Mesh per primitive at the first node
+  plus an :class:`Instance` per further node. ``Mesh.transform`` = the node's world matrix.
+- Texture coordinates: glTF uv (0, 0) is the top-left of the image, our Texture has v = 0 at the
+  bottom, so v' = 1 - v.
+- Materials: baseColorFactor (linear) x baseColorTexture (sRGB -> linear), metallicFactor,
+  roughnessFactor (glTF perceptual roughness, kept as is), emissiveFactor x
+  KHR_materials_emissive_strength, alphaMode MASK -> alpha_cutoff (default 0.5), BLEND -> opacity =
+  baseColorFactor alpha, doubleSided. A primitive without a material gets clipgi's default grey
+  dielectric (the spec's default is metallic = 1, which would be black to a diffuse GI; recorded as
+  ``material.extra["gltf_default_material"] = True``).
+- KHR_lights_punctual. glTF lights shine along the node's local -Z. Photometric units are carried
+  1:1 into our radiometric ones: **candela is used as W/sr and lux as W/m^2** (no 683 lm/W factor), so
+  a point light of intensity 5 cd becomes ``PointLight(intensity=5 * color)`` (W/sr) and a
+  directional light of 3 lux becomes ``Sun(direction=toward the light, irradiance=3 * color)`` (W/m^2).
+  directional -> scene.sun (direction = -(world forward), the brightest if several), point ->
+  PointLight, spot -> SpotLight (cone angles converted from radians to degrees).
+- The first perspective camera node -> scene.camera (yfov is vertical, as ours; height 720 and width
+  from aspectRatio when given, else 1280x720).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import struct
+from pathlib import Path
+from urllib.parse import unquote
+
+import numpy as np
+
+from ..camera import Camera
+from ..lights import PointLight, SpotLight, Sun
+from ..material import Material
+from ..mesh import Mesh
+from ..scene import Scene
+from .common import fail, is_mirror, luminance, read_texture, texture_from_bytes, unit, warn
+
+GLB_MAGIC = 0x46546C67  # b"glTF" little-endian
+CHUNK_JSON = 0x4E4F534A
+CHUNK_BIN = 0x004E4942
+COMPONENT_DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
+                    5126: np.float32}
+TYPE_SIZES = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+MODE_TRIANGLES, MODE_STRIP, MODE_FAN = 4, 5, 6
+MAX_NODE_DEPTH = 256
+MAX_ACCESSOR_VALUES = 1 << 28  # guards zero-filled (bufferView-less) accessors in corrupt files
+DEFAULT_CAMERA_HEIGHT = 720
+
+
+# -- container ------------------------------------------------------------------------------------
+def read_glb(path: Path, data: bytes) -> tuple[dict, bytes | None]:
+    """Split a GLB into (JSON document, BIN chunk or None). Header: magic, version 2, total length;
+    then chunks (length u32, type u32, payload padded to 4 bytes)."""
+    if len(data) < 12:
+        raise fail(path, f"truncated GLB: {len(data)} bytes, the header alone is 12")
+    magic, version, length = struct.unpack_from("<III", data, 0)
+    if magic != GLB_MAGIC:
+        raise fail(path, "not a GLB file (bad magic; expected 'glTF')")
+    if version != 2:
+        raise fail(path, f"GLB version {version} is not supported (only glTF 2.0)")
+    if length > len(data):
+        raise fail(path, f"truncated GLB: header says {length} bytes, file has {len(data)}")
+    doc, binary, pos = None, None, 12
+    while pos + 8 <= length:
+        clen, ctype = struct.unpack_from("<II", data, pos)
+        pos += 8
+        if pos + clen > length:
+            raise fail(path, f"truncated GLB: chunk at byte {pos - 8} needs {clen} bytes, {length - pos} left")
+        chunk = data[pos:pos + clen]
+        pos += clen
+        if ctype == CHUNK_JSON and doc is None:
+            doc = _parse_json(path, chunk)
+        elif ctype == CHUNK_BIN and binary is None:
+            binary = chunk
+    if doc is None:
+        raise fail(path, "GLB has no JSON chunk")
+    return doc, binary
+
+
+def _parse_json(path, raw: bytes) -> dict:
+    try:
+        doc = json.loads(raw.decode("utf-8").lstrip("\ufeff"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise fail(path, f"invalid glTF JSON: {e}") from None
+    if not isinstance(doc, dict):
+        raise fail(path, "glTF JSON must be an object")
+    ver = str(doc.get("asset", {}).get("version", "2.0")) if isinstance(doc.get("asset"), dict) else "2.0"
+    if not ver.startswith("2"):
+        raise fail(path, f"glTF version {ver} is not supported (only 2.0)")
+    return doc
+
+
+class _Doc:
+    """The parsed document plus lazily decoded buffers, accessors and textures."""
+
+    def __init__(self, path: Path, doc: dict, binary: bytes | None):
+        self.path, self.doc, self.binary = path, doc, binary
+        self._buffers: dict[int, bytes] = {}
+        self._textures: dict[int, object] = {}
+
+    def items(self, key: str) -> list:
+        v = self.doc.get(key, [])
+        if not isinstance(v, list):
+            raise fail(self.path, f"'{key}' must be a list")
+        return v
+
+    def item(self, key: str, index) -> dict:
+        arr = self.items(key)
+        if not isinstance(index, int) or isinstance(index, bool) or not (0 <= index < len(arr)):
+            raise fail(self.path, f"{key} index {index!r} out of range (there are {len(arr)})")
+        v = arr[index]
+        if not isinstance(v, dict):
+            raise fail(self.path, f"{key}[{index}] must be an object")
+        return v
+
+    def buffer(self, i: int) -> bytes:
+        if i in self._buffers:
+            return self._buffers[i]
+        b = self.item("buffers", i)
+        uri = b.get("uri")
+        if uri is None:
+            if i != 0 or self.binary is None:
+                raise fail(self.path, f"buffer {i} has no uri and there is no GLB binary chunk")
+            data = self.binary
+        else:
+            data = self._read_uri(uri, f"buffer {i}")
+        n = int(b.get("byteLength", len(data)))
+        if len(data) < n:
+            raise fail(self.path, f"buffer {i} is truncated: byteLength {n}, {len(data)} bytes present")
+        self._buffers[i] = data
+        return data
+
+    def _read_uri(self, uri: str, what: str) -> bytes:
+        if not isinstance(uri, str):
+            raise fail(self.path, f"{what}: uri must be a string")
+        if uri.startswith("data:"):
+            head, _, payload = uri.partition(",")
+            try:
+                return base64.b64decode(payload, validate=False) if head.endswith(";base64") else \
+                    unquote(payload).encode("latin-1")
+            except (ValueError, UnicodeEncodeError) as e:
+                raise fail(self.path, f"{what}: bad data URI ({e})") from None
+        p = self.path.parent / unquote(uri)
+        if not p.is_file():
+            raise fail(self.path, f"{what}: file {uri!r} not found next to the glTF")
+        return p.read_bytes()
+
+    def buffer_view(self, i: int) -> tuple[bytes, int, int, int | None]:
+        bv = self.item("bufferViews", i)
+        data = self.buffer(bv.get("buffer", -1))
+        off, n = int(bv.get("byteOffset", 0)), int(bv.get("byteLength", -1))
+        if off < 0 or n < 0 or off + n > len(data):
+            raise fail(self.path, f"bufferView {i} (offset {off}, length {n}) lies outside its buffer "
+                                  f"of {len(data)} bytes")
+        stride = bv.get("byteStride")
+        return data, off, n, (int(stride) if stride else None)
+
+    def accessor(self, i: int) -> np.ndarray:
+        """Decode accessor i into an (count, components) array (float32 for normalized ints)."""
+        a = self.item("accessors", i)
+        ctype, atype = a.get("componentType"), a.get("type")
+        if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES:
+            raise fail(self.path, f"accessor {i}: unsupported componentType {ctype!r} / type {atype!r}")
+        dt = np.dtype(COMPONENT_DTYPES[ctype]).newbyteorder("<")
+        k, count = TYPE_SIZES[atype], int(a.get("count", -1))
+        if count < 0 or count * k > MAX_ACCESSOR_VALUES:
+            raise fail(self.path, f"accessor {i}: count {count} is negative or absurdly large")
+        elem = dt.itemsize * k
+        if "bufferView" in a:
+            data, off, n, stride = self.buffer_view(a["bufferView"])
+            rel = int(a.get("byteOffset", 0))  # the accessor's offset inside its bufferView
+            off += rel
+            stride = stride or elem
+            need = (count - 1) * stride + elem if count else 0
+            if rel < 0 or rel + need > n:
+                raise fail(self.path, f"accessor {i} ({count} x {atype}) runs past the end of its bufferView")
+            if stride == elem:
+                out = np.frombuffer(data, dtype=dt, count=count * k, offset=off).reshape(count, k)
+            else:
+                rows = np.frombuffer(data, dtype=np.uint8, count=need, offset=off)
+                idx = (np.arange(count)[:, None] * stride + np.arange(elem)[None, :])
+                out = rows[idx].copy().view(dt).reshape(count, k)
+            out = out.copy()
+        else:
+            out = np.zeros((count, k), dt)
+        sparse = a.get("sparse")
+        if isinstance(sparse, dict):
+            out = self._apply_sparse(i, out, sparse, dt, k)
+        if a.get("normalized") and dt.kind in "iu":
+            info = np.iinfo(dt)
+            out = np.maximum(out.astype(np.float32) / info.max, -1.0)
+        return out
+
+    def _apply_sparse(self, i, out, sparse, dt, k):
+        n = int(sparse.get("count", 0))
+        ind, val = sparse.get("indices", {}), sparse.get("values", {})
+        idt = np.dtype(COMPONENT_DTYPES.get(ind.get("componentType"), np.uint32)).newbyteorder("<")
+        d, off, ln, _ = self.buffer_view(ind.get("bufferView", -1))
+        off += int(ind.get("byteOffset", 0))
+        if off + n * idt.itemsize > len(d):
+            raise fail(self.path, f"accessor {i}: sparse indices run past their bufferView")
+        idx = np.frombuffer(d, dtype=idt, count=n, offset=off).astype(np.int64)
+        d, off, ln, _ = self.buffer_view(val.get("bufferView", -1))
+        off += int(val.get("byteOffset", 0))
+        if off + n * k * dt.itemsize > len(d):
+            raise fail(self.path, f"accessor {i}: sparse values run past their bufferView")
+        vals = np.frombuffer(d, dtype=dt, count=n * k, offset=off).reshape(n, k)
+        if n and (idx.min() < 0 or idx.max() >= len(out)):
+            raise fail(self.path, f"accessor {i}: sparse index out of range")
+        out[idx] = vals
+        return out
+
+    def texture(self, tex_index: int):
+        if tex_index in self._textures:
+            return self._textures[tex_index]
+        t = self.item("textures", tex_index)
+        src = t.get("source")
+        if src is None:  # e.g. only an extension image (KHR_texture_basisu / EXT_texture_webp)
+            ext = t.get("extensions", {}) or {}
+            src = next((v.get("source") for v in ext.values() if isinstance(v, dict) and "source" in v), None)
+        tex = None
+        if src is not None:
+            img = self.item("images", src)
+            try:
+                if "bufferView" in img:
+                    data, off, n, _ = self.buffer_view(img["bufferView"])
+                    tex = texture_from_bytes(data[off:off + n], f"{self.path}#image{src}")
+                elif "uri" in img:
+                    uri = img["uri"]
+                    if isinstance(uri, str) and not uri.startswith("data:"):
+                        p = self.path.parent / unquote(uri)
+                        if not p.is_file():
+                            raise FileNotFoundError(uri)
+                        tex = read_texture(p)
+                    else:
+                        tex = texture_from_bytes(self._read_uri(uri, f"image {src}"), f"{self.path}#image{src}")
+            except Exception as e:  # noqa: BLE001 - a missing/broken texture falls back to the factor
+                warn(self.path, f"image {src} could not be read ({type(e).__name__}: {e}); using the base colour")
+                tex = None
+        self._textures[tex_index] = tex
+        return tex
+
+
+# -- transforms ------------------------------------------------------------------------------------
+def quat_to_matrix(q) -> np.ndarray:
+    """3x3 rotation from a glTF quaternion (x, y, z, w), normalized first."""
+    x, y, z, w = unit(np.asarray(q, np.float64))
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def node_local_matrix(path, node: dict) -> np.ndarray:
+    """parent_from_node: 'matrix' (column-major 16) or T * R * S."""
+    if "matrix" in node:
+        m = np.asarray(node["matrix"], np.float64)
+        if m.shape != (16,):
+            raise fail(path, f"node {node.get('name', '')!r}: matrix must have 16 numbers")
+        return m.reshape(4, 4).T  # column-major
+    m = np.eye(4)
+    t = np.asarray(node.get("translation", [0, 0, 0]), np.float64)
+    r = np.asarray(node.get("rotation", [0, 0, 0, 1]), np.float64)
+    s = np.asarray(node.get("scale", [1, 1, 1]), np.float64)
+    if t.shape != (3,) or r.shape != (4,) or s.shape != (3,):
+        raise fail(path, f"node {node.get('name', '')!r}: bad translation/rotation/scale")
+    m[:3, :3] = quat_to_matrix(r) * s[None, :]
+    m[:3, 3] = t
+    return m
+
+
+# -- primitives ------------------------------------------------------------------------------------
+def _triangles(path, mode: int, idx: np.ndarray, name: str) -> np.ndarray | None:
+    if mode == MODE_TRIANGLES:
+        n = len(idx) // 3 * 3
+        return idx[:n].reshape(-1, 3)
+    if mode == MODE_STRIP:  # triangle i = (i, i+1, i+2), odd ones flipped to keep the winding
+        if len(idx) < 3:
+            return np.zeros((0, 3), np.int64)
+        i = np.arange(len(idx) - 2)
+        tri = np.stack([idx[i], idx[i + 1], idx[i + 2]], 1)
+        odd = (i % 2) == 1
+        tri[odd] = tri[odd][:, [1, 0, 2]]
+        return tri
+    if mode == MODE_FAN:
+        if len(idx) < 3:
+            return np.zeros((0, 3), np.int64)
+        i = np.arange(1, len(idx) - 1)
+        return np.stack([np.full_like(i, idx[0]), idx[i], idx[i + 1]], 1)
+    warn(path, f"mesh {name!r}: primitive mode {mode} (points/lines) skipped")
+    return None
+
+
+def _material(d: _Doc, index, cache: dict) -> Material:
+    if index in cache:
+        return cache[index]
+    if index is None:
+        m = Material(name="gltf-default", base_color=(0.8, 0.8, 0.8), metalness=0.0, roughness=1.0,
+                     extra={"gltf_default_material": True})
+        cache[index] = m
+        return m
+    g = d.item("materials", index)
+    name = str(g.get("name", f"material{index}"))
+    pbr = g.get("pbrMetallicRoughness", {}) or {}
+    factor = np.asarray(pbr.get("baseColorFactor", [1, 1, 1, 1]), np.float64).reshape(-1)
+    if factor.size != 4 or not np.all(np.isfinite(factor)):
+        raise fail(d.path, f"material {name!r}: baseColorFactor must be 4 finite numbers")
+    tex = None
+    bct = pbr.get("baseColorTexture")
+    if isinstance(bct, dict) and "index" in bct:
+        tex = d.texture(bct["index"])
+        if int(bct.get("texCoord", 0)) != 0:
+            warn(d.path, f"material {name!r}: baseColorTexture uses TEXCOORD_{bct.get('texCoord')}; "
+                         "only TEXCOORD_0 is read")
+        if "KHR_texture_transform" in (bct.get("extensions") or {}):
+            warn(d.path, f"material {name!r}: KHR_texture_transform is ignored")
+    ext = g.get("extensions", {}) or {}
+    strength = float((ext.get("KHR_materials_emissive_strength") or {}).get("emissiveStrength", 1.0))
+    emission = np.asarray(g.get("emissiveFactor", [0, 0, 0]), np.float64) * strength
+    mode = g.get("alphaMode", "OPAQUE")
+    opacity, cutoff = 1.0, None
+    if mode == "MASK":
+        cutoff = float(g.get("alphaCutoff", 0.5))
+    elif mode == "BLEND":
+        opacity = float(np.clip(factor[3], 0.0, 1.0))
+    elif mode != "OPAQUE":
+        warn(d.path, f"material {name!r}: unknown alphaMode {mode!r}, treated as OPAQUE")
+    try:
+        m = Material(name=name, base_color=np.clip(factor[:3], 0.0, 1.0), base_color_texture=tex,
+                     emission=np.maximum(emission, 0.0),
+                     roughness=float(np.clip(pbr.get("roughnessFactor", 1.0), 0.0, 1.0)),
+                     metalness=float(np.clip(pbr.get("metallicFactor", 1.0), 0.0, 1.0)),
+                     opacity=opacity, alpha_cutoff=cutoff, double_sided=bool(g.get("doubleSided", False)),
+                     extra={"gltf_alpha_mode": mode, "base_color_alpha": float(factor[3])})
+    except (TypeError, ValueError) as e:
+        raise fail(d.path, f"material {name!r}: {e}") from None
+    cache[index] = m
+    return m
+
+
+def _primitive_meshes(d: _Doc, mesh_index: int, mat_cache: dict) -> list[Mesh]:
+    gm = d.item("meshes", mesh_index)
+    mname = str(gm.get("name", f"mesh{mesh_index}"))
+    out = []
+    prims = gm.get("primitives", [])
+    if not isinstance(prims, list):
+        raise fail(d.path, f"mesh {mname!r}: primitives must be a list")
+    for k, prim in enumerate(prims):
+        if not isinstance(prim, dict):
+            raise fail(d.path, f"mesh {mname!r}: primitive {k} must be an object")
+        attrs = prim.get("attributes", {}) or {}
+        if "POSITION" not in attrs:
+            warn(d.path, f"mesh {mname!r} primitive {k} has no POSITION; skipped")
+            continue
+        name = mname if len(prims) == 1 else f"{mname}.{k}"
+        pos = d.accessor(attrs["POSITION"]).astype(np.float32)
+        if pos.shape[1] != 3:
+            raise fail(d.path, f"mesh {name!r}: POSITION must be VEC3")
+        if "indices" in prim:
+            idx = d.accessor(prim["indices"]).reshape(-1).astype(np.int64)
+        else:
+            idx = np.arange(len(pos), dtype=np.int64)
+        faces = _triangles(d.path, int(prim.get("mode", MODE_TRIANGLES)), idx, name)
+        if faces is None:
+            continue
+        if len(faces) and (faces.min() < 0 or faces.max() >= len(pos)):
+            bad = int(faces.max()) if faces.max() >= len(pos) else int(faces.min())
+            raise fail(d.path, f"mesh {name!r}: index {bad} out of range (there are {len(pos)} vertices)")
+        if not np.all(np.isfinite(pos)):
+            raise fail(d.path, f"mesh {name!r}: POSITION contains NaN or Inf")
+        normals = uvs = None
+        if "NORMAL" in attrs:
+            n = d.accessor(attrs["NORMAL"]).astype(np.float32)
+            if n.shape == pos.shape and np.all(np.isfinite(n)):
+                normals = n
+            else:
+                warn(d.path, f"mesh {name!r}: NORMAL ignored (wrong shape or not finite)")
+        if "TEXCOORD_0" in attrs:
+            uv = d.accessor(attrs["TEXCOORD_0"]).astype(np.float32)
+            if uv.shape == (len(pos), 2) and np.all(np.isfinite(uv)):
+                uvs = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]])  # glTF v=0 is the image top
+            else:
+                warn(d.path, f"mesh {name!r}: TEXCOORD_0 ignored (wrong shape or not finite)")
+        mat = _material(d, prim.get("material"), mat_cache)
+        out.append(Mesh(pos, faces, material=mat, normals=normals, uvs=uvs, name=name))
+    return out
+
+
+# -- lights and cameras ----------------------------------------------------------------------------
+def _light(d: _Doc, scene: Scene, index, world: np.ndarray, suns: list):
+    lights = ((d.doc.get("extensions") or {}).get("KHR_lights_punctual") or {}).get("lights", [])
+    if not isinstance(index, int) or not (0 <= index < len(lights)) or not isinstance(lights[index], dict):
+        raise fail(d.path, f"KHR_lights_punctual light index {index!r} out of range")
+    li = lights[index]
+    color = np.clip(np.asarray(li.get("color", [1, 1, 1]), np.float64), 0.0, None)
+    value = color * float(li.get("intensity", 1.0))  # candela -> W/sr, lux -> W/m^2 (1:1)
+    pos = world[:3, 3]
+    forward = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))  # glTF lights shine along local -Z
+    kind = li.get("type")
+    rng = li.get("range")
+    rng = float(rng) if rng is not None and float(rng) > 0 else None
+    if kind == "directional":
+        suns.append(Sun(direction=-forward, irradiance=value))
+    elif kind == "point":
+        scene.add(PointLight(pos, value, 0.0, rng))
+    elif kind == "spot":
+        spot = li.get("spot", {}) or {}
+        inner = math.degrees(float(spot.get("innerConeAngle", 0.0)))
+        outer = math.degrees(float(spot.get("outerConeAngle", math.pi / 4)))
+        scene.add(SpotLight(pos, forward, value, min(inner, outer), outer, 0.0, rng))
+    else:
+        warn(d.path, f"light {index}: unknown type {kind!r} skipped")
+
+
+def _camera(d: _Doc, index, world: np.ndarray) -> Camera | None:
+    c = d.item("cameras", index)
+    if c.get("type") != "perspective":
+        warn(d.path, f"camera {index}: type {c.get('type')!r} is not supported (only perspective); skipped")
+        return None
+    p = c.get("perspective", {}) or {}
+    yfov = math.degrees(float(p.get("yfov", math.radians(60))))
+    aspect = p.get("aspectRatio")
+    h = DEFAULT_CAMERA_HEIGHT
+    w = max(1, int(round(h * float(aspect)))) if aspect else 1280
+    pos = world[:3, 3]
+    fwd = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))
+    up = unit(world[:3, :3] @ np.array([0.0, 1.0, 0.0]))
+    near = float(p.get("znear", 0.05))
+    far = float(p.get("zfar", 5000.0)) if p.get("zfar") else max(5000.0, near * 10)
+    return Camera(pos, pos + fwd, up, yfov, w, h, near, far)
+
+
+# -- the loader ------------------------------------------------------------------------------------
+def load_gltf(path: Path) -> Scene:
+    """Load a .gltf or .glb file (see the module docstring for the mapping)."""
+    path = Path(path)
+    data = path.read_bytes()
+    if path.suffix.lower() == ".glb" or data[:4] == b"glTF":
+        doc, binary = read_glb(path, data)
+    else:
+        doc, binary = _parse_json(path, data), None
+    d = _Doc(path, doc, binary)
+    scene = Scene(path.stem)
+    scenes = d.items("scenes")
+    if scenes:
+        si = doc.get("scene", 0)
+        roots = d.item("scenes", si).get("nodes", [])
+    else:  # no scene: every node that is nobody's child is a root
+        children = {c for n in d.items("nodes") if isinstance(n, dict) for c in n.get("children", [])}
+        roots = [i for i in range(len(d.items("nodes"))) if i not in children]
+    placed: dict[int, list[int]] = {}  # glTF mesh index -> our mesh ids (one per primitive)
+    mat_cache: dict = {}
+    suns: list[Sun] = []
+    camera = None
+    stack = [(r, np.eye(4), 0) for r in reversed(list(roots))]
+    visited = 0
+    while stack:
+        ni, parent, depth = stack.pop()
+        visited += 1
+        if depth > MAX_NODE_DEPTH or visited > 10 * max(1, len(d.items("nodes"))) + 10:
+            raise fail(path, "node hierarchy is cyclic or too deep")
+        node = d.item("nodes", ni)
+        world = parent @ node_local_matrix(path, node)
+        if not np.all(np.isfinite(world)):
+            raise fail(path, f"node {ni} has a non-finite transform")
+        if "mesh" in node:
+            mi = node["mesh"]
+            if mi in placed:
+                for mid in placed[mi]:
+                    scene.add_instance(mid, world)
+            else:
+                ids = []
+                for m in _primitive_meshes(d, mi, mat_cache):
+                    if is_mirror(world):  # glTF: a mirroring transform reverses the winding
+                        m.faces = np.ascontiguousarray(m.faces[:, ::-1])
+                    m.transform = world
+                    ids.append(scene.add(m))
+                placed[mi] = ids
+        ext = node.get("extensions") or {}
+        if "KHR_lights_punctual" in ext:
+            _light(d, scene, (ext["KHR_lights_punctual"] or {}).get("light"), world, suns)
+        if "camera" in node and camera is None:
+            camera = _camera(d, node["camera"], world)
+        for c in reversed(node.get("children", [])):
+            stack.append((c, world, depth + 1))
+    if suns:
+        suns.sort(key=lambda s: -luminance(s.irradiance))
+        if len(suns) > 1:
+            warn(path, f"{len(suns)} directional lights; the brightest becomes the sun, the others are dropped")
+        scene.sun = suns[0]
+    scene.camera = camera
+    return scene
