@@ -220,6 +220,29 @@ def test_cornell_constants_match_mitsuba_conversion():
     np.testing.assert_allclose(CORNELL.LIGHT_RADIANCE, list(rgb), rtol=2e-5)
 
 
+@pytest.mark.mitsuba
+def test_cornell_box_renders_like_mitsubas_own_cbox_xml():
+    """Our scene through the reference bridge vs Mitsuba rendering cbox.xml itself (same variant, spp)."""
+    pytest.importorskip("mitsuba")
+    xml = shared_scene("cornell-box/cornell-measured/cbox.xml")
+    import mitsuba as mi
+
+    from clipgi.reference import reference_image, select_variant
+
+    res, spp = 64, 64
+    ours = reference_image(cornell_box(resolution=res), spp=spp, cache=False, max_depth=6)
+    mi.set_variant(select_variant())
+    theirs = np.array(mi.render(mi.load_file(str(xml), res=res, spp=spp, max_depth=6), spp=spp))[..., :3]
+    whole = ours.reshape(-1, 3).mean(0) / theirs.reshape(-1, 3).mean(0)
+    blocks = ours.reshape(4, 16, 4, 16, 3).mean((1, 3)) / theirs.reshape(4, 16, 4, 16, 3).mean((1, 3))
+    print(
+        f"mean ratio ours / cbox.xml {np.round(whole, 4)}, 16x16-block ratios {blocks.min():.3f}..{blocks.max():.3f}"
+    )
+    # 64 spp x 4096 px: the image mean has ~0.3 % noise, a 256-px block ~3 % at worst (dark blue corners).
+    np.testing.assert_allclose(whole, 1.0, atol=0.02)
+    assert 0.95 < blocks.min() and blocks.max() < 1.05
+
+
 # -- thin-wall room ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("thickness", [0.02, 0.10, 0.30])
 def test_thin_wall_room_solids_are_watertight(thickness):
