@@ -59,6 +59,20 @@ class GIConfig:
     teleport_distance: float | None = None
     # --- g-buffer the GI renders for itself when none is handed in
     gbuffer_size: tuple[int, int] = (320, 180)
+    # --- probe tracing details (engineer B; notes "Ray marching", "Choosing probes", "Convergence weights")
+    probe_nudge_alpha: float = 0.5  # a probe centre in a voxel at least this opaque is nudged out (notes)
+    probe_nudge_min_voxels: float = 0.25  # notes: "nudged out 0.25-1.25 voxels"
+    probe_nudge_max_voxels: float = 1.25
+    probe_buried_fraction: float = 0.97  # this share of rays blocked within probe_buried_voxels: buried
+    probe_buried_voxels: float = 1.5
+    probe_brightness_floor: float = 1e-3  # W/m^2: relative face difference of darker probes uses this
+    probe_occlusion_cells: float = 2.0  # a probe this many probe cells behind the depth buffer is occluded
+    probe_ray_rotation: bool = False  # rotate the whole direction set per frame (notes: fixed, not rotated)
+    # --- voxel scene details (engineer A; seed "Initial scene fill", notes "Voxel scene", "G-buffer feedback")
+    voxel_shadow_bias_cells: float = 0.25  # voxel lighting: shadow rays start this far past the voxel's face
+    voxel_texture_max_size: int = 256  # textures are box-downsampled to this for voxelization (voxels >> texels)
+    voxel_geometry_cache_triangles: int = 4_000_000  # LRU bound of cached world-space triangles
+    feedback_push_cells: float = 0.25  # feedback: the pixel is pushed this far (voxels) inside its surface
 
     def __post_init__(self):
         for name in ("voxel_resolution", "probe_resolution"):

@@ -21,6 +21,7 @@ from .._jit import jit, pjit, prange
 from ..clipmap import wrap
 from ..packing import decode_rgb9e5
 from ..trace.sky import sky_irradiance
+from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 
 FADE_DONE = 0.9999  # notes: cascade 0 alone when its border fade weight is above 0.9999
 
@@ -52,7 +53,8 @@ def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, r
         sx = wrap(origins[c, 0] + ix + dx, res[0])
         sy = wrap(origins[c, 1] + iy + dy, res[1])
         sz = wrap(origins[c, 2] + iz + dz, res[2])
-        if weight[c, sx, sy, sz] == 0:
+        w8 = weight[c, sx, sy, sz]
+        if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:  # nothing there / buried in a wall
             continue
         ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
         bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])

@@ -23,6 +23,9 @@ WEIGHT_FIRST_RAYCAST = 2  # traced once with a few rays (new probes)
 WEIGHT_VALID = 3
 WEIGHT_SKY_CHANGED = 4  # notes: a sky change resets every weight to ~4/255, values kept
 WEIGHT_CONVERGED = 255
+# Probe whose centre is buried in solid voxels (engineer B): its values mean nothing, the sampler and the
+# copy-from-coarser skip it like an empty probe; blended weights never take this value (they skip to 253).
+WEIGHT_BURIED = 254
 
 
 class IrradianceVolume:

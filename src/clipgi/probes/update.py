@@ -1,0 +1,169 @@
+"""Tracing a batch of probes and blending the result into the irradiance volume (seed: "Irradiance map -
+computation loop"; notes "Convergence weights").
+
+Per probe (c, sx, sy, sz) at its cell centre p:
+
+1. ray origin: p, nudged out of solid voxels (probes.nudge); no way out -> *buried*;
+2. N rays along the fixed clustered directions d_i (trace.directions) marched through the voxel clipmap with
+   ``march_ray`` (start cascade = the probe's cascade, t_max = config.max_distance; the leftover
+   transmittance takes the sky inside march_ray) giving radiance L_i; the six faces are
+       E_f = sum_i W[i, f] L_i,   W[i, f] = k_f max(0, a_f . d_i),  k_f = pi / sum_i max(0, a_f . d_i)
+   (the uniform-sphere estimator (4 pi / N) sum_i L_i max(0, a_f . d_i) with its quadrature normalised);
+   a probe with >= probe_buried_fraction of its rays stopped within probe_buried_voxels voxels is buried too;
+3. blend with the stored value (notes):
+       new = lerp(old, traced, probe_blend_min + probe_blend_extra / (1 + tag)),  tag = old weight 0..255,
+   except that an EMPTY, COPIED or BURIED probe has no history and takes the traced value at once;
+4. weight: with the *mean face difference relative to the probe's brightness*
+       D = mean_{f, rgb} |traced - old|,   B = mean_{f, rgb} (traced + old) / 2,
+       d = D / max(B, probe_brightness_floor)
+   the new weight is w = clamp(1 + 1.51/255 - d, 3.2/255, 1), stored round(255 w) (253 instead of 254,
+   which is WEIGHT_BURIED). A probe whose value stopped changing (d <= 1/255) reaches 255 = converged.
+   A probe that took the traced value at once gets WEIGHT_VALID (no history to compare); ``fixed_weight``
+   overrides the stored weight (new probes' first raycast: WEIGHT_FIRST_RAYCAST).
+   A buried probe keeps its old faces and is marked WEIGHT_BURIED, which the sampler skips, so it never
+   turns black and never darkens its neighbours.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit, pjit, prange
+from ..packing import decode_rgb9e5, encode_rgb9e5
+from ..trace.directions import face_weights, ray_directions
+from ..trace.voxel_march import march_ray
+from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
+from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin
+from .volume import (FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY,
+                     WEIGHT_VALID)
+
+WEIGHT_BOOST = 1.51 / 255.0  # notes: new weight = clamp(1 + 1.51/255 - d, 3.2/255, 1)
+WEIGHT_FLOOR = 3.2 / 255.0
+STATUS_BLENDED, STATUS_TAKEN, STATUS_BURIED = 0, 1, 2  # per-probe outcome reported by trace_probes
+
+
+@jit
+def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_floor):
+    """Blend traced faces (6, 3) into the packed faces (6,) of one probe in place; return the new weight
+    0..255 per the module docstring (the caller handles the buried state)."""
+    if tag == WEIGHT_EMPTY or tag == WEIGHT_COPIED or tag == WEIGHT_BURIED:
+        for f in range(FACE_COUNT):
+            face_row[f] = encode_rgb9e5(traced_row[f, 0], traced_row[f, 1], traced_row[f, 2])
+        return WEIGHT_VALID
+    k = blend_min + blend_extra / (1.0 + tag)
+    diff = 0.0
+    bright = 0.0
+    for f in range(FACE_COUNT):
+        o0, o1, o2 = decode_rgb9e5(face_row[f])
+        t0, t1, t2 = traced_row[f, 0], traced_row[f, 1], traced_row[f, 2]
+        diff += abs(t0 - o0) + abs(t1 - o1) + abs(t2 - o2)
+        bright += 0.5 * (t0 + o0 + t1 + o1 + t2 + o2)
+        face_row[f] = encode_rgb9e5(o0 + k * (t0 - o0), o1 + k * (t1 - o1), o2 + k * (t2 - o2))
+    n = 3.0 * FACE_COUNT
+    d = (diff / n) / max(bright / n, brightness_floor)
+    w = min(max(1.0 + WEIGHT_BOOST - d, WEIGHT_FLOOR), 1.0)
+    stored = int(w * 255.0 + 0.5)
+    if stored == WEIGHT_BURIED:
+        stored = WEIGHT_BURIED - 1
+    return stored
+
+
+@pjit
+def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
+                        v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, nudge_alpha8, nudge_min,
+                        nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
+                        brightness_floor, fixed_weight, traced, origins_out, status):
+    n_rays = dirs.shape[0]
+    n_vc = v_origins.shape[0]
+    for i in prange(ids.shape[0]):
+        c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
+        px, py, pz = probe_position(c, sx, sy, sz, p_origins, p_cell_sizes, p_res)
+        start = min(c, n_vc - 1)
+        ok, ox, oy, oz = nudge_origin(px, py, pz, start, alpha, v_origins, v_cell_sizes, v_res, nudge_alpha8,
+                                      nudge_min, nudge_max, nudge_dirs)
+        origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
+        for f in range(FACE_COUNT):
+            traced[i, f, 0] = 0.0
+            traced[i, f, 1] = 0.0
+            traced[i, f, 2] = 0.0
+        buried = not ok
+        if ok:
+            vc = voxel_cascade_at(ox, oy, oz, start, v_origins, v_cell_sizes, v_res)
+            near = buried_voxels * v_cell_sizes[vc] if vc >= 0 else 0.0
+            blocked = 0
+            for r in range(n_rays):
+                lr, lg, lb, _t, t_hit = march_ray(ox, oy, oz, dirs[r, 0], dirs[r, 1], dirs[r, 2], t_max, radiance,
+                                                  alpha, v_origins, v_cell_sizes, v_res, sky_map, cutoff, start)
+                if t_hit <= near:
+                    blocked += 1
+                for f in range(FACE_COUNT):
+                    wf = fweights[r, f]
+                    if wf > 0.0:
+                        traced[i, f, 0] += wf * lr
+                        traced[i, f, 1] += wf * lg
+                        traced[i, f, 2] += wf * lb
+            buried = blocked >= buried_fraction * n_rays
+        if buried:
+            weight[c, sx, sy, sz] = WEIGHT_BURIED
+            status[i] = STATUS_BURIED
+            continue
+        tag = int(weight[c, sx, sy, sz])
+        w_new = blend_probe(faces[c, sx, sy, sz], traced[i], tag, blend_min, blend_extra, brightness_floor)
+        status[i] = STATUS_TAKEN if (tag == WEIGHT_EMPTY or tag == WEIGHT_COPIED or tag == WEIGHT_BURIED) \
+            else STATUS_BLENDED
+        weight[c, sx, sy, sz] = w_new if fixed_weight < 0 else fixed_weight
+
+
+def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rotation=None,
+                 fixed_weight: int | None = None) -> dict:
+    """Trace probes ``ids`` ((N, 4) storage indices of IrradianceVolume ``volume``) with ``ray_count`` rays
+    through ``voxels`` (VoxelVolume or its 5 arrays) and blend into ``volume`` in place.
+
+    sky_map: the world-frame lat-long radiance map (clipgi.trace.sky.sky_arrays); rotation: optional 3x3
+    rotation of the whole direction set (config.probe_ray_rotation); fixed_weight: store this weight state
+    instead of the blend rule's (e.g. WEIGHT_FIRST_RAYCAST). Returns {"traced": (N, 6, 3) float64 face
+    irradiances of this trace, "origins": (N, 3) nudged ray origins, "status": (N,) int8 STATUS_*,
+    "rays": N * ray_count}."""
+    cfg = volume.config if config is None else config
+    ids = check_probe_ids(ids, volume)
+    n = int(ray_count)
+    if n != ray_count or n < 1:
+        raise ValueError(f"ray_count must be a positive integer, got {ray_count!r}")
+    radiance, alpha, v_origins, v_cell_sizes, v_res = voxel_kernel_args(voxels)
+    sky = np.ascontiguousarray(sky_map, dtype=np.float32)
+    if sky.ndim != 3 or sky.shape[2] != 3:
+        raise ValueError(f"sky_map must be (h, w, 3), got {sky.shape}")
+    dirs = np.array(ray_directions(n, cfg.ray_group_size))
+    if rotation is not None:
+        rot = np.asarray(rotation, np.float64)
+        if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
+            raise ValueError("rotation must be a 3x3 orthonormal matrix")
+        dirs = np.ascontiguousarray(dirs @ rot.T)
+    fw = face_weights(dirs)
+    fixed = -1 if fixed_weight is None else int(fixed_weight)
+    if fixed_weight is not None and not (0 <= fixed <= WEIGHT_CONVERGED):
+        raise ValueError(f"fixed_weight must be a weight state 0..255, got {fixed_weight}")
+    traced = np.zeros((len(ids), FACE_COUNT, 3), np.float64)
+    origins_out = np.zeros((len(ids), 3), np.float64)
+    status = np.zeros(len(ids), np.int8)
+    if len(ids) and len(np.unique(ids, axis=0)) != len(ids):
+        raise ValueError("probe ids must not repeat (each probe is blended once per call)")
+    if len(ids):
+        faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
+        trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
+                            v_origins, v_cell_sizes, v_res, sky, float(cfg.max_distance),
+                            float(cfg.transmittance_cutoff), alpha_threshold8(cfg.probe_nudge_alpha),
+                            float(cfg.probe_nudge_min_voxels), float(cfg.probe_nudge_max_voxels),
+                            NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels),
+                            float(cfg.probe_blend_min), float(cfg.probe_blend_extra),
+                            float(cfg.probe_brightness_floor), fixed, traced, origins_out, status)
+    return {"traced": traced, "origins": origins_out, "status": status, "rays": len(ids) * n}
+
+
+def blend_weight_value(d: float) -> int:
+    """The stored weight for relative face difference d (the kernel's rule, for tests and docs)."""
+    w = min(max(1.0 + WEIGHT_BOOST - d, WEIGHT_FLOOR), 1.0)
+    stored = int(math.floor(w * 255.0 + 0.5))
+    return WEIGHT_BURIED - 1 if stored == WEIGHT_BURIED else stored
