@@ -1,0 +1,234 @@
+"""Ray marching through the voxel clipmap (seed: "honest brute-force raycasting"; notes "Ray marching").
+
+Front-to-back compositing of coverage-premultiplied voxel radiance along o + t d (d unit):
+
+    C += T * R_voxel          (R = L_o * alpha, premultiplied)
+    T *= 1 - alpha_voxel
+
+The walk is an exact 3-D DDA (Amanatides & Woo 1987) through the cells of one cascade: every voxel the
+ray enters (entry distance < t_max) is counted once, whatever length of it the ray crosses. It starts in
+the finest cascade >= ``start_cascade`` that contains o and, when the ray leaves that cascade's box, goes
+on in the next coarser cascade containing the exit point (the coarse voxel there is counted whole, even
+the part that overlaps the finer cascade already walked).
+
+Endings:
+- T < transmittance_cutoff: the ray is absorbed. The small remainder contributes nothing further (no sky)
+  and the returned transmittance is 0.
+- the next voxel's entry distance reaches t_max, or the ray leaves the coarsest cascade: the leftover
+  transmittance takes the sky (notes: "leftover transmittance samples the sky"), C += T * L_sky(d). The
+  returned T is the value *before* the sky was added (1 = clean miss, 0 = hit).
+
+t_hit is the entry distance of the voxel where T first dropped below 0.5 (inf if it never did).
+A ray starting inside an opaque voxel is blocked by it at t = 0 (the first voxel counts).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit, pjit, prange
+from ..packing import decode_rgb9e5
+from .sky import sky_radiance
+
+HIT_TRANSMITTANCE = 0.5  # t_hit: where T first drops below this
+SWITCH_EPS_CELLS = 1e-7  # cascade switch: locate the exit point this far (in cells) past the boundary
+INF = math.inf
+
+
+@jit
+def _axis_setup(o, d, g, org, h):
+    """DDA set-up on one axis: (cell step, world distance of the next boundary, distance per cell)."""
+    if d > 0.0:
+        return 1, ((org + g + 1) * h - o) / d, h / d
+    if d < 0.0:
+        return -1, ((org + g) * h - o) / d, -h / d
+    return 0, INF, INF
+
+
+@jit
+def _contains(x, y, z, c, origins, cell_sizes, res):
+    h = cell_sizes[c]
+    gx = math.floor(x / h) - origins[c, 0]
+    gy = math.floor(y / h) - origins[c, 1]
+    gz = math.floor(z / h) - origins[c, 2]
+    return 0 <= gx < res[0] and 0 <= gy < res[1] and 0 <= gz < res[2]
+
+
+@jit
+def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, cutoff, start_cascade,
+           with_radiance):
+    """The walk shared by march_ray and transmittance_ray. Returns (r, g, b, T, t_hit, absorbed)."""
+    n_casc = origins.shape[0]
+    r = 0.0
+    g = 0.0
+    b = 0.0
+    T = 1.0
+    t_hit = INF
+    t = 0.0
+    c = max(start_cascade, 0)
+    while c < n_casc and not _contains(ox, oy, oz, c, origins, cell_sizes, res):
+        c += 1
+    while c < n_casc:
+        h = cell_sizes[c]
+        eps_t = SWITCH_EPS_CELLS * h if t > 0.0 else 0.0
+        px = ox + dx * (t + eps_t)
+        py = oy + dy * (t + eps_t)
+        pz = oz + dz * (t + eps_t)
+        ix = int(math.floor(px / h)) - origins[c, 0]
+        iy = int(math.floor(py / h)) - origins[c, 1]
+        iz = int(math.floor(pz / h)) - origins[c, 2]
+        if not (0 <= ix < res[0] and 0 <= iy < res[1] and 0 <= iz < res[2]):
+            c += 1  # the exit point is outside this cascade too: try the next coarser one
+            continue
+        sx, tnx, tdx = _axis_setup(ox, dx, ix, origins[c, 0], h)
+        sy, tny, tdy = _axis_setup(oy, dy, iy, origins[c, 1], h)
+        sz, tnz, tdz = _axis_setup(oz, dz, iz, origins[c, 2], h)
+        # storage index = (origin + i) mod res, kept incrementally
+        bx = (origins[c, 0] % res[0] + res[0]) % res[0]
+        by = (origins[c, 1] % res[1] + res[1]) % res[1]
+        bz = (origins[c, 2] % res[2] + res[2]) % res[2]
+        while True:
+            if t >= t_max:
+                return r, g, b, T, t_hit, False
+            qx = bx + ix
+            qx = qx - res[0] if qx >= res[0] else qx
+            qy = by + iy
+            qy = qy - res[1] if qy >= res[1] else qy
+            qz = bz + iz
+            qz = qz - res[2] if qz >= res[2] else qz
+            a8 = alpha[c, qx, qy, qz]
+            if a8 != 0:
+                if with_radiance:
+                    lr, lg, lb = decode_rgb9e5(radiance[c, qx, qy, qz])
+                    r += T * lr
+                    g += T * lg
+                    b += T * lb
+                T *= 1.0 - a8 * (1.0 / 255.0)
+                if T < HIT_TRANSMITTANCE and t_hit == INF:
+                    t_hit = t
+                if T < cutoff:
+                    return r, g, b, 0.0, t_hit, True
+            # step into the neighbour across the nearest boundary
+            if tnx <= tny and tnx <= tnz:
+                t = tnx
+                ix += sx
+                tnx += tdx
+                if ix < 0 or ix >= res[0]:
+                    break
+            elif tny <= tnz:
+                t = tny
+                iy += sy
+                tny += tdy
+                if iy < 0 or iy >= res[1]:
+                    break
+            else:
+                t = tnz
+                iz += sz
+                tnz += tdz
+                if iz < 0 or iz >= res[2]:
+                    break
+        c += 1
+    return r, g, b, T, t_hit, False
+
+
+@jit
+def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, sky_map,
+              transmittance_cutoff, start_cascade):
+    """Radiance gathered along a ray through the voxels (+ sky for the leftover transmittance).
+    Returns (r, g, b, T_before_sky, t_hit)."""
+    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes,
+                                         res, transmittance_cutoff, start_cascade, True)
+    if not absorbed and T > 0.0:
+        sr, sg, sb = sky_radiance(dx, dy, dz, sky_map)
+        r += T * sr
+        g += T * sg
+        b += T * sb
+    return r, g, b, T, t_hit
+
+
+@jit
+def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes, res, transmittance_cutoff,
+                      start_cascade):
+    """Shadow ray: transmittance through the voxels along o + t d, t < t_max (0 once below the cutoff)."""
+    _, _, _, T, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, alpha, alpha, origins, cell_sizes, res,
+                              transmittance_cutoff, start_cascade, False)
+    return T
+
+
+@pjit
+def march_rays(ray_origins, dirs, t_max, radiance, alpha, origins, cell_sizes, res, sky_map,
+               transmittance_cutoff, start_cascade, out):
+    """Parallel driver: out[i] = (r, g, b, T_before_sky, t_hit) for ray i (unit directions)."""
+    for i in prange(ray_origins.shape[0]):
+        r, g, b, T, th = march_ray(ray_origins[i, 0], ray_origins[i, 1], ray_origins[i, 2], dirs[i, 0],
+                                   dirs[i, 1], dirs[i, 2], t_max, radiance, alpha, origins, cell_sizes, res,
+                                   sky_map, transmittance_cutoff, start_cascade)
+        out[i, 0] = r
+        out[i, 1] = g
+        out[i, 2] = b
+        out[i, 3] = T
+        out[i, 4] = th
+
+
+@pjit
+def transmittance_rays(ray_origins, dirs, t_max, alpha, origins, cell_sizes, res, transmittance_cutoff,
+                       start_cascade, out):
+    for i in prange(ray_origins.shape[0]):
+        out[i] = transmittance_ray(ray_origins[i, 0], ray_origins[i, 1], ray_origins[i, 2], dirs[i, 0],
+                                   dirs[i, 1], dirs[i, 2], t_max, alpha, origins, cell_sizes, res,
+                                   transmittance_cutoff, start_cascade)
+
+
+def _check_rays(origins, dirs):
+    o = np.asarray(origins, np.float64)
+    d = np.asarray(dirs, np.float64)
+    if o.ndim != 2 or o.shape[1] != 3:
+        raise ValueError(f"origins must have shape (N, 3), got {o.shape}")
+    if d.shape != o.shape:
+        raise ValueError(f"dirs must have the same shape as origins {o.shape}, got {d.shape}")
+    if not np.all(np.isfinite(o)):
+        raise ValueError("origins contain NaN or Inf")
+    if not np.all(np.isfinite(d)):
+        raise ValueError("dirs contain NaN or Inf")
+    ln = np.linalg.norm(d, axis=1)
+    if np.any(ln < 1e-12):
+        raise ValueError("dirs contain a zero vector")
+    return np.ascontiguousarray(o), np.ascontiguousarray(d / ln[:, None])
+
+
+def _check_t_max(t_max):
+    t = float(t_max)
+    if not t > 0:  # also rejects NaN
+        raise ValueError(f"t_max must be > 0, got {t_max}")
+    return t
+
+
+def trace_rays(volume, origins, dirs, sky_map, t_max=None, start_cascade: int = 0) -> np.ndarray:
+    """March (N,3) rays (directions are normalised) through a VoxelVolume.
+    Returns (N, 5) float64: r, g, b (radiance incl. sky), transmittance before the sky, t_hit.
+    t_max defaults to config.max_distance."""
+    o, d = _check_rays(origins, dirs)
+    t = _check_t_max(volume.config.max_distance if t_max is None else t_max)
+    sky = np.ascontiguousarray(np.asarray(sky_map, np.float32))
+    if sky.ndim != 3 or sky.shape[2] != 3:
+        raise ValueError(f"sky_map must be (h, w, 3), got {sky.shape}")
+    radiance, alpha, _, org, cs, res = volume.kernel_args()
+    out = np.zeros((len(o), 5), np.float64)
+    if len(o):
+        march_rays(o, d, t, radiance, alpha, org, cs, res, sky, float(volume.config.transmittance_cutoff),
+                   int(start_cascade), out)
+    return out
+
+
+def trace_transmittance(volume, origins, dirs, t_max=math.inf, start_cascade: int = 0) -> np.ndarray:
+    """Shadow rays through a VoxelVolume: (N,) transmittance (0 once below the cutoff)."""
+    o, d = _check_rays(origins, dirs)
+    t = _check_t_max(t_max)
+    _, alpha, _, org, cs, res = volume.kernel_args()
+    out = np.zeros(len(o), np.float64)
+    if len(o):
+        transmittance_rays(o, d, t, alpha, org, cs, res, float(volume.config.transmittance_cutoff),
+                           int(start_cascade), out)
+    return out

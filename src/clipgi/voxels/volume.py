@@ -1,0 +1,107 @@
+"""The voxel scene: nested toroidal clipmaps of lit, coverage-premultiplied radiance (seed: "Basic scene
+parametrization": 128x64x128 per cascade, cell 0.25 m * 3^i; notes "Voxel scene").
+
+Per voxel (C, nx, ny, nz), 7 bytes:
+
+- ``radiance`` uint32 RGB9E5: outgoing Lambertian radiance times coverage, R = L_o * alpha, W/(m^2 sr);
+- ``alpha``    uint8 coverage / opacity 0..255;
+- ``albedo``   uint16 565 diffuse albedo (for relighting without the triangles).
+
+Normals are not stored: relighting estimates them from the alpha gradient (clipgi.voxels.lighting).
+Emission must survive relighting, so the few emissive voxels are kept in a small side table
+(``emissive_cells`` (K, 4) int64 rows (cascade, wx, wy, wz) in world cells, ``emissive_radiance`` (K, 3)
+float32 premultiplied emitted radiance) that lighting adds back after every relight.
+
+Storage of world cell w of cascade c is ``w mod res`` (clipgi.clipmap).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..clipmap import Clipmap, Slab
+from ..config import GIConfig
+
+
+class VoxelVolume:
+    def __init__(self, config: GIConfig):
+        self.config = config
+        self.clipmap = Clipmap(config.voxel_resolution, config.voxel_cell_size, config.voxel_cascades,
+                               config.voxel_ratio, config.voxel_scroll_cells)
+        shape = (config.voxel_cascades,) + tuple(config.voxel_resolution)
+        self.radiance = np.zeros(shape, np.uint32)
+        self.alpha = np.zeros(shape, np.uint8)
+        self.albedo = np.zeros(shape, np.uint16)
+        self.emissive_cells = np.zeros((0, 4), np.int64)
+        self.emissive_radiance = np.zeros((0, 3), np.float32)
+
+    @property
+    def cascades(self) -> int:
+        return self.clipmap.cascades
+
+    @property
+    def resolution(self) -> np.ndarray:
+        return self.clipmap.resolution
+
+    def kernel_args(self):
+        """(radiance, alpha, albedo, origins (C,3) int64, cell_sizes (C,) float64, res (3,) int64)."""
+        o, h, r = self.clipmap.kernel_args()
+        return self.radiance, self.alpha, self.albedo, o, h, r
+
+    def memory_bytes(self) -> int:
+        return int(self.radiance.nbytes + self.alpha.nbytes + self.albedo.nbytes
+                   + self.emissive_cells.nbytes + self.emissive_radiance.nbytes)
+
+    # -- slabs ----------------------------------------------------------------------------------
+    def storage_indices(self, slab: Slab):
+        """np.ix_ index tuple (storage x, y, z) of a slab's world cells (a slab spans <= res per axis)."""
+        res = self.clipmap.resolution
+        if any(h - l > r for l, h, r in zip(slab.lo, slab.hi, res)):
+            raise ValueError(f"slab {slab} is larger than the cascade resolution {res.tolist()}")
+        return np.ix_(*[np.mod(np.arange(slab.lo[a], slab.hi[a]), res[a]) for a in range(3)])
+
+    def clear(self, slab: Slab) -> None:
+        """Empty every voxel of the slab (and forget its emissive voxels)."""
+        if not 0 <= slab.cascade < self.cascades:
+            raise ValueError(f"slab cascade {slab.cascade} out of range 0..{self.cascades - 1}")
+        idx = self.storage_indices(slab)
+        c = slab.cascade
+        self.radiance[c][idx] = 0
+        self.alpha[c][idx] = 0
+        self.albedo[c][idx] = 0
+        if len(self.emissive_cells):
+            self.emissive_cells, self.emissive_radiance = _drop_inside(
+                self.emissive_cells, self.emissive_radiance, slab)
+
+    def clear_all(self) -> None:
+        self.radiance[:] = 0
+        self.alpha[:] = 0
+        self.albedo[:] = 0
+        self.emissive_cells = np.zeros((0, 4), np.int64)
+        self.emissive_radiance = np.zeros((0, 3), np.float32)
+
+    def add_emissive(self, cells: np.ndarray, radiance: np.ndarray) -> None:
+        """Record emissive voxels (K,4) (cascade, wx, wy, wz) with premultiplied emitted radiance (K,3)."""
+        if len(cells):
+            self.emissive_cells = np.concatenate([self.emissive_cells, np.asarray(cells, np.int64)])
+            self.emissive_radiance = np.concatenate([self.emissive_radiance, np.asarray(radiance, np.float32)])
+
+    def drop_emissive_outside(self) -> None:
+        """Forget emissive voxels that scrolled out of their cascade."""
+        if not len(self.emissive_cells):
+            return
+        c = self.emissive_cells[:, 0]
+        w = self.emissive_cells[:, 1:]
+        o = self.clipmap.origins[c]
+        keep = np.all((w >= o) & (w < o + self.clipmap.resolution), axis=1)
+        self.emissive_cells, self.emissive_radiance = self.emissive_cells[keep], self.emissive_radiance[keep]
+
+    def world_box(self, slab: Slab) -> tuple[np.ndarray, np.ndarray]:
+        h = self.clipmap.cell_sizes[slab.cascade]
+        return np.asarray(slab.lo, np.float64) * h, np.asarray(slab.hi, np.float64) * h
+
+
+def _drop_inside(cells, radiance, slab: Slab):
+    inside = (cells[:, 0] == slab.cascade) & np.all(
+        (cells[:, 1:] >= np.asarray(slab.lo)) & (cells[:, 1:] < np.asarray(slab.hi)), axis=1)
+    return cells[~inside], radiance[~inside]

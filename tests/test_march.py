@@ -1,0 +1,270 @@
+"""Voxel ray marching: the numba DDA against an independent NumPy reference (all plane crossings of the ray,
+sorted; each interval's cell found from its midpoint), on random toroidal volumes with 2 cascades."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clipgi.config import preset
+from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
+from clipgi.trace.voxel_march import trace_rays, trace_transmittance
+from clipgi.voxels.volume import VoxelVolume
+
+CUTOFF = 0.05
+SKY = np.array([[[0.3, 0.5, 0.7]]], np.float32)
+
+
+# -- NumPy reference ------------------------------------------------------------------------------
+def _box_exit(o, d, lo, hi, t):
+    """Largest t' >= t with o + t' d still in [lo, hi] (slab method)."""
+    t_exit = math.inf
+    for a in range(3):
+        if d[a] > 0:
+            t_exit = min(t_exit, (hi[a] - o[a]) / d[a])
+        elif d[a] < 0:
+            t_exit = min(t_exit, (lo[a] - o[a]) / d[a])
+    return max(t_exit, t)
+
+
+def _inside(p, c, origins, h, res):
+    g = np.floor(p / h[c]).astype(np.int64) - origins[c]
+    return bool(np.all((g >= 0) & (g < res)))
+
+
+def march_ray(o, d, t_max, radiance, alpha, origins, cell_sizes, res, sky, cutoff, start_cascade):
+    """Reference: (r, g, b, T_before_sky, t_hit) with the semantics of clipgi.trace.voxel_march.march_ray."""
+    o, d = np.asarray(o, float), np.asarray(d, float)
+    L = decode_rgb9e5_array(radiance).astype(np.float64)
+    C = np.zeros(3)
+    T, t_hit, t = 1.0, math.inf, 0.0
+    c = start_cascade
+    while c < len(cell_sizes) and not _inside(o, c, origins, cell_sizes, res):
+        c += 1
+    while c < len(cell_sizes):
+        h = cell_sizes[c]
+        lo, hi = origins[c] * h, (origins[c] + res) * h
+        t_exit = _box_exit(o, d, lo, hi, t)
+        ts = [t, t_exit]
+        for a in range(3):
+            if d[a] != 0:
+                k = np.arange(math.floor(lo[a] / h), math.ceil(hi[a] / h) + 1)
+                tk = (k * h - o[a]) / d[a]
+                ts += tk[(tk > t) & (tk < t_exit)].tolist()
+        ts = np.unique(ts)
+        for t0, t1 in zip(ts[:-1], ts[1:]):
+            if t0 >= t_max:
+                return (*(C + T * sky[0, 0]), T, t_hit)
+            w = np.floor((o + d * 0.5 * (t0 + t1)) / h).astype(np.int64)
+            q = np.mod(w, res)
+            a = alpha[c, q[0], q[1], q[2]] / 255.0
+            if a > 0:
+                C = C + T * L[c, q[0], q[1], q[2]]
+                T *= 1 - a
+                if T < 0.5 and t_hit == math.inf:
+                    t_hit = t0
+                if T < cutoff:
+                    return (*C, 0.0, t_hit)
+        t = t_exit
+        c += 1
+        while c < len(cell_sizes) and not _inside(o + d * (t + 1e-7 * cell_sizes[min(c, len(cell_sizes) - 1)]), c,
+                                                  origins, cell_sizes, res):
+            c += 1
+    return (*(C + T * sky[0, 0]), T, t_hit)
+
+
+def transmittance_ray(o, d, t_max, alpha, origins, cell_sizes, res, cutoff, start_cascade):
+    rad = np.zeros(alpha.shape, np.uint32)
+    return march_ray(o, d, t_max, rad, alpha, origins, cell_sizes, res, SKY, cutoff, start_cascade)[3]
+
+
+# -- fixtures -------------------------------------------------------------------------------------
+def random_volume(seed, density=0.15, centre=(-13.3, -2.1, 7.7)):
+    cfg = preset("medium", voxel_resolution=(16, 8, 16), voxel_cascades=2, transmittance_cutoff=CUTOFF)
+    v = VoxelVolume(cfg)
+    v.clipmap.recenter(centre)
+    rng = np.random.default_rng(seed)
+    occ = rng.random(v.alpha.shape) < density
+    v.alpha[:] = np.where(occ, rng.integers(1, 256, v.alpha.shape), 0).astype(np.uint8)
+    v.radiance[:] = encode_rgb9e5_array(rng.random(v.alpha.shape + (3,)) * 2.0) * occ
+    return v, rng
+
+
+def reference_many(v, o, d, t_max, start=0):
+    rad, alpha, _, org, cs, res = v.kernel_args()
+    return np.array([march_ray(o[i], d[i], t_max, rad, alpha, org, cs, res, SKY, CUTOFF, start)
+                     for i in range(len(o))])
+
+
+def assert_match(got, ref):
+    np.testing.assert_allclose(got[:, :4], ref[:, :4], rtol=1e-9, atol=1e-9)
+    same_inf = np.isinf(got[:, 4]) == np.isinf(ref[:, 4])
+    assert same_inf.all()
+    fin = ~np.isinf(ref[:, 4])
+    np.testing.assert_allclose(got[fin, 4], ref[fin, 4], rtol=1e-9, atol=1e-9)
+
+
+# -- tests ----------------------------------------------------------------------------------------
+def test_random_rays_match_reference_across_cascades_and_wrap():
+    v, rng = random_volume(1)
+    lo, hi = v.clipmap.bounds(0)
+    n = 300
+    o = lo + rng.random((n, 3)) * (hi - lo)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t_max = 30.0
+    got = trace_rays(v, o, d, SKY, t_max=t_max)
+    ref = reference_many(v, o, d, t_max)
+    assert_match(got, ref)
+    assert (v.clipmap.origins % v.resolution != 0).any() and (v.clipmap.origins < 0).any()
+    print(f"random: {n} rays, hits {(ref[:, 3] == 0).mean():.2f}, partial {((ref[:, 3] > 0) & (ref[:, 3] < 1)).mean():.2f}")
+
+
+def test_sparse_volume_rays_reach_the_coarse_cascade_and_sky():
+    v, rng = random_volume(2, density=0.01)
+    lo, hi = v.clipmap.bounds(0)
+    n = 200
+    o = lo + rng.random((n, 3)) * (hi - lo)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    got = trace_rays(v, o, d, SKY, t_max=100.0)
+    ref = reference_many(v, o, d, 100.0)
+    assert_match(got, ref)
+    assert (ref[:, 3] > 0.5).mean() > 0.3  # many rays cross the seam and leave to the sky
+
+
+def test_start_cascade_and_short_t_max():
+    v, rng = random_volume(3)
+    lo, hi = v.clipmap.bounds(0)
+    o = lo + rng.random((100, 3)) * (hi - lo)
+    d = rng.normal(size=(100, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    for start, t_max in ((1, 20.0), (0, 0.4)):
+        assert_match(trace_rays(v, o, d, SKY, t_max=t_max, start_cascade=start), reference_many(v, o, d, t_max, start))
+
+
+def test_grazing_axis_rays_on_cell_boundaries():
+    v, rng = random_volume(4, density=0.2)
+    h = v.clipmap.cell_sizes[0]
+    org = v.clipmap.origins[0]
+    o, d = [], []
+    for k in range(60):
+        axis = k % 3
+        p = (org + rng.integers(1, 7, 3)).astype(float) * h  # a cell corner: on boundaries of all axes
+        p[axis] += rng.random() * h
+        dd = np.zeros(3)
+        dd[axis] = 1.0 if k % 2 else -1.0
+        o.append(p), d.append(dd)
+    o, d = np.array(o), np.array(d)
+    assert_match(trace_rays(v, o, d, SKY, t_max=30.0), reference_many(v, o, d, 30.0))
+
+
+def test_diagonal_through_corners_is_conservative():
+    """A ray exactly through voxel corners: the DDA also enters the zero-length cells at the tie (a 45-degree
+    staircase of opaque voxels does not leak); the reference skips them, so T_dda <= T_ref."""
+    v, rng = random_volume(5, density=0.3)
+    h = v.clipmap.cell_sizes[0]
+    org = v.clipmap.origins[0]
+    o = np.tile((org + np.array([2, 2, 2])) * h, (4, 1)).astype(float)
+    d = np.array([[1, 1, 0], [1, 1, 1], [0, 1, 1], [1, 0, -1]], float)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    got = trace_rays(v, o, d, SKY, t_max=30.0)
+    ref = reference_many(v, o, d, 30.0)
+    assert np.all(got[:, 3] <= ref[:, 3] + 1e-12)
+    # a checkerboard staircase: voxels (i, i+1) opaque only -> the diagonal through corners (i, i) must hit
+    v.alpha[:] = 0
+    for i in range(0, 7):
+        q = np.mod(org + np.array([i + 1, i, 3]), v.resolution)
+        v.alpha[0, q[0], q[1], q[2]] = 255
+        q = np.mod(org + np.array([i, i + 1, 3]), v.resolution)
+        v.alpha[0, q[0], q[1], q[2]] = 255
+    o = ((org + np.array([0, 0, 3.5])) * h)[None]
+    d = np.array([[1.0, 1.0, 0.0]]) / math.sqrt(2)
+    assert trace_transmittance(v, o, d)[0] == 0.0
+
+
+def test_opaque_slab_empty_space_sky_and_inside_start():
+    v, _ = random_volume(6, density=0.0)
+    h = v.clipmap.cell_sizes[0]
+    org = v.clipmap.origins[0]
+    o = ((org + np.array([8.5, 4.5, 1.5])) * h)[None]
+    d = np.array([[0.0, 0.0, 1.0]])
+    out = trace_rays(v, o, d, SKY, t_max=100.0)
+    np.testing.assert_allclose(out[0, :3], SKY[0, 0], rtol=1e-6)  # empty space: all sky
+    assert out[0, 3] == 1.0 and math.isinf(out[0, 4])
+    q = np.mod(org + np.array([8, 4, 6]), v.resolution)
+    v.alpha[0, :, :, q[2]] = 255  # an opaque slab at world z cell org+6
+    v.radiance[0, :, :, q[2]] = encode_rgb9e5_array([1.0, 2.0, 3.0])
+    out = trace_rays(v, o, d, SKY, t_max=100.0)
+    assert out[0, 3] == 0.0
+    np.testing.assert_allclose(out[0, :3], [1, 2, 3], rtol=1e-3)  # the slab's radiance, no sky
+    np.testing.assert_allclose(out[0, 4], 4.5 * h, rtol=1e-9)  # entry distance of the slab
+    assert trace_transmittance(v, o, d)[0] == 0.0
+    # start inside the opaque slab: the first voxel counts
+    o2 = ((org + np.array([3.2, 2.7, 6.5])) * h)[None]
+    out = trace_rays(v, o2, -d, SKY, t_max=100.0)
+    assert out[0, 3] == 0.0 and out[0, 4] == 0.0
+    # t_max before the slab: a miss, sky added
+    out = trace_rays(v, o, d, SKY, t_max=4.0 * h)
+    assert out[0, 3] == 1.0
+    np.testing.assert_allclose(out[0, :3], SKY[0, 0], rtol=1e-6)
+
+
+def test_half_transparent_voxels_composite_front_to_back():
+    v, _ = random_volume(7, density=0.0)
+    h = v.clipmap.cell_sizes[0]
+    org = v.clipmap.origins[0]
+    for k, (a, L) in enumerate([(100, 1.0), (100, 4.0)]):
+        q = np.mod(org + np.array([8, 4, 4 + k]), v.resolution)
+        v.alpha[0, q[0], q[1], q[2]] = a
+        v.radiance[0, q[0], q[1], q[2]] = encode_rgb9e5_array([L * a / 255] * 3)
+    o = ((org + np.array([8.5, 4.5, 1.5])) * h)[None]
+    out = trace_rays(v, o, np.array([[0.0, 0.0, 1.0]]), SKY, t_max=100.0)
+    a = 100 / 255
+    T = (1 - a) ** 2
+    expect = 1.0 * a + (1 - a) * 4.0 * a + T * SKY[0, 0]
+    np.testing.assert_allclose(out[0, :3], expect, rtol=2e-3)
+    np.testing.assert_allclose(out[0, 3], T, rtol=1e-9)
+    np.testing.assert_allclose(out[0, 4], 3.5 * h, rtol=1e-9)  # T < 0.5 after the second voxel
+
+
+def test_wrap_addressing_of_a_single_voxel():
+    """A voxel written at storage (w mod res) of a negative, non-aligned world cell is hit where expected."""
+    v, _ = random_volume(8, density=0.0, centre=(-101.3, -7.9, 33.3))
+    h = v.clipmap.cell_sizes[0]
+    w = v.clipmap.origins[0] + np.array([11, 3, 5])
+    q = np.mod(w, v.resolution)
+    v.alpha[0, q[0], q[1], q[2]] = 255
+    o = ((w + np.array([0.5, 0.5, -3.0])) * h)[None]
+    out = trace_rays(v, o, np.array([[0.0, 0.0, 1.0]]), SKY, t_max=10.0)
+    assert out[0, 3] == 0.0
+    np.testing.assert_allclose(out[0, 4], 3.0 * h, rtol=1e-9)
+
+
+def test_transmittance_matches_reference():
+    v, rng = random_volume(9, density=0.05)
+    lo, hi = v.clipmap.bounds(0)
+    o = lo + rng.random((150, 3)) * (hi - lo)
+    d = rng.normal(size=(150, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    got = trace_transmittance(v, o, d, t_max=12.0)
+    _, alpha, _, org, cs, res = v.kernel_args()
+    ref = np.array([transmittance_ray(o[i], d[i], 12.0, alpha, org, cs, res, CUTOFF, 0) for i in range(len(o))])
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+
+
+def test_bad_input_is_rejected():
+    v, _ = random_volume(10)
+    with pytest.raises(ValueError, match="origins"):
+        trace_rays(v, np.zeros((2, 2)), np.ones((2, 3)), SKY)
+    with pytest.raises(ValueError, match="dirs"):
+        trace_rays(v, np.zeros((2, 3)), np.zeros((2, 3)), SKY)
+    with pytest.raises(ValueError, match="NaN"):
+        trace_rays(v, np.full((1, 3), np.nan), np.ones((1, 3)), SKY)
+    with pytest.raises(ValueError, match="t_max"):
+        trace_rays(v, np.zeros((1, 3)), np.ones((1, 3)), SKY, t_max=-1)
+    with pytest.raises(ValueError, match="sky_map"):
+        trace_rays(v, np.zeros((1, 3)), np.ones((1, 3)), np.ones(3))
+    assert trace_rays(v, np.zeros((0, 3)), np.zeros((0, 3)), SKY).shape == (0, 5)
