@@ -21,7 +21,7 @@ from clipgi.scene.lights import UniformSky
 from clipgi.trace.directions import face_weights, ray_directions
 from clipgi.trace.sky import sky_arrays
 
-Q9 = 2.0 ** -9  # RGB9E5: relative precision of the largest channel
+Q9 = 2.0 ** -8  # RGB9E5 rounding: half an ulp, at most 2^-8 of the largest channel
 
 
 def all_ids(irr, cascade):
@@ -111,7 +111,7 @@ def test_blend_rule_converges_and_weight_rises():
     assert weights[-1] == WEIGHT_CONVERGED
     # RGB9E5 stalls the lerp once k |traced - old| is below half an ulp (<= 2^-9 of the value, relative):
     # |old - traced| <= 2^-9 / k_min relative, k_min = probe_blend_min
-    stall = Q9 / cfg.probe_blend_min
+    stall = 2.0 ** -9 / cfg.probe_blend_min
     print(f"converged to {old:.5f} vs pi: relative {abs(old / math.pi - 1):.2e} (stall bound {stall:.2e})")
     assert abs(old - math.pi) <= stall * math.pi
 
