@@ -269,44 +269,84 @@ def _gltf_doc():
             # rotate -90 deg about X: local -Z -> world -Y, so the light shines down (sun overhead)
             {"name": "sun", "rotation": [-s, 0, 0, s], "extensions": {"KHR_lights_punctual": {"light": 0}}},
             {"name": "bulb", "translation": [1, 2, 3], "extensions": {"KHR_lights_punctual": {"light": 1}}},
-            {"name": "spot", "translation": [0, 4, 0], "rotation": [-s, 0, 0, s],
-             "extensions": {"KHR_lights_punctual": {"light": 2}}},
+            {
+                "name": "spot",
+                "translation": [0, 4, 0],
+                "rotation": [-s, 0, 0, s],
+                "extensions": {"KHR_lights_punctual": {"light": 2}},
+            },
             {"name": "cam", "translation": [0, 1, 10], "camera": 0},
             {"mesh": 1, "name": "masked"},
         ],
-        "meshes": [{"name": "quad", "primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1},
-                                                    "indices": 2, "material": 0}]},
-                   {"name": "quad2", "primitives": [{"attributes": {"POSITION": 0}, "indices": 2,
-                                                     "material": 1}]}],
+        "meshes": [
+            {
+                "name": "quad",
+                "primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1}, "indices": 2, "material": 0}],
+            },
+            {"name": "quad2", "primitives": [{"attributes": {"POSITION": 0}, "indices": 2, "material": 1}]},
+        ],
         "materials": [
-            {"name": "tex", "pbrMetallicRoughness": {"baseColorFactor": [0.5, 1, 1, 1],
-                                                     "baseColorTexture": {"index": 0},
-                                                     "metallicFactor": 0.25, "roughnessFactor": 0.75},
-             "emissiveFactor": [1, 0.5, 0], "extensions": {"KHR_materials_emissive_strength":
-                                                           {"emissiveStrength": 4}},
-             "doubleSided": True},
-            {"name": "cut", "alphaMode": "MASK", "alphaCutoff": 0.3,
-             "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 0.5]}},
+            {
+                "name": "tex",
+                "pbrMetallicRoughness": {
+                    "baseColorFactor": [0.5, 1, 1, 1],
+                    "baseColorTexture": {"index": 0},
+                    "metallicFactor": 0.25,
+                    "roughnessFactor": 0.75,
+                },
+                "emissiveFactor": [1, 0.5, 0],
+                "extensions": {"KHR_materials_emissive_strength": {"emissiveStrength": 4}},
+                "doubleSided": True,
+            },
+            {
+                "name": "cut",
+                "alphaMode": "MASK",
+                "alphaCutoff": 0.3,
+                "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 0.5]},
+            },
         ],
         "textures": [{"source": 0}],
-        "images": [{"uri": "data:image/png;base64," + base64.b64encode(img).decode(), "mimeType": "image/png"}],
+        "images": [
+            {"uri": "data:image/png;base64," + base64.b64encode(img).decode(), "mimeType": "image/png"}
+        ],
         "accessors": [
-            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": 4,
+                "type": "VEC3",
+                "min": [0, 0, 0],
+                "max": [1, 1, 0],
+            },
             {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
             {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"},
         ],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-                        {"buffer": 0, "byteOffset": 48, "byteLength": 32},
-                        {"buffer": 0, "byteOffset": 80, "byteLength": 12}],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 48},
+            {"buffer": 0, "byteOffset": 48, "byteLength": 32},
+            {"buffer": 0, "byteOffset": 80, "byteLength": 12},
+        ],
         "buffers": [{"byteLength": len(blob)}],
-        "extensions": {"KHR_lights_punctual": {"lights": [
-            {"type": "directional", "color": [1, 0.9, 0.8], "intensity": 3.0},
-            {"type": "point", "color": [1, 1, 1], "intensity": 5.0, "range": 10},
-            {"type": "spot", "color": [0, 1, 0], "intensity": 2.0,
-             "spot": {"innerConeAngle": 0.2, "outerConeAngle": 0.5}},
-        ]}},
-        "cameras": [{"type": "perspective", "perspective": {"yfov": 0.8, "aspectRatio": 1.5, "znear": 0.1,
-                                                            "zfar": 100}}],
+        "extensions": {
+            "KHR_lights_punctual": {
+                "lights": [
+                    {"type": "directional", "color": [1, 0.9, 0.8], "intensity": 3.0},
+                    {"type": "point", "color": [1, 1, 1], "intensity": 5.0, "range": 10},
+                    {
+                        "type": "spot",
+                        "color": [0, 1, 0],
+                        "intensity": 2.0,
+                        "spot": {"innerConeAngle": 0.2, "outerConeAngle": 0.5},
+                    },
+                ]
+            }
+        },
+        "cameras": [
+            {
+                "type": "perspective",
+                "perspective": {"yfov": 0.8, "aspectRatio": 1.5, "znear": 0.1, "zfar": 100},
+            }
+        ],
     }
     return doc, blob
 
@@ -316,8 +356,13 @@ def _write_glb(path, doc, blob):
     js += b" " * (-len(js) % 4)
     blob = blob + b"\0" * (-len(blob) % 4)
     total = 12 + 8 + len(js) + 8 + len(blob)
-    path.write_bytes(struct.pack("<III", 0x46546C67, 2, total) + struct.pack("<II", len(js), 0x4E4F534A) + js
-                     + struct.pack("<II", len(blob), 0x004E4942) + blob)
+    path.write_bytes(
+        struct.pack("<III", 0x46546C67, 2, total)
+        + struct.pack("<II", len(js), 0x4E4F534A)
+        + js
+        + struct.pack("<II", len(blob), 0x004E4942)
+        + blob
+    )
 
 
 def _write_gltf(path, doc, blob):
@@ -360,7 +405,9 @@ def test_gltf_roundtrip_texture_lights_camera(tmp_path, kind):
     assert sl.inner_angle_deg == pytest.approx(math.degrees(0.2))
     assert sl.outer_angle_deg == pytest.approx(math.degrees(0.5))
     cam = s.camera
-    assert cam.fov_deg == pytest.approx(math.degrees(0.8)) and cam.width / cam.height == pytest.approx(1.5, 1e-2)
+    assert cam.fov_deg == pytest.approx(math.degrees(0.8)) and cam.width / cam.height == pytest.approx(
+        1.5, 1e-2
+    )
     np.testing.assert_allclose(cam.position, [0, 1, 10])
     np.testing.assert_allclose(cam.forward, [0, 0, -1], atol=1e-9)
 
@@ -384,8 +431,10 @@ def test_gltf_from_trimesh_export(tmp_path):
     got = m.material.base_color_texture.sample(m.uvs)[:, :3]
     # match each loaded vertex to the original by position (trimesh may reorder)
     for v, c in zip(m.vertices, got):
-        k = np.argmin(np.linalg.norm(box.vertices - v, axis=1) + np.linalg.norm(uv - m.uvs[np.argmin(
-            np.linalg.norm(m.vertices - v, axis=1))], axis=1))
+        k = np.argmin(
+            np.linalg.norm(box.vertices - v, axis=1)
+            + np.linalg.norm(uv - m.uvs[np.argmin(np.linalg.norm(m.vertices - v, axis=1))], axis=1)
+        )
         x = int(uv[k, 0] * 8) % 8
         y = int((1 - uv[k, 1]) * 8) % 8
         np.testing.assert_allclose(c, srgb_to_linear(img[y, x] / 255.0), atol=1e-5)
@@ -418,11 +467,13 @@ def test_obj_with_mtl_texture_and_negative_indices(tmp_path):
     from PIL import Image
 
     Image.fromarray(np.array([[[255, 0, 0], [0, 255, 0]], [[0, 0, 255], [255, 255, 255]]], np.uint8)).save(
-        tmp_path / "checker.png")
+        tmp_path / "checker.png"
+    )
     (tmp_path / "m.mtl").write_text(
         "newmtl red\nKd 0.8 0.1 0.1\nKe 2 1 0.5\nd 0.5\nNs 98\n\n"
         "newmtl textured\nKd 1 1 1\nmap_Kd -s 1 1 1 checker.png\nTr 0.25\n"
-        "newmtl hot\nKd 2 2 2\n")
+        "newmtl hot\nKd 2 2 2\n"
+    )
     (tmp_path / "scene.obj").write_text(
         "mtllib m.mtl\n"
         "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\n"
@@ -430,7 +481,8 @@ def test_obj_with_mtl_texture_and_negative_indices(tmp_path):
         "usemtl red\nf 1 2 3 4\n"  # quad -> 2 triangles
         "v 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\nv 0.5 1.5 1\n"
         "usemtl textured\nf -5/1/1 -4/2/1 -3/3/1 -1/3/1 -2/4/1\n"  # pentagon, relative -> 3 triangles
-        "usemtl hot\nf 1 2 3\n")
+        "usemtl hot\nf 1 2 3\n"
+    )
     s = clipgi.load(tmp_path / "scene.obj")
     assert s.triangle_count == 2 + 3 + 1
     by = {m.name: m for m in s.meshes.values()}
@@ -477,10 +529,12 @@ def test_obj_missing_texture_warns_and_falls_back(tmp_path):
 # PLY
 def test_ascii_ply_with_vertex_colors(tmp_path):
     p = tmp_path / "c.ply"
-    p.write_text("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
-                 "property uchar red\nproperty uchar green\nproperty uchar blue\n"
-                 "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
-                 "0 0 0 255 0 0\n1 0 0 255 0 0\n1 1 0 0 0 255\n0 1 0 0 0 255\n3 0 1 2\n3 0 2 3\n")
+    p.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\n"
+        "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0 255 0 0\n1 0 0 255 0 0\n1 1 0 0 0 255\n0 1 0 0 0 255\n3 0 1 2\n3 0 2 3\n"
+    )
     s = clipgi.load(p)
     assert s.triangle_count == 2 and len(s.meshes) == 1
     (m,) = s.materials
@@ -502,8 +556,10 @@ def test_binary_ply_roundtrip(tmp_path):
 
 def test_ply_out_of_range_face(tmp_path):
     p = tmp_path / "bad.ply"
-    p.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-                 "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n")
+    p.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n"
+    )
     with pytest.raises(SceneError, match=r"bad\.ply"):
         clipgi.load(p)
 
@@ -582,21 +638,28 @@ def test_pbrt_missing_plymesh(tmp_path):
 
 def test_pbrt_unknown_directive_warns(tmp_path):
     p = tmp_path / "u.pbrt"
-    p.write_text('Frobnicate "x" [ 1 2 ] "float y" 3\nWorldBegin\n'
-                 'Shape "trianglemesh" "point3 P" [ 0 0 0 1 0 0 0 1 0 ] "integer indices" [ 0 1 2 ]\n')
+    p.write_text(
+        'Frobnicate "x" [ 1 2 ] "float y" 3\nWorldBegin\n'
+        'Shape "trianglemesh" "point3 P" [ 0 0 0 1 0 0 0 1 0 ] "integer indices" [ 0 1 2 ]\n'
+    )
     with pytest.warns(LoaderWarning, match=r"u\.pbrt.*Frobnicate"):
         s = clipgi.load(p)
     assert s.triangle_count == 1
 
 
-@pytest.mark.parametrize("text, what", [
-    ('WorldBegin\nShape "trianglemesh" "point3 P" [ 0 0 0 \n', "never closed"),
-    ('WorldBegin\nShape "trianglemesh "point3 P" [ 0 0 0 ]\n', "unterminated string"),
-    ('WorldBegin\nShape "trianglemesh" "point3 P" [ 0 0 0 1 0 0 0 1 0 ] "integer indices" [ 0 1 5 ]\n',
-     "out of range"),
-    ("Translate 1 2\nWorldBegin\n", "Translate needs 3 numbers"),
-    ("WorldBegin\n@\n", "unexpected character"),
-])
+@pytest.mark.parametrize(
+    "text, what",
+    [
+        ('WorldBegin\nShape "trianglemesh" "point3 P" [ 0 0 0 \n', "never closed"),
+        ('WorldBegin\nShape "trianglemesh "point3 P" [ 0 0 0 ]\n', "unterminated string"),
+        (
+            'WorldBegin\nShape "trianglemesh" "point3 P" [ 0 0 0 1 0 0 0 1 0 ] "integer indices" [ 0 1 5 ]\n',
+            "out of range",
+        ),
+        ("Translate 1 2\nWorldBegin\n", "Translate needs 3 numbers"),
+        ("WorldBegin\n@\n", "unexpected character"),
+    ],
+)
 def test_pbrt_unparseable(tmp_path, text, what):
     p = tmp_path / "bad.pbrt"
     p.write_text(text)
@@ -650,3 +713,68 @@ def test_unknown_option_is_a_type_error(tmp_path):
     assert clipgi.load(p, name="custom").name == "custom"
     with pytest.raises(TypeError):
         clipgi.load(p, frobnicate=True)
+
+
+def test_gltf_strided_sparse_strip(tmp_path):
+    """byteStride-interleaved positions, a sparse override of one vertex, a triangle strip."""
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], np.float32)
+    inter = np.zeros((4, 6), np.float32)
+    inter[:, :3] = pos
+    inter[:, 3:] = 7.0  # another attribute interleaved after each position
+    sp_idx = np.array([3], np.uint16).tobytes() + b"\0\0"
+    sp_val = np.array([[2, 2, 0]], np.float32).tobytes()
+    blob = inter.tobytes() + sp_idx + sp_val
+    doc = {
+        "asset": {"version": "2.0"},
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 5}]}],
+        "accessors": [
+            {
+                "bufferView": 0,
+                "componentType": 5126,
+                "count": 4,
+                "type": "VEC3",
+                "sparse": {
+                    "count": 1,
+                    "indices": {"bufferView": 1, "componentType": 5123},
+                    "values": {"bufferView": 2},
+                },
+            }
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 96, "byteStride": 24},
+            {"buffer": 0, "byteOffset": 96, "byteLength": 4},
+            {"buffer": 0, "byteOffset": 100, "byteLength": 12},
+        ],
+        "buffers": [{"byteLength": len(blob)}],
+    }
+    p = tmp_path / "s.glb"
+    _write_glb(p, doc, blob)
+    s = clipgi.load(p)
+    (m,) = s.meshes.values()
+    np.testing.assert_allclose(m.vertices, [[0, 0, 0], [1, 0, 0], [0, 1, 0], [2, 2, 0]])
+    assert m.faces.tolist() == [[0, 1, 2], [2, 1, 3]]  # odd strip triangle re-wound
+    assert np.all(world_faces_normals(s, next(iter(s.meshes)))[:, 2] > 0)  # both face +z
+
+
+def test_pbrt_sphere_and_disk_tessellation(tmp_path):
+    p = tmp_path / "sph.pbrt"
+    p.write_text(
+        'WorldBegin\nAttributeBegin\nTranslate 0 3 0\nAreaLightSource "diffuse" "rgb L" [ 1 1 1 ]\n'
+        'Shape "sphere" "float radius" 2\nAttributeEnd\nShape "disk" "float radius" 1\n'
+    )
+    s = clipgi.load(p)
+    sph = next(i for i, m in s.meshes.items() if m.material.is_emissive)
+    m = s.meshes[sph]
+    np.testing.assert_allclose(np.linalg.norm(m.vertices, axis=1), 2.0, rtol=1e-6)
+    # no camera: pbrt's default one is not mirrored, so the world is (z -> -z); check in world space
+    assert np.linalg.det(m.transform[:3, :3]) < 0
+    v = m.vertices.astype(np.float64) @ m.transform[:3, :3].T + m.transform[:3, 3]
+    cr = np.cross(v[m.faces[:, 1]] - v[m.faces[:, 0]], v[m.faces[:, 2]] - v[m.faces[:, 0]])
+    area = 0.5 * np.linalg.norm(cr, axis=1).sum()
+    assert area == pytest.approx(16 * math.pi, rel=0.02)  # inscribed polyhedron: slightly less
+    centre = v[m.faces].mean(1) - [0, 3, 0]
+    assert np.all(np.einsum("ij,ij->i", cr, centre) > 0)  # front faces point outward (along N)
+    disk = next(mm for mm in s.meshes.values() if not mm.material.is_emissive)
+    assert disk.triangle_count == 32

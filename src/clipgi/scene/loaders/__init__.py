@@ -49,7 +49,9 @@ def load(path, **options) -> Scene:
     ext = p.suffix.lower()
     loader = _loader_for(ext)
     if loader is None:
-        raise fail(p, f"unsupported extension {ext or '(none)'!r}; supported: {', '.join(SUPPORTED_EXTENSIONS)}")
+        raise fail(
+            p, f"unsupported extension {ext or '(none)'!r}; supported: {', '.join(SUPPORTED_EXTENSIONS)}"
+        )
     name = options.pop("name", None)
     inspect.signature(loader).bind(p, **options)  # TypeError for an option this format does not take
     try:
@@ -59,12 +61,14 @@ def load(path, **options) -> Scene:
             raise SceneError(str(e), str(p)) from None
         raise
     except (RecursionError, MemoryError) as e:
-        raise fail(p, f"cannot read {ext[1:]} file: {type(e).__name__} (file too deeply nested or too large)") from None
-    except Exception as e:  # noqa: BLE001 - third-party parsers raise anything; we promise SceneError
+        raise fail(
+            p, f"cannot read {ext[1:]} file: {type(e).__name__} (file too deeply nested or too large)"
+        ) from None
+    except Exception as e:
         raise fail(p, f"cannot read {ext[1:]} file: {type(e).__name__}: {e}") from e
     scene.source = str(p)
     scene.name = name if name is not None else p.stem
     return scene
 
 
-__all__ = ["load", "SUPPORTED_EXTENSIONS", "LoaderWarning"]
+__all__ = ["SUPPORTED_EXTENSIONS", "LoaderWarning", "load"]

@@ -53,10 +53,10 @@ def read_pfm(path) -> np.ndarray:
     data = Path(path).read_bytes()
     fields, pos = [], 0
     while len(fields) < 4:  # header: 4 whitespace-separated tokens
-        while pos < len(data) and data[pos:pos + 1].isspace():
+        while pos < len(data) and data[pos : pos + 1].isspace():
             pos += 1
         start = pos
-        while pos < len(data) and not data[pos:pos + 1].isspace():
+        while pos < len(data) and not data[pos : pos + 1].isspace():
             pos += 1
         if start == pos:
             raise fail(path, "truncated PFM header")
@@ -74,7 +74,9 @@ def read_pfm(path) -> np.ndarray:
     c = 3 if magic == b"PF" else 1
     n = w * h * c
     if len(data) - pos < 4 * n:
-        raise fail(path, f"PFM is truncated: {w}x{h}x{c} floats need {4 * n} bytes, {len(data) - pos} present")
+        raise fail(
+            path, f"PFM is truncated: {w}x{h}x{c} floats need {4 * n} bytes, {len(data) - pos} present"
+        )
     px = np.frombuffer(data, dtype="<f4" if scale < 0 else ">f4", count=n, offset=pos).astype(np.float32)
     px = px.reshape(h, w, c)[::-1]  # file rows run bottom-to-top
     if not np.all(np.isfinite(px)):
@@ -85,7 +87,6 @@ def read_pfm(path) -> np.ndarray:
 def image_to_texture(image, path, *, srgb: bool | None = None) -> Texture:
     """A Texture from a PIL image: 8/16-bit images are decoded from sRGB (unless srgb=False),
     float images are kept linear. Palette / CMYK / etc. are converted to RGB(A)."""
-    from PIL import Image
 
     im = image
     if im.mode in ("F", "I"):  # 32-bit float or int: grey, linear when float

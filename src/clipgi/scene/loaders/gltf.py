@@ -46,8 +46,14 @@ from .common import fail, is_mirror, luminance, read_texture, texture_from_bytes
 GLB_MAGIC = 0x46546C67  # b"glTF" little-endian
 CHUNK_JSON = 0x4E4F534A
 CHUNK_BIN = 0x004E4942
-COMPONENT_DTYPES = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16, 5125: np.uint32,
-                    5126: np.float32}
+COMPONENT_DTYPES = {
+    5120: np.int8,
+    5121: np.uint8,
+    5122: np.int16,
+    5123: np.uint16,
+    5125: np.uint32,
+    5126: np.float32,
+}
 TYPE_SIZES = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 MODE_TRIANGLES, MODE_STRIP, MODE_FAN = 4, 5, 6
 MAX_NODE_DEPTH = 256
@@ -73,8 +79,10 @@ def read_glb(path: Path, data: bytes) -> tuple[dict, bytes | None]:
         clen, ctype = struct.unpack_from("<II", data, pos)
         pos += 8
         if pos + clen > length:
-            raise fail(path, f"truncated GLB: chunk at byte {pos - 8} needs {clen} bytes, {length - pos} left")
-        chunk = data[pos:pos + clen]
+            raise fail(
+                path, f"truncated GLB: chunk at byte {pos - 8} needs {clen} bytes, {length - pos} left"
+            )
+        chunk = data[pos : pos + clen]
         pos += clen
         if ctype == CHUNK_JSON and doc is None:
             doc = _parse_json(path, chunk)
@@ -144,8 +152,11 @@ class _Doc:
         if uri.startswith("data:"):
             head, _, payload = uri.partition(",")
             try:
-                return base64.b64decode(payload, validate=False) if head.endswith(";base64") else \
-                    unquote(payload).encode("latin-1")
+                return (
+                    base64.b64decode(payload, validate=False)
+                    if head.endswith(";base64")
+                    else unquote(payload).encode("latin-1")
+                )
             except (ValueError, UnicodeEncodeError) as e:
                 raise fail(self.path, f"{what}: bad data URI ({e})") from None
         p = self.path.parent / unquote(uri)
@@ -158,8 +169,10 @@ class _Doc:
         data = self.buffer(bv.get("buffer", -1))
         off, n = int(bv.get("byteOffset", 0)), int(bv.get("byteLength", -1))
         if off < 0 or n < 0 or off + n > len(data):
-            raise fail(self.path, f"bufferView {i} (offset {off}, length {n}) lies outside its buffer "
-                                  f"of {len(data)} bytes")
+            raise fail(
+                self.path,
+                f"bufferView {i} (offset {off}, length {n}) lies outside its buffer of {len(data)} bytes",
+            )
         stride = bv.get("byteStride")
         return data, off, n, (int(stride) if stride else None)
 
@@ -186,7 +199,7 @@ class _Doc:
                 out = np.frombuffer(data, dtype=dt, count=count * k, offset=off).reshape(count, k)
             else:
                 rows = np.frombuffer(data, dtype=np.uint8, count=need, offset=off)
-                idx = (np.arange(count)[:, None] * stride + np.arange(elem)[None, :])
+                idx = np.arange(count)[:, None] * stride + np.arange(elem)[None, :]
                 out = rows[idx].copy().view(dt).reshape(count, k)
             out = out.copy()
         else:
@@ -204,13 +217,15 @@ class _Doc:
         ind, val = sparse.get("indices", {}), sparse.get("values", {})
         idt = np.dtype(COMPONENT_DTYPES.get(ind.get("componentType"), np.uint32)).newbyteorder("<")
         d, off, ln, _ = self.buffer_view(ind.get("bufferView", -1))
-        off += int(ind.get("byteOffset", 0))
-        if off + n * idt.itemsize > len(d):
+        rel = int(ind.get("byteOffset", 0))
+        off += rel
+        if n < 0 or rel < 0 or rel + n * idt.itemsize > ln:
             raise fail(self.path, f"accessor {i}: sparse indices run past their bufferView")
         idx = np.frombuffer(d, dtype=idt, count=n, offset=off).astype(np.int64)
         d, off, ln, _ = self.buffer_view(val.get("bufferView", -1))
-        off += int(val.get("byteOffset", 0))
-        if off + n * k * dt.itemsize > len(d):
+        rel = int(val.get("byteOffset", 0))
+        off += rel
+        if rel < 0 or rel + n * k * dt.itemsize > ln:
             raise fail(self.path, f"accessor {i}: sparse values run past their bufferView")
         vals = np.frombuffer(d, dtype=dt, count=n * k, offset=off).reshape(n, k)
         if n and (idx.min() < 0 or idx.max() >= len(out)):
@@ -232,7 +247,7 @@ class _Doc:
             try:
                 if "bufferView" in img:
                     data, off, n, _ = self.buffer_view(img["bufferView"])
-                    tex = texture_from_bytes(data[off:off + n], f"{self.path}#image{src}")
+                    tex = texture_from_bytes(data[off : off + n], f"{self.path}#image{src}")
                 elif "uri" in img:
                     uri = img["uri"]
                     if isinstance(uri, str) and not uri.startswith("data:"):
@@ -241,9 +256,14 @@ class _Doc:
                             raise FileNotFoundError(uri)
                         tex = read_texture(p)
                     else:
-                        tex = texture_from_bytes(self._read_uri(uri, f"image {src}"), f"{self.path}#image{src}")
+                        tex = texture_from_bytes(
+                            self._read_uri(uri, f"image {src}"), f"{self.path}#image{src}"
+                        )
             except Exception as e:  # noqa: BLE001 - a missing/broken texture falls back to the factor
-                warn(self.path, f"image {src} could not be read ({type(e).__name__}: {e}); using the base colour")
+                warn(
+                    self.path,
+                    f"image {src} could not be read ({type(e).__name__}: {e}); using the base colour",
+                )
                 tex = None
         self._textures[tex_index] = tex
         return tex
@@ -253,9 +273,13 @@ class _Doc:
 def quat_to_matrix(q) -> np.ndarray:
     """3x3 rotation from a glTF quaternion (x, y, z, w), normalized first."""
     x, y, z, w = unit(np.asarray(q, np.float64))
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def node_local_matrix(path, node: dict) -> np.ndarray:
@@ -302,8 +326,13 @@ def _material(d: _Doc, index, cache: dict) -> Material:
     if index in cache:
         return cache[index]
     if index is None:
-        m = Material(name="gltf-default", base_color=(0.8, 0.8, 0.8), metalness=0.0, roughness=1.0,
-                     extra={"gltf_default_material": True})
+        m = Material(
+            name="gltf-default",
+            base_color=(0.8, 0.8, 0.8),
+            metalness=0.0,
+            roughness=1.0,
+            extra={"gltf_default_material": True},
+        )
         cache[index] = m
         return m
     g = d.item("materials", index)
@@ -317,8 +346,11 @@ def _material(d: _Doc, index, cache: dict) -> Material:
     if isinstance(bct, dict) and "index" in bct:
         tex = d.texture(bct["index"])
         if int(bct.get("texCoord", 0)) != 0:
-            warn(d.path, f"material {name!r}: baseColorTexture uses TEXCOORD_{bct.get('texCoord')}; "
-                         "only TEXCOORD_0 is read")
+            warn(
+                d.path,
+                f"material {name!r}: baseColorTexture uses TEXCOORD_{bct.get('texCoord')}; "
+                "only TEXCOORD_0 is read",
+            )
         if "KHR_texture_transform" in (bct.get("extensions") or {}):
             warn(d.path, f"material {name!r}: KHR_texture_transform is ignored")
     ext = g.get("extensions", {}) or {}
@@ -333,12 +365,18 @@ def _material(d: _Doc, index, cache: dict) -> Material:
     elif mode != "OPAQUE":
         warn(d.path, f"material {name!r}: unknown alphaMode {mode!r}, treated as OPAQUE")
     try:
-        m = Material(name=name, base_color=np.clip(factor[:3], 0.0, 1.0), base_color_texture=tex,
-                     emission=np.maximum(emission, 0.0),
-                     roughness=float(np.clip(pbr.get("roughnessFactor", 1.0), 0.0, 1.0)),
-                     metalness=float(np.clip(pbr.get("metallicFactor", 1.0), 0.0, 1.0)),
-                     opacity=opacity, alpha_cutoff=cutoff, double_sided=bool(g.get("doubleSided", False)),
-                     extra={"gltf_alpha_mode": mode, "base_color_alpha": float(factor[3])})
+        m = Material(
+            name=name,
+            base_color=np.clip(factor[:3], 0.0, 1.0),
+            base_color_texture=tex,
+            emission=np.maximum(emission, 0.0),
+            roughness=float(np.clip(pbr.get("roughnessFactor", 1.0), 0.0, 1.0)),
+            metalness=float(np.clip(pbr.get("metallicFactor", 1.0), 0.0, 1.0)),
+            opacity=opacity,
+            alpha_cutoff=cutoff,
+            double_sided=bool(g.get("doubleSided", False)),
+            extra={"gltf_alpha_mode": mode, "base_color_alpha": float(factor[3])},
+        )
     except (TypeError, ValueError) as e:
         raise fail(d.path, f"material {name!r}: {e}") from None
     cache[index] = m
@@ -428,7 +466,7 @@ def _camera(d: _Doc, index, world: np.ndarray) -> Camera | None:
     yfov = math.degrees(float(p.get("yfov", math.radians(60))))
     aspect = p.get("aspectRatio")
     h = DEFAULT_CAMERA_HEIGHT
-    w = max(1, int(round(h * float(aspect)))) if aspect else 1280
+    w = max(1, round(h * float(aspect))) if aspect else 1280
     pos = world[:3, 3]
     fwd = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))
     up = unit(world[:3, :3] @ np.array([0.0, 1.0, 0.0]))
@@ -493,7 +531,9 @@ def load_gltf(path: Path) -> Scene:
     if suns:
         suns.sort(key=lambda s: -luminance(s.irradiance))
         if len(suns) > 1:
-            warn(path, f"{len(suns)} directional lights; the brightest becomes the sun, the others are dropped")
+            warn(
+                path, f"{len(suns)} directional lights; the brightest becomes the sun, the others are dropped"
+            )
         scene.sun = suns[0]
     scene.camera = camera
     return scene

@@ -64,17 +64,23 @@ def parse_obj(path: Path, text: str) -> dict:
             raise
         except (ValueError, IndexError):
             raise fail(path, f"line {lineno}: cannot parse {line.strip()[:60]!r}") from None
-    return {"v": np.asarray(v, np.float64).reshape(-1, 3), "vt": np.asarray(vt, np.float64).reshape(-1, 2),
-            "vn": np.asarray(vn, np.float64).reshape(-1, 3), "mtllibs": mtllibs,
-            "groups": {k: g for k, g in groups.items() if g}}
+    return {
+        "v": np.asarray(v, np.float64).reshape(-1, 3),
+        "vt": np.asarray(vt, np.float64).reshape(-1, 2),
+        "vn": np.asarray(vn, np.float64).reshape(-1, 3),
+        "mtllibs": mtllibs,
+        "groups": {k: g for k, g in groups.items() if g},
+    }
 
 
 def _corner(path, lineno, token: str, nv: int, nvt: int, nvn: int) -> tuple[int, int, int]:
     parts = token.split("/")
     out = []
-    for kind, ref, count in (("vertex", parts[0], nv),
-                             ("texture coordinate", parts[1] if len(parts) > 1 else "", nvt),
-                             ("normal", parts[2] if len(parts) > 2 else "", nvn)):
+    for kind, ref, count in (
+        ("vertex", parts[0], nv),
+        ("texture coordinate", parts[1] if len(parts) > 1 else "", nvt),
+        ("normal", parts[2] if len(parts) > 2 else "", nvn),
+    ):
         plural = "vertices" if kind == "vertex" else kind + "s"
         if ref == "":
             if kind == "vertex":
@@ -87,7 +93,9 @@ def _corner(path, lineno, token: str, nv: int, nvt: int, nvn: int) -> tuple[int,
             raise fail(path, f"line {lineno}: bad face index {token!r}") from None
         j = k - 1 if k > 0 else count + k
         if k == 0 or not (0 <= j < count):
-            raise fail(path, f"line {lineno}: face refers to {kind} {k}, but there are {count} {plural} so far")
+            raise fail(
+                path, f"line {lineno}: face refers to {kind} {k}, but there are {count} {plural} so far"
+            )
         out.append(j)
     return (out[0], out[1], out[2])
 
@@ -141,11 +149,17 @@ def _material(name: str, spec: dict, mtl_dir: Path, obj_path: Path, cache: dict)
     else:
         rough = 1.0
     emission = np.maximum(np.nan_to_num(np.asarray(spec.get("Ke", (0, 0, 0)), np.float64)), 0.0)
-    m = Material(name=name, base_color=clamp_color(spec.get("Kd", (0.8, 0.8, 0.8))), base_color_texture=tex,
-                 emission=emission, roughness=float(np.clip(np.nan_to_num(rough), 0, 1)),
-                 metalness=float(np.clip(np.nan_to_num(spec.get("Pm", 0.0)), 0, 1)),
-                 opacity=float(np.clip(np.nan_to_num(opacity, nan=1.0), 0, 1)), double_sided=True,
-                 extra={"mtl": dict(spec)})
+    m = Material(
+        name=name,
+        base_color=clamp_color(spec.get("Kd", (0.8, 0.8, 0.8))),
+        base_color_texture=tex,
+        emission=emission,
+        roughness=float(np.clip(np.nan_to_num(rough), 0, 1)),
+        metalness=float(np.clip(np.nan_to_num(spec.get("Pm", 0.0)), 0, 1)),
+        opacity=float(np.clip(np.nan_to_num(opacity, nan=1.0), 0, 1)),
+        double_sided=True,
+        extra={"mtl": dict(spec)},
+    )
     cache[name] = m
     return m
 

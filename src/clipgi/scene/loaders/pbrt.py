@@ -56,8 +56,8 @@ from ..scene import Scene
 from ..texture import Texture
 from .common import clamp_color, fail, is_mirror, luminance, read_texture, unit, warn
 from .envmap import resample_to_latlong
-from .ply import read_ply
 from .pbrt_syntax import Directive, read_directives
+from .ply import read_ply
 
 MIRROR_Z = np.diag([1.0, 1.0, -1.0, 1.0])
 DEFAULT_FOV_DEG = 90.0
@@ -65,8 +65,14 @@ DEFAULT_RESOLUTION = (1280, 720)
 DEFAULT_REFLECTANCE = 0.5
 DEFAULT_ETA = 1.5
 # Normal-incidence reflectance (linear sRGB) of pbrt's named metal spectra (Hoffman's table).
-METAL_F0 = {"Cu": (0.955, 0.638, 0.538), "Au": (1.0, 0.766, 0.336), "Ag": (0.972, 0.960, 0.915),
-            "Al": (0.913, 0.922, 0.924), "CuZn": (0.910, 0.778, 0.423), "Cr": (0.549, 0.556, 0.554)}
+METAL_F0 = {
+    "Cu": (0.955, 0.638, 0.538),
+    "Au": (1.0, 0.766, 0.336),
+    "Ag": (0.972, 0.960, 0.915),
+    "Al": (0.913, 0.922, 0.924),
+    "CuZn": (0.910, 0.778, 0.423),
+    "Cr": (0.549, 0.556, 0.554),
+}
 SPHERE_SEGMENTS = (32, 16)  # tessellation of analytic spheres / disks (azimuth, polar)
 
 
@@ -83,9 +89,11 @@ def rotate(angle_deg: float, axis) -> np.ndarray:
     x, y, z = a
     s, c = math.sin(math.radians(angle_deg)), math.cos(math.radians(angle_deg))
     m = np.eye(4)
-    m[:3, :3] = [[x * x + (1 - x * x) * c, x * y * (1 - c) - z * s, x * z * (1 - c) + y * s],
-                 [x * y * (1 - c) + z * s, y * y + (1 - y * y) * c, y * z * (1 - c) - x * s],
-                 [x * z * (1 - c) - y * s, y * z * (1 - c) + x * s, z * z + (1 - z * z) * c]]
+    m[:3, :3] = [
+        [x * x + (1 - x * x) * c, x * y * (1 - c) - z * s, x * z * (1 - c) + y * s],
+        [x * y * (1 - c) + z * s, y * y + (1 - y * y) * c, y * z * (1 - c) - x * s],
+        [x * z * (1 - c) - y * s, y * z * (1 - c) + x * s, z * z + (1 - z * z) * c],
+    ]
     return m
 
 
@@ -189,7 +197,7 @@ class GraphicsState:
     area_light: Params | None = None
     reverse_orientation: bool = False
 
-    def copy(self) -> "GraphicsState":
+    def copy(self) -> GraphicsState:
         return GraphicsState(self.ctm.copy(), self.material, self.area_light, self.reverse_orientation)
 
 
@@ -227,8 +235,9 @@ class PbrtBuilder:
 
     @staticmethod
     def _default_material() -> Material:
-        return Material(name="pbrt-default", base_color=(DEFAULT_REFLECTANCE,) * 3,
-                        extra={"pbrt_type": "diffuse"})
+        return Material(
+            name="pbrt-default", base_color=(DEFAULT_REFLECTANCE,) * 3, extra={"pbrt_type": "diffuse"}
+        )
 
     # -- directive dispatch -----------------------------------------------------------------------
     def run(self, directives: list[Directive]) -> Scene:
@@ -357,19 +366,26 @@ class PbrtBuilder:
             else:
                 f = self.base / fn
                 if not f.is_file():
-                    warn(self.path, f"line {d.line}: texture {name!r}: image {fn!r} not found; the material "
-                                    "falls back to its base colour")
+                    warn(
+                        self.path,
+                        f"line {d.line}: texture {name!r}: image {fn!r} not found; the material "
+                        "falls back to its base colour",
+                    )
                 else:
                     enc = (p.string("encoding", "sRGB") or "sRGB").lower()
                     try:
                         tex = read_texture(f, srgb=enc != "linear")
                     except Exception as e:  # noqa: BLE001 - unreadable image: base colour
-                        warn(self.path, f"line {d.line}: texture {name!r}: image {fn!r} unreadable ({e}); "
-                                        "using the base colour")
+                        warn(
+                            self.path,
+                            f"line {d.line}: texture {name!r}: image {fn!r} unreadable ({e}); "
+                            "using the base colour",
+                        )
                     if tex is not None and p.bool("invert", False):
                         tex = Texture(1.0 - np.clip(tex.pixels, 0, 1), tex.path)
-            self.textures[name] = TextureDef(tex, np.repeat(scale, 3) if tex is not None
-                                             else np.repeat(DEFAULT_REFLECTANCE, 3))
+            self.textures[name] = TextureDef(
+                tex, np.repeat(scale, 3) if tex is not None else np.repeat(DEFAULT_REFLECTANCE, 3)
+            )
         elif cls == "constant":
             self.textures[name] = TextureDef(None, p.color("value", (1.0, 1.0, 1.0)))
         elif cls == "scale" and p.type("tex") == "texture" and p.string("tex") in self.textures:
@@ -379,8 +395,9 @@ class PbrtBuilder:
         else:
             a, b = p.color("tex1", (1.0, 1.0, 1.0)), p.color("tex2", (0.0, 0.0, 0.0))
             warn(self.path, f"line {d.line}: texture class {cls!r} approximated by a constant")
-            self.textures[name] = TextureDef(None, (a + b) / 2 if cls == "checkerboard" else
-                                             np.repeat(DEFAULT_REFLECTANCE, 3))
+            self.textures[name] = TextureDef(
+                None, (a + b) / 2 if cls == "checkerboard" else np.repeat(DEFAULT_REFLECTANCE, 3)
+            )
 
     def _reflectance(self, p: Params, names=("reflectance", "Kd"), default=DEFAULT_REFLECTANCE):
         """(base colour, texture or None) from the first parameter present in ``names``."""
@@ -419,18 +436,26 @@ class PbrtBuilder:
         kk = p.color(prefix + "k", (0.0, 0.0, 0.0))
         if n is None or kk is None:
             return METAL_F0["Cu"]
-        f0 = ((n - 1) ** 2 + kk ** 2) / ((n + 1) ** 2 + kk ** 2)  # Fresnel at normal incidence
+        f0 = ((n - 1) ** 2 + kk**2) / ((n + 1) ** 2 + kk**2)  # Fresnel at normal incidence
         return clamp_color(f0)
 
     def _material(self, name: str, mtype: str, p: Params) -> Material:
         extra = {"pbrt_type": mtype}
-        aliases = {"matte": "diffuse", "plastic": "coateddiffuse", "substrate": "coateddiffuse",
-                   "metal": "conductor", "glass": "dielectric", "uber": "coateddiffuse", "mirror": "conductor"}
+        aliases = {
+            "matte": "diffuse",
+            "plastic": "coateddiffuse",
+            "substrate": "coateddiffuse",
+            "metal": "conductor",
+            "glass": "dielectric",
+            "uber": "coateddiffuse",
+            "mirror": "conductor",
+        }
         kind = aliases.get(mtype, mtype)
         kw: dict = {}
         if kind == "diffuse" or kind == "diffusetransmission":
             kw["base_color"], kw["base_color_texture"] = self._reflectance(
-                p, default=DEFAULT_REFLECTANCE if kind == "diffuse" else 0.25)
+                p, default=DEFAULT_REFLECTANCE if kind == "diffuse" else 0.25
+            )
         elif kind == "coateddiffuse":
             kw["base_color"], kw["base_color_texture"] = self._reflectance(p)
             kw["roughness"] = self._roughness(p, 0.0)
@@ -467,7 +492,7 @@ class PbrtBuilder:
     def do_MakeNamedMaterial(self, d, p):
         mtype = p.string("type")
         if mtype is None:
-            raise fail(self.path, f"line {d.line}: MakeNamedMaterial {d.args[0]!r} has no \"string type\"")
+            raise fail(self.path, f'line {d.line}: MakeNamedMaterial {d.args[0]!r} has no "string type"')
         self.named_materials[d.args[0]] = self._material(d.args[0], mtype, p)
 
     def do_NamedMaterial(self, d, p):
@@ -511,12 +536,16 @@ class PbrtBuilder:
                     intensity = intensity / max(luminance(intensity), 1e-30) * p.float("power", 1.0) / k_e
                 to = p.point("to", (0, 0, 1))
                 direction = self._world_dir(to - p.point("from", (0, 0, 0)))
-                self.scene.add(SpotLight(pos, direction, np.maximum(intensity, 0), max(cone - delta, 0.0), cone))
+                self.scene.add(
+                    SpotLight(pos, direction, np.maximum(intensity, 0), max(cone - delta, 0.0), cone)
+                )
             else:
                 if kind != "point":
                     warn(self.path, f"line {d.line}: {kind} light approximated by a point light")
                 if p.has("power"):
-                    intensity = intensity / max(luminance(intensity), 1e-30) * p.float("power", 1.0) / (4 * math.pi)
+                    intensity = (
+                        intensity / max(luminance(intensity), 1e-30) * p.float("power", 1.0) / (4 * math.pi)
+                    )
                 self.scene.add(PointLight(pos, np.maximum(intensity, 0)))
         elif kind == "infinite":
             self._infinite(d, p, scale)
@@ -582,14 +611,19 @@ class PbrtBuilder:
         mat = self.gs.material
         if self.gs.area_light is not None:
             if self.current_object is not None:
-                warn(self.path, f"line {d.line}: area lights inside object instances are not supported "
-                                "(as in pbrt); emission dropped")
+                warn(
+                    self.path,
+                    f"line {d.line}: area lights inside object instances are not supported "
+                    "(as in pbrt); emission dropped",
+                )
             else:
                 mat = self._emissive(mat, self.gs.area_light, shape)
         if p.has("alpha") and p.type("alpha") == "float" and p.float("alpha", 1.0) <= 0.0:
             mat = dataclasses.replace(mat, opacity=0.0)
         if self.current_object is not None:
-            self.objects[self.current_object].append((shape, mat, self.gs.ctm.copy(), self.gs.reverse_orientation))
+            self.objects[self.current_object].append(
+                (shape, mat, self.gs.ctm.copy(), self.gs.reverse_orientation)
+            )
             return
         self._add_mesh(shape, mat, self.world_from_pbrt @ self.gs.ctm, self.gs.reverse_orientation)
 
@@ -600,17 +634,38 @@ class PbrtBuilder:
             m = self.world_from_pbrt @ self.gs.ctm
             v = shape.vertices @ m[:3, :3].T
             f = shape.faces
-            area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
-            L = L / max(luminance(L), 1e-30) * al.float("power", 1.0) / (math.pi * max(area, 1e-30) *
-                                                                         (2 if two_sided else 1))
-        return dataclasses.replace(mat, emission=clamp_color(L, hi=np.inf),
-                                   extra={**mat.extra, "area_light": True, "emission_two_sided": two_sided})
+            area = (
+                0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1).sum()
+            )
+            L = (
+                L
+                / max(luminance(L), 1e-30)
+                * al.float("power", 1.0)
+                / (math.pi * max(area, 1e-30) * (2 if two_sided else 1))
+            )
+        return dataclasses.replace(
+            mat,
+            emission=clamp_color(L, hi=np.inf),
+            extra={**mat.extra, "area_light": True, "emission_two_sided": two_sided},
+        )
 
     def _add_mesh(self, shape: ShapeData, mat: Material, world_from_object: np.ndarray, reverse: bool) -> int:
-        faces = orient_faces(shape.vertices, shape.faces, shape.normals, world_from_object,
-                             reverse ^ is_mirror(world_from_object))
-        mesh = Mesh(shape.vertices, faces, material=mat, normals=shape.normals, uvs=shape.uvs, name=shape.name,
-                    transform=world_from_object)
+        faces = orient_faces(
+            shape.vertices,
+            shape.faces,
+            shape.normals,
+            world_from_object,
+            reverse ^ is_mirror(world_from_object),
+        )
+        mesh = Mesh(
+            shape.vertices,
+            faces,
+            material=mat,
+            normals=shape.normals,
+            uvs=shape.uvs,
+            name=shape.name,
+            transform=world_from_object,
+        )
         return self.scene.add(mesh)
 
     def _shape_data(self, d: Directive, p: Params) -> ShapeData | None:
@@ -619,7 +674,7 @@ class PbrtBuilder:
         if kind == "plymesh":
             fn = p.string("filename")
             if fn is None:
-                raise fail(self.path, f"line {d.line}: plymesh without \"string filename\"")
+                raise fail(self.path, f'line {d.line}: plymesh without "string filename"')
             f = self.base / fn
             if not f.is_file():
                 raise fail(self.path, f"line {d.line}: plymesh file {fn!r} not found (looked in {self.base})")
@@ -635,20 +690,24 @@ class PbrtBuilder:
         if kind in ("trianglemesh", "bilinearmesh"):
             P = p.floats("P")
             if P is None or P.size % 3 or P.size == 0:
-                raise fail(self.path, f"line {d.line}: {kind} needs \"point3 P\" with 3 numbers per vertex")
+                raise fail(self.path, f'line {d.line}: {kind} needs "point3 P" with 3 numbers per vertex')
             P = P.reshape(-1, 3)
             idx = p.floats("indices")
             per = 3 if kind == "trianglemesh" else 4
             if idx is None:
                 if len(P) != per:
-                    raise fail(self.path, f"line {d.line}: {kind} without indices must have exactly {per} vertices")
+                    raise fail(
+                        self.path, f"line {d.line}: {kind} without indices must have exactly {per} vertices"
+                    )
                 idx = np.arange(per, dtype=np.float64)
             if idx.size % per or np.any(idx != np.round(idx)):
                 raise fail(self.path, f"line {d.line}: {kind} indices must be integers, {per} per face")
             idx = idx.astype(np.int64).reshape(-1, per)
             if idx.size and (idx.min() < 0 or idx.max() >= len(P)):
-                raise fail(self.path, f"line {d.line}: {kind} index {int(idx.max())} out of range "
-                                      f"({len(P)} vertices)")
+                raise fail(
+                    self.path,
+                    f"line {d.line}: {kind} index {int(idx.max())} out of range ({len(P)} vertices)",
+                )
             if per == 4:  # bilinear patch p00 p10 p01 p11 -> (p00, p10, p11), (p00, p11, p01)
                 idx = np.concatenate([idx[:, [0, 1, 3]], idx[:, [0, 3, 2]]])
             N = p.floats("N")
@@ -732,8 +791,12 @@ def tessellate(kind: str, p: Params, name: str) -> ShapeData:
         i, j = np.meshgrid(np.arange(npol), np.arange(na), indexing="ij")
         a = i * (na + 1) + j
         b, c, dd = a + 1, a + na + 1, a + na + 2
-        faces = np.concatenate([np.stack([a, c, dd], -1).reshape(-1, 3), np.stack([a, dd, b], -1).reshape(-1, 3)])
-        area = np.linalg.norm(np.cross(n[faces[:, 1]] - n[faces[:, 0]], n[faces[:, 2]] - n[faces[:, 0]]), axis=1)
+        faces = np.concatenate(
+            [np.stack([a, c, dd], -1).reshape(-1, 3), np.stack([a, dd, b], -1).reshape(-1, 3)]
+        )
+        area = np.linalg.norm(
+            np.cross(n[faces[:, 1]] - n[faces[:, 0]], n[faces[:, 2]] - n[faces[:, 0]]), axis=1
+        )
         faces = faces[area > 1e-12]  # drop the degenerate pole triangles
         return ShapeData(n * r, faces, n, uv, name)
     h = p.float("height", 0.0)
@@ -752,4 +815,4 @@ def load_pbrt(path: Path) -> Scene:
     return builder.run(directives)
 
 
-__all__ = ["load_pbrt", "pbrt_fov_to_vertical", "orient_faces", "tessellate"]
+__all__ = ["load_pbrt", "orient_faces", "pbrt_fov_to_vertical", "tessellate"]

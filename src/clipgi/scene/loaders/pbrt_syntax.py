@@ -14,33 +14,81 @@ from pathlib import Path
 
 from .common import fail, warn
 
-_TOKEN = re.compile(r"""
+_TOKEN = re.compile(
+    r"""
     (?P<ws>\s+) | (?P<comment>\#[^\n]*) |
     (?P<str>"(?:[^"\\\n]|\\.)*") |
     (?P<num>[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?![A-Za-z_])) |
     (?P<open>\[) | (?P<close>\]) |
     (?P<word>[A-Za-z_][A-Za-z0-9_]*)
-""", re.VERBOSE)
+""",
+    re.VERBOSE,
+)
 
-PARAM_TYPES = ("integer", "float", "point2", "vector2", "point3", "vector3", "normal3", "normal", "point",
-               "vector", "color", "rgb", "spectrum", "blackbody", "bool", "string", "texture")
+PARAM_TYPES = (
+    "integer",
+    "float",
+    "point2",
+    "vector2",
+    "point3",
+    "vector3",
+    "normal3",
+    "normal",
+    "point",
+    "vector",
+    "color",
+    "rgb",
+    "spectrum",
+    "blackbody",
+    "bool",
+    "string",
+    "texture",
+)
 
 # Positional arguments per directive: a string of 's' (string), 'n' (number), 'w' (bare word); a number
 # group 'N16' means 16 numbers, optionally bracketed. True in the second slot = a parameter list follows.
 DIRECTIVES: dict[str, tuple[str, bool]] = {
-    "WorldBegin": ("", False), "WorldEnd": ("", False), "AttributeBegin": ("", False),
-    "AttributeEnd": ("", False), "TransformBegin": ("", False), "TransformEnd": ("", False),
-    "ObjectEnd": ("", False), "ReverseOrientation": ("", False), "Identity": ("", False),
-    "Transform": ("N16", False), "ConcatTransform": ("N16", False), "Translate": ("N3", False),
-    "Scale": ("N3", False), "Rotate": ("N4", False), "LookAt": ("N9", False), "TransformTimes": ("N2", False),
-    "ActiveTransform": ("w", False), "CoordinateSystem": ("s", False), "CoordSysTransform": ("s", False),
-    "Camera": ("s", True), "Film": ("s", True), "Sampler": ("s", True), "Integrator": ("s", True),
-    "PixelFilter": ("s", True), "Accelerator": ("s", True), "ColorSpace": ("s", False),
-    "Option": ("", True), "MakeNamedMedium": ("s", True), "MediumInterface": ("S", False),
-    "Texture": ("sss", True), "Material": ("s", True), "MakeNamedMaterial": ("s", True),
-    "NamedMaterial": ("s", False), "LightSource": ("s", True), "AreaLightSource": ("s", True),
-    "Shape": ("s", True), "ObjectBegin": ("s", False), "ObjectInstance": ("s", False),
-    "Attribute": ("s", True), "Include": ("s", False), "Import": ("s", False),
+    "WorldBegin": ("", False),
+    "WorldEnd": ("", False),
+    "AttributeBegin": ("", False),
+    "AttributeEnd": ("", False),
+    "TransformBegin": ("", False),
+    "TransformEnd": ("", False),
+    "ObjectEnd": ("", False),
+    "ReverseOrientation": ("", False),
+    "Identity": ("", False),
+    "Transform": ("N16", False),
+    "ConcatTransform": ("N16", False),
+    "Translate": ("N3", False),
+    "Scale": ("N3", False),
+    "Rotate": ("N4", False),
+    "LookAt": ("N9", False),
+    "TransformTimes": ("N2", False),
+    "ActiveTransform": ("w", False),
+    "CoordinateSystem": ("s", False),
+    "CoordSysTransform": ("s", False),
+    "Camera": ("s", True),
+    "Film": ("s", True),
+    "Sampler": ("s", True),
+    "Integrator": ("s", True),
+    "PixelFilter": ("s", True),
+    "Accelerator": ("s", True),
+    "ColorSpace": ("s", False),
+    "Option": ("", True),
+    "MakeNamedMedium": ("s", True),
+    "MediumInterface": ("S", False),
+    "Texture": ("sss", True),
+    "Material": ("s", True),
+    "MakeNamedMaterial": ("s", True),
+    "NamedMaterial": ("s", False),
+    "LightSource": ("s", True),
+    "AreaLightSource": ("s", True),
+    "Shape": ("s", True),
+    "ObjectBegin": ("s", False),
+    "ObjectInstance": ("s", False),
+    "Attribute": ("s", True),
+    "Include": ("s", False),
+    "Import": ("s", False),
 }
 
 
@@ -119,8 +167,8 @@ def _numbers(path, toks, i, count, name, line):
     if i < len(toks) and toks[i].kind == "[":
         vals, j = _value(path, toks, i)
     else:
-        vals, j = [t.value for t in toks[i:i + count]], i + count
-        if any(t.kind != "num" for t in toks[i:i + count]):
+        vals, j = [t.value for t in toks[i : i + count]], i + count
+        if any(t.kind != "num" for t in toks[i : i + count]):
             raise fail(path, f"line {line}: {name} needs {count} numbers")
     if len(vals) != count or not all(isinstance(v, float) for v in vals):
         raise fail(path, f"line {line}: {name} needs {count} numbers, got {len(vals)}")
@@ -135,7 +183,9 @@ def parse(path, text: str) -> list[Directive]:
     while i < len(toks):
         t = toks[i]
         if t.kind != "word":
-            raise fail(path, f"line {t.line}: expected a directive, got {t.value if t.kind != '[' else '['!r}")
+            raise fail(
+                path, f"line {t.line}: expected a directive, got {t.value if t.kind != '[' else '['!r}"
+            )
         name = t.value
         i += 1
         if name not in DIRECTIVES:
@@ -163,8 +213,11 @@ def parse(path, text: str) -> list[Directive]:
             while i < len(toks) and toks[i].kind == "str":
                 decl = toks[i].value.split()
                 if len(decl) != 2:
-                    raise fail(path, f"line {toks[i].line}: bad parameter declaration {toks[i].value!r} "
-                                     "(expected \"type name\")")
+                    raise fail(
+                        path,
+                        f"line {toks[i].line}: bad parameter declaration {toks[i].value!r} "
+                        '(expected "type name")',
+                    )
                 ptype, pname = decl
                 vals, i = _value(path, toks, i + 1)
                 if ptype not in PARAM_TYPES:

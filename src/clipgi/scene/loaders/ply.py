@@ -65,8 +65,11 @@ def _columns(vdata) -> dict[str, np.ndarray]:
     if vdata is None:
         return {}
     if isinstance(vdata, dict):  # ascii: name -> (N, 1) arrays
-        return {k: np.asarray(v).reshape(-1) for k, v in vdata.items() if np.asarray(v).ndim <= 2
-                and np.asarray(v).size == len(np.asarray(v))}
+        return {
+            k: np.asarray(v).reshape(-1)
+            for k, v in vdata.items()
+            if np.asarray(v).ndim <= 2 and np.asarray(v).size == len(np.asarray(v))
+        }
     names = getattr(getattr(vdata, "dtype", None), "names", None) or ()
     return {k: np.asarray(vdata[k]).reshape(-1) for k in names if np.asarray(vdata[k]).ndim == 1}
 
@@ -77,7 +80,12 @@ def load_ply(path: Path) -> Scene:
     if len(d["faces"]) == 0:
         raise fail(path, "PLY has no faces")
     scene = Scene(path.stem)
-    mat = Material(name=path.stem, base_color=d["color"] if d["color"] is not None else (0.8, 0.8, 0.8),
-                   extra={"vertex_colors": d["color"] is not None})
-    scene.add(Mesh(d["vertices"], d["faces"], material=mat, normals=d["normals"], uvs=d["uvs"], name=path.stem))
+    mat = Material(
+        name=path.stem,
+        base_color=d["color"] if d["color"] is not None else (0.8, 0.8, 0.8),
+        extra={"vertex_colors": d["color"] is not None},
+    )
+    scene.add(
+        Mesh(d["vertices"], d["faces"], material=mat, normals=d["normals"], uvs=d["uvs"], name=path.stem)
+    )
     return scene
