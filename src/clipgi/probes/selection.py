@@ -1,0 +1,216 @@
+"""Choosing which probes to trace this frame (seed: "computation loop", "computation queues"; notes
+"Choosing probes").
+
+Candidates (one numba pass over every probe, ``classify_probes``):
+- inside the camera frustum grown by the probe's reach r = sqrt(3) h_c (the sampler filters probes up to one
+  cell from a shaded point), near plane included, far plane ignored (the cascades bound the distance);
+- not occluded, when a depth buffer (H, W) of view depth (distance along the view axis, inf = background)
+  is given: the probe is projected and compared with the farthest depth in its footprint (a 5 x 5 grid of
+  taps over the projected reach, at most FOOTPRINT_MAX_PX pixels); it is occluded when it lies more than
+  config.probe_occlusion_cells probe cells behind it, so probes at and just behind visible surfaces (the
+  scene-intersecting ones) stay candidates. Off-screen parts of the grown frustum count as visible;
+- not converged (WEIGHT_CONVERGED is skipped).
+
+Queues (the seed's three): 0 initial = never computed or only copied (WEIGHT_EMPTY / WEIGHT_COPIED; the seed:
+"relit as soon as they get visible"); 1 intersecting = the probe's cell holds geometry (probes.intersect),
+buried probes too (re-checked now and then, at the lowest priority w = 1, because geometry may move);
+2 free = the rest. A candidate with convergence w = weight / 255 at distance dist from the camera, in a
+cascade of box size B (its largest extent), is picked when
+
+    rand * (1 - (1 - w)^2) * saturate((1 + dist) / B) <= p[queue]
+
+so less converged and nearer probes are favoured. Of the picked, at most the queue's limit are kept (smallest
+left-hand side first, nearer first on ties); p[queue] then moves toward the value that would have picked
+the limit: p *= clamp(limit / picked, 1/4, 4), within [P_MIN, 1]. Finally the frame's ray budget
+(config.ray_budget) is applied in priority order initial > intersecting > free, trimming the lower-priority
+queues first (each keeps its most urgent probes).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .._jit import pjit, prange
+from .addressing import probe_world_cell, voxel_kernel_args
+from .intersect import probe_intersects
+from .volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
+
+QUEUE_INITIAL, QUEUE_INTERSECTING, QUEUE_FREE = 0, 1, 2
+QUEUE_NAMES = ("initial", "intersecting", "free")
+QUEUE_NONE = -1
+FOOTPRINT_TAPS = 5  # taps per axis over a probe's projected reach in the depth buffer
+FOOTPRINT_MAX_PX = 32.0  # largest footprint radius sampled, pixels
+P_INIT = 1.0  # first frame: everything may be picked, the limit keeps the most urgent
+P_MIN = 1e-6
+P_STEP_MAX = 4.0  # p changes at most 4x per frame
+
+
+@dataclass
+class SelectionState:
+    """Per-queue selection thresholds p (adapted every frame) and a frame counter."""
+
+    p: np.ndarray = field(default_factory=lambda: np.full(3, P_INIT))
+    frame: int = 0
+
+
+@dataclass
+class ProbeSelection:
+    """Probes chosen this frame: per queue an (N, 4) int64 array of storage ids (cascade, sx, sy, sz),
+    most urgent first; the rays per probe of each queue; and statistics."""
+
+    queues: tuple[np.ndarray, np.ndarray, np.ndarray]
+    rays: tuple[int, int, int]
+    stats: dict
+
+    @property
+    def total_rays(self) -> int:
+        return int(sum(len(q) * r for q, r in zip(self.queues, self.rays)))
+
+
+@pjit
+def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view, tan_x,
+                    tan_y, near, cam, depth, occlusion_cells, queue_out, score_out, dist_out):
+    """Per probe: queue (QUEUE_* or -1 when not a candidate), score (1 - (1 - w)^2) saturate((1 + dist)/B)
+    and distance to the camera (see module docstring)."""
+    n_c = weight.shape[0]
+    px, py, pz = weight.shape[1], weight.shape[2], weight.shape[3]
+    dh, dw = depth.shape[0], depth.shape[1]
+    inv_x = 1.0 / math.sqrt(1.0 + tan_x * tan_x)
+    inv_y = 1.0 / math.sqrt(1.0 + tan_y * tan_y)
+    for k in prange(n_c * px):
+        c = k // px
+        sx = k % px
+        h = p_cell_sizes[c]
+        reach = math.sqrt(3.0) * h
+        box = max(p_res[0], max(p_res[1], p_res[2])) * h
+        for sy in range(py):
+            for sz in range(pz):
+                queue_out[c, sx, sy, sz] = QUEUE_NONE
+                w8 = weight[c, sx, sy, sz]
+                if w8 == WEIGHT_CONVERGED:
+                    continue
+                wx, wy, wz = probe_world_cell(c, sx, sy, sz, p_origins, p_res)
+                x, y, z = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
+                xc = view[0, 0] * x + view[0, 1] * y + view[0, 2] * z + view[0, 3]
+                yc = view[1, 0] * x + view[1, 1] * y + view[1, 2] * z + view[1, 3]
+                zd = -(view[2, 0] * x + view[2, 1] * y + view[2, 2] * z + view[2, 3])  # view depth
+                if zd < near - reach:
+                    continue
+                if (xc - tan_x * zd) * inv_x > reach or (-xc - tan_x * zd) * inv_x > reach:
+                    continue
+                if (yc - tan_y * zd) * inv_y > reach or (-yc - tan_y * zd) * inv_y > reach:
+                    continue
+                if dh > 0 and zd > near:
+                    col = (xc / (zd * tan_x) + 1.0) * 0.5 * dw
+                    row = (1.0 - yc / (zd * tan_y)) * 0.5 * dh
+                    if 0.0 <= col < dw and 0.0 <= row < dh:
+                        rad = min(reach / (zd * tan_y) * 0.5 * dh, FOOTPRINT_MAX_PX)
+                        far = 0.0
+                        for a in range(FOOTPRINT_TAPS):
+                            rr = int(min(max(row + rad * (2.0 * a / (FOOTPRINT_TAPS - 1) - 1.0), 0.0), dh - 1.0))
+                            for b in range(FOOTPRINT_TAPS):
+                                cc = int(min(max(col + rad * (2.0 * b / (FOOTPRINT_TAPS - 1) - 1.0), 0.0),
+                                             dw - 1.0))
+                                d = depth[rr, cc]
+                                if not (d > 0.0) or d == np.inf:  # background / invalid: sees past
+                                    far = np.inf
+                                elif d > far:
+                                    far = d
+                        if zd > far + occlusion_cells * h:
+                            continue
+                dx, dy, dz = x - cam[0], y - cam[1], z - cam[2]
+                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if w8 == WEIGHT_EMPTY or w8 == WEIGHT_COPIED:
+                    q = QUEUE_INITIAL
+                    w = w8 / 255.0
+                elif w8 == WEIGHT_BURIED:
+                    q = QUEUE_INTERSECTING
+                    w = 1.0
+                else:
+                    w = w8 / 255.0
+                    if probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res):
+                        q = QUEUE_INTERSECTING
+                    else:
+                        q = QUEUE_FREE
+                queue_out[c, sx, sy, sz] = q
+                score_out[c, sx, sy, sz] = (1.0 - (1.0 - w) * (1.0 - w)) * min((1.0 + dist) / box, 1.0)
+                dist_out[c, sx, sy, sz] = dist
+
+
+def _camera_args(camera):
+    try:
+        view = np.ascontiguousarray(camera.camera_from_world, dtype=np.float64)
+        proj = np.asarray(camera.clip_from_camera, dtype=np.float64)
+        near = float(camera.near)
+    except AttributeError:
+        raise ValueError("camera must be a clipgi Camera (camera_from_world, clip_from_camera, near)") from None
+    if view.shape != (4, 4) or proj.shape != (4, 4) or proj[0, 0] <= 0 or proj[1, 1] <= 0:
+        raise ValueError("camera matrices must be 4x4 with a perspective projection")
+    cam = np.linalg.inv(view)[:3, 3].copy()
+    return view, 1.0 / proj[0, 0], 1.0 / proj[1, 1], near, cam
+
+
+def candidate_map(volume, voxels, camera, depth=None, config=None):
+    """(queue (C,px,py,pz) int8, score float32, dist float32) of every probe -- the classification pass."""
+    cfg = volume.config if config is None else config
+    _, alpha, v_origins, v_cell_sizes, v_res = voxel_kernel_args(voxels)
+    view, tan_x, tan_y, near, cam = _camera_args(camera)
+    if depth is None:
+        d = np.zeros((0, 0), np.float32)
+    else:
+        d = np.ascontiguousarray(depth, dtype=np.float32)
+        if d.ndim != 2 or d.size == 0:
+            raise ValueError(f"depth must be an (H, W) view-depth buffer, got shape {d.shape}")
+    p_origins, p_cell_sizes, p_res = volume.clipmap.kernel_args()
+    shape = volume.weight.shape
+    queue = np.empty(shape, np.int8)
+    score = np.zeros(shape, np.float32)
+    dist = np.zeros(shape, np.float32)
+    classify_probes(volume.weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view,
+                    tan_x, tan_y, near, cam, d, float(cfg.probe_occlusion_cells), queue, score, dist)
+    return queue, score, dist
+
+
+def select_probes(volume, voxels, camera, depth, config, rng: np.random.Generator,
+                  state: SelectionState) -> ProbeSelection:
+    """This frame's probes per queue (see module docstring); updates ``state.p`` in place."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator (seeded, for reproducible selection)")
+    if not isinstance(state, SelectionState):
+        raise ValueError("state must be a SelectionState")
+    queue, score, dist = candidate_map(volume, voxels, camera, depth, config)
+    flat_q = queue.reshape(-1)
+    cand = np.flatnonzero(flat_q >= 0)
+    keys_all = rng.random(len(cand)) * score.reshape(-1)[cand]
+    limits = (config.queue_initial, config.queue_intersecting, config.queue_free)
+    rays = (int(config.rays_initial), int(config.rays_intersecting), int(config.rays_free))
+    chosen, stats = [], {"candidates": [], "picked": [], "selected": [], "p": []}
+    for q in range(3):
+        m = flat_q[cand] == q
+        idx, keys = cand[m], keys_all[m]
+        picked = keys <= state.p[q]
+        idx, keys = idx[picked], keys[picked]
+        order = np.lexsort((dist.reshape(-1)[idx], keys))  # most urgent first, nearer first on ties
+        idx = idx[order[:max(int(limits[q]), 0)]]
+        stats["candidates"].append(int(m.sum()))
+        stats["picked"].append(int(picked.sum()))
+        stats["p"].append(float(state.p[q]))
+        factor = min(max(limits[q] / max(int(picked.sum()), 1), 1.0 / P_STEP_MAX), P_STEP_MAX)
+        state.p[q] = min(max(state.p[q] * factor, P_MIN), 1.0)
+        chosen.append(idx)
+    remaining = int(config.ray_budget)  # priority order: initial, intersecting, free
+    for q in range(3):
+        n = min(len(chosen[q]), max(remaining, 0) // max(rays[q], 1))
+        chosen[q] = chosen[q][:n]
+        remaining -= n * rays[q]
+    shape = queue.shape
+    out = []
+    for q in range(3):
+        c, sx, sy, sz = np.unravel_index(chosen[q], shape)
+        out.append(np.stack([c, sx, sy, sz], axis=1).astype(np.int64))
+        stats["selected"].append(len(chosen[q]))
+    state.frame += 1
+    return ProbeSelection(tuple(out), rays, stats)

@@ -1,0 +1,205 @@
+"""Per-frame probe selection: frustum / occlusion culling, queues, ray budget, bias toward near and
+unconverged probes; and the per-frame update_probes step."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from probe_fixtures import fill_cells, make_world, small_config
+from probe_fixtures import probe_intersects as probe_intersects_ref
+
+from clipgi.probes.frame import update_probes
+from clipgi.probes.selection import (QUEUE_FREE, QUEUE_INITIAL, QUEUE_INTERSECTING, SelectionState,
+                                     candidate_map, select_probes)
+from clipgi.probes.volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
+from clipgi.scene.camera import Camera
+from clipgi.scene.lights import UniformSky
+from clipgi.trace.sky import sky_arrays
+
+CAM = Camera((0.1, 0.3, 0.2), (0.1, 0.3, -5.0), fov_deg=60, width=64, height=36)
+
+
+def classify_probes(irr, voxels, camera, depth, occlusion_cells):
+    """NumPy reference of the classification pass (no depth footprint: depth=None only)."""
+    assert depth is None
+    o, h, r = irr.clipmap.kernel_args()
+    queue = np.full(irr.weight.shape, -1, np.int8)
+    score = np.zeros(irr.weight.shape)
+    view, proj = camera.camera_from_world, camera.clip_from_camera
+    tx, ty = 1 / proj[0, 0], 1 / proj[1, 1]
+    for idx in np.ndindex(irr.weight.shape):
+        c, s = idx[0], np.array(idx[1:])
+        w8 = irr.weight[idx]
+        if w8 == WEIGHT_CONVERGED:
+            continue
+        wc = o[c] + np.mod(s - o[c], r)
+        p = (wc + 0.5) * h[c]
+        reach = math.sqrt(3) * h[c]
+        x, y, zc = (view @ np.append(p, 1.0))[:3]
+        z = -zc
+        if z < camera.near - reach:
+            continue
+        if max((x - tx * z), (-x - tx * z)) / math.hypot(1, tx) > reach:
+            continue
+        if max((y - ty * z), (-y - ty * z)) / math.hypot(1, ty) > reach:
+            continue
+        if w8 in (WEIGHT_EMPTY, WEIGHT_COPIED):
+            q, w = QUEUE_INITIAL, w8 / 255
+        elif w8 == WEIGHT_BURIED:
+            q, w = QUEUE_INTERSECTING, 1.0
+        else:
+            w = w8 / 255
+            q = QUEUE_INTERSECTING if probe_intersects_ref(c, wc, h, voxels[1], *voxels[2:]) else QUEUE_FREE
+        queue[idx] = q
+        dist = np.linalg.norm(p - camera.position)
+        score[idx] = (1 - (1 - w) ** 2) * min((1 + dist) / (r.max() * h[c]), 1)
+    return queue, score
+
+
+def world(seed=0):
+    rng = np.random.default_rng(seed)
+    cfg = small_config(queue_initial=40, queue_intersecting=12, queue_free=6, rays_initial=64,
+                       rays_intersecting=256, rays_free=256, ray_budget=10_000)
+    irr, voxels, vclip = make_world(cfg, center=CAM.position)
+    fill_cells(voxels, vclip, lambda p: p[..., 1] < -0.4, (0.3, 0.3, 0.3))
+    irr.weight[...] = rng.choice([WEIGHT_EMPTY, WEIGHT_COPIED, 3, 50, 150, 250, WEIGHT_CONVERGED, WEIGHT_BURIED],
+                                 irr.weight.shape)
+    return cfg, irr, voxels
+
+
+def test_classification_matches_reference():
+    cfg, irr, voxels = world()
+    queue, score, _ = candidate_map(irr, voxels, CAM, None, cfg)
+    q_ref, s_ref = classify_probes(irr, voxels, CAM, None, cfg.probe_occlusion_cells)
+    print(f"candidates per queue: {[int((queue == q).sum()) for q in range(3)]} of {queue.size}")
+    assert np.array_equal(queue, q_ref)
+    m = queue >= 0
+    np.testing.assert_allclose(score[m], s_ref[m], rtol=1e-6)
+    assert 0 < m.sum() < queue.size  # the frustum culls
+    assert not np.any(m[irr.weight == WEIGHT_CONVERGED])
+
+
+def selected_positions(irr, ids):
+    o, h, r = irr.clipmap.kernel_args()
+    c = ids[:, 0]
+    return (o[c] + np.mod(ids[:, 1:] - o[c], r) + 0.5) * h[c][:, None]
+
+
+def test_selection_respects_frustum_queues_budget_and_is_reproducible():
+    cfg, irr, voxels = world()
+    a = select_probes(irr, voxels, CAM, None, cfg, np.random.default_rng(42), SelectionState())
+    b = select_probes(irr, voxels, CAM, None, cfg, np.random.default_rng(42), SelectionState())
+    for qa, qb in zip(a.queues, b.queues):
+        assert np.array_equal(qa, qb)
+    print(f"selection stats {a.stats}, rays {a.total_rays}")
+    limits = (cfg.queue_initial, cfg.queue_intersecting, cfg.queue_free)
+    queue, _, _ = candidate_map(irr, voxels, CAM, None, cfg)
+    for q, ids in enumerate(a.queues):
+        assert len(ids) <= limits[q]
+        assert np.all(queue[ids[:, 0], ids[:, 1], ids[:, 2], ids[:, 3]] == q)  # only candidates of that queue
+        assert np.all(irr.weight[ids[:, 0], ids[:, 1], ids[:, 2], ids[:, 3]] != WEIGHT_CONVERGED)
+    assert a.total_rays <= cfg.ray_budget
+    # every selected probe is within the probe reach of the view frustum (in front of the camera)
+    p = selected_positions(irr, np.concatenate(a.queues))
+    zc = (CAM.camera_from_world @ np.c_[p, np.ones(len(p))].T)[2]
+    assert np.all(-zc > -math.sqrt(3) * cfg.probe_cell_size * 3)
+    # budget trimming: lower-priority queues first
+    tight = cfg.with_overrides(ray_budget=40 * 64 + 3 * 256)
+    t = select_probes(irr, voxels, CAM, None, tight, np.random.default_rng(42), SelectionState())
+    assert [len(x) for x in t.queues] == [40, 3, 0] and t.total_rays <= tight.ray_budget
+
+
+def test_converged_probes_are_never_chosen():
+    cfg, irr, voxels = world()
+    irr.weight[...] = WEIGHT_CONVERGED
+    irr.weight[0, 3, 1, 0] = 100
+    st = SelectionState()
+    for f in range(5):
+        s = select_probes(irr, voxels, CAM, None, cfg, np.random.default_rng(f), st)
+        allq = np.concatenate(s.queues)
+        assert len(allq) <= 1
+        if len(allq):
+            assert allq[0].tolist() == [0, 3, 1, 0]
+
+
+def _draw(irr, voxels, cfg, rng, frames=30):
+    st = SelectionState()
+    picked = []
+    for _ in range(frames):
+        picked.append(select_probes(irr, voxels, CAM, None, cfg, rng, st).queues[QUEUE_FREE])
+    return np.concatenate(picked), st
+
+
+def test_nearer_and_less_converged_are_favoured():
+    cfg, irr, voxels = world()
+    rng = np.random.default_rng(9)
+    voxels[1][...] = 0  # everything is free space: one queue
+    cfg = cfg.with_overrides(queue_free=20, ray_budget=10**9)
+    # (a) convergence: half the probes at w = 20/255, half at 240/255, same distances
+    irr.weight[...] = rng.choice([20, 240], irr.weight.shape)
+    queue, _, dist = candidate_map(irr, voxels, CAM, None, cfg)
+    cand = queue == QUEUE_FREE
+    ids, st = _draw(irr, voxels, cfg, rng)
+    frac_low = np.mean(irr.weight[tuple(ids.T)] == 20)
+    base_low = np.mean(irr.weight[cand] == 20)
+    # 600 draws: a binomial share's standard error is <= 0.5 / sqrt(600) = 0.02; demand 10 of them
+    print(f"share of unconverged among selected {frac_low:.2f} vs candidates {base_low:.2f}; p={st.p}")
+    assert frac_low > base_low + 0.2
+    assert 0 < st.p[QUEUE_FREE] < 1  # p adapted toward the limit
+    # (b) distance: equal weights; the distance factor saturate((1 + dist) / B) of picked probes is smaller
+    irr.weight[...] = 100
+    o, h, r = irr.clipmap.kernel_args()
+    box = (r.max() * h)[:, None, None, None]
+    factor = np.minimum((1 + dist) / box, 1.0)
+    ids, _ = _draw(irr, voxels, cfg, rng)
+    f_sel, f_cand = factor[tuple(ids.T)].mean(), factor[cand].mean()
+    sd = factor[cand].std() / math.sqrt(len(ids))
+    print(f"distance factor: picked {f_sel:.3f} vs candidates {f_cand:.3f} (sd of a random pick {sd:.3f})")
+    assert f_sel < f_cand - 5 * sd
+
+
+def test_depth_buffer_occludes_probes_behind_a_wall():
+    cfg, irr, voxels = world()
+    irr.weight[...] = 100
+    depth = np.full((CAM.height, CAM.width), 1.0, np.float32)  # a wall 1 m in front of the camera
+    q_open, _, _ = candidate_map(irr, voxels, CAM, None, cfg)
+    q_wall, _, dist = candidate_map(irr, voxels, CAM, depth, cfg)
+    o, h, r = irr.clipmap.kernel_args()
+    p = np.stack(np.meshgrid(*[np.arange(n) for n in irr.weight.shape[1:]], indexing="ij"), -1)
+    kept = (q_wall >= 0)
+    assert kept.sum() < (q_open >= 0).sum()
+    # every kept on-screen probe is within 1 m + 2 cells (+ its reach) of the camera plane
+    for c in range(irr.weight.shape[0]):
+        w = o[c] + np.mod(p - o[c], r)
+        pos = (w + 0.5) * h[c]
+        zd = -(np.einsum("ij,...j->...i", CAM.camera_from_world[:3, :3], pos) + CAM.camera_from_world[:3, 3])[..., 2]
+        assert np.all(zd[kept[c]] <= 1.0 + cfg.probe_occlusion_cells * h[c] + 1e-9)
+    # background (inf) sees past everything: same as no depth buffer
+    q_inf, _, _ = candidate_map(irr, voxels, CAM, np.full_like(depth, np.inf), cfg)
+    assert np.array_equal(q_inf, q_open)
+
+
+def test_update_probes_frame_step():
+    cfg, irr, voxels = world()
+    sky_map, sky_cube = sky_arrays(UniformSky((1.0, 1.0, 1.0)))
+    st = SelectionState()
+    rng = np.random.default_rng(0)
+    stats = update_probes(irr, voxels, CAM, None, sky_map, sky_cube, cfg, rng, st)
+    print(f"update_probes: {stats['probes']} rays {stats['rays']} ms {stats['ms']}")
+    assert stats["rays"] <= cfg.ray_budget
+    assert sum(stats["probes"].values()) > 0
+    assert set(stats["ms"]) == {"select", "trace_initial", "trace_intersecting", "trace_free"}
+    with pytest.raises(ValueError, match="state"):
+        update_probes(irr, voxels, CAM, None, sky_map, sky_cube, cfg, rng, None)
+
+
+def test_bad_arguments():
+    cfg, irr, voxels = world()
+    with pytest.raises(ValueError, match="rng"):
+        select_probes(irr, voxels, CAM, None, cfg, 5, SelectionState())
+    with pytest.raises(ValueError, match="depth"):
+        candidate_map(irr, voxels, CAM, np.zeros(5), cfg)
+    with pytest.raises(ValueError, match="camera"):
+        candidate_map(irr, voxels, object(), None, cfg)
