@@ -11,12 +11,11 @@ from clipgi.clipmap import Clipmap
 from clipgi.config import preset
 from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_STEP_VOXELS, alpha_threshold8
-from clipgi.probes.volume import (WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID,
-                                  IrradianceVolume)
+from clipgi.probes.volume import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID, IrradianceVolume
 from clipgi.trace.directions import face_weights, ray_directions
 from clipgi.trace.voxel_march import march_rays
 
-SMALL = dict(probe_resolution=(8, 4, 8), probe_cascades=2, voxel_resolution=(16, 8, 16), voxel_cascades=3)
+SMALL = {"probe_resolution": (8, 4, 8), "probe_cascades": 2, "voxel_resolution": (16, 8, 16), "voxel_cascades": 3}
 
 
 def small_config(**kw):
@@ -106,7 +105,7 @@ def blend_probe(old_faces_u32, traced, tag, blend_min, blend_extra, floor):
     k = blend_min + blend_extra / (1 + tag)
     d = np.mean(np.abs(traced - old)) / max(np.mean((traced + old) / 2), floor)
     w = min(max(1 + 1.51 / 255 - d, 3.2 / 255), 1.0)
-    stored = int(math.floor(w * 255 + 0.5))
+    stored = math.floor(w * 255 + 0.5)
     return encode_rgb9e5_array(old + k * (traced - old)), (253 if stored == 254 else stored)
 
 

@@ -7,8 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from clipgi.trace.directions import (cluster_order, face_weights, fibonacci_sphere, random_rotation,
-                                     ray_directions)
+from clipgi.trace.directions import (
+    cluster_order,
+    face_weights,
+    fibonacci_sphere,
+    random_rotation,
+    ray_directions,
+)
 from clipgi.trace.sky import FACE_AXES
 
 

@@ -12,8 +12,13 @@ from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.addressing import probe_ids_in_box
 from clipgi.probes.init import COPY_MIN_WEIGHT, copy_probes_from_coarser, init_new_probes
 from clipgi.probes.intersect import probes_intersect
-from clipgi.probes.volume import (WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST,
-                                  WEIGHT_VALID)
+from clipgi.probes.volume import (
+    WEIGHT_BURIED,
+    WEIGHT_COPIED,
+    WEIGHT_EMPTY,
+    WEIGHT_FIRST_RAYCAST,
+    WEIGHT_VALID,
+)
 from clipgi.scene.lights import UniformSky
 from clipgi.trace.sky import sky_arrays
 
@@ -68,7 +73,9 @@ def test_copy_reproduces_a_linear_field():
     coarse = ids_of(irr, 1)
     p = positions(irr, coarse)
     grad = np.random.default_rng(1).uniform(0.05, 0.3, (6, 3, 3))
-    field = lambda q: 5.0 + np.einsum("fck,nk->nfc", grad, q)  # noqa: E731  positive over the volume
+    def field(q):  # positive over the volume
+        return 5.0 + np.einsum("fck,nk->nfc", grad, q)
+
     irr.faces[1, coarse[:, 1], coarse[:, 2], coarse[:, 3]] = encode_rgb9e5_array(field(p))
     irr.weight[1] = WEIGHT_VALID
     fine = ids_of(irr, 0)
@@ -107,7 +114,7 @@ def test_copy_matches_reference_with_holes_and_sky_fallback():
 def test_intersect_matches_reference():
     rng = np.random.default_rng(2)
     cfg = small_config()
-    irr, voxels, vclip = make_world(cfg, center=(0.5, -0.2, 0.9))
+    irr, voxels, _ = make_world(cfg, center=(0.5, -0.2, 0.9))
     al = voxels[1]
     al[...] = np.where(rng.random(al.shape) < 0.01, rng.integers(1, 256, al.shape), 0).astype(np.uint8)
     ids = np.concatenate([ids_of(irr, 0), ids_of(irr, 1)])

@@ -11,8 +11,14 @@ from probe_fixtures import fill_cells, make_world, small_config
 from probe_fixtures import probe_intersects as probe_intersects_ref
 
 from clipgi.probes.frame import update_probes
-from clipgi.probes.selection import (QUEUE_FREE, QUEUE_INITIAL, QUEUE_INTERSECTING, SelectionState,
-                                     candidate_map, select_probes)
+from clipgi.probes.selection import (
+    QUEUE_FREE,
+    QUEUE_INITIAL,
+    QUEUE_INTERSECTING,
+    SelectionState,
+    candidate_map,
+    select_probes,
+)
 from clipgi.probes.volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
 from clipgi.scene.camera import Camera
 from clipgi.scene.lights import UniformSky
@@ -150,7 +156,7 @@ def test_nearer_and_less_converged_are_favoured():
     assert 0 < st.p[QUEUE_FREE] < 1  # p adapted toward the limit
     # (b) distance: equal weights; the distance factor saturate((1 + dist) / B) of picked probes is smaller
     irr.weight[...] = 100
-    o, h, r = irr.clipmap.kernel_args()
+    _, h, r = irr.clipmap.kernel_args()
     box = (r.max() * h)[:, None, None, None]
     factor = np.minimum((1 + dist) / box, 1.0)
     ids, _ = _draw(irr, voxels, cfg, rng)
@@ -165,7 +171,7 @@ def test_depth_buffer_occludes_probes_behind_a_wall():
     irr.weight[...] = 100
     depth = np.full((CAM.height, CAM.width), 1.0, np.float32)  # a wall 1 m in front of the camera
     q_open, _, _ = candidate_map(irr, voxels, CAM, None, cfg)
-    q_wall, _, dist = candidate_map(irr, voxels, CAM, depth, cfg)
+    q_wall, _, _ = candidate_map(irr, voxels, CAM, depth, cfg)
     o, h, r = irr.clipmap.kernel_args()
     p = np.stack(np.meshgrid(*[np.arange(n) for n in irr.weight.shape[1:]], indexing="ij"), -1)
     kept = (q_wall >= 0)

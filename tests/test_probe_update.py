@@ -15,8 +15,15 @@ from clipgi.probes.addressing import probe_ids_in_box
 from clipgi.probes.init import reset_after_sky_change
 from clipgi.probes.sampling import irradiance_at
 from clipgi.probes.update import STATUS_BLENDED, STATUS_BURIED, STATUS_TAKEN, blend_weight_value, trace_probes
-from clipgi.probes.volume import (WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY,
-                                  WEIGHT_FIRST_RAYCAST, WEIGHT_SKY_CHANGED, WEIGHT_VALID)
+from clipgi.probes.volume import (
+    WEIGHT_BURIED,
+    WEIGHT_CONVERGED,
+    WEIGHT_COPIED,
+    WEIGHT_EMPTY,
+    WEIGHT_FIRST_RAYCAST,
+    WEIGHT_SKY_CHANGED,
+    WEIGHT_VALID,
+)
 from clipgi.scene.lights import UniformSky
 from clipgi.trace.directions import face_weights, ray_directions
 from clipgi.trace.sky import sky_arrays
@@ -219,7 +226,6 @@ def test_kernel_matches_numpy_reference_on_random_worlds():
     rng = np.random.default_rng(7)
     cfg = small_config()
     irr, voxels, vclip = make_world(cfg, center=(0.3, 0.1, -0.2))
-    rad, al = voxels[0], voxels[1]
     # random boxes of random opacity and colour, plus a solid chunk that buries a few probes
     for _ in range(12):
         lo = rng.uniform(-4, 3, 3)
@@ -261,18 +267,18 @@ def test_probes_outside_the_voxels_see_the_sky():
 
 
 @pytest.mark.parametrize("kw, match", [
-    (dict(ids=np.zeros((3, 3), np.int64)), "probe ids"),
-    (dict(ids=np.array([[5, 0, 0, 0]])), "cascade"),
-    (dict(ids=np.array([[0, 0, 9, 0]])), "sy"),
-    (dict(ids=np.array([[0, 1, 1, 1], [0, 1, 1, 1]])), "repeat"),
-    (dict(ray_count=0), "ray_count"),
-    (dict(sky_map=np.zeros((4, 4))), "sky_map"),
-    (dict(rotation=np.ones((3, 3))), "rotation"),
+    ({"ids": np.zeros((3, 3), np.int64)}, "probe ids"),
+    ({"ids": np.array([[5, 0, 0, 0]])}, "cascade"),
+    ({"ids": np.array([[0, 0, 9, 0]])}, "sy"),
+    ({"ids": np.array([[0, 1, 1, 1], [0, 1, 1, 1]])}, "repeat"),
+    ({"ray_count": 0}, "ray_count"),
+    ({"sky_map": np.zeros((4, 4))}, "sky_map"),
+    ({"rotation": np.ones((3, 3))}, "rotation"),
 ])
 def test_bad_input(kw, match):
     cfg = small_config()
     irr, voxels, _ = make_world(cfg)
-    args = dict(ids=np.array([[0, 1, 1, 1]]), ray_count=64, sky_map=np.ones((1, 1, 3), np.float32))
+    args = {"ids": np.array([[0, 1, 1, 1]]), "ray_count": 64, "sky_map": np.ones((1, 1, 3), np.float32)}
     args.update(kw)
     with pytest.raises(ValueError, match=match):
         trace_probes(irr, voxels, args["ids"], args["ray_count"], args["sky_map"], cfg,

@@ -7,8 +7,16 @@ The tracing modules need clipgi.trace.voxel_march; they are imported lazily so t
 sampler stay importable on their own.
 """
 
-from .volume import (WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST,
-                     WEIGHT_SKY_CHANGED, WEIGHT_VALID, IrradianceVolume)
+from .volume import (
+    WEIGHT_BURIED,
+    WEIGHT_CONVERGED,
+    WEIGHT_COPIED,
+    WEIGHT_EMPTY,
+    WEIGHT_FIRST_RAYCAST,
+    WEIGHT_SKY_CHANGED,
+    WEIGHT_VALID,
+    IrradianceVolume,
+)
 
 _LAZY = {
     "trace_probes": "update", "blend_weight_value": "update",
@@ -20,8 +28,17 @@ _LAZY = {
     "update_probes": "frame",
 }
 
-__all__ = ["IrradianceVolume", "WEIGHT_EMPTY", "WEIGHT_COPIED", "WEIGHT_FIRST_RAYCAST", "WEIGHT_VALID",
-           "WEIGHT_SKY_CHANGED", "WEIGHT_BURIED", "WEIGHT_CONVERGED", *_LAZY]
+__all__ = [
+    "WEIGHT_BURIED",
+    "WEIGHT_CONVERGED",
+    "WEIGHT_COPIED",
+    "WEIGHT_EMPTY",
+    "WEIGHT_FIRST_RAYCAST",
+    "WEIGHT_SKY_CHANGED",
+    "WEIGHT_VALID",
+    "IrradianceVolume",
+]
+__all__ += list(_LAZY)
 
 
 def __getattr__(name):

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from ..trace.directions import random_rotation
-from .selection import QUEUE_NAMES, SelectionState, select_probes
+from .selection import QUEUE_NAMES, select_probes
 from .update import STATUS_BURIED, trace_probes
 
 
@@ -32,7 +32,7 @@ def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, 
     rays, buried, probes = 0, 0, {}
     for name, ids, n_rays in zip(QUEUE_NAMES, sel.queues, sel.rays):
         t = time.perf_counter()
-        probes[name] = int(len(ids))
+        probes[name] = len(ids)
         if len(ids):
             out = trace_probes(irr_volume, voxels, ids, n_rays, sky_map, config, rotation)
             rays += out["rays"]

@@ -30,8 +30,14 @@ from .addressing import check_probe_ids, probe_ids_in_box, probe_position, voxel
 from .intersect import probes_intersect
 from .sampling import sample_cascade
 from .update import STATUS_BURIED, trace_probes
-from .volume import (FACE_COUNT, WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST,
-                     WEIGHT_SKY_CHANGED)
+from .volume import (
+    FACE_COUNT,
+    WEIGHT_BURIED,
+    WEIGHT_COPIED,
+    WEIGHT_EMPTY,
+    WEIGHT_FIRST_RAYCAST,
+    WEIGHT_SKY_CHANGED,
+)
 
 # A coarse cascade "has data" at a point when its non-empty probes carry at least this trilinear weight;
 # below it the result would be one far probe's value renormalised from round-off (a point exactly on an

@@ -50,7 +50,7 @@ def nudge_origin(x, y, z, start, alpha, v_origins, v_cell_sizes, v_res, alpha_th
         return True, x, y, z
     vc = voxel_cascade_at(x, y, z, start, v_origins, v_cell_sizes, v_res)
     hv = v_cell_sizes[vc]
-    steps = int(math.floor((max_voxels - min_voxels) / NUDGE_STEP_VOXELS + 1e-9)) + 1
+    steps = math.floor((max_voxels - min_voxels) / NUDGE_STEP_VOXELS + 1e-9) + 1
     for k in range(steps):
         d = (min_voxels + k * NUDGE_STEP_VOXELS) * hv
         for j in range(directions.shape[0]):
@@ -66,4 +66,4 @@ def alpha_threshold8(nudge_alpha: float) -> int:
     """config.probe_nudge_alpha (0..1] -> the uint8 alpha at and above which a voxel counts as solid."""
     if not 0.0 < nudge_alpha <= 1.0:
         raise ValueError(f"probe_nudge_alpha must be in (0, 1], got {nudge_alpha}")
-    return int(math.ceil(nudge_alpha * 255.0 - 1e-9))
+    return math.ceil(nudge_alpha * 255.0 - 1e-9)

@@ -178,9 +178,9 @@ def select_probes(volume, voxels, camera, depth, config, rng: np.random.Generato
                   state: SelectionState) -> ProbeSelection:
     """This frame's probes per queue (see module docstring); updates ``state.p`` in place."""
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng must be a numpy.random.Generator (seeded, for reproducible selection)")
+        raise ValueError("rng must be a numpy.random.Generator (seeded, for reproducible selection)")  # noqa: TRY004
     if not isinstance(state, SelectionState):
-        raise ValueError("state must be a SelectionState")
+        raise ValueError("state must be a SelectionState")  # noqa: TRY004
     queue, score, dist = candidate_map(volume, voxels, camera, depth, config)
     flat_q = queue.reshape(-1)
     cand = np.flatnonzero(flat_q >= 0)

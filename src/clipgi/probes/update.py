@@ -36,8 +36,7 @@ from ..trace.directions import face_weights, ray_directions
 from ..trace.voxel_march import march_ray
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin
-from .volume import (FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY,
-                     WEIGHT_VALID)
+from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
 
 WEIGHT_BOOST = 1.51 / 255.0  # notes: new weight = clamp(1 + 1.51/255 - d, 3.2/255, 1)
 WEIGHT_FLOOR = 3.2 / 255.0
@@ -165,5 +164,5 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
 def blend_weight_value(d: float) -> int:
     """The stored weight for relative face difference d (the kernel's rule, for tests and docs)."""
     w = min(max(1.0 + WEIGHT_BOOST - d, WEIGHT_FLOOR), 1.0)
-    stored = int(math.floor(w * 255.0 + 0.5))
+    stored = math.floor(w * 255.0 + 0.5)
     return WEIGHT_BURIED - 1 if stored == WEIGHT_BURIED else stored

@@ -67,7 +67,7 @@ def cluster_order(dirs: np.ndarray, group_size: int) -> np.ndarray:
         key = centred @ vecs[:, -1]
         sorted_idx = idx[np.argsort(key, kind="stable")]
         g_left = groups // 2
-        n_left = min(g_left * gs, int(round(len(idx) * g_left / groups)))
+        n_left = min(g_left * gs, round(len(idx) * g_left / groups))
         n_left = max(n_left, len(idx) - (groups - g_left) * gs)
         stack.append((sorted_idx[n_left:], groups - g_left, at + n_left))
         stack.append((sorted_idx[:n_left], g_left, at))
