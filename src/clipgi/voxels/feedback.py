@@ -1,0 +1,181 @@
+"""G-buffer feedback (seed: "Scene feedback loop"; notes "G-buffer feedback").
+
+The lead relights random g-buffer pixels (radiance = albedo / pi (E_direct + E_indirect) + emission) and
+hands them here; each sample is blended into the voxel holding the pixel pushed ``feedback_push_cells``
+voxels inside its surface (along -normal): the finest cascade containing it, but with probability
+``feedback_coarse_fraction`` the next coarser one (so coarse cascades learn too). Moving averages:
+
+    alpha' = alpha + a_b (1 - alpha),  capped at alpha_transparent_cap unless the voxel is already opaque
+             (an opaque voxel never becomes transparent; a transparent one only approaches the cap)
+    w      = c_b + c_x * |Y_s - Y_v| / max(Y_s, Y_v)     (Y: luminance of sample / voxel radiance)
+    L'     = L + w (L_s - L),   albedo' = albedo + w (albedo_s - albedo)
+    stored radiance = L' alpha'   (premultiplied)
+
+with a_b = 0.125, c_b = 0.075, c_x = 0.02 (config). The brightness-difference term (our choice of the notes'
+"0.02 x a brightness-difference term") is the relative luminance change in [0, 1]: a voxel far from the
+sample moves a little faster. An empty voxel takes the sample's colour and albedo at once (alpha a_b).
+
+Quantisation: a moving average with a 7.5 % step stalls in 9-bit RGB9E5 / 5-6-bit 565 storage about
+0.5 quantum / w (~7 quanta) away from the target (the step rounds away). The blended values are therefore
+stored with stochastic rounding (floor(x / q + u), u uniform per sample): unbiased, so repeated samples do
+converge to the sample value on average.
+
+Samples are applied by a serial kernel in input order, so several samples landing in one voxel blend one after
+the other (deterministic; 32k samples take a few milliseconds, no parallel race to resolve).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._jit import jit
+from ..clipmap import finest_cascade, wrap
+from ..packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX, decode_albedo565, decode_rgb9e5
+
+LUMA = (0.2126, 0.7152, 0.0722)
+OPAQUE = 255
+MIN_LUMA = 1e-6
+
+
+@jit
+def encode_rgb9e5_dither(r, g, b, u):
+    """RGB9E5 like clipgi.packing.encode_rgb9e5 but rounding floor(x / q + u) (stochastic for u ~ U[0,1))."""
+    r = min(max(r, 0.0), RGB9E5_MAX)
+    g = min(max(g, 0.0), RGB9E5_MAX)
+    b = min(max(b, 0.0), RGB9E5_MAX)
+    m = max(r, max(g, b))
+    if m < 2.0 ** -24:
+        return np.uint32(0)
+    f, e = math.frexp(m)
+    exp_shared = max(-RGB9E5_EXP_BIAS - 1, e - 1) + 1 + RGB9E5_EXP_BIAS
+    scale = math.ldexp(1.0, RGB9E5_EXP_BIAS + RGB9E5_MANTISSA_BITS - exp_shared)
+    if math.floor(m * scale + u) >= 512.0:
+        exp_shared += 1
+        scale *= 0.5
+    rm = np.uint32(min(math.floor(r * scale + u), 511.0))
+    gm = np.uint32(min(math.floor(g * scale + u), 511.0))
+    bm = np.uint32(min(math.floor(b * scale + u), 511.0))
+    return np.uint32(rm | (gm << np.uint32(9)) | (bm << np.uint32(18)) | (np.uint32(exp_shared) << np.uint32(27)))
+
+
+@jit
+def encode_albedo565_dither(r, g, b, u):
+    """565 of sqrt(albedo) like clipgi.packing.encode_albedo565, rounding floor(x * levels + u)."""
+    r = math.sqrt(min(max(r, 0.0), 1.0))
+    g = math.sqrt(min(max(g, 0.0), 1.0))
+    b = math.sqrt(min(max(b, 0.0), 1.0))
+    ri = min(int(r * 31.0 + u), 31)
+    gi = min(int(g * 63.0 + u), 63)
+    bi = min(int(b * 31.0 + u), 31)
+    return np.uint16((ri << 11) | (gi << 5) | bi)
+
+
+@jit
+def _cell_in(x, y, z, c, origins, cell_sizes, res):
+    """World cell of point in cascade c and whether it lies inside the cascade's box."""
+    h = cell_sizes[c]
+    wx, wy, wz = int(np.floor(x / h)), int(np.floor(y / h)), int(np.floor(z / h))
+    inside = (0 <= wx - origins[c, 0] < res[0] and 0 <= wy - origins[c, 1] < res[1]
+              and 0 <= wz - origins[c, 2] < res[2])
+    return wx, wy, wz, inside
+
+
+@jit
+def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
+                    color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, vox_albedo, origins, cell_sizes,
+                    res, out_cascade):
+    n_casc = origins.shape[0]
+    cap8 = min(int(alpha_cap * 255.0 + 0.5), OPAQUE - 1)
+    for i in range(positions.shape[0]):
+        px, py, pz = positions[i, 0], positions[i, 1], positions[i, 2]
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        out_cascade[i] = -1
+        c = finest_cascade(px, py, pz, origins, cell_sizes, res, 0.0)
+        if c < 0:
+            continue
+        if draws[i] < coarse_fraction and c + 1 < n_casc:
+            c += 1
+        found = False
+        wx = wy = wz = 0
+        while c < n_casc:
+            push = push_cells * cell_sizes[c]
+            wx, wy, wz, inside = _cell_in(px - nx * push, py - ny * push, pz - nz * push, c, origins, cell_sizes, res)
+            if inside:
+                found = True
+                break
+            c += 1
+        if not found:
+            continue
+        out_cascade[i] = c
+        qx, qy, qz = wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])
+        a8 = vox_alpha[c, qx, qy, qz]
+        sr, sg, sb = radiance_in[i, 0], radiance_in[i, 1], radiance_in[i, 2]
+        if a8 == 0:
+            a_new = alpha_blend
+            lr, lg, lb = sr, sg, sb
+            ar, ag, ab = albedo_in[i, 0], albedo_in[i, 1], albedo_in[i, 2]
+        else:
+            a_old = a8 / 255.0
+            rr, rg, rb = decode_rgb9e5(vox_radiance[c, qx, qy, qz])
+            lr, lg, lb = rr / a_old, rg / a_old, rb / a_old
+            y_s = LUMA[0] * sr + LUMA[1] * sg + LUMA[2] * sb
+            y_v = LUMA[0] * lr + LUMA[1] * lg + LUMA[2] * lb
+            diff = abs(y_s - y_v) / max(max(y_s, y_v), MIN_LUMA)
+            w = color_blend + color_extra * min(diff, 1.0)
+            lr += w * (sr - lr)
+            lg += w * (sg - lg)
+            lb += w * (sb - lb)
+            ar, ag, ab = decode_albedo565(vox_albedo[c, qx, qy, qz])
+            ar += w * (albedo_in[i, 0] - ar)
+            ag += w * (albedo_in[i, 1] - ag)
+            ab += w * (albedo_in[i, 2] - ab)
+            a_new = a_old + alpha_blend * (1.0 - a_old)
+        if a8 == OPAQUE:
+            n8 = OPAQUE
+        else:
+            n8 = max(min(int(a_new * 255.0 + 0.5), cap8), int(a8), 1)
+        a_stored = n8 / 255.0
+        vox_alpha[c, qx, qy, qz] = np.uint8(n8)
+        vox_radiance[c, qx, qy, qz] = encode_rgb9e5_dither(lr * a_stored, lg * a_stored, lb * a_stored, dither[i])
+        vox_albedo[c, qx, qy, qz] = encode_albedo565_dither(ar, ag, ab, dither[i])
+
+
+def _rows(name, a, n=None):
+    x = np.asarray(a, np.float64)
+    if x.ndim != 2 or x.shape[1] != 3 or (n is not None and x.shape[0] != n):
+        want = "(N, 3)" if n is None else f"({n}, 3)"
+        raise ValueError(f"{name} must have shape {want}, got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} contain NaN or Inf")
+    return np.ascontiguousarray(x)
+
+
+def feedback(volume, positions, normals, albedo, radiance, rng) -> np.ndarray:
+    """Blend relit g-buffer samples into the voxels (see the module docstring).
+    positions, normals (unit), albedo, radiance: (N, 3); rng: numpy Generator (cascade choice).
+    Returns the cascade each sample went to, (N,) int32 (-1: outside every cascade)."""
+    p = _rows("positions", positions)
+    n = _rows("normals", normals, len(p))
+    a = _rows("albedo", albedo, len(p))
+    r = _rows("radiance", radiance, len(p))
+    if np.any(r < 0):
+        raise ValueError("radiance must be >= 0")
+    ln = np.linalg.norm(n, axis=1)
+    if np.any(ln < 1e-12):
+        raise ValueError("normals contain a zero vector")
+    n = n / ln[:, None]
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("rng must be a numpy.random.Generator")
+    cfg = volume.config
+    draws = rng.random(len(p))
+    dither = rng.random(len(p))
+    out = np.full(len(p), -1, np.int32)
+    if len(p):
+        rad, alpha, alb, origins, cell_sizes, res = volume.kernel_args()
+        feedback_kernel(p, n, np.clip(a, 0.0, 1.0), r, draws, dither, float(cfg.feedback_coarse_fraction),
+                        float(cfg.feedback_push_cells), float(cfg.feedback_alpha_blend),
+                        float(cfg.feedback_color_blend), float(cfg.feedback_color_blend_extra),
+                        float(cfg.alpha_transparent_cap), rad, alpha, alb, origins, cell_sizes, res, out)
+    return out

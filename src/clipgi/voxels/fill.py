@@ -1,0 +1,113 @@
+"""Filling the voxel scene: newly exposed slabs, scene edits, light changes (seed: "Initial scene fill").
+
+    fill_slabs(volume, scene, slabs, args)      clear + voxelize meshes and heightmaps + light (after ALL the
+                                                frame's slabs are voxelized, so shadow rays see them all)
+    revoxelize_box(volume, scene, box, args)    a scene edit: every cascade's cells touching the box (+1 cell)
+                                                are cleared and rebuilt from the current scene
+    revoxelize_changes(volume, scene, since, args)   the same for every geometry change since a revision
+    relight_all(volume, args)                   sun / sky / light change: relight all voxels in place
+
+``args`` is a clipgi.voxels.lighting.LightingArgs (``lighting_args(scene, config, irradiance, sky_cube)``).
+The scene's triangle caches live in a SceneGeometry kept per scene (``scene_geometry``), or pass your own.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+
+from ..clipmap import Slab
+from ..packing import encode_albedo565_array
+from .geometry import SceneGeometry
+from .heightmap_fill import fill_heightmap
+from .lighting import LightingArgs, add_emission, light_box, relight_all  # noqa: F401  (re-exported)
+from .voxelize import finalize, voxelize
+
+_GEOMETRY: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+BOX_MARGIN_CELLS = 1  # revoxelize one more cell around an edited box (conservative voxels reach that far)
+
+
+def scene_geometry(scene, config) -> SceneGeometry:
+    """The SceneGeometry cache of a scene (created on first use, dropped with the scene)."""
+    g = _GEOMETRY.get(scene)
+    if g is None:
+        g = SceneGeometry(scene, config.voxel_texture_max_size, config.voxel_geometry_cache_triangles)
+        _GEOMETRY[scene] = g
+    return g
+
+
+def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry) -> np.ndarray:
+    """Clear a slab and write its voxels' alpha and albedo (radiance 0) and its emissive voxels to the table.
+    Returns the per-voxel normals (sx, sy, sz, 3) for lighting."""
+    volume.clear(slab)
+    c = slab.cascade
+    h = float(volume.clipmap.cell_sizes[c])
+    lo, hi = volume.world_box(slab)
+    eps = 1e-6 * h
+    tris = geometry.gather(lo - eps, hi + eps)
+    buffers = voxelize(tris, h, slab.lo, slab.hi, cascade=c)
+    for hm in scene.heightmaps.values():
+        fill_heightmap(hm, buffers)
+    alpha, albedo, emission, normal = finalize(buffers)
+    a8 = np.where(alpha > 0.0, np.maximum(np.rint(alpha * 255.0), 1.0), 0.0).astype(np.uint8)
+    idx = volume.storage_indices(slab)
+    volume.alpha[c][idx] = a8
+    volume.albedo[c][idx] = np.where(a8 > 0, encode_albedo565_array(albedo), 0).astype(np.uint16)
+    volume.radiance[c][idx] = 0
+    em = np.argwhere(emission.max(axis=-1) > 0.0)
+    if len(em):
+        cells = np.concatenate([np.full((len(em), 1), c, np.int64), em + np.asarray(slab.lo, np.int64)], axis=1)
+        volume.add_emissive(cells, emission[em[:, 0], em[:, 1], em[:, 2]])
+    return normal
+
+
+def fill_slabs(volume, scene, slabs, args: LightingArgs, geometry: SceneGeometry | None = None) -> None:
+    """Voxelize every slab of the frame, then light them all (shadow rays see every new voxel)."""
+    if not isinstance(args, LightingArgs):
+        raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")
+    geometry = geometry or scene_geometry(scene, volume.config)
+    volume.drop_emissive_outside()
+    slabs = list(slabs)
+    normals = [voxelize_slab(volume, scene, s, geometry) for s in slabs]
+    for s, n in zip(slabs, normals):
+        light_box(volume, s.cascade, s.lo, s.hi, args, normals=n)
+
+
+def box_slabs(volume, box) -> list[Slab]:
+    """Per cascade, the cells touching the world box (lo, hi) plus a margin, clamped to the cascade."""
+    lo = np.asarray(box[0], np.float64).reshape(3)
+    hi = np.asarray(box[1], np.float64).reshape(3)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        raise ValueError("box must be finite (lo, hi) world points")
+    out = []
+    res = volume.resolution
+    for c in range(volume.cascades):
+        h = volume.clipmap.cell_sizes[c]
+        o = volume.clipmap.origins[c]
+        clo = np.maximum(np.floor(lo / h).astype(np.int64) - BOX_MARGIN_CELLS, o)
+        chi = np.minimum(np.floor(hi / h).astype(np.int64) + 1 + BOX_MARGIN_CELLS, o + res)
+        if np.all(chi > clo):
+            out.append(Slab(c, tuple(clo.tolist()), tuple(chi.tolist())))
+    return out
+
+
+def revoxelize_box(volume, scene, box, args: LightingArgs, geometry: SceneGeometry | None = None) -> list[Slab]:
+    """Rebuild the voxels touching a world box from the current scene (a removed wall disappears, an added one
+    appears). Returns the slabs rebuilt. Light on voxels outside the box (shadows the edit casts or removes
+    there) is left to the g-buffer feedback and the next relight."""
+    slabs = box_slabs(volume, box)
+    fill_slabs(volume, scene, slabs, args, geometry)
+    return slabs
+
+
+def revoxelize_changes(volume, scene, since_revision: int, args: LightingArgs,
+                       geometry: SceneGeometry | None = None) -> list[Slab]:
+    """revoxelize_box for every geometry change recorded after ``since_revision`` (scene.changes_since)."""
+    slabs = []
+    for ch in scene.changes_since(since_revision):
+        if ch.kind == "geometry" and ch.bounds is not None:
+            slabs += box_slabs(volume, ch.bounds)
+    if slabs:
+        fill_slabs(volume, scene, slabs, args, geometry)
+    return slabs

@@ -1,0 +1,387 @@
+"""Lighting voxels (seed: "We immediately light this new voxels with sun, indirect light irradiance and most
+important lights in the area").
+
+Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage alpha, stored premultiplied:
+
+    E   = E_sun max(0, n.l) V_sun + sum_k I_k f_k max(0, n.l_k) / d_k^2 V_k + E_indirect(n)
+    R   = alpha * rho / pi * E                    (+ the emissive table, added afterwards)
+
+- V: a shadow ray (clipgi.trace.voxel_march.transmittance_ray) through the voxels, starting on the lit side
+  just outside the voxel: centre + n h (0.5 / max_i |n_i| + config.voxel_shadow_bias_cells) (the first point
+  along n outside the voxel's own cube, plus a bias), in the voxel's own cascade or coarser.
+- point / spot lights: only the ``config.fill_point_lights`` most important ones for the region lit
+  (importance = max(I) / max(d_box^2, h^2) with d_box the distance from the light to the region, lights
+  beyond their range dropped); the rest are left out here (the g-buffer feedback brings in what the camera
+  sees). f_k is the spot cone falloff (smoothstep in cos, as SpotLight.falloff).
+- E_indirect = clipgi.probes.sampling.sample_irradiance at the voxel centre with normal n (0 when the
+  lighting has no irradiance volume yet: the first pass of a teleport is direct light only).
+
+Normals. Fill-time lighting uses the area-weighted triangle / terrain normal of the slab buffers. Relighting
+(no triangles at hand) estimates the normal from the alpha of the 26 neighbours,
+g = sum_nb alpha_nb (nb - v) / |nb - v|^2, n = -g / |g| (pointing from solid to empty). When |g| is small:
+- a thin sheet (a wall one voxel thick in the middle of the clipmap: empty on both sides along one axis,
+  occupied along the others) is lit TWO-SIDED along that axis: E = (E(+a) + E(-a)) / 2, the voxel's one value
+  being the average of its two faces;
+- anything else (an isolated voxel, a cluster without a clear side) is lit ISOTROPICALLY: the mean of E over
+  the six axis normals.
+Interior voxels (all six face neighbours opaque) can never be seen from outside: they get R = 0 and cost no
+rays.
+
+Emission survives relighting through the volume's emissive table (VoxelVolume.emissive_cells): after any
+lighting pass the table's premultiplied emitted radiance is added back to the voxels it names.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._jit import jit, pjit, prange
+from ..clipmap import wrap
+from ..packing import decode_albedo565, decode_rgb9e5, encode_rgb9e5
+from ..probes.sampling import sample_irradiance
+from ..trace.voxel_march import transmittance_ray
+
+NORMAL_GIVEN = 0  # the caller's normal (triangles / terrain)
+NORMAL_ONE_SIDED = 1  # alpha gradient
+NORMAL_TWO_SIDED = 2  # thin sheet: both faces averaged
+NORMAL_ISOTROPIC = 3  # no usable direction: mean over the six axes
+GRADIENT_MIN = 0.5  # |g| (alpha units, face neighbour weight 1) below which the gradient is not trusted
+SHEET_MIN = 0.5  # a sheet's normal axis must hold this much less neighbour alpha than the other axes
+OPAQUE = 255
+INV_PI = 1.0 / math.pi
+
+
+@dataclass
+class LightingArgs:
+    """Everything the voxel lighting kernels read, as arrays (see ``lighting_args``)."""
+
+    sun_dir: np.ndarray  # (3,) unit, toward the sun
+    sun_irradiance: np.ndarray  # (3,) W/m^2 (zeros: no sun)
+    light_pos: np.ndarray  # (L, 3)
+    light_intensity: np.ndarray  # (L, 3) W/sr
+    light_range: np.ndarray  # (L,) metres (inf: unlimited)
+    light_radius: np.ndarray  # (L,)
+    spot_dir: np.ndarray  # (L, 3) the way a spot shines (anything for point lights)
+    spot_cos_inner: np.ndarray  # (L,)
+    spot_cos_outer: np.ndarray  # (L,) < -1 for point lights (no cone)
+    faces: np.ndarray  # irradiance volume (C,px,py,pz,6) uint32
+    weight: np.ndarray
+    probe_origins: np.ndarray
+    probe_cell_sizes: np.ndarray
+    probe_res: np.ndarray
+    sky_cube: np.ndarray  # (6, 3)
+    use_indirect: bool
+    normal_bias: float
+    fade_xz: float
+    fade_y: float
+    transmittance_cutoff: float
+    shadow_bias: float  # cells
+    max_lights: int
+
+
+def lighting_args(scene, config, irradiance=None, sky_cube=None) -> LightingArgs:
+    """Lighting inputs from a Scene: sun, point and spot lights, and (optionally) an IrradianceVolume with the
+    sky's ambient cube (clipgi.trace.sky.sky_arrays) for the indirect term; irradiance=None: direct only."""
+    sun = scene.sun
+    if sun is not None:
+        sd, se = np.asarray(sun.direction, np.float64), np.asarray(sun.irradiance, np.float64)
+    else:
+        sd, se = np.array([0.0, 1.0, 0.0]), np.zeros(3)
+    pos, inten, rng, rad, sdir, ci, co = [], [], [], [], [], [], []
+    for pl in scene.point_lights.values():
+        pos.append(pl.position), inten.append(pl.intensity), rad.append(pl.radius)
+        rng.append(math.inf if pl.range is None else pl.range)
+        sdir.append((0.0, -1.0, 0.0)), ci.append(-2.0), co.append(-3.0)
+    for sl in scene.spot_lights.values():
+        pos.append(sl.position), inten.append(sl.intensity), rad.append(sl.radius)
+        rng.append(math.inf if sl.range is None else sl.range)
+        sdir.append(sl.direction)
+        ci.append(math.cos(math.radians(sl.inner_angle_deg))), co.append(math.cos(math.radians(sl.outer_angle_deg)))
+    f64 = lambda a, shape: np.asarray(a, np.float64).reshape(shape)  # noqa: E731
+    if irradiance is not None:
+        faces, weight, po, ph, pr = irradiance.kernel_args()
+        if sky_cube is None:
+            raise ValueError("sky_cube is required with an irradiance volume (clipgi.trace.sky.sky_arrays)")
+        use = True
+    else:
+        faces = np.zeros((1, 2, 2, 2, 6), np.uint32)
+        weight = np.zeros((1, 2, 2, 2), np.uint8)
+        po, ph, pr = np.zeros((1, 3), np.int64), np.ones(1), np.full(3, 2, np.int64)
+        use = False
+    cube = np.zeros((6, 3)) if sky_cube is None else np.asarray(sky_cube, np.float64).reshape(6, 3)
+    return LightingArgs(sd, se, f64(pos, (-1, 3)), f64(inten, (-1, 3)), f64(rng, (-1,)), f64(rad, (-1,)),
+                        f64(sdir, (-1, 3)), f64(ci, (-1,)), f64(co, (-1,)), faces, weight, po, ph, pr, cube, use,
+                        float(config.normal_bias_cells), float(config.border_fade_cells_xz),
+                        float(config.border_fade_cells_y), float(config.transmittance_cutoff),
+                        float(config.voxel_shadow_bias_cells), int(config.fill_point_lights))
+
+
+def select_lights(args: LightingArgs, box_lo, box_hi, cell_size) -> np.ndarray:
+    """Indices (int64) of the ``max_lights`` most important lights for the world box."""
+    n = len(args.light_pos)
+    if n == 0 or args.max_lights <= 0:
+        return np.zeros(0, np.int64)
+    d = np.maximum(np.maximum(np.asarray(box_lo) - args.light_pos, args.light_pos - np.asarray(box_hi)), 0.0)
+    dist = np.linalg.norm(d, axis=1)
+    importance = args.light_intensity.max(axis=1) / np.maximum(dist ** 2, cell_size ** 2)
+    importance[dist > args.light_range] = 0.0
+    order = np.argsort(-importance, kind="stable")
+    order = order[importance[order] > 0.0]
+    return np.ascontiguousarray(order[:args.max_lights].astype(np.int64))
+
+
+# -- inner kernels --------------------------------------------------------------------------------
+@jit
+def _alpha_at(c, wx, wy, wz, alpha, origins, res, fallback):
+    """Alpha (0..1) of world cell w of cascade c, ``fallback`` outside the cascade's box."""
+    if not (0 <= wx - origins[c, 0] < res[0] and 0 <= wy - origins[c, 1] < res[1]
+            and 0 <= wz - origins[c, 2] < res[2]):
+        return fallback
+    return alpha[c, wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])] * (1.0 / 255.0)
+
+
+@jit
+def alpha_normal(c, wx, wy, wz, alpha, origins, res):
+    """Normal estimate of world voxel (wx, wy, wz) from its neighbours' alpha -> (nx, ny, nz, kind)."""
+    a0 = _alpha_at(c, wx, wy, wz, alpha, origins, res, 0.0)
+    gx = gy = gz = 0.0
+    for ox in range(-1, 2):
+        for oy in range(-1, 2):
+            for oz in range(-1, 2):
+                d2 = ox * ox + oy * oy + oz * oz
+                if d2 == 0:
+                    continue
+                a = _alpha_at(c, wx + ox, wy + oy, wz + oz, alpha, origins, res, a0)
+                gx += a * ox / d2
+                gy += a * oy / d2
+                gz += a * oz / d2
+    g = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if g >= GRADIENT_MIN:
+        return -gx / g, -gy / g, -gz / g, NORMAL_ONE_SIDED
+    sx = _alpha_at(c, wx + 1, wy, wz, alpha, origins, res, a0) + _alpha_at(c, wx - 1, wy, wz, alpha, origins, res, a0)
+    sy = _alpha_at(c, wx, wy + 1, wz, alpha, origins, res, a0) + _alpha_at(c, wx, wy - 1, wz, alpha, origins, res, a0)
+    sz = _alpha_at(c, wx, wy, wz + 1, alpha, origins, res, a0) + _alpha_at(c, wx, wy, wz - 1, alpha, origins, res, a0)
+    lo = min(sx, min(sy, sz))
+    hi_others = max(sx, max(sy, sz))
+    if hi_others - lo >= SHEET_MIN:
+        if sx == lo:
+            return 1.0, 0.0, 0.0, NORMAL_TWO_SIDED
+        if sy == lo:
+            return 0.0, 1.0, 0.0, NORMAL_TWO_SIDED
+        return 0.0, 0.0, 1.0, NORMAL_TWO_SIDED
+    return 0.0, 1.0, 0.0, NORMAL_ISOTROPIC
+
+
+@jit
+def is_interior(c, wx, wy, wz, alpha, origins, res):
+    """All six face neighbours inside the cascade and opaque."""
+    for k in range(6):
+        ax = k >> 1
+        s = 1 if (k & 1) == 0 else -1
+        nx = wx + (s if ax == 0 else 0)
+        ny = wy + (s if ax == 1 else 0)
+        nz = wz + (s if ax == 2 else 0)
+        if not (0 <= nx - origins[c, 0] < res[0] and 0 <= ny - origins[c, 1] < res[1]
+                and 0 <= nz - origins[c, 2] < res[2]):
+            return False
+        if alpha[c, wrap(nx, res[0]), wrap(ny, res[1]), wrap(nz, res[2])] != OPAQUE:
+            return False
+    return True
+
+
+@jit
+def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e, light_pos,
+                       light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
+                       light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
+                       normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
+    """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side)."""
+    m = max(abs(nx), max(abs(ny), abs(nz)))
+    off = h * (0.5 / m + shadow_bias)
+    sx, sy, sz = px + nx * off, py + ny * off, pz + nz * off  # shadow rays start here
+    er = eg = eb = 0.0
+    cos_s = nx * sun_dir[0] + ny * sun_dir[1] + nz * sun_dir[2]
+    if cos_s > 0.0 and (sun_e[0] > 0.0 or sun_e[1] > 0.0 or sun_e[2] > 0.0):
+        v = transmittance_ray(sx, sy, sz, sun_dir[0], sun_dir[1], sun_dir[2], math.inf, alpha, origins,
+                              cell_sizes, res, cutoff, c)
+        er += sun_e[0] * cos_s * v
+        eg += sun_e[1] * cos_s * v
+        eb += sun_e[2] * cos_s * v
+    for q in range(light_idx.shape[0]):
+        k = light_idx[q]
+        lx, ly, lz = light_pos[k, 0] - px, light_pos[k, 1] - py, light_pos[k, 2] - pz
+        d2 = lx * lx + ly * ly + lz * lz
+        d = math.sqrt(d2)
+        if d <= 0.0 or d > light_range[k]:
+            continue
+        lx, ly, lz = lx / d, ly / d, lz / d
+        cos_l = nx * lx + ny * ly + nz * lz
+        if cos_l <= 0.0:
+            continue
+        f = 1.0
+        if spot_cos_outer[k] >= -1.0:
+            ca = -(spot_dir[k, 0] * lx + spot_dir[k, 1] * ly + spot_dir[k, 2] * lz)
+            t = min(max((ca - spot_cos_outer[k]) / max(spot_cos_inner[k] - spot_cos_outer[k], 1e-6), 0.0), 1.0)
+            f = t * t * (3.0 - 2.0 * t)
+            if f <= 0.0:
+                continue
+        tx, ty, tz = light_pos[k, 0] - sx, light_pos[k, 1] - sy, light_pos[k, 2] - sz
+        ts = math.sqrt(tx * tx + ty * ty + tz * tz)
+        t_max = ts - (light_radius[k] + h)  # stop short of the light's own voxel (its fixture)
+        v = 1.0
+        if t_max > 0.0:
+            v = transmittance_ray(sx, sy, sz, tx / ts, ty / ts, tz / ts, t_max, alpha, origins, cell_sizes, res,
+                                  cutoff, c)
+        s = f * cos_l * v / d2
+        er += light_intensity[k, 0] * s
+        eg += light_intensity[k, 1] * s
+        eb += light_intensity[k, 2] * s
+    if use_indirect:
+        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, probe_origins, probe_cell_sizes,
+                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y)
+        er += ir
+        eg += ig
+        eb += ib
+    return er, eg, eb
+
+
+@jit
+def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
+                     light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
+                     spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res, sky_cube,
+                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
+    """Irradiance for a voxel by normal kind: one-sided, two-sided (mean of +-n) or isotropic (6 axes)."""
+    if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
+        return surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
+                                  light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
+                                  spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes,
+                                  probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
+                                  shadow_bias)
+    er = eg = eb = 0.0
+    n_dirs = 2 if kind == NORMAL_TWO_SIDED else 6
+    for q in range(n_dirs):
+        if kind == NORMAL_TWO_SIDED:
+            s = 1.0 if q == 0 else -1.0
+            dx, dy, dz = s * nx, s * ny, s * nz
+        else:
+            s = 1.0 if (q & 1) == 0 else -1.0
+            ax = q >> 1
+            dx, dy, dz = (s if ax == 0 else 0.0), (s if ax == 1 else 0.0), (s if ax == 2 else 0.0)
+        r, g, b = surface_irradiance(px, py, pz, dx, dy, dz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
+                                     light_pos, light_intensity, light_range, light_radius, spot_dir,
+                                     spot_cos_inner, spot_cos_outer, light_idx, faces, weight, probe_origins,
+                                     probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
+                                     fade_y, cutoff, shadow_bias)
+        er += r
+        eg += g
+        eb += b
+    return er / n_dirs, eg / n_dirs, eb / n_dirs
+
+
+@pjit
+def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha, albedo, origins, cell_sizes, res,
+                     sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
+                     spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res, sky_cube,
+                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
+    """Relight every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``;
+    reads alpha / albedo; each iteration owns its voxels: no races). normals: (sx,sy,sz,3) given normals when
+    use_normals (zero rows fall back to the alpha estimate)."""
+    h = cell_sizes[c]
+    for i in prange(box_shape[0]):
+        wx = box_lo[0] + i
+        qx = wrap(wx, res[0])
+        for j in range(box_shape[1]):
+            wy = box_lo[1] + j
+            qy = wrap(wy, res[1])
+            for k in range(box_shape[2]):
+                wz = box_lo[2] + k
+                qz = wrap(wz, res[2])
+                a8 = alpha[c, qx, qy, qz]
+                if a8 == 0 or is_interior(c, wx, wy, wz, alpha, origins, res):
+                    radiance[c, qx, qy, qz] = 0
+                    continue
+                kind = NORMAL_ONE_SIDED
+                nx = ny = nz = 0.0
+                if use_normals:
+                    nx, ny, nz = normals[i, j, k, 0], normals[i, j, k, 1], normals[i, j, k, 2]
+                    if nx * nx + ny * ny + nz * nz > 0.25:
+                        kind = NORMAL_GIVEN
+                if kind != NORMAL_GIVEN:
+                    nx, ny, nz, kind = alpha_normal(c, wx, wy, wz, alpha, origins, res)
+                px, py, pz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
+                er, eg, eb = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res,
+                                              sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
+                                              spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight,
+                                              probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
+                                              normal_bias, fade_xz, fade_y, cutoff, shadow_bias)
+                ar, ag, ab = decode_albedo565(albedo[c, qx, qy, qz])
+                s = a8 * (1.0 / 255.0) * INV_PI
+                radiance[c, qx, qy, qz] = encode_rgb9e5(s * ar * er, s * ag * eg, s * ab * eb)
+
+
+@jit
+def add_emission_kernel(cells, emitted, radiance, res):
+    """radiance[cell] += emitted (premultiplied), for the emissive table rows."""
+    for n in range(cells.shape[0]):
+        c = cells[n, 0]
+        qx, qy, qz = wrap(cells[n, 1], res[0]), wrap(cells[n, 2], res[1]), wrap(cells[n, 3], res[2])
+        r, g, b = decode_rgb9e5(radiance[c, qx, qy, qz])
+        radiance[c, qx, qy, qz] = encode_rgb9e5(r + emitted[n, 0], g + emitted[n, 1], b + emitted[n, 2])
+
+
+# -- public ---------------------------------------------------------------------------------------
+def light_box(volume, cascade: int, lo, hi, args: LightingArgs, normals=None) -> None:
+    """Light the voxels of world cells [lo, hi) of one cascade (clamped to the cascade's box), then add back
+    the emissive table's voxels in that box. normals: optional (sx,sy,sz,3) per-voxel normals over [lo, hi)."""
+    if not isinstance(args, LightingArgs):
+        raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")
+    if not 0 <= cascade < volume.cascades:
+        raise ValueError(f"cascade {cascade} out of range 0..{volume.cascades - 1}")
+    radiance, alpha, albedo, origins, cell_sizes, res = volume.kernel_args()
+    lo = np.asarray(lo, np.int64).reshape(3)
+    hi = np.asarray(hi, np.int64).reshape(3)
+    clo = np.maximum(lo, origins[cascade])
+    chi = np.minimum(hi, origins[cascade] + res)
+    if np.any(chi <= clo):
+        return
+    if normals is not None:
+        normals = np.asarray(normals, np.float32)
+        if normals.shape != tuple((hi - lo).tolist()) + (3,):
+            raise ValueError(f"normals must be {tuple((hi - lo).tolist()) + (3,)}, got {normals.shape}")
+        normals = np.ascontiguousarray(normals[tuple(slice(a, b) for a, b in zip(clo - lo, chi - lo))])
+        use = True
+    else:
+        normals, use = np.zeros((1, 1, 1, 3), np.float32), False
+    h = cell_sizes[cascade]
+    idx = select_lights(args, clo * h, chi * h, h)
+    a = args
+    light_box_kernel(int(cascade), clo, chi - clo, normals, use, radiance, alpha, albedo, origins, cell_sizes, res,
+                     a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
+                     a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, idx, a.faces, a.weight, a.probe_origins,
+                     a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias, a.fade_xz, a.fade_y,
+                     a.transmittance_cutoff, a.shadow_bias)
+    add_emission(volume, cascade, clo, chi)
+
+
+def add_emission(volume, cascade=None, lo=None, hi=None) -> None:
+    """Add the emissive table's radiance to its voxels (those of one cascade's box [lo, hi) when given)."""
+    cells = volume.emissive_cells
+    if not len(cells):
+        return
+    sel = np.ones(len(cells), bool)
+    if cascade is not None:
+        sel &= cells[:, 0] == cascade
+        if lo is not None:
+            sel &= np.all((cells[:, 1:] >= lo) & (cells[:, 1:] < hi), axis=1)
+    if sel.any():
+        add_emission_kernel(np.ascontiguousarray(cells[sel]), np.ascontiguousarray(volume.emissive_radiance[sel],
+                            np.float64), volume.radiance, volume.resolution)
+
+
+def relight_all(volume, args: LightingArgs) -> None:
+    """Relight every voxel of every cascade (sun / sky / lights changed), normals from the alpha gradient."""
+    origins, res = volume.clipmap.origins, volume.resolution
+    for c in range(volume.cascades):
+        light_box(volume, c, origins[c], origins[c] + res, args)

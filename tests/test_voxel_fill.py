@@ -1,0 +1,260 @@
+"""Heightmap fill, voxel lighting, slab fill / relight / revoxelize, g-buffer feedback (small volumes)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clipgi.config import preset
+from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_rgb9e5_array
+from clipgi.probes.volume import WEIGHT_VALID, IrradianceVolume
+from clipgi.scene import Heightmap, Scene, Sun
+from clipgi.trace.sky import sky_arrays
+from clipgi.scene.lights import UniformSky
+from clipgi.voxels.feedback import feedback
+from clipgi.voxels.fill import fill_slabs, relight_all, revoxelize_box
+from clipgi.voxels.heightmap_fill import fill_heightmap
+from clipgi.voxels.lighting import NORMAL_ISOTROPIC, NORMAL_ONE_SIDED, NORMAL_TWO_SIDED, alpha_normal, lighting_args
+from clipgi.voxels.volume import VoxelVolume
+from clipgi.voxels.voxelize import SlabBuffers, finalize
+
+CFG = preset("medium", voxel_resolution=(16, 8, 16), voxel_cascades=2, probe_resolution=(8, 4, 8),
+             probe_cascades=2)
+
+
+# -- NumPy references -----------------------------------------------------------------------------
+def fill_column(hm: Heightmap, h, wx, wz, y_cells, S=4):
+    """Reference alpha of the voxels (wx, y, wz), y in y_cells: fraction of S x S sub-columns with H > y0."""
+    xs = (wx + (np.arange(S) + 0.5) / S) * h
+    zs = (wz + (np.arange(S) + 0.5) / S) * h
+    X, Z = np.meshgrid(xs, zs, indexing="ij")
+    H = hm.height_at(X.ravel(), Z.ravel())
+    return np.array([(H > y * h).mean() for y in y_cells])
+
+
+def alpha_normal_ref(a, i, j, k):
+    """Reference of lighting.alpha_normal on a dense alpha block a (0..1), all neighbours inside."""
+    g = np.zeros(3)
+    for o in np.ndindex(3, 3, 3):
+        o = np.asarray(o) - 1
+        if not o.any():
+            continue
+        g += a[i + o[0], j + o[1], k + o[2]] * o / (o @ o)
+    if np.linalg.norm(g) >= 0.5:
+        return -g / np.linalg.norm(g), NORMAL_ONE_SIDED
+    s = np.array([a[i + 1, j, k] + a[i - 1, j, k], a[i, j + 1, k] + a[i, j - 1, k], a[i, j, k + 1] + a[i, j, k - 1]])
+    if s.max() - s.min() >= 0.5:
+        return np.eye(3)[np.argmin(s)], NORMAL_TWO_SIDED
+    return np.array([0.0, 1.0, 0.0]), NORMAL_ISOTROPIC
+
+
+# -- helpers --------------------------------------------------------------------------------------
+def ground_scene(albedo=0.5, y=0.0, sun=None):
+    s = Scene()
+    s.add_mesh([[-20, y, -20], [20, y, -20], [20, y, 20], [-20, y, 20]], [[0, 3, 2], [0, 2, 1]], albedo=albedo)
+    s.sun = sun
+    return s
+
+
+def filled(scene, args_kw=None, centre=(0.1, 0.6, 0.1), cfg=CFG):
+    v = VoxelVolume(cfg)
+    args = lighting_args(scene, cfg, **(args_kw or {}))
+    fill_slabs(v, scene, v.clipmap.recenter(centre), args)
+    return v, args
+
+
+def voxel(v, c, w):
+    q = np.mod(np.asarray(w).reshape(3), v.resolution)
+    return (int(c), int(q[0]), int(q[1]), int(q[2]))
+
+
+def uniform_probe_volume(L_sky, centre=(0.1, 0.6, 0.1)):
+    iv = IrradianceVolume(CFG)
+    iv.clipmap.recenter(centre)
+    iv.faces[:] = encode_rgb9e5_array(np.full(3, math.pi * L_sky))
+    iv.weight[:] = WEIGHT_VALID
+    return iv
+
+
+# -- heightmap ------------------------------------------------------------------------------------
+def test_heightmap_solid_below_and_surface_coverage_matches_reference():
+    rng = np.random.default_rng(0)
+    heights = 0.4 + 0.3 * rng.random((9, 9)).astype(np.float32)
+    hm = Heightmap(heights, 0.5, (-2.0, -2.0), albedo=(0.2, 0.4, 0.1))
+    h = 0.25
+    b = SlabBuffers.empty(0, (-8, -2, -8), (16, 8, 16), h)
+    fill_heightmap(hm, b)
+    alpha, albedo, _, normal = finalize(b)
+    for wx, wz in [(-5, -3), (0, 0), (3, 6), (7, -8)]:
+        ref = fill_column(hm, h, wx, wz, range(-2, 6))
+        np.testing.assert_allclose(alpha[wx + 8, :, wz + 8], np.where(ref > 0, np.maximum(ref, 1 / 255), 0), atol=1e-6)
+        hmin = hm.height_at(np.array([(wx + 0.5) * h]), np.array([(wz + 0.5) * h]))
+        below = np.arange(-2, 6) * h + h <= heights.min()
+        assert np.all(alpha[wx + 8, below, wz + 8] == 1.0)  # voxels under the surface are solid
+    occ = alpha > 0
+    np.testing.assert_allclose(albedo[occ], np.broadcast_to([0.2, 0.4, 0.1], albedo[occ].shape), atol=1e-6)
+    assert np.all(normal[occ][:, 1] > 0.5)  # terrain normals point up
+
+
+# -- lighting -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("elevation", [20.0, 60.0])
+def test_ground_under_sun_matches_lambert(elevation):
+    E = 10.0
+    s = ground_scene(0.5, sun=Sun.from_angles(elevation, 30.0, irradiance=E))
+    v, _ = filled(s)
+    w = voxel(v, 0, (0, 0, 0))
+    alb = decode_albedo565_array(v.albedo[w])
+    got = decode_rgb9e5_array(v.radiance[w]).reshape(3)
+    expect = alb / math.pi * E * math.sin(math.radians(elevation))
+    print(f"sun {elevation} deg: L {np.ravel(got)[0]:.4f} expected {np.ravel(expect)[0]:.4f}")
+    np.testing.assert_allclose(got, expect, rtol=5e-3)  # RGB9E5: 9-bit mantissa
+    assert v.alpha[w] == 255
+
+
+def test_ground_with_sky_irradiance_and_shadow_under_a_slab():
+    E, L_sky = 10.0, 0.7
+    s = ground_scene(0.5, sun=Sun.from_angles(45.0, 0.0, irradiance=E))
+    # an opaque roof 1 m above, over x in [-1.5, 1.5]
+    s.add_mesh([[-1.5, 1.0, -20], [1.5, 1.0, -20], [1.5, 1.0, 20], [-1.5, 1.0, 20]], [[0, 3, 2], [0, 2, 1]])
+    s.sky = UniformSky((L_sky,) * 3)
+    sky_map, sky_cube = sky_arrays(s.sky)
+    iv = uniform_probe_volume(L_sky)
+    v, _ = filled(s, dict(irradiance=iv, sky_cube=sky_cube))
+    h = v.clipmap.cell_sizes[0]
+    sun_dir = np.asarray(s.sun.direction)
+    for wx, shadowed in [(-7, False), (0, True)]:
+        w = voxel(v, 0, (wx, 0, 0))
+        alb = decode_albedo565_array(v.albedo[w])
+        got = decode_rgb9e5_array(v.radiance[w]).reshape(3)
+        direct = 0.0 if shadowed else E * sun_dir[1]
+        expect = alb / math.pi * (direct + math.pi * L_sky)
+        np.testing.assert_allclose(got, expect, rtol=5e-3)
+    print(f"sunlit {decode_rgb9e5_array(v.radiance[voxel(v, 0, (-7, 0, 0))]).reshape(3)[0]:.4f}, "
+          f"shadowed {decode_rgb9e5_array(v.radiance[voxel(v, 0, (0, 0, 0))]).reshape(3)[0]:.4f}")
+
+
+def test_alpha_normal_matches_reference():
+    rng = np.random.default_rng(1)
+    v = VoxelVolume(CFG)
+    v.clipmap.recenter((0, 0, 0))
+    v.alpha[0] = (rng.random(v.alpha[0].shape) < 0.4) * 255
+    v.alpha[0, :, :, 3] = 0
+    a = v.alpha[0].astype(float) / 255
+    org, res = v.clipmap.origins, v.resolution
+    kinds = set()
+    for _ in range(200):
+        i, j, k = rng.integers(1, 15), rng.integers(1, 7), rng.integers(1, 15)
+        # storage index (i, j, k) of world cell w: choose w inside the box with w mod res = (i, j, k)
+        w = org[0] + np.mod(np.array([i, j, k]) - org[0], res)
+        q = np.mod(w, res)
+        if np.any(w - org[0] == 0) or np.any(w - org[0] == res - 1):
+            continue
+        # dense neighbourhood in world order
+        nb = np.zeros((3, 3, 3))
+        for o in np.ndindex(3, 3, 3):
+            qq = np.mod(w + np.asarray(o) - 1, res)
+            nb[o] = a[qq[0], qq[1], qq[2]]
+        n_ref, kind_ref = alpha_normal_ref(nb, 1, 1, 1)
+        nx, ny, nz, kind = alpha_normal(0, w[0], w[1], w[2], v.alpha, org, res)
+        assert kind == kind_ref
+        np.testing.assert_allclose([nx, ny, nz], n_ref, atol=1e-9)
+        kinds.add(kind)
+    assert NORMAL_ONE_SIDED in kinds
+
+
+def test_relight_all_matches_fill_on_flat_ground_and_keeps_emission():
+    E = 8.0
+    s = ground_scene(0.5, sun=Sun.from_angles(50.0, 10.0, irradiance=E))
+    # a small emissive patch floating at y = 1.3 (4 x 4 voxels, axis-aligned)
+    s.add_mesh([[0, 1.3, 0], [1, 1.3, 0], [1, 1.3, 1], [0, 1.3, 1]], [[0, 2, 1], [0, 3, 2]], emission=(3.0, 2.0, 1.0),
+               albedo=0.0)
+    v, args = filled(s)
+    before = decode_rgb9e5_array(v.radiance)
+    patch = voxel(v, 0, (1, 5, 1))
+    np.testing.assert_allclose(before[patch], [3.0, 2.0, 1.0], rtol=5e-3)
+    s.sun = Sun.from_angles(50.0, 10.0, irradiance=2 * E)
+    relight_all(v, lighting_args(s, CFG))
+    after = decode_rgb9e5_array(v.radiance)
+    g = voxel(v, 0, (-3, 0, 4))
+    # ground under the sheet of two-sided / one-sided estimate: the ground layer has solid nowhere below;
+    # the alpha estimate sees a thin sheet (two-sided): half the one-sided irradiance
+    assert after[g][0] > 0
+    np.testing.assert_allclose(after[patch], [3.0, 2.0, 1.0], rtol=5e-3)  # emission survived the relight
+    print(f"ground before {np.ravel(before[g])[0]:.4f} after relight with 2x sun {np.ravel(after[g])[0]:.4f}")
+    np.testing.assert_allclose(after[g], before[g], rtol=1e-2)  # two-sided half of 2x = 1x
+
+
+def test_revoxelize_removes_and_adds_a_wall():
+    s = ground_scene(0.5, sun=Sun.from_angles(40.0, 0.0, irradiance=5.0))
+    wall = s.add_mesh([[1.1, 0, -3], [1.1, 1.5, -3], [1.1, 1.5, 3], [1.1, 0, 3]], [[0, 1, 2], [0, 2, 3]])
+    v, args = filled(s)
+    w = voxel(v, 0, (4, 2, 0))
+    assert v.alpha[w] == 255
+    box = s.changes_since(0)[-1].bounds
+    rev = s.revision
+    s.remove(wall)
+    revoxelize_box(v, s, s.changes_since(rev)[-1].bounds, args)
+    assert v.alpha[w] == 0 and v.alpha[voxel(v, 0, (0, 0, 0))] == 255  # gone; the ground stays
+    s.add_mesh([[1.1, 0, -3], [1.1, 1.5, -3], [1.1, 1.5, 3], [1.1, 0, 3]], [[0, 1, 2], [0, 2, 3]])
+    revoxelize_box(v, s, box, args)
+    assert v.alpha[w] == 255
+
+
+# -- feedback -------------------------------------------------------------------------------------
+def test_feedback_empty_takes_sample_converges_and_opaque_stays():
+    cfg = CFG.with_overrides(feedback_coarse_fraction=0.0)
+    v = VoxelVolume(cfg)
+    v.clipmap.recenter((0, 0, 0))
+    rng = np.random.default_rng(0)
+    p = np.array([[0.3, 0.1, 0.3]])
+    n = np.array([[0.0, 1.0, 0.0]])
+    out = feedback(v, p, n, [[0.5, 0.4, 0.3]], [[2.0, 1.0, 0.5]], rng)
+    q = voxel(v, 0, np.floor((p[0] - n[0] * 0.25 * 0.25) / 0.25).astype(int))
+    assert out[0] == 0
+    a = v.alpha[q] / 255
+    np.testing.assert_allclose(decode_rgb9e5_array(v.radiance[q]).reshape(3) / a, [2.0, 1.0, 0.5], rtol=5e-3)
+    for _ in range(150):
+        feedback(v, p, n, [[0.2, 0.2, 0.2]], [[0.4, 0.8, 1.2]], rng)
+    # stochastic rounding: the voxel wanders around the target; average its value over further updates
+    Ls, albs = [], []
+    for _ in range(400):
+        feedback(v, p, n, [[0.2, 0.2, 0.2]], [[0.4, 0.8, 1.2]], rng)
+        Ls.append(decode_rgb9e5_array(v.radiance[q]).reshape(3) / (v.alpha[q] / 255))
+        albs.append(decode_albedo565_array(v.albedo[q]).reshape(3))
+    a = v.alpha[q] / 255
+    L_mean, alb_mean = np.mean(Ls, axis=0), np.mean(albs, axis=0)
+    print(f"feedback converged: L {L_mean} (target 0.4 0.8 1.2), albedo {alb_mean} (0.2), alpha {a:.3f}")
+    np.testing.assert_allclose(L_mean, [0.4, 0.8, 1.2], rtol=5e-3)
+    np.testing.assert_allclose(alb_mean, 0.2, rtol=0.03)
+    assert 0.95 < a < 1.0  # transparent voxels approach the cap, never opaque
+    # opaque stays opaque
+    v.alpha[q] = 255
+    feedback(v, p, n, [[0.2, 0.2, 0.2]], [[0.4, 0.8, 1.2]], rng)
+    assert v.alpha[q] == 255
+
+
+def test_feedback_coarse_fraction():
+    v = VoxelVolume(CFG)
+    v.clipmap.recenter((0, 0, 0))
+    rng = np.random.default_rng(5)
+    N = 4000
+    p = rng.uniform(-1.5, 1.5, (N, 3)) * [1, 0.3, 1]
+    n = np.tile([0.0, 1.0, 0.0], (N, 1))
+    out = feedback(v, p, n, np.full((N, 3), 0.5), np.ones((N, 3)), rng)
+    frac = (out == 1).mean()
+    sigma = math.sqrt(0.25 * 0.75 / N)
+    print(f"coarse fraction {frac:.4f} (expected 0.25 +- {3 * sigma:.4f})")
+    assert abs(frac - 0.25) < 4 * sigma and np.all(out >= 0)
+
+
+def test_feedback_bad_input():
+    v = VoxelVolume(CFG)
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="normals"):
+        feedback(v, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), rng)
+    with pytest.raises(ValueError, match="radiance"):
+        feedback(v, np.zeros((1, 3)), np.ones((1, 3)), np.zeros((1, 3)), -np.ones((1, 3)), rng)
+    with pytest.raises(ValueError, match="positions"):
+        feedback(v, np.zeros((1, 2)), np.ones((1, 3)), np.zeros((1, 3)), np.ones((1, 3)), rng)
