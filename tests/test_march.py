@@ -3,6 +3,7 @@ sorted; each interval's cell found from its midpoint), on random toroidal volume
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -54,7 +55,7 @@ def march_ray(o, d, t_max, radiance, alpha, origins, cell_sizes, res, sky, cutof
                 tk = (k * h - o[a]) / d[a]
                 ts += tk[(tk > t) & (tk < t_exit)].tolist()
         ts = np.unique(ts)
-        for t0, t1 in zip(ts[:-1], ts[1:]):
+        for t0, t1 in itertools.pairwise(ts):
             if t0 >= t_max:
                 return (*(C + T * sky[0, 0]), T, t_hit)
             w = np.floor((o + d * 0.5 * (t0 + t1)) / h).astype(np.int64)
@@ -164,7 +165,7 @@ def test_grazing_axis_rays_on_cell_boundaries():
 def test_diagonal_through_corners_is_conservative():
     """A ray exactly through voxel corners: the DDA also enters the zero-length cells at the tie (a 45-degree
     staircase of opaque voxels does not leak); the reference skips them, so T_dda <= T_ref."""
-    v, rng = random_volume(5, density=0.3)
+    v, _ = random_volume(5, density=0.3)
     h = v.clipmap.cell_sizes[0]
     org = v.clipmap.origins[0]
     o = np.tile((org + np.array([2, 2, 2])) * h, (4, 1)).astype(float)
@@ -175,7 +176,7 @@ def test_diagonal_through_corners_is_conservative():
     assert np.all(got[:, 3] <= ref[:, 3] + 1e-12)
     # a checkerboard staircase: voxels (i, i+1) opaque only -> the diagonal through corners (i, i) must hit
     v.alpha[:] = 0
-    for i in range(0, 7):
+    for i in range(7):
         q = np.mod(org + np.array([i + 1, i, 3]), v.resolution)
         v.alpha[0, q[0], q[1], q[2]] = 255
         q = np.mod(org + np.array([i, i + 1, 3]), v.resolution)

@@ -11,12 +11,18 @@ from clipgi.config import preset
 from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.volume import WEIGHT_VALID, IrradianceVolume
 from clipgi.scene import Heightmap, Scene, Sun
-from clipgi.trace.sky import sky_arrays
 from clipgi.scene.lights import UniformSky
+from clipgi.trace.sky import sky_arrays
 from clipgi.voxels.feedback import feedback
 from clipgi.voxels.fill import fill_slabs, relight_all, revoxelize_box
 from clipgi.voxels.heightmap_fill import fill_heightmap
-from clipgi.voxels.lighting import NORMAL_ISOTROPIC, NORMAL_ONE_SIDED, NORMAL_TWO_SIDED, alpha_normal, lighting_args
+from clipgi.voxels.lighting import (
+    NORMAL_ISOTROPIC,
+    NORMAL_ONE_SIDED,
+    NORMAL_TWO_SIDED,
+    alpha_normal,
+    lighting_args,
+)
 from clipgi.voxels.volume import VoxelVolume
 from clipgi.voxels.voxelize import SlabBuffers, finalize
 
@@ -90,7 +96,6 @@ def test_heightmap_solid_below_and_surface_coverage_matches_reference():
     for wx, wz in [(-5, -3), (0, 0), (3, 6), (7, -8)]:
         ref = fill_column(hm, h, wx, wz, range(-2, 6))
         np.testing.assert_allclose(alpha[wx + 8, :, wz + 8], np.where(ref > 0, np.maximum(ref, 1 / 255), 0), atol=1e-6)
-        hmin = hm.height_at(np.array([(wx + 0.5) * h]), np.array([(wz + 0.5) * h]))
         below = np.arange(-2, 6) * h + h <= heights.min()
         assert np.all(alpha[wx + 8, below, wz + 8] == 1.0)  # voxels under the surface are solid
     occ = alpha > 0
@@ -119,10 +124,9 @@ def test_ground_with_sky_irradiance_and_shadow_under_a_slab():
     # an opaque roof 1 m above, over x in [-1.5, 1.5]
     s.add_mesh([[-1.5, 1.0, -20], [1.5, 1.0, -20], [1.5, 1.0, 20], [-1.5, 1.0, 20]], [[0, 3, 2], [0, 2, 1]])
     s.sky = UniformSky((L_sky,) * 3)
-    sky_map, sky_cube = sky_arrays(s.sky)
+    _, sky_cube = sky_arrays(s.sky)
     iv = uniform_probe_volume(L_sky)
-    v, _ = filled(s, dict(irradiance=iv, sky_cube=sky_cube))
-    h = v.clipmap.cell_sizes[0]
+    v, _ = filled(s, {"irradiance": iv, "sky_cube": sky_cube})
     sun_dir = np.asarray(s.sun.direction)
     for wx, shadowed in [(-7, False), (0, True)]:
         w = voxel(v, 0, (wx, 0, 0))
@@ -148,7 +152,6 @@ def test_alpha_normal_matches_reference():
         i, j, k = rng.integers(1, 15), rng.integers(1, 7), rng.integers(1, 15)
         # storage index (i, j, k) of world cell w: choose w inside the box with w mod res = (i, j, k)
         w = org[0] + np.mod(np.array([i, j, k]) - org[0], res)
-        q = np.mod(w, res)
         if np.any(w - org[0] == 0) or np.any(w - org[0] == res - 1):
             continue
         # dense neighbourhood in world order
@@ -170,7 +173,7 @@ def test_relight_all_matches_fill_on_flat_ground_and_keeps_emission():
     # a small emissive patch floating at y = 1.3 (4 x 4 voxels, axis-aligned)
     s.add_mesh([[0, 1.3, 0], [1, 1.3, 0], [1, 1.3, 1], [0, 1.3, 1]], [[0, 2, 1], [0, 3, 2]], emission=(3.0, 2.0, 1.0),
                albedo=0.0)
-    v, args = filled(s)
+    v, _ = filled(s)
     before = decode_rgb9e5_array(v.radiance)
     patch = voxel(v, 0, (1, 5, 1))
     np.testing.assert_allclose(before[patch], [3.0, 2.0, 1.0], rtol=5e-3)

@@ -10,13 +10,12 @@ import pytest
 
 from clipgi.config import preset
 from clipgi.scene import Scene, Texture
-from clipgi.scene.lights import UniformSky
 from clipgi.trace.voxel_march import trace_transmittance
+from clipgi.voxels import voxelize as vox
 from clipgi.voxels.fill import fill_slabs
 from clipgi.voxels.geometry import SceneGeometry
 from clipgi.voxels.lighting import lighting_args
 from clipgi.voxels.volume import VoxelVolume
-from clipgi.voxels import voxelize as vox
 from clipgi.voxels.voxelize import finalize
 
 BOX_AXES = np.eye(3)
@@ -175,11 +174,13 @@ def test_matches_numpy_reference_and_is_conservative():
         i = tuple(np.asarray(w) - np.asarray(lo))
         np.testing.assert_allclose(b.coverage[i], c, rtol=1e-4, atol=1e-6)  # float32 sums
         np.testing.assert_allclose(b.area[i], ref_area[w], rtol=1e-4, atol=1e-8)
+    tlo, thi = tris.min(axis=1), tris.max(axis=1)
     for w in np.ndindex(*(np.asarray(hi) - np.asarray(lo))):
         wc = np.asarray(w) + np.asarray(lo)
         centre = (wc + 0.5) * h
-        hit = any(tri_box_overlap(t, centre, h / 2 * (1 - 1e-6)) for t in tris)
-        grown = any(tri_box_overlap(t, centre, h / 2 * (1 + 1e-6)) for t in tris)
+        near = tris[np.all((thi >= centre - h) & (tlo <= centre + h), axis=1)]  # bbox pre-cull
+        hit = any(tri_box_overlap(t, centre, h / 2 * (1 - 1e-6)) for t in near)
+        grown = any(tri_box_overlap(t, centre, h / 2 * (1 + 1e-6)) for t in near)
         if hit:
             assert tuple(wc) in marked
         if tuple(wc) in marked:

@@ -76,9 +76,9 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
         px = ox + dx * (t + eps_t)
         py = oy + dy * (t + eps_t)
         pz = oz + dz * (t + eps_t)
-        ix = int(math.floor(px / h)) - origins[c, 0]
-        iy = int(math.floor(py / h)) - origins[c, 1]
-        iz = int(math.floor(pz / h)) - origins[c, 2]
+        ix = math.floor(px / h) - origins[c, 0]
+        iy = math.floor(py / h) - origins[c, 1]
+        iz = math.floor(pz / h) - origins[c, 2]
         if not (0 <= ix < res[0] and 0 <= iy < res[1] and 0 <= iz < res[2]):
             c += 1  # the exit point is outside this cascade too: try the next coarser one
             continue

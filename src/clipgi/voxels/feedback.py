@@ -48,7 +48,7 @@ def encode_rgb9e5_dither(r, g, b, u):
     m = max(r, max(g, b))
     if m < 2.0 ** -24:
         return np.uint32(0)
-    f, e = math.frexp(m)
+    _, e = math.frexp(m)
     exp_shared = max(-RGB9E5_EXP_BIAS - 1, e - 1) + 1 + RGB9E5_EXP_BIAS
     scale = math.ldexp(1.0, RGB9E5_EXP_BIAS + RGB9E5_MANTISSA_BITS - exp_shared)
     if math.floor(m * scale + u) >= 512.0:
@@ -167,7 +167,7 @@ def feedback(volume, positions, normals, albedo, radiance, rng) -> np.ndarray:
         raise ValueError("normals contain a zero vector")
     n = n / ln[:, None]
     if not isinstance(rng, np.random.Generator):
-        raise ValueError("rng must be a numpy.random.Generator")
+        raise ValueError("rng must be a numpy.random.Generator")  # noqa: TRY004
     cfg = volume.config
     draws = rng.random(len(p))
     dither = rng.random(len(p))

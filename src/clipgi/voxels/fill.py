@@ -24,7 +24,7 @@ from .heightmap_fill import fill_heightmap
 from .lighting import LightingArgs, add_emission, light_box, relight_all  # noqa: F401  (re-exported)
 from .voxelize import finalize, voxelize
 
-_GEOMETRY: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_GEOMETRY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 BOX_MARGIN_CELLS = 1  # revoxelize one more cell around an edited box (conservative voxels reach that far)
 
 
@@ -65,7 +65,7 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry) -> np.ndar
 def fill_slabs(volume, scene, slabs, args: LightingArgs, geometry: SceneGeometry | None = None) -> None:
     """Voxelize every slab of the frame, then light them all (shadow rays see every new voxel)."""
     if not isinstance(args, LightingArgs):
-        raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")
+        raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")  # noqa: TRY004
     geometry = geometry or scene_geometry(scene, volume.config)
     volume.drop_emissive_outside()
     slabs = list(slabs)

@@ -61,7 +61,7 @@ def downsample_texture(rgba: np.ndarray, max_size: int) -> np.ndarray:
 
 
 class _Item:
-    __slots__ = ("object_id", "mesh", "transform")
+    __slots__ = ("mesh", "object_id", "transform")
 
     def __init__(self, object_id, mesh, transform):
         self.object_id, self.mesh, self.transform = object_id, mesh, transform

@@ -54,8 +54,8 @@ def fill_column(heights, x0, z0, cs, ex, ez, color, base_r, base_g, base_b, h, w
     th, tw = color.shape[0], color.shape[1]
     u = min(max((cx - x0) / ex, 0.0), 0.999999)
     v = min(max(1.0 - (cz - z0) / ez, 0.0), 0.999999)
-    px = int(math.floor(u * tw)) % tw
-    py = int(math.floor((1.0 - v) * th)) % th
+    px = math.floor(u * tw) % tw
+    py = math.floor((1.0 - v) * th) % th
     ar, ag, ab = base_r * color[py, px, 0], base_g * color[py, px, 1], base_b * color[py, px, 2]
     S = HEIGHTMAP_SUBSAMPLES
     hmin = math.inf
@@ -106,7 +106,7 @@ def fill_heightmap(heightmap, buffers: SlabBuffers) -> SlabBuffers:
     from ..scene.heightmap import Heightmap
 
     if not isinstance(heightmap, Heightmap):
-        raise ValueError(f"heightmap must be a clipgi.Heightmap, got {type(heightmap).__name__}")
+        raise ValueError(f"heightmap must be a clipgi.Heightmap, got {type(heightmap).__name__}")  # noqa: TRY004
     h = buffers.cell_size
     lo_b, hi_b = heightmap.bounds
     slo = np.asarray(buffers.lo, np.int64)

@@ -100,7 +100,7 @@ def lighting_args(scene, config, irradiance=None, sky_cube=None) -> LightingArgs
         rng.append(math.inf if sl.range is None else sl.range)
         sdir.append(sl.direction)
         ci.append(math.cos(math.radians(sl.inner_angle_deg))), co.append(math.cos(math.radians(sl.outer_angle_deg)))
-    f64 = lambda a, shape: np.asarray(a, np.float64).reshape(shape)  # noqa: E731
+    f64 = lambda a, shape: np.asarray(a, np.float64).reshape(shape)
     if irradiance is not None:
         faces, weight, po, ph, pr = irradiance.kernel_args()
         if sky_cube is None:
@@ -336,7 +336,7 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, normals=None) ->
     """Light the voxels of world cells [lo, hi) of one cascade (clamped to the cascade's box), then add back
     the emissive table's voxels in that box. normals: optional (sx,sy,sz,3) per-voxel normals over [lo, hi)."""
     if not isinstance(args, LightingArgs):
-        raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")
+        raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")  # noqa: TRY004
     if not 0 <= cascade < volume.cascades:
         raise ValueError(f"cascade {cascade} out of range 0..{volume.cascades - 1}")
     radiance, alpha, albedo, origins, cell_sizes, res = volume.kernel_args()

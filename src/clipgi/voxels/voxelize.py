@@ -31,8 +31,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import numba
+import numpy as np
 
 from .._jit import jit, pjit, prange
 from .geometry import TriangleSet
@@ -59,7 +59,7 @@ class SlabBuffers:
     @classmethod
     def empty(cls, cascade, lo, shape, cell_size):
         s = tuple(int(x) for x in shape)
-        z = lambda *extra: np.zeros(s + extra, np.float32)  # noqa: E731
+        z = lambda *extra: np.zeros(s + extra, np.float32)
         return cls(int(cascade), tuple(int(x) for x in lo), float(cell_size), z(), z(), z(3), z(3), z(3))
 
     @property
@@ -203,8 +203,8 @@ def sample_texture(tex_pixels, off, th, tw, u, v):
     """Nearest texel, wrap addressing, v = 0 at the bottom row (clipgi.scene.texture). -> (r, g, b, a)."""
     fu = u - math.floor(u)
     fv = v - math.floor(v)
-    x = int(math.floor(fu * tw)) % tw
-    y = int(math.floor((1.0 - fv) * th)) % th
+    x = math.floor(fu * tw) % tw
+    y = math.floor((1.0 - fv) * th) % th
     k = off + (y * tw + x) * 4
     return tex_pixels[k], tex_pixels[k + 1], tex_pixels[k + 2], tex_pixels[k + 3]
 
@@ -267,8 +267,8 @@ def _texture_terms(tri, uv, poly, n, tex_pixels, off, th, tw, cutoff):
 @jit
 def cell_range(mn, mx, h):
     """Half-open cell range [first, last] on one axis of an interval [mn, mx]."""
-    first = int(math.floor(mn / h))
-    last = int(math.ceil(mx / h)) - 1
+    first = math.floor(mn / h)
+    last = math.ceil(mx / h) - 1
     return first, max(last, first)
 
 
@@ -373,7 +373,7 @@ def voxelize(triangles: TriangleSet, cell_size: float, lo, hi, cascade: int = 0,
     if np.any(hi <= lo):
         raise ValueError(f"empty cell box lo={lo.tolist()} hi={hi.tolist()}")
     if not isinstance(triangles, TriangleSet):
-        raise ValueError("triangles must be a clipgi.voxels.geometry.TriangleSet")
+        raise ValueError("triangles must be a clipgi.voxels.geometry.TriangleSet")  # noqa: TRY004
     if triangles.vertices.ndim != 3 or triangles.vertices.shape[1:] != (3, 3):
         raise ValueError(f"triangles.vertices must be (T, 3, 3), got {triangles.vertices.shape}")
     if not np.all(np.isfinite(triangles.vertices)):
