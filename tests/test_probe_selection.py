@@ -13,6 +13,7 @@ from probe_fixtures import probe_intersects as probe_intersects_ref
 from clipgi.probes.frame import update_probes
 from clipgi.probes.selection import (
     QUEUE_FREE,
+    BUDGET_SHARES,
     QUEUE_INITIAL,
     QUEUE_INTERSECTING,
     SelectionState,
@@ -51,13 +52,13 @@ def classify_probes(irr, voxels, camera, depth, occlusion_cells):
             continue
         if max((y - ty * z), (-y - ty * z)) / math.hypot(1, ty) > reach:
             continue
-        if w8 in (WEIGHT_EMPTY, WEIGHT_COPIED):
-            q, w = QUEUE_INITIAL, w8 / 255
-        elif w8 == WEIGHT_BURIED:
+        w = w8 / 255
+        if w8 == WEIGHT_BURIED:
             q, w = QUEUE_INTERSECTING, 1.0
+        elif probe_intersects_ref(c, wc, h, voxels[1], *voxels[2:]):
+            q = QUEUE_INITIAL if w8 in (WEIGHT_EMPTY, WEIGHT_COPIED) else QUEUE_INTERSECTING
         else:
-            w = w8 / 255
-            q = QUEUE_INTERSECTING if probe_intersects_ref(c, wc, h, voxels[1], *voxels[2:]) else QUEUE_FREE
+            q = QUEUE_INITIAL if w8 == WEIGHT_EMPTY else QUEUE_FREE
         queue[idx] = q
         dist = np.linalg.norm(p - camera.position)
         score[idx] = (1 - (1 - w) ** 2) * min((1 + dist) / (r.max() * h[c]), 1)
@@ -111,10 +112,15 @@ def test_selection_respects_frustum_queues_budget_and_is_reproducible():
     p = selected_positions(irr, np.concatenate(a.queues))
     zc = (CAM.camera_from_world @ np.c_[p, np.ones(len(p))].T)[2]
     assert np.all(-zc > -math.sqrt(3) * cfg.probe_cell_size * 3)
-    # budget trimming: lower-priority queues first
+    # a tight budget is shared: every queue keeps its guaranteed share, leftovers go by priority
     tight = cfg.with_overrides(ray_budget=40 * 64 + 3 * 256)
     t = select_probes(irr, voxels, CAM, None, tight, np.random.default_rng(42), SelectionState())
-    assert [len(x) for x in t.queues] == [40, 3, 0] and t.total_rays <= tight.ray_budget
+    assert t.total_rays <= tight.ray_budget
+    rays = (tight.rays_initial, tight.rays_intersecting, tight.rays_free)
+    full = [len(x) for x in a.queues]
+    for q in range(3):
+        assert len(t.queues[q]) >= min(full[q], int(tight.ray_budget * BUDGET_SHARES[q]) // rays[q])
+        np.testing.assert_array_equal(t.queues[q], a.queues[q][:len(t.queues[q])])  # the most urgent kept
 
 
 def test_converged_probes_are_never_chosen():

@@ -100,7 +100,7 @@ class GIConfig:
 
 _PRESET_OVERRIDES: dict[str, dict] = {
     # low-end: double cell sizes (the seed's numbers), fewer rays and pixels.
-    "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=1024, queue_intersecting=48,
+    "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=256, queue_intersecting=48,
                 queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=8192, ray_budget=60_000),
     "medium": dict(),
     # high: 2048 rays per probe (the seed: "1024-2048 rays depending on settings"), more feedback.

@@ -11,9 +11,10 @@ Candidates (one numba pass over every probe, ``classify_probes``):
   scene-intersecting ones) stay candidates. Off-screen parts of the grown frustum count as visible;
 - not converged (WEIGHT_CONVERGED is skipped).
 
-Queues (the seed's three): 0 initial = never computed or only copied (WEIGHT_EMPTY / WEIGHT_COPIED; the seed:
-"relit as soon as they get visible"); 1 intersecting = the probe's cell holds geometry (probes.intersect),
-buried probes too (re-checked now and then, at the lowest priority w = 1, because geometry may move);
+Queues (the seed's three): 0 initial = never computed, or only copied and intersecting geometry (notes:
+"Weight 0, or a probe whose values were only copied and that intersects geometry, goes to the initial queue";
+the seed: "relit as soon as they get visible"); 1 intersecting = the probe's cell holds geometry
+(probes.intersect), buried probes too (re-checked now and then, at the lowest priority w = 1, because geometry may move);
 2 free = the rest. A candidate with convergence w = weight / 255 at distance dist from the camera, in a
 cascade of box size B (its largest extent), is picked when
 
@@ -22,8 +23,8 @@ cascade of box size B (its largest extent), is picked when
 so less converged and nearer probes are favoured. Of the picked, at most the queue's limit are kept (smallest
 left-hand side first, nearer first on ties); p[queue] then moves toward the value that would have picked
 the limit: p *= clamp(limit / picked, 1/4, 4), within [P_MIN, 1]. Finally the frame's ray budget
-(config.ray_budget) is applied in priority order initial > intersecting > free, trimming the lower-priority
-queues first (each keeps its most urgent probes).
+(config.ray_budget) is shared: each queue is guaranteed BUDGET_SHARES of it, and what a queue leaves unused goes
+to the others in priority order initial > intersecting > free (each queue keeps its most urgent probes).
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ FOOTPRINT_MAX_PX = 32.0  # largest footprint radius sampled, pixels
 P_INIT = 1.0  # first frame: everything may be picked, the limit keeps the most urgent
 P_MIN = 1e-6
 P_STEP_MAX = 4.0  # p changes at most 4x per frame
+BUDGET_SHARES = (0.4, 0.45, 0.15)  # guaranteed share of config.ray_budget per queue (initial, intersecting, free)
 
 
 @dataclass
@@ -123,18 +125,15 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                             continue
                 dx, dy, dz = x - cam[0], y - cam[1], z - cam[2]
                 dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if w8 == WEIGHT_EMPTY or w8 == WEIGHT_COPIED:
-                    q = QUEUE_INITIAL
-                    w = w8 / 255.0
-                elif w8 == WEIGHT_BURIED:
+                w = w8 / 255.0
+                if w8 == WEIGHT_BURIED:
                     q = QUEUE_INTERSECTING
                     w = 1.0
+                elif probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res):
+                    # notes: never computed, or only copied and intersecting geometry -> the initial queue
+                    q = QUEUE_INITIAL if (w8 == WEIGHT_EMPTY or w8 == WEIGHT_COPIED) else QUEUE_INTERSECTING
                 else:
-                    w = w8 / 255.0
-                    if probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res):
-                        q = QUEUE_INTERSECTING
-                    else:
-                        q = QUEUE_FREE
+                    q = QUEUE_INITIAL if w8 == WEIGHT_EMPTY else QUEUE_FREE
                 queue_out[c, sx, sy, sz] = q
                 score_out[c, sx, sy, sz] = (1.0 - (1.0 - w) * (1.0 - w)) * min((1.0 + dist) / box, 1.0)
                 dist_out[c, sx, sy, sz] = dist
@@ -201,11 +200,18 @@ def select_probes(volume, voxels, camera, depth, config, rng: np.random.Generato
         factor = min(max(limits[q] / max(int(picked.sum()), 1), 1.0 / P_STEP_MAX), P_STEP_MAX)
         state.p[q] = min(max(state.p[q] * factor, P_MIN), 1.0)
         chosen.append(idx)
-    remaining = int(config.ray_budget)  # priority order: initial, intersecting, free
+    # The frame's ray budget: each queue first gets up to its share (BUDGET_SHARES) so that no queue starves
+    # the others, then what is left goes out in priority order initial > intersecting > free.
+    budget = int(config.ray_budget)
+    want = [len(chosen[q]) * rays[q] for q in range(3)]
+    grant = [min(want[q], int(budget * BUDGET_SHARES[q])) for q in range(3)]
+    left = budget - sum(grant)
     for q in range(3):
-        n = min(len(chosen[q]), max(remaining, 0) // max(rays[q], 1))
-        chosen[q] = chosen[q][:n]
-        remaining -= n * rays[q]
+        extra = min(want[q] - grant[q], max(left, 0))
+        grant[q] += extra
+        left -= extra
+    for q in range(3):
+        chosen[q] = chosen[q][:grant[q] // max(rays[q], 1)]
     shape = queue.shape
     out = []
     for q in range(3):

@@ -1,0 +1,261 @@
+"""``clipgi.GI``: the whole system of the seed, one frame at a time.
+
+    gi = clipgi.GI(scene, quality="medium", seed=0)
+    for frame in range(60):
+        gi.update(camera)                    # one frame of GI work (renders its own g-buffer if none given)
+    image = gi.render(camera)                # direct + indirect, linear radiance
+    E = gi.irradiance(points, normals)       # sky + bounced light in W/m^2 (no direct sun / punctual)
+
+The passes of ``update`` (seed: "Performance breakdown"):
+
+1. **movement** -- scroll the voxel and probe clipmaps with the camera; fill the newly exposed voxel slabs
+   from the meshes and heightmaps and light them at once; new probes copy from the coarser cascade and trace
+   64 rays. Scene edits since the last frame are re-voxelized; a light / sky change relights the voxels and
+   resets probe weights. A jump farther than a cascade runs the two-pass **teleport** init instead.
+2. **scene feedback** -- random g-buffer pixels are relit (albedo x (direct + irradiance) + emission) and
+   blended into their voxels: multiple bounces, and walls thinner than two voxels repaired.
+3. **irradiance update** -- probes chosen stochastically by visibility and convergence trace rays through
+   the voxels in three queues (never computed / scene-intersecting / free space).
+4. **lighting** (in ``render``) -- per pixel irradiance from the volume, added to the direct light.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .config import GIConfig, preset
+from .gbuffer import GBuffer
+from .probes import IrradianceVolume
+from .probes.sampling import irradiance_at
+from .scene.camera import Camera
+from .scene.scene import Scene
+from .trace.sky import sky_arrays
+from .voxels.volume import VoxelVolume
+
+PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
+
+
+@dataclass
+class FrameStats:
+    """What the last ``update`` (and ``render``) did. Times in milliseconds."""
+
+    frame: int = 0
+    ms: dict = field(default_factory=lambda: {p: 0.0 for p in PASSES})
+    probes: dict = field(default_factory=dict)  # queue name -> probes traced this frame
+    rays: int = 0  # probe rays traced this frame (queues + new-probe init)
+    voxel_slabs: int = 0
+    voxels_filled: int = 0
+    probes_initialized: int = 0
+    feedback_samples: int = 0
+    teleported: bool = False
+    relit: bool = False
+    edits: int = 0
+
+    @property
+    def update_ms(self) -> float:
+        return sum(self.ms[p] for p in ("movement", "feedback", "irradiance_update"))
+
+    def as_dict(self) -> dict:
+        return {"frame": self.frame, "ms": dict(self.ms), "update_ms": self.update_ms, "probes": dict(self.probes),
+                "rays": self.rays, "voxel_slabs": self.voxel_slabs, "voxels_filled": self.voxels_filled,
+                "probes_initialized": self.probes_initialized, "feedback_samples": self.feedback_samples,
+                "teleported": self.teleported, "relit": self.relit, "edits": self.edits}
+
+
+class GI:
+    """Dynamic global illumination for a :class:`clipgi.Scene` (see the module docstring).
+
+    quality: "low", "medium" or "high" (clipgi.config presets); overrides: any GIConfig field, e.g.
+    ``GI(scene, "medium", voxel_cell_size=0.01, probe_cell_size=0.02, feedback=False)``.
+    renderer: a clipgi.Renderer to share (one is created on first need otherwise).
+    """
+
+    def __init__(self, scene: Scene, quality: str = "medium", seed: int = 0, *, renderer=None, **overrides):
+        if not isinstance(scene, Scene):
+            raise ValueError(f"scene must be a clipgi.Scene, got {type(scene).__name__}")
+        self.config: GIConfig = preset(quality, **overrides)
+        self.quality = quality
+        self.scene = scene
+        self.voxels = VoxelVolume(self.config)
+        self.probes = IrradianceVolume(self.config)
+        self.rng = np.random.default_rng(seed)
+        self._renderer = renderer
+        from .probes.selection import SelectionState
+
+        self._selection = SelectionState()
+        self._revision = scene.revision
+        self._sky_map, self._sky_cube = sky_arrays(scene.sky)
+        self._last_position: np.ndarray | None = None
+        self.stats = FrameStats()
+        self.frame = 0
+
+    # -- helpers --------------------------------------------------------------------------------------
+    @property
+    def renderer(self):
+        if self._renderer is None:
+            from .render import Renderer
+
+            self._renderer = Renderer()
+        return self._renderer
+
+    def _lighting(self, indirect: bool = True):
+        from .voxels.lighting import lighting_args
+
+        if indirect:
+            return lighting_args(self.scene, self.config, self.probes, self._sky_cube)
+        return lighting_args(self.scene, self.config)
+
+    @property
+    def teleport_distance(self) -> float:
+        if self.config.teleport_distance is not None:
+            return float(self.config.teleport_distance)
+        return float(self.voxels.clipmap.extent(0)[[0, 2]].min()) / 2
+
+    # -- the frame ------------------------------------------------------------------------------------
+    def update(self, camera: Camera, gbuffer: GBuffer | None = None) -> FrameStats:
+        """One frame of GI work around ``camera``. ``gbuffer``: the frame's g-buffer from your renderer
+        (a clipgi.GBuffer); None renders one at ``config.gbuffer_size`` with clipgi's renderer."""
+        if not isinstance(camera, Camera):
+            raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
+        if gbuffer is not None and not isinstance(gbuffer, GBuffer):
+            raise ValueError(f"gbuffer must be a clipgi.GBuffer or None, got {type(gbuffer).__name__}")
+        st = FrameStats(frame=self.frame)
+        pos = camera.position
+
+        t = time.perf_counter()
+        jumped = (self._last_position is None
+                  or float(np.linalg.norm(pos - self._last_position)) > self.teleport_distance)
+        if jumped:
+            self._teleport(pos, st)
+        else:
+            self._move(pos, st)
+        self._last_position = pos.copy()
+        st.ms["movement"] = (time.perf_counter() - t) * 1e3
+
+        t = time.perf_counter()
+        if gbuffer is None:
+            w, h = self.config.gbuffer_size
+            gbuffer = self.renderer.render_gbuffer(self.scene, camera.with_size(w, h))
+        st.ms["gbuffer"] = (time.perf_counter() - t) * 1e3
+
+        t = time.perf_counter()
+        if self.config.feedback:
+            st.feedback_samples = self._feedback(gbuffer)
+        st.ms["feedback"] = (time.perf_counter() - t) * 1e3
+
+        t = time.perf_counter()
+        from .probes.frame import update_probes
+
+        out = update_probes(self.probes, self.voxels, camera, gbuffer.depth, self._sky_map, self._sky_cube,
+                            self.config, self.rng, self._selection)
+        st.probes = out["probes"]
+        st.rays += out["rays"]
+        st.ms["irradiance_update"] = (time.perf_counter() - t) * 1e3
+
+        self.frame += 1
+        self.stats = st
+        return st
+
+    def _move(self, pos, st: FrameStats):
+        from .probes.init import init_new_probes, reset_after_sky_change
+        from .voxels.fill import fill_slabs, relight_all, revoxelize_changes
+
+        changes = self.scene.changes_since(self._revision)
+        lighting_changed = any(c.kind == "lighting" for c in changes)
+        if lighting_changed:
+            self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
+        v_slabs = self.voxels.clipmap.recenter(pos)
+        p_slabs = self.probes.clipmap.recenter(pos)
+        args = self._lighting()
+        if v_slabs:
+            fill_slabs(self.voxels, self.scene, v_slabs, args)
+        if any(c.kind == "geometry" for c in changes):
+            revoxelize_changes(self.voxels, self.scene, self._revision, args)
+            st.edits = sum(c.kind == "geometry" for c in changes)
+        if lighting_changed:
+            relight_all(self.voxels, args)
+            reset_after_sky_change(self.probes)
+            st.relit = True
+        self._revision = self.scene.revision
+        if p_slabs:
+            s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)
+            st.probes_initialized = s["copied"]
+            st.rays += s["rays"]
+        st.voxel_slabs = len(v_slabs)
+        st.voxels_filled = sum(s.cell_count for s in v_slabs)
+
+    def _teleport(self, pos, st: FrameStats):
+        """Seed "Initial lighting -- chicken-and-egg problem": (1) voxelize, light with direct light only;
+        (2) irradiance from sky and that second bounce; (3) re-light the voxels with it."""
+        from .probes.init import init_new_probes
+        from .voxels.fill import fill_slabs
+
+        self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
+        self._revision = self.scene.revision
+        v_slabs = self.voxels.clipmap.recenter(pos, force=True)
+        p_slabs = self.probes.clipmap.recenter(pos, force=True)
+        self.probes.weight[:] = 0
+        fill_slabs(self.voxels, self.scene, v_slabs, self._lighting(indirect=False))  # (1)
+        s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)  # (2)
+        st.rays += s["rays"]
+        fill_slabs(self.voxels, self.scene, v_slabs, self._lighting())  # (3) re-voxelize, exact normals
+        # (4) the probes traced in (2) saw voxels without indirect light: trace them once more (notes: "the
+        # whole 3-D volume re-initialised with 64 rays per probe"), so the first frame already has 2 bounces.
+        self.probes.weight[:] = 0
+        s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)
+        st.rays += s["rays"]
+        st.teleported = True
+        st.voxel_slabs = len(v_slabs)
+        st.voxels_filled = sum(x.cell_count for x in v_slabs)
+        st.probes_initialized = s["copied"]
+
+    def _feedback(self, gb: GBuffer) -> int:
+        from .relight import relight_samples
+        from .voxels.feedback import feedback
+
+        idx = np.flatnonzero(gb.mask.reshape(-1))
+        if len(idx) == 0:
+            return 0
+        n = min(int(self.config.feedback_pixels), len(idx))
+        pick = idx[self.rng.integers(0, len(idx), n)]
+
+        def rows(a):
+            return a.reshape(-1, a.shape[-1])[pick]
+
+        direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
+        radiance = relight_samples(self.voxels, self._lighting(), rows(gb.position), rows(gb.normal),
+                                   rows(gb.albedo), rows(gb.emission), direct)
+        feedback(self.voxels, rows(gb.position), rows(gb.normal), rows(gb.albedo), radiance, self.rng)
+        return n
+
+    # -- queries --------------------------------------------------------------------------------------
+    def irradiance(self, points, normals) -> np.ndarray:
+        """Diffuse irradiance (N, 3) float32 in W/m^2 from the sky and bounced light at world ``points`` on
+        surfaces with ``normals`` -- excluding the direct sun and punctual lights, which the renderer adds.
+        A point outside every cascade gets the open sky's contribution."""
+        return irradiance_at(self.probes, points, normals, self._sky_cube)
+
+    def render(self, camera: Camera) -> np.ndarray:
+        """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``."""
+        t = time.perf_counter()
+        image = self.renderer.render(self.scene, camera, indirect=self.irradiance)
+        self.stats.ms["lighting"] = (time.perf_counter() - t) * 1e3
+        return image
+
+    def memory_bytes(self) -> int:
+        """Bytes of GI state: voxel clipmaps + irradiance clipmaps + temporal buffers (selection state)."""
+        return int(self.voxels.memory_bytes() + self.probes.memory_bytes() + self._selection_bytes())
+
+    def _selection_bytes(self) -> int:
+        return int(sum(np.asarray(v).nbytes for v in vars(self._selection).values() if isinstance(v, np.ndarray)))
+
+    def memory_table(self) -> dict:
+        """The seed's "Memory footprint" slide, in bytes."""
+        return {"irradiance map": self.probes.memory_bytes(), "scene representation": self.voxels.memory_bytes(),
+                "temporal buffers": self._selection_bytes(), "total": self.memory_bytes()}
+
+    def __repr__(self) -> str:
+        return f"GI({self.scene.name!r}, quality={self.quality!r}, frame={self.frame})"

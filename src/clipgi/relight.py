@@ -1,0 +1,87 @@
+"""Relighting g-buffer samples for the feedback loop (seed: "For each stochastically selected g-buffer
+pixel, we lit it, using its albedo, normal and position with both direct light and Indirect irradiance map").
+
+    L_o = albedo / pi * (E_direct + E_indirect) + emission
+
+E_indirect always comes from the irradiance volume's one sampler. E_direct comes from the g-buffer when the
+renderer measured it (shadow-mapped sun + punctual lights, exactly what the user sees); otherwise it is
+computed here with shadow rays through the voxels (clipgi.voxels.lighting.surface_irradiance).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._jit import jit, pjit, prange
+from .clipmap import finest_cascade
+from .probes.sampling import sample_irradiance
+from .voxels.lighting import LightingArgs, select_lights, surface_irradiance
+
+INV_PI = 1.0 / math.pi
+
+
+@jit
+def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_direct, alpha, origins, cell_sizes,
+                   res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
+                   spot_cos_inner, spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes,
+                   probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
+    """Outgoing Lambertian radiance (without emission) of one surface sample."""
+    if have_direct:
+        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, probe_origins, probe_cell_sizes,
+                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y)
+        er, eg, eb = er_d + ir, eg_d + ig, eb_d + ib
+    else:
+        c = finest_cascade(px, py, pz, origins, cell_sizes, res, 0.0)
+        if c < 0:
+            c = origins.shape[0] - 1
+        er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, cell_sizes[c], alpha, origins, cell_sizes, res,
+                                        sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
+                                        spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight,
+                                        probe_origins, probe_cell_sizes, probe_res, sky_cube, True, normal_bias,
+                                        fade_xz, fade_y, cutoff, shadow_bias)
+    return ar * INV_PI * er, ag * INV_PI * eg, ab * INV_PI * eb
+
+
+@pjit
+def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origins, cell_sizes, res, sun_dir, sun_e,
+                           light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
+                           spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res,
+                           sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, out):
+    for i in prange(pos.shape[0]):
+        r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
+                                 alb[i, 1], alb[i, 2], direct[i, 0], direct[i, 1], direct[i, 2], have_direct, alpha,
+                                 origins, cell_sizes, res, sun_dir, sun_e, light_pos, light_intensity, light_range,
+                                 light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight,
+                                 probe_origins, probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
+                                 cutoff, shadow_bias)
+        out[i, 0] = r + emi[i, 0]
+        out[i, 1] = g + emi[i, 1]
+        out[i, 2] = b + emi[i, 2]
+
+
+def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emission, direct=None) -> np.ndarray:
+    """Relit radiance (N, 3) of g-buffer samples; ``direct`` (N, 3) W/m^2 or None (computed with voxel
+    shadow rays). ``args`` must carry the irradiance volume (lighting_args(..., irradiance=volume, sky_cube))."""
+    p = np.ascontiguousarray(positions, np.float64)
+    n = np.ascontiguousarray(normals, np.float64)
+    a = np.ascontiguousarray(albedo, np.float64)
+    e = np.ascontiguousarray(emission, np.float64)
+    for name, arr in (("positions", p), ("normals", n), ("albedo", a), ("emission", e)):
+        if arr.ndim != 2 or arr.shape != (len(p), 3):
+            raise ValueError(f"{name} must have shape ({len(p)}, 3), got {arr.shape}")
+    have = direct is not None
+    d = np.ascontiguousarray(direct, np.float64) if have else np.zeros((len(p), 3))
+    _, alpha, _, origins, cell_sizes, res = voxels.kernel_args()
+    lo, hi = voxels.clipmap.bounds(voxels.clipmap.cascades - 1)
+    lights = select_lights(args, lo, hi, float(cell_sizes[-1]))
+    out = np.zeros((len(p), 3), np.float64)
+    if len(p):
+        relight_samples_kernel(p, n, a, e, d, have, alpha, origins, cell_sizes, res, args.sun_dir,
+                               args.sun_irradiance, args.light_pos, args.light_intensity, args.light_range,
+                               args.light_radius, args.spot_dir, args.spot_cos_inner, args.spot_cos_outer, lights,
+                               args.faces, args.weight, args.probe_origins, args.probe_cell_sizes, args.probe_res,
+                               args.sky_cube, args.normal_bias, args.fade_xz, args.fade_y,
+                               args.transmittance_cutoff, args.shadow_bias, out)
+    return out.astype(np.float32)
