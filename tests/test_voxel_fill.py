@@ -57,7 +57,7 @@ def alpha_normal_ref(a, i, j, k):
 
 
 # -- helpers --------------------------------------------------------------------------------------
-def ground_scene(albedo=0.5, y=0.0, sun=None):
+def ground_scene(albedo=0.5, y=0.1, sun=None):  # mid-voxel: a face on a grid plane bins behind it
     s = Scene()
     s.add_mesh([[-20, y, -20], [20, y, -20], [20, y, 20], [-20, y, 20]], [[0, 3, 2], [0, 2, 1]], albedo=albedo)
     s.sun = sun

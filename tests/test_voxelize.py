@@ -79,6 +79,12 @@ def plane_section_area(n, p, lo, h):
     return polygon_area(clip_polygon_box(sq, lo, np.asarray(lo) + h))
 
 
+def behind(tri, h):
+    """The triangle moved BEHIND_SHIFT voxels against its normal (faces on grid planes bin behind them)."""
+    n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+    return tri - n / np.linalg.norm(n) * vox.BEHIND_SHIFT * h
+
+
 def voxelize(tris, h, lo, hi):
     """Reference for clipgi.voxels.voxelize.voxelize on untextured opaque triangles: (coverage, area) dicts."""
     cov, area = {}, {}
@@ -87,6 +93,7 @@ def voxelize(tris, h, lo, hi):
         n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
         if np.linalg.norm(n) < 1e-15:
             continue
+        tri = behind(tri, h)
         first = np.floor(tri.min(axis=0) / h).astype(int)
         last = np.maximum(np.ceil(tri.max(axis=0) / h).astype(int) - 1, first)
         for w in np.ndindex(*(last - first + 1)):
@@ -174,6 +181,7 @@ def test_matches_numpy_reference_and_is_conservative():
         i = tuple(np.asarray(w) - np.asarray(lo))
         np.testing.assert_allclose(b.coverage[i], c, rtol=1e-4, atol=1e-6)  # float32 sums
         np.testing.assert_allclose(b.area[i], ref_area[w], rtol=1e-4, atol=1e-8)
+    tris = np.array([behind(t, h) for t in tris])
     tlo, thi = tris.min(axis=1), tris.max(axis=1)
     for w in np.ndindex(*(np.asarray(hi) - np.asarray(lo))):
         wc = np.asarray(w) + np.asarray(lo)

@@ -35,6 +35,7 @@ from .scene.scene import Scene
 from .trace.sky import sky_arrays
 from .voxels.volume import VoxelVolume
 
+TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
 PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
 
 
@@ -161,7 +162,7 @@ class GI:
 
     def _move(self, pos, st: FrameStats):
         from .probes.init import init_new_probes, reset_after_sky_change
-        from .voxels.fill import fill_slabs, relight_all, revoxelize_changes
+        from .voxels.fill import fill_slabs, revoxelize_changes
 
         changes = self.scene.changes_since(self._revision)
         lighting_changed = any(c.kind == "lighting" for c in changes)
@@ -176,7 +177,9 @@ class GI:
             revoxelize_changes(self.voxels, self.scene, self._revision, args)
             st.edits = sum(c.kind == "geometry" for c in changes)
         if lighting_changed:
-            relight_all(self.voxels, args)
+            # re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
+            # which cannot tell a thin wall's sunlit side from its dark one
+            fill_slabs(self.voxels, self.scene, self._all_voxel_slabs(), args)
             reset_after_sky_change(self.probes)
             st.relit = True
         self._revision = self.scene.revision
@@ -187,30 +190,53 @@ class GI:
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(s.cell_count for s in v_slabs)
 
+    def _all_voxel_slabs(self):
+        from .clipmap import Slab
+
+        cm = self.voxels.clipmap
+        return [Slab(c, tuple(cm.origins[c].tolist()), tuple((cm.origins[c] + cm.resolution).tolist()))
+                for c in range(cm.cascades)]
+
     def _teleport(self, pos, st: FrameStats):
         """Seed "Initial lighting -- chicken-and-egg problem": (1) voxelize, light with direct light only;
-        (2) irradiance from sky and that second bounce; (3) re-light the voxels with it."""
-        from .probes.init import init_new_probes
+        (2) irradiance from sky and that second bounce, every probe traced (notes: "the whole 3-D volume
+        re-initialised with 64 rays per probe"); (3) re-voxelize lit with that irradiance; (4) trace every probe
+        once more, so the first frame starts from two bounces everywhere, enclosed rooms included (copying
+        from a coarser cascade there would let the coarse probes' outdoor light into them)."""
         from .voxels.fill import fill_slabs
 
         self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
         self._revision = self.scene.revision
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
-        p_slabs = self.probes.clipmap.recenter(pos, force=True)
-        self.probes.weight[:] = 0
+        self.probes.clipmap.recenter(pos, force=True)
         fill_slabs(self.voxels, self.scene, v_slabs, self._lighting(indirect=False))  # (1)
-        s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)  # (2)
-        st.rays += s["rays"]
+        st.rays += self._trace_all_probes()  # (2)
         fill_slabs(self.voxels, self.scene, v_slabs, self._lighting())  # (3) re-voxelize, exact normals
-        # (4) the probes traced in (2) saw voxels without indirect light: trace them once more (notes: "the
-        # whole 3-D volume re-initialised with 64 rays per probe"), so the first frame already has 2 bounces.
-        self.probes.weight[:] = 0
-        s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)
-        st.rays += s["rays"]
+        st.rays += self._trace_all_probes()  # (4)
         st.teleported = True
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(x.cell_count for x in v_slabs)
-        st.probes_initialized = s["copied"]
+        st.probes_initialized = int(self.probes.weight.size)
+
+    def _trace_all_probes(self) -> int:
+        """Trace every probe with config.rays_new_probe rays, taking the result at once (first raycast);
+        coarse cascades first. Returns the rays traced."""
+        from .probes import WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST
+        from .probes.update import trace_probes
+
+        w = self.probes.weight
+        w[:] = WEIGHT_EMPTY
+        rays = 0
+        shape = w.shape
+        for c in reversed(range(shape[0])):
+            ids = np.stack(np.unravel_index(np.arange(int(np.prod(shape[1:]))), shape[1:]), axis=1)
+            ids = np.concatenate([np.full((len(ids), 1), c), ids], axis=1).astype(np.int64)
+            for chunk in range(0, len(ids), TELEPORT_CHUNK):
+                out = trace_probes(self.probes, self.voxels, ids[chunk:chunk + TELEPORT_CHUNK],
+                                   self.config.rays_new_probe, self._sky_map, self.config,
+                                   fixed_weight=WEIGHT_FIRST_RAYCAST)
+                rays += out["rays"]
+        return rays
 
     def _feedback(self, gb: GBuffer) -> int:
         from .relight import relight_samples
@@ -236,7 +262,7 @@ class GI:
         """Diffuse irradiance (N, 3) float32 in W/m^2 from the sky and bounced light at world ``points`` on
         surfaces with ``normals`` -- excluding the direct sun and punctual lights, which the renderer adds.
         A point outside every cascade gets the open sky's contribution."""
-        return irradiance_at(self.probes, points, normals, self._sky_cube)
+        return irradiance_at(self.probes, points, normals, self._sky_cube, self.voxels)
 
     def render(self, camera: Camera) -> np.ndarray:
         """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``."""

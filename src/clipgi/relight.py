@@ -16,6 +16,7 @@ import numpy as np
 
 from ._jit import jit, pjit, prange
 from .clipmap import finest_cascade
+from .probes.nudge import NUDGE_DIRECTIONS
 from .probes.sampling import sample_irradiance
 from .voxels.lighting import LightingArgs, select_lights, surface_irradiance
 
@@ -25,12 +26,13 @@ INV_PI = 1.0 / math.pi
 @jit
 def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_direct, alpha, origins, cell_sizes,
                    res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
-                   spot_cos_inner, spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes,
-                   probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
+                   spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
+                   probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
     """Outgoing Lambertian radiance (without emission) of one surface sample."""
     if have_direct:
-        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, probe_origins, probe_cell_sizes,
-                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y)
+        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
+                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y, True, alpha, origins,
+                                       cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
         er, eg, eb = er_d + ir, eg_d + ig, eb_d + ib
     else:
         c = finest_cascade(px, py, pz, origins, cell_sizes, res, 0.0)
@@ -38,24 +40,24 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
             c = origins.shape[0] - 1
         er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, cell_sizes[c], alpha, origins, cell_sizes, res,
                                         sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
-                                        spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight,
+                                        spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                         probe_origins, probe_cell_sizes, probe_res, sky_cube, True, normal_bias,
-                                        fade_xz, fade_y, cutoff, shadow_bias)
+                                        fade_xz, fade_y, cutoff, shadow_bias, nudge_min)
     return ar * INV_PI * er, ag * INV_PI * eg, ab * INV_PI * eb
 
 
 @pjit
 def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                            light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                           spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res,
-                           sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, out):
+                           spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
+                           sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, out):
     for i in prange(pos.shape[0]):
         r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
                                  alb[i, 1], alb[i, 2], direct[i, 0], direct[i, 1], direct[i, 2], have_direct, alpha,
                                  origins, cell_sizes, res, sun_dir, sun_e, light_pos, light_intensity, light_range,
-                                 light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight,
+                                 light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                  probe_origins, probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
-                                 cutoff, shadow_bias)
+                                 cutoff, shadow_bias, nudge_min)
         out[i, 0] = r + emi[i, 0]
         out[i, 1] = g + emi[i, 1]
         out[i, 2] = b + emi[i, 2]
@@ -81,7 +83,7 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
         relight_samples_kernel(p, n, a, e, d, have, alpha, origins, cell_sizes, res, args.sun_dir,
                                args.sun_irradiance, args.light_pos, args.light_intensity, args.light_range,
                                args.light_radius, args.spot_dir, args.spot_cos_inner, args.spot_cos_outer, lights,
-                               args.faces, args.weight, args.probe_origins, args.probe_cell_sizes, args.probe_res,
+                               args.faces, args.weight, args.nudge, args.probe_origins, args.probe_cell_sizes, args.probe_res,
                                args.sky_cube, args.normal_bias, args.fade_xz, args.fade_y,
-                               args.transmittance_cutoff, args.shadow_bias, out)
+                               args.transmittance_cutoff, args.shadow_bias, args.nudge_min, out)
     return out.astype(np.float32)

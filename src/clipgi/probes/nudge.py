@@ -19,6 +19,7 @@ from .._jit import jit
 from .addressing import voxel_alpha_at, voxel_cascade_at
 
 NUDGE_STEP_VOXELS = 0.25  # the notes' 0.25-voxel granularity
+NUDGE_MAX_STEPS = 8  # distances tried per direction at most (codes fit a uint8: 1 + 26 * 8 + 7 < 255)
 
 
 def _neighbour_directions() -> np.ndarray:
@@ -46,11 +47,21 @@ def nudge_origin(x, y, z, start, alpha, v_origins, v_cell_sizes, v_res, alpha_th
                  max_voxels, directions):
     """(ok, ox, oy, oz): the ray origin for a probe at (x, y, z) whose rays start in voxel cascade >= start.
     ok is False when the probe is buried (no free point within max_voxels)."""
+    ok, ox, oy, oz, _ = nudge_origin_code(x, y, z, start, alpha, v_origins, v_cell_sizes, v_res, alpha_threshold8,
+                                          min_voxels, max_voxels, directions)
+    return ok, ox, oy, oz
+
+
+@jit
+def nudge_origin_code(x, y, z, start, alpha, v_origins, v_cell_sizes, v_res, alpha_threshold8, min_voxels,
+                      max_voxels, directions):
+    """As nudge_origin, plus the nudge code: 0 = not moved, else 1 + direction * NUDGE_MAX_STEPS + step
+    (the origin is x + directions[direction] * (min_voxels + step * NUDGE_STEP_VOXELS) * h_voxel)."""
     if not _inside(x, y, z, start, alpha, v_origins, v_cell_sizes, v_res, alpha_threshold8):
-        return True, x, y, z
+        return True, x, y, z, 0
     vc = voxel_cascade_at(x, y, z, start, v_origins, v_cell_sizes, v_res)
     hv = v_cell_sizes[vc]
-    steps = math.floor((max_voxels - min_voxels) / NUDGE_STEP_VOXELS + 1e-9) + 1
+    steps = min(math.floor((max_voxels - min_voxels) / NUDGE_STEP_VOXELS + 1e-9) + 1, NUDGE_MAX_STEPS)
     for k in range(steps):
         d = (min_voxels + k * NUDGE_STEP_VOXELS) * hv
         for j in range(directions.shape[0]):
@@ -58,8 +69,22 @@ def nudge_origin(x, y, z, start, alpha, v_origins, v_cell_sizes, v_res, alpha_th
             qy = y + directions[j, 1] * d
             qz = z + directions[j, 2] * d
             if not _inside(qx, qy, qz, start, alpha, v_origins, v_cell_sizes, v_res, alpha_threshold8):
-                return True, qx, qy, qz
-    return False, x, y, z
+                return True, qx, qy, qz, 1 + j * NUDGE_MAX_STEPS + k
+    return False, x, y, z, 0
+
+
+@jit
+def nudged_position(x, y, z, code, start, v_origins, v_cell_sizes, v_res, min_voxels, directions):
+    """The ray origin of a probe at (x, y, z) with nudge ``code`` (see nudge_origin_code)."""
+    if code == 0:
+        return x, y, z
+    vc = voxel_cascade_at(x, y, z, start, v_origins, v_cell_sizes, v_res)
+    if vc < 0:
+        return x, y, z
+    j = (code - 1) // NUDGE_MAX_STEPS
+    k = (code - 1) % NUDGE_MAX_STEPS
+    d = (min_voxels + k * NUDGE_STEP_VOXELS) * v_cell_sizes[vc]
+    return x + directions[j, 0] * d, y + directions[j, 1] * d, z + directions[j, 2] * d
 
 
 def alpha_threshold8(nudge_alpha: float) -> int:

@@ -6,7 +6,12 @@ One implementation serves shading, g-buffer feedback, voxel lighting and ``GI.ir
 2. in it, take the 3 of 6 ambient-cube faces picked by the signs of the normal, weighted by n_a^2
    (HL2 ambient cube: E(n) = n_x^2 E_{+-x} + n_y^2 E_{+-y} + n_z^2 E_{+-z}), filtered trilinearly between
    the 8 surrounding probes, with the sample point pushed ``normal_bias`` cells along the normal
-   (notes: normal-biased trilinear) and empty probes left out of the filter;
+   (notes: normal-biased trilinear) and empty / buried probes left out of the filter; with the voxel scene
+   at hand each probe's trilinear weight is also multiplied by its *visibility*: the transmittance of the
+   voxel segment from the sample point (moved just outside its own voxel along the normal) to the probe,
+   floored at VISIBILITY_FLOOR. A probe on the other side of a wall then has (almost) no say, so light
+   does not leak through walls thinner than a probe cell (the seed's "Interiors and outdoors: trilinear
+   filtering" problem) -- and where every probe is hidden the floor makes it plain trilinear again;
 3. near the cascade's border (``fade_xz`` / ``fade_y`` cells) blend with the next coarser cascade;
    outside every cascade use the open-sky irradiance ``sky_cube`` (clipgi.trace.sky).
 """
@@ -18,18 +23,37 @@ import math
 import numpy as np
 
 from .._jit import jit, pjit, prange
-from ..clipmap import wrap
+from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
 from ..trace.sky import sky_irradiance
+from ..trace.voxel_march import transmittance_ray
+from .nudge import NUDGE_DIRECTIONS, nudged_position
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 
 FADE_DONE = 0.9999  # notes: cascade 0 alone when its border fade weight is above 0.9999
+VISIBILITY_FLOOR = 1e-3  # a hidden probe keeps this much of its trilinear weight (1000:1 against leaks)
+VISIBILITY_BIAS_VOXELS = 0.05  # the visibility segment starts this far (in voxels) beyond the sample's voxel
+SOLID_ALPHA8 = 128  # a sample point in a voxel at least this opaque starts its visibility segments outside it
 
 
 @jit
 def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, res, normal_bias):
-    """Trilinear ambient-cube irradiance of cascade c at world (x, y, z) for unit normal n.
-    Returns (r, g, b, w_sum); w_sum is the trilinear weight of the non-empty probes (0: nothing there)."""
+    """Trilinear ambient-cube irradiance of cascade c at world (x, y, z) for unit normal n, without
+    visibility (probe-to-probe copies). Returns (r, g, b, w_sum); w_sum is the trilinear weight of the
+    non-empty probes (0: nothing there)."""
+    return sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, weight, origins, cell_sizes, res,
+                                  normal_bias, False, 0.0, 0.0, 0.0, weight, origins, cell_sizes, res, 0.0, 0.0,
+                                  NUDGE_DIRECTIONS)
+
+
+@jit
+def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes, res, normal_bias,
+                           use_vis, vx, vy, vz, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
+                           nudge_dirs):
+    """As sample_cascade; with ``use_vis`` each probe's weight is scaled by the voxel transmittance from
+    (vx, vy, vz) (the sample point just outside its voxel) to where the probe's rays start (its centre, or
+    where it was nudged out of a wall: ``nudge`` codes, clipgi.probes.nudge), floored at VISIBILITY_FLOOR.
+    w_sum stays the plain trilinear weight of the non-empty probes (it says whether there is data)."""
     h = cell_sizes[c]
     gx = (x + nx * normal_bias * h) / h - origins[c, 0] - 0.5
     gy = (y + ny * normal_bias * h) / h - origins[c, 1] - 0.5
@@ -45,6 +69,7 @@ def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, r
     wx, wy, wz = nx * nx, ny * ny, nz * nz
     r = g = b = 0.0
     wsum = 0.0
+    wvis = 0.0
     for corner in range(8):
         dx, dy, dz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
         w = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy) * (fz if dz else 1.0 - fz)
@@ -56,15 +81,30 @@ def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, r
         w8 = weight[c, sx, sy, sz]
         if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:  # nothing there / buried in a wall
             continue
+        wsum += w
+        if use_vis:  # probe centre: world cell (origin + i + d), at (cell + 0.5) * h; then its nudge
+            start = min(c, v_origins.shape[0] - 1)
+            ox, oy, oz = nudged_position((origins[c, 0] + ix + dx + 0.5) * h, (origins[c, 1] + iy + dy + 0.5) * h,
+                                         (origins[c, 2] + iz + dz + 0.5) * h, nudge[c, sx, sy, sz], start,
+                                         v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
+            qx, qy, qz = ox - vx, oy - vy, oz - vz
+            dist = math.sqrt(qx * qx + qy * qy + qz * qz)
+            vis = 1.0
+            if dist > 0.0:
+                vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0)
+                if vc >= 0:
+                    vis = transmittance_ray(vx, vy, vz, qx / dist, qy / dist, qz / dist, dist, alpha, v_origins,
+                                            v_cell_sizes, v_res, vis_cutoff, vc)
+            w *= max(vis, VISIBILITY_FLOOR)
         ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
         bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])
         cx, cy, cz = decode_rgb9e5(faces[c, sx, sy, sz, face_z])
         r += w * (wx * ax + wy * bx + wz * cx)
         g += w * (wx * ay + wy * by + wz * cy)
         b += w * (wx * az + wy * bz + wz * cz)
-        wsum += w
-    if wsum > 0.0:
-        r, g, b = r / wsum, g / wsum, b / wsum
+        wvis += w
+    if wvis > 0.0:
+        r, g, b = r / wvis, g / wvis, b / wvis
     return r, g, b, wsum
 
 
@@ -82,18 +122,55 @@ def border_fade(x, y, z, c, origins, cell_sizes, res, fade_xz, fade_y):
 
 
 @jit
-def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, origins, cell_sizes, res, sky_cube,
-                      normal_bias, fade_xz, fade_y):
+def visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res):
+    """Where visibility segments from a sample start: the point itself when its voxel is (mostly) empty, else
+    the exit of that voxel along the normal plus VISIBILITY_BIAS_VOXELS -- a surface point lies in or on the
+    voxel that holds its own surface, which must not hide every probe."""
+    vc = finest_cascade(x, y, z, v_origins, v_cell_sizes, v_res, 0.0)
+    if vc < 0:
+        return x, y, z
+    h = v_cell_sizes[vc]
+    wx, wy, wz = math.floor(x / h), math.floor(y / h), math.floor(z / h)
+    if alpha[vc, wrap(wx, v_res[0]), wrap(wy, v_res[1]), wrap(wz, v_res[2])] < SOLID_ALPHA8:
+        return x, y, z
+    t = 1e30  # slab exit distance along n from the voxel [w h, (w + 1) h)
+    if nx > 1e-9:
+        t = min(t, ((wx + 1) * h - x) / nx)
+    elif nx < -1e-9:
+        t = min(t, (wx * h - x) / nx)
+    if ny > 1e-9:
+        t = min(t, ((wy + 1) * h - y) / ny)
+    elif ny < -1e-9:
+        t = min(t, (wy * h - y) / ny)
+    if nz > 1e-9:
+        t = min(t, ((wz + 1) * h - z) / nz)
+    elif nz < -1e-9:
+        t = min(t, (wz * h - z) / nz)
+    if t > 1e29:
+        return x, y, z
+    t += VISIBILITY_BIAS_VOXELS * h
+    return x + nx * t, y + ny * t, z + nz * t
+
+
+@jit
+def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
+                      normal_bias, fade_xz, fade_y, use_vis, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff,
+                      nudge_min, nudge_dirs):
     """Irradiance (W/m^2, RGB) at world point (x, y, z) on a surface with unit normal n: finest cascade,
-    blended toward coarser ones near borders, sky outside all cascades."""
+    blended toward coarser ones near borders, sky outside all cascades. With ``use_vis`` the voxel scene
+    (alpha, v_origins, v_cell_sizes, v_res) weights each probe by its visibility (module docstring)."""
+    vx, vy, vz = x, y, z
+    if use_vis:
+        vx, vy, vz = visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res)
     r = g = b = 0.0
     remaining = 1.0  # weight still to distribute to coarser cascades / the sky
     for c in range(origins.shape[0]):
         f = border_fade(x, y, z, c, origins, cell_sizes, res, fade_xz, fade_y)
         if f <= 0.0:
             continue
-        cr, cg, cb, ws = sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, res,
-                                        normal_bias)
+        cr, cg, cb, ws = sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes,
+                                                res, normal_bias, use_vis, vx, vy, vz, alpha, v_origins,
+                                                v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs)
         if ws <= 0.0:
             continue
         take = remaining * (1.0 if f >= FADE_DONE else f)
@@ -108,15 +185,17 @@ def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, origins, cell_sizes, r
 
 
 @pjit
-def sample_irradiance_many(points, normals, faces, weight, origins, cell_sizes, res, sky_cube, normal_bias,
-                           fade_xz, fade_y, out):
+def sample_irradiance_many(points, normals, faces, weight, nudge, origins, cell_sizes, res, sky_cube, normal_bias,
+                           fade_xz, fade_y, use_vis, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
+                           nudge_dirs, out):
     for i in prange(points.shape[0]):
         nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
         ln = math.sqrt(nx * nx + ny * ny + nz * nz)
         if ln > 0.0:
             nx, ny, nz = nx / ln, ny / ln, nz / ln
-        r, g, b = sample_irradiance(points[i, 0], points[i, 1], points[i, 2], nx, ny, nz, faces, weight,
-                                    origins, cell_sizes, res, sky_cube, normal_bias, fade_xz, fade_y)
+        r, g, b = sample_irradiance(points[i, 0], points[i, 1], points[i, 2], nx, ny, nz, faces, weight, nudge,
+                                    origins, cell_sizes, res, sky_cube, normal_bias, fade_xz, fade_y, use_vis,
+                                    alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs)
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
 
 
@@ -137,13 +216,21 @@ def check_points_normals(points, normals) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(p), np.ascontiguousarray(n)
 
 
-def irradiance_at(volume, points, normals, sky_cube) -> np.ndarray:
-    """Public sampler: (N,3) points and normals -> (N,3) float32 irradiance from the volume."""
+def irradiance_at(volume, points, normals, sky_cube, voxels=None) -> np.ndarray:
+    """Public sampler: (N,3) points and normals -> (N,3) float32 irradiance from the volume. ``voxels``: the
+    VoxelVolume for visibility-weighted filtering (None: plain trilinear)."""
     p, n = check_points_normals(points, normals)
     cfg = volume.config
     faces, weight, origins, cell_sizes, res = volume.kernel_args()
+    if voxels is None:
+        use_vis, alpha, v_origins, v_cell_sizes, v_res = False, weight, origins, cell_sizes, res
+    else:
+        use_vis = True
+        _, alpha, _, v_origins, v_cell_sizes, v_res = voxels.kernel_args()
     out = np.zeros((len(p), 3), np.float64)
     if len(p):
-        sample_irradiance_many(p, n, faces, weight, origins, cell_sizes, res, np.asarray(sky_cube, np.float64),
-                               cfg.normal_bias_cells, cfg.border_fade_cells_xz, cfg.border_fade_cells_y, out)
+        sample_irradiance_many(p, n, faces, weight, volume.nudge, origins, cell_sizes, res,
+                               np.asarray(sky_cube, np.float64), cfg.normal_bias_cells, cfg.border_fade_cells_xz,
+                               cfg.border_fade_cells_y, use_vis, alpha, v_origins, v_cell_sizes, v_res,
+                               cfg.transmittance_cutoff, float(cfg.probe_nudge_min_voxels), NUDGE_DIRECTIONS, out)
     return out.astype(np.float32)

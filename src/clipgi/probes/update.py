@@ -35,7 +35,7 @@ from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..trace.directions import face_weights, ray_directions
 from ..trace.voxel_march import march_ray
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
-from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin
+from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
 from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
 
 WEIGHT_BOOST = 1.51 / 255.0  # notes: new weight = clamp(1 + 1.51/255 - d, 3.2/255, 1)
@@ -73,15 +73,16 @@ def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_fl
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
                         v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, nudge_alpha8, nudge_min,
                         nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
-                        brightness_floor, fixed_weight, traced, origins_out, status):
+                        brightness_floor, fixed_weight, nudge, traced, origins_out, status):
     n_rays = dirs.shape[0]
     n_vc = v_origins.shape[0]
     for i in prange(ids.shape[0]):
         c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
         px, py, pz = probe_position(c, sx, sy, sz, p_origins, p_cell_sizes, p_res)
         start = min(c, n_vc - 1)
-        ok, ox, oy, oz = nudge_origin(px, py, pz, start, alpha, v_origins, v_cell_sizes, v_res, nudge_alpha8,
-                                      nudge_min, nudge_max, nudge_dirs)
+        ok, ox, oy, oz, code = nudge_origin_code(px, py, pz, start, alpha, v_origins, v_cell_sizes, v_res,
+                                                 nudge_alpha8, nudge_min, nudge_max, nudge_dirs)
+        nudge[c, sx, sy, sz] = code
         origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
         for f in range(FACE_COUNT):
             traced[i, f, 0] = 0.0
@@ -157,7 +158,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                             float(cfg.probe_nudge_min_voxels), float(cfg.probe_nudge_max_voxels),
                             NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels),
                             float(cfg.probe_blend_min), float(cfg.probe_blend_extra),
-                            float(cfg.probe_brightness_floor), fixed, traced, origins_out, status)
+                            float(cfg.probe_brightness_floor), fixed, volume.nudge, traced, origins_out, status)
     return {"traced": traced, "origins": origins_out, "status": status, "rays": len(ids) * n}
 
 

@@ -36,6 +36,10 @@ class IrradianceVolume:
         c, (px, py, pz) = config.probe_cascades, config.probe_resolution
         self.faces = np.zeros((c, px, py, pz, FACE_COUNT), np.uint32)
         self.weight = np.zeros((c, px, py, pz), np.uint8)
+        # where each probe's rays really start: 0 = its centre, else a clipgi.probes.nudge code (direction and
+        # distance of the nudge out of solid voxels). The sampler tests visibility to that point, so a probe in
+        # a wall only serves the side it was nudged to.
+        self.nudge = np.zeros((c, px, py, pz), np.uint8)
 
     def kernel_args(self):
         """(faces, weight, origins, cell_sizes, resolution) -- what sampling / update kernels take."""
@@ -43,4 +47,4 @@ class IrradianceVolume:
         return self.faces, self.weight, o, h, r
 
     def memory_bytes(self) -> int:
-        return int(self.faces.nbytes + self.weight.nbytes)
+        return int(self.faces.nbytes + self.weight.nbytes + self.nudge.nbytes)

@@ -88,6 +88,9 @@ def fill_column(heights, x0, z0, cs, ex, ez, color, base_r, base_g, base_b, h, w
         normal_sum[bi, j, bk, 0] += w * nx
         normal_sum[bi, j, bk, 1] += w * ny
         normal_sum[bi, j, bk, 2] += w * nz
+        normal_sum[bi, j, bk, 3] += w * abs(nx)
+        normal_sum[bi, j, bk, 4] += w * abs(ny)
+        normal_sum[bi, j, bk, 5] += w * abs(nz)
 
 
 @pjit

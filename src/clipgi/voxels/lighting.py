@@ -16,12 +16,16 @@ Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage
 - E_indirect = clipgi.probes.sampling.sample_irradiance at the voxel centre with normal n (0 when the
   lighting has no irradiance volume yet: the first pass of a teleport is direct light only).
 
-Normals. Fill-time lighting uses the area-weighted triangle / terrain normal of the slab buffers. Relighting
+Normals. Fill-time lighting uses the area-weighted triangle / terrain normal of the slab buffers. Where the
+voxel's faces point opposite ways (a wall or slab thinner than a voxel: the mean normal is short), it is a
+SHEET along the axis the voxelizer reports, lit with the DARKER of its two faces: its one radiance cannot
+be both, and the darker keeps the sunlit outside from shining into a closed room (the "thin walls bleed
+light" failure of voxel GI); the bright side is repaired by the g-buffer feedback wherever the camera looks. Relighting
 (no triangles at hand) estimates the normal from the alpha of the 26 neighbours,
 g = sum_nb alpha_nb (nb - v) / |nb - v|^2, n = -g / |g| (pointing from solid to empty). When |g| is small:
 - a thin sheet (a wall one voxel thick in the middle of the clipmap: empty on both sides along one axis,
-  occupied along the others) is lit TWO-SIDED along that axis: E = (E(+a) + E(-a)) / 2, the voxel's one value
-  being the average of its two faces;
+  occupied along the others) is lit TWO-SIDED along that axis: E = (E(+a) + E(-a)) / 2 (a guess: which faces
+  it has is unknown);
 - anything else (an isolated voxel, a cluster without a clear side) is lit ISOTROPICALLY: the mean of E over
   the six axis normals.
 Interior voxels (all six face neighbours opaque) can never be seen from outside: they get R = 0 and cost no
@@ -41,13 +45,17 @@ import numpy as np
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
 from ..packing import decode_albedo565, decode_rgb9e5, encode_rgb9e5
+from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import sample_irradiance
 from ..trace.voxel_march import transmittance_ray
 
 NORMAL_GIVEN = 0  # the caller's normal (triangles / terrain)
 NORMAL_ONE_SIDED = 1  # alpha gradient
-NORMAL_TWO_SIDED = 2  # thin sheet: both faces averaged
+NORMAL_TWO_SIDED = 2  # thin sheet guessed from the neighbours' alpha: the mean of its two faces
+NORMAL_SHEET = 4  # opposite faces in one voxel, known from the triangles (fill): the darker of the two
 NORMAL_ISOTROPIC = 3  # no usable direction: mean over the six axes
+NORMAL_UNKNOWN = -1  # not decided yet
+GIVEN_NORMAL_MIN = 0.5  # a voxel's mean face normal shorter than this: its faces disagree (thin sheet)
 GRADIENT_MIN = 0.5  # |g| (alpha units, face neighbour weight 1) below which the gradient is not trusted
 SHEET_MIN = 0.5  # a sheet's normal axis must hold this much less neighbour alpha than the other axes
 OPAQUE = 255
@@ -69,6 +77,7 @@ class LightingArgs:
     spot_cos_outer: np.ndarray  # (L,) < -1 for point lights (no cone)
     faces: np.ndarray  # irradiance volume (C,px,py,pz,6) uint32
     weight: np.ndarray
+    nudge: np.ndarray  # (C,px,py,pz) uint8 nudge codes (clipgi.probes.nudge)
     probe_origins: np.ndarray
     probe_cell_sizes: np.ndarray
     probe_res: np.ndarray
@@ -80,6 +89,7 @@ class LightingArgs:
     transmittance_cutoff: float
     shadow_bias: float  # cells
     max_lights: int
+    nudge_min: float  # config.probe_nudge_min_voxels (decodes the nudge codes)
 
 
 def lighting_args(scene, config, irradiance=None, sky_cube=None) -> LightingArgs:
@@ -103,20 +113,24 @@ def lighting_args(scene, config, irradiance=None, sky_cube=None) -> LightingArgs
     f64 = lambda a, shape: np.asarray(a, np.float64).reshape(shape)
     if irradiance is not None:
         faces, weight, po, ph, pr = irradiance.kernel_args()
+        nudge = irradiance.nudge
         if sky_cube is None:
             raise ValueError("sky_cube is required with an irradiance volume (clipgi.trace.sky.sky_arrays)")
         use = True
     else:
         faces = np.zeros((1, 2, 2, 2, 6), np.uint32)
         weight = np.zeros((1, 2, 2, 2), np.uint8)
+        nudge = weight
         po, ph, pr = np.zeros((1, 3), np.int64), np.ones(1), np.full(3, 2, np.int64)
         use = False
     cube = np.zeros((6, 3)) if sky_cube is None else np.asarray(sky_cube, np.float64).reshape(6, 3)
     return LightingArgs(sd, se, f64(pos, (-1, 3)), f64(inten, (-1, 3)), f64(rng, (-1,)), f64(rad, (-1,)),
-                        f64(sdir, (-1, 3)), f64(ci, (-1,)), f64(co, (-1,)), faces, weight, po, ph, pr, cube, use,
+                        f64(sdir, (-1, 3)), f64(ci, (-1,)), f64(co, (-1,)), faces, weight, nudge, po, ph, pr, cube,
+                        use,
                         float(config.normal_bias_cells), float(config.border_fade_cells_xz),
                         float(config.border_fade_cells_y), float(config.transmittance_cutoff),
-                        float(config.voxel_shadow_bias_cells), int(config.fill_point_lights))
+                        float(config.voxel_shadow_bias_cells), int(config.fill_point_lights),
+                        float(config.probe_nudge_min_voxels))
 
 
 def select_lights(args: LightingArgs, box_lo, box_hi, cell_size) -> np.ndarray:
@@ -195,8 +209,8 @@ def is_interior(c, wx, wy, wz, alpha, origins, res):
 @jit
 def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e, light_pos,
                        light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
-                       light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
-                       normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
+                       light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
+                       normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
     """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side)."""
     m = max(abs(nx), max(abs(ny), abs(nz)))
     off = h * (0.5 / m + shadow_bias)
@@ -239,8 +253,9 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
         eg += light_intensity[k, 1] * s
         eb += light_intensity[k, 2] * s
     if use_indirect:
-        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, probe_origins, probe_cell_sizes,
-                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y)
+        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
+                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y, True, alpha, origins,
+                                       cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
         er += ir
         eg += ig
         eb += ib
@@ -250,15 +265,33 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
 @jit
 def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                      light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                     spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res, sky_cube,
-                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
-    """Irradiance for a voxel by normal kind: one-sided, two-sided (mean of +-n) or isotropic (6 axes)."""
+                     spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
+                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
+    """Irradiance for a voxel by normal kind: one-sided, sheet (darker of +-n), two-sided (mean of +-n) or isotropic (6 axes)."""
     if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
         return surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                                  spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes,
+                                  spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
-                                  shadow_bias)
+                                  shadow_bias, nudge_min)
+    if kind == NORMAL_SHEET:
+        # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance: keep the
+        # darker face. Averaging would let the sunlit outside shine into a closed room (the "thin walls bleed
+        # light" problem of voxel GI); the darker choice at worst under-lights the bright side, which the
+        # g-buffer feedback repairs wherever the camera looks.
+        r1, g1, b1 = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
+                                        sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
+                                        spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
+                                        probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
+                                        fade_y, cutoff, shadow_bias, nudge_min)
+        r2, g2, b2 = surface_irradiance(px, py, pz, -nx, -ny, -nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
+                                        sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
+                                        spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
+                                        probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
+                                        fade_y, cutoff, shadow_bias, nudge_min)
+        if 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2:
+            return r1, g1, b1
+        return r2, g2, b2
     er = eg = eb = 0.0
     n_dirs = 2 if kind == NORMAL_TWO_SIDED else 6
     for q in range(n_dirs):
@@ -271,9 +304,9 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
             dx, dy, dz = (s if ax == 0 else 0.0), (s if ax == 1 else 0.0), (s if ax == 2 else 0.0)
         r, g, b = surface_irradiance(px, py, pz, dx, dy, dz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                      light_pos, light_intensity, light_range, light_radius, spot_dir,
-                                     spot_cos_inner, spot_cos_outer, light_idx, faces, weight, probe_origins,
+                                     spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                      probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
-                                     fade_y, cutoff, shadow_bias)
+                                     fade_y, cutoff, shadow_bias, nudge_min)
         er += r
         eg += g
         eb += b
@@ -283,8 +316,8 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
 @pjit
 def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha, albedo, origins, cell_sizes, res,
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                     spot_cos_outer, light_idx, faces, weight, probe_origins, probe_cell_sizes, probe_res, sky_cube,
-                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias):
+                     spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
+                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
     """Relight every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``;
     reads alpha / albedo; each iteration owns its voxels: no races). normals: (sx,sy,sz,3) given normals when
     use_normals (zero rows fall back to the alpha estimate)."""
@@ -302,20 +335,24 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha
                 if a8 == 0 or is_interior(c, wx, wy, wz, alpha, origins, res):
                     radiance[c, qx, qy, qz] = 0
                     continue
-                kind = NORMAL_ONE_SIDED
+                kind = NORMAL_UNKNOWN
                 nx = ny = nz = 0.0
                 if use_normals:
                     nx, ny, nz = normals[i, j, k, 0], normals[i, j, k, 1], normals[i, j, k, 2]
-                    if nx * nx + ny * ny + nz * nz > 0.25:
-                        kind = NORMAL_GIVEN
-                if kind != NORMAL_GIVEN:
+                    ln2 = nx * nx + ny * ny + nz * nz
+                    if ln2 > 0.0:
+                        ln = math.sqrt(ln2)
+                        # faces agree on a side: trust it; else voxelize gave the axis of a thin sheet
+                        kind = NORMAL_GIVEN if ln2 > GIVEN_NORMAL_MIN * GIVEN_NORMAL_MIN else NORMAL_SHEET
+                        nx, ny, nz = nx / ln, ny / ln, nz / ln
+                if kind == NORMAL_UNKNOWN:  # no triangles at hand (relight): estimate from the neighbours
                     nx, ny, nz, kind = alpha_normal(c, wx, wy, wz, alpha, origins, res)
                 px, py, pz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
                 er, eg, eb = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res,
                                               sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
-                                              spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight,
+                                              spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                               probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
-                                              normal_bias, fade_xz, fade_y, cutoff, shadow_bias)
+                                              normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min)
                 ar, ag, ab = decode_albedo565(albedo[c, qx, qy, qz])
                 s = a8 * (1.0 / 255.0) * INV_PI
                 radiance[c, qx, qy, qz] = encode_rgb9e5(s * ar * er, s * ag * eg, s * ab * eb)
@@ -359,9 +396,9 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, normals=None) ->
     a = args
     light_box_kernel(int(cascade), clo, chi - clo, normals, use, radiance, alpha, albedo, origins, cell_sizes, res,
                      a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
-                     a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, idx, a.faces, a.weight, a.probe_origins,
+                     a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, idx, a.faces, a.weight, a.nudge, a.probe_origins,
                      a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias, a.fade_xz, a.fade_y,
-                     a.transmittance_cutoff, a.shadow_bias)
+                     a.transmittance_cutoff, a.shadow_bias, a.nudge_min)
     add_emission(volume, cascade, clo, chi)
 
 

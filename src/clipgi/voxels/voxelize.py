@@ -38,9 +38,14 @@ from .._jit import jit, pjit, prange
 from .geometry import TriangleSet
 
 MAX_POLY = 16  # a triangle clipped by 6 planes has at most 9 vertices
+BEHIND_SHIFT = 1e-4  # voxels: faces are binned as if moved this far against their normal
 SAT_EPS = 1e-9  # box grown by this fraction of h in the SAT test (robustness; clipping decides the area)
 MIN_AREA_FRACTION = 1e-9  # clipped areas below this x h^2 count as no contact
 TEXTURE_SAMPLES_PER_FAN = 4  # texture fetches per fan triangle of the clipped polygon
+# normal_sum channels: 0-2 area-weighted unit normal (signed), 3-5 area-weighted |n| per axis. Opposite faces
+# of a sheet thinner than a voxel cancel in 0-2; 3-5 still tell the sheet's axis.
+NORMAL_CHANNELS = 6
+SHEET_WEAK_NORMAL = 0.1  # finalize: length of the sheet-axis vector it returns for cancelled voxels
 
 
 @dataclass
@@ -60,7 +65,7 @@ class SlabBuffers:
     def empty(cls, cascade, lo, shape, cell_size):
         s = tuple(int(x) for x in shape)
         z = lambda *extra: np.zeros(s + extra, np.float32)
-        return cls(int(cascade), tuple(int(x) for x in lo), float(cell_size), z(), z(), z(3), z(3), z(3))
+        return cls(int(cascade), tuple(int(x) for x in lo), float(cell_size), z(), z(), z(3), z(3), z(NORMAL_CHANNELS))
 
     @property
     def shape(self):
@@ -275,16 +280,24 @@ def cell_range(mn, mx, h):
 @jit
 def voxelize_triangle(t, tris, mats, uvs, mat_albedo, mat_emission, mat_opacity, mat_cutoff, mat_texture,
                       tex_pixels, tex_offsets, tex_sizes, h, rx0, ry0, rz0, rx1, ry1, rz1, bx, by, bz, poly, tmp,
-                      coverage, area, albedo_sum, emission_sum, normal_sum):
-    """Splat triangle t into the buffers, over world cells [r0, r1) only; buffer index = world cell - b."""
-    tri = tris[t]
-    e0x, e0y, e0z = tri[1, 0] - tri[0, 0], tri[1, 1] - tri[0, 1], tri[1, 2] - tri[0, 2]
-    e1x, e1y, e1z = tri[2, 0] - tri[0, 0], tri[2, 1] - tri[0, 1], tri[2, 2] - tri[0, 2]
+                      tri, coverage, area, albedo_sum, emission_sum, normal_sum):
+    """Splat triangle t into the buffers, over world cells [r0, r1) only; buffer index = world cell - b.
+    ``tri`` is a (>= 3, 3) scratch buffer for the triangle moved BEHIND_SHIFT voxels against its normal."""
+    src = tris[t]
+    e0x, e0y, e0z = src[1, 0] - src[0, 0], src[1, 1] - src[0, 1], src[1, 2] - src[0, 2]
+    e1x, e1y, e1z = src[2, 0] - src[0, 0], src[2, 1] - src[0, 1], src[2, 2] - src[0, 2]
     nx, ny, nz = e0y * e1z - e0z * e1y, e0z * e1x - e0x * e1z, e0x * e1y - e0y * e1x
     ln = math.sqrt(nx * nx + ny * ny + nz * nz)
     if ln <= 1e-300 or ln < 1e-12 * h * h:
         return  # degenerate: no area
     nx, ny, nz = nx / ln, ny / ln, nz / ln
+    # A face lying exactly on a voxel boundary belongs to the voxel behind it (its solid side): moving it a
+    # hair against its normal keeps the free side free (the inner face of a wall on a grid plane must not
+    # turn the room's first voxel layer solid).
+    for k in range(3):
+        tri[k, 0] = src[k, 0] - nx * BEHIND_SHIFT * h
+        tri[k, 1] = src[k, 1] - ny * BEHIND_SHIFT * h
+        tri[k, 2] = src[k, 2] - nz * BEHIND_SHIFT * h
     m = mats[t]
     opacity = mat_opacity[m]
     if opacity <= 0.0:
@@ -335,6 +348,9 @@ def voxelize_triangle(t, tris, mats, uvs, mat_albedo, mat_emission, mat_opacity,
                 normal_sum[i, j, l, 0] += w * kc * nx
                 normal_sum[i, j, l, 1] += w * kc * ny
                 normal_sum[i, j, l, 2] += w * kc * nz
+                normal_sum[i, j, l, 3] += w * kc * abs(nx)
+                normal_sum[i, j, l, 4] += w * kc * abs(ny)
+                normal_sum[i, j, l, 5] += w * kc * abs(nz)
 
 
 @pjit
@@ -354,10 +370,11 @@ def voxelize_kernel(tris, mats, uvs, mat_albedo, mat_emission, mat_opacity, mat_
             rz0, rz1 = chunk_bounds[k], chunk_bounds[k + 1]
         poly = scratch[k, 0]
         tmp = scratch[k, 1]
+        tri = scratch[k, 2]
         for t in range(tris.shape[0]):
             voxelize_triangle(t, tris, mats, uvs, mat_albedo, mat_emission, mat_opacity, mat_cutoff, mat_texture,
                               tex_pixels, tex_offsets, tex_sizes, h, rx0, ry0, rz0, rx1, ry1, rz1, slab_lo[0],
-                              slab_lo[1], slab_lo[2], poly, tmp, coverage, area, albedo_sum, emission_sum,
+                              slab_lo[1], slab_lo[2], poly, tmp, tri, coverage, area, albedo_sum, emission_sum,
                               normal_sum)
 
 
@@ -388,7 +405,7 @@ def voxelize(triangles: TriangleSet, cell_size: float, lo, hi, cascade: int = 0,
     axis = int(np.argmax(hi - lo))
     n_chunks = int(min(hi[axis] - lo[axis], 4 * numba.get_num_threads()))
     chunk_bounds = np.linspace(lo[axis], hi[axis], n_chunks + 1).round().astype(np.int64)
-    scratch = np.zeros((n_chunks, 2, MAX_POLY, 3), np.float64)
+    scratch = np.zeros((n_chunks, 3, MAX_POLY, 3), np.float64)
     t = triangles
     voxelize_kernel(np.ascontiguousarray(t.vertices, np.float64), t.material, t.uvs, t.mat_albedo, t.mat_emission,
                     t.mat_opacity, t.mat_cutoff, t.mat_texture, t.tex_pixels, t.tex_offsets, t.tex_sizes, h, lo, hi,
@@ -399,7 +416,9 @@ def voxelize(triangles: TriangleSet, cell_size: float, lo, hi, cascade: int = 0,
 
 def finalize(buffers: SlabBuffers):
     """Per-voxel results of a slab: (alpha (S) float32 in [0, 1], albedo (S,3), emission_premult (S,3)
-    W/(m^2 sr) = sum A e / h^2, normal (S,3) unit or zero). A voxel with any contact gets alpha >= 1/255."""
+    W/(m^2 sr) = sum A e / h^2, normal (S,3): the area-weighted mean face normal when its length is >= 0.5,
+    else the sheet axis at length SHEET_WEAK_NORMAL, zero where no surface).
+    A voxel with any contact gets alpha >= 1/255."""
     cov = buffers.coverage
     alpha = np.clip(cov, 0.0, 1.0)
     alpha = np.where(cov > 0.0, np.maximum(alpha, 1.0 / 255.0), 0.0).astype(np.float32)
@@ -407,6 +426,13 @@ def finalize(buffers: SlabBuffers):
     safe = np.where(area > 0.0, area, 1.0)
     albedo = np.where(area > 0.0, buffers.albedo_sum / safe, 0.0).astype(np.float32)
     emission = (buffers.emission_sum / (buffers.cell_size ** 2)).astype(np.float32)
-    ln = np.linalg.norm(buffers.normal_sum, axis=-1, keepdims=True)
-    normal = np.where(ln > 1e-12 * safe, buffers.normal_sum / np.where(ln > 0, ln, 1.0), 0.0).astype(np.float32)
+    # The area-weighted MEAN normal, not normalised: its length says how much the voxel's faces agree (1: one
+    # side). Where opposite faces of a sheet thinner than the voxel cancel (length < 0.5), return instead the
+    # sheet's axis -- the axis with the most |n| -- at length SHEET_WEAK_NORMAL, which lighting reads as
+    # "two-sided along this axis" (clipgi.voxels.lighting).
+    mean = np.where(area > 0.0, buffers.normal_sum[..., :3] / safe, 0.0)
+    strong = np.linalg.norm(mean, axis=-1, keepdims=True) >= 0.5
+    axis = np.argmax(buffers.normal_sum[..., 3:], axis=-1)
+    sheet = np.eye(3)[axis] * SHEET_WEAK_NORMAL * (area > 0.0)
+    normal = np.where(strong, mean, sheet).astype(np.float32)
     return alpha, albedo, emission, normal
