@@ -84,9 +84,9 @@ def nudge_origin(p, start, alpha, origins, cell_sizes, res, thr8, min_v, max_v):
     return False, p
 
 
-def probe_intersects(c, w, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res):
+def probe_intersects(c, w, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res, margin=0.5):
     h = p_cell_sizes[c]
-    lo, hi = np.asarray(w) * h, (np.asarray(w) + 1) * h
+    lo, hi = (np.asarray(w) - margin) * h, (np.asarray(w) + 1 + margin) * h
     for vc in range(len(v_origins)):
         hv = v_cell_sizes[vc]
         i0, i1 = np.floor(lo / hv).astype(int), np.ceil(hi / hv).astype(int)  # [i0, i1)

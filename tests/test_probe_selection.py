@@ -43,6 +43,12 @@ def classify_probes(irr, voxels, camera, depth, occlusion_cells):
             continue
         wc = o[c] + np.mod(s - o[c], r)
         p = (wc + 0.5) * h[c]
+        if c > 0:  # support wholly where the finer cascade is used alone: never sampled, never traced
+            cfg = irr.config
+            m = np.array([cfg.border_fade_cells_xz, cfg.border_fade_cells_y, cfg.border_fade_cells_xz]) + 1
+            flo, fhi = o[c - 1] * h[c - 1] + m * h[c - 1], (o[c - 1] + r) * h[c - 1] - m * h[c - 1]
+            if np.all(p - h[c] >= flo) and np.all(p + h[c] <= fhi):
+                continue
         reach = math.sqrt(3) * h[c]
         x, y, zc = (view @ np.append(p, 1.0))[:3]
         z = -zc

@@ -55,6 +55,8 @@ class GIConfig:
     border_fade_cells_xz: float = 10.0
     border_fade_cells_y: float = 4.0
     normal_bias_cells: float = 0.2
+    # --- scene edits: probes this far (metres) around an edited box are re-traced soon (light floods in / out)
+    edit_reach: float = 10.0
     # --- teleport: camera jumps farther than this (metres; None = the finest voxel cascade's half extent)
     teleport_distance: float | None = None
     # --- g-buffer the GI renders for itself when none is handed in
@@ -66,6 +68,7 @@ class GIConfig:
     probe_buried_fraction: float = 0.97  # this share of rays blocked within probe_buried_voxels: buried
     probe_buried_voxels: float = 1.5
     probe_brightness_floor: float = 1e-3  # W/m^2: relative face difference of darker probes uses this
+    probe_intersect_margin_cells: float = 0.5  # "intersecting" = geometry within the probe's trilinear support
     probe_occlusion_cells: float = 2.0  # a probe this many probe cells behind the depth buffer is occluded
     probe_ray_rotation: bool = False  # rotate the whole direction set per frame (notes: fixed, not rotated)
     # --- voxel scene details (engineer A; seed "Initial scene fill", notes "Voxel scene", "G-buffer feedback")

@@ -176,6 +176,9 @@ class GI:
         if any(c.kind == "geometry" for c in changes):
             revoxelize_changes(self.voxels, self.scene, self._revision, args)
             st.edits = sum(c.kind == "geometry" for c in changes)
+            for c in changes:
+                if c.kind == "geometry" and c.bounds is not None:
+                    self._unsettle_probes(c.bounds)
         if lighting_changed:
             # re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
             # which cannot tell a thin wall's sunlit side from its dark one
@@ -189,6 +192,29 @@ class GI:
             st.rays += s["rays"]
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(s.cell_count for s in v_slabs)
+
+    def _unsettle_probes(self, box):
+        """After a geometry edit: probes within config.edit_reach metres of the edited box may see different
+        light now. Computed ones drop to WEIGHT_SKY_CHANGED (values kept, re-traced soon, like a sky change);
+        buried ones inside the box itself become empty (the solid that buried them may be gone)."""
+        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_SKY_CHANGED
+
+        cm = self.probes.clipmap
+        lo, hi = np.asarray(box[0], float), np.asarray(box[1], float)
+        for c in range(cm.cascades):
+            h = cm.cell_sizes[c]
+            for reach, buried_only in ((float(self.config.edit_reach), False), (h, True)):
+                a = np.maximum(np.floor((lo - reach) / h).astype(np.int64), cm.origins[c])
+                b = np.minimum(np.floor((hi + reach) / h).astype(np.int64) + 1, cm.origins[c] + cm.resolution)
+                if np.any(b <= a):
+                    continue
+                idx = np.ix_(*[np.mod(np.arange(a[k], b[k]), cm.resolution[k]) for k in range(3)])
+                w = self.probes.weight[c][idx]
+                if buried_only:
+                    w[w == WEIGHT_BURIED] = WEIGHT_EMPTY
+                else:
+                    w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_SKY_CHANGED
+                self.probes.weight[c][idx] = w
 
     def _all_voxel_slabs(self):
         from .clipmap import Slab

@@ -9,7 +9,9 @@ Candidates (one numba pass over every probe, ``classify_probes``):
   taps over the projected reach, at most FOOTPRINT_MAX_PX pixels); it is occluded when it lies more than
   config.probe_occlusion_cells probe cells behind it, so probes at and just behind visible surfaces (the
   scene-intersecting ones) stay candidates. Off-screen parts of the grown frustum count as visible;
-- not converged (WEIGHT_CONVERGED is skipped).
+- not converged (WEIGHT_CONVERGED is skipped);
+- not covered by the finer cascade: a probe of cascade c > 0 whose trilinear support lies where cascade c - 1
+  is used alone (inside its box by 1 + the border fade) is never sampled, so it is not traced.
 
 Queues (the seed's three): 0 initial = never computed, or only copied and intersecting geometry (notes:
 "Weight 0, or a probe whose values were only copied and that intersects geometry, goes to the initial queue";
@@ -34,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import pjit, prange
+from .._jit import jit, pjit, prange
 from .addressing import probe_world_cell, voxel_kernel_args
 from .intersect import probe_intersects
 from .volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
@@ -72,9 +74,24 @@ class ProbeSelection:
         return int(sum(len(q) * r for q, r in zip(self.queues, self.rays)))
 
 
+@jit
+def covered_by_finer(x, y, z, h, f, p_origins, p_cell_sizes, p_res, fade_xz, fade_y):
+    """True when the trilinear support (centre +- h) of a probe at (x, y, z) lies where the finer cascade f is
+    used alone (its border fade is 1: 1 + fade cells inside its box): the sampler never reads the probe there,
+    so tracing it would spend rays on nothing the image or the voxels use."""
+    hf = p_cell_sizes[f]
+    mxz = (1.0 + fade_xz) * hf
+    my = (1.0 + fade_y) * hf
+    lox, loy, loz = p_origins[f, 0] * hf, p_origins[f, 1] * hf, p_origins[f, 2] * hf
+    hix, hiy, hiz = lox + p_res[0] * hf, loy + p_res[1] * hf, loz + p_res[2] * hf
+    return (x - h >= lox + mxz and x + h <= hix - mxz and z - h >= loz + mxz and z + h <= hiz - mxz
+            and y - h >= loy + my and y + h <= hiy - my)
+
+
 @pjit
 def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view, tan_x,
-                    tan_y, near, cam, depth, occlusion_cells, queue_out, score_out, dist_out):
+                    tan_y, near, cam, depth, occlusion_cells, margin, fade_xz, fade_y, queue_out, score_out,
+                    dist_out):
     """Per probe: queue (QUEUE_* or -1 when not a candidate), score (1 - (1 - w)^2) saturate((1 + dist)/B)
     and distance to the camera (see module docstring)."""
     n_c = weight.shape[0]
@@ -96,6 +113,8 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                     continue
                 wx, wy, wz = probe_world_cell(c, sx, sy, sz, p_origins, p_res)
                 x, y, z = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
+                if c > 0 and covered_by_finer(x, y, z, h, c - 1, p_origins, p_cell_sizes, p_res, fade_xz, fade_y):
+                    continue
                 xc = view[0, 0] * x + view[0, 1] * y + view[0, 2] * z + view[0, 3]
                 yc = view[1, 0] * x + view[1, 1] * y + view[1, 2] * z + view[1, 3]
                 zd = -(view[2, 0] * x + view[2, 1] * y + view[2, 2] * z + view[2, 3])  # view depth
@@ -129,7 +148,7 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                 if w8 == WEIGHT_BURIED:
                     q = QUEUE_INTERSECTING
                     w = 1.0
-                elif probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res):
+                elif probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res, margin):
                     # notes: never computed, or only copied and intersecting geometry -> the initial queue
                     q = QUEUE_INITIAL if (w8 == WEIGHT_EMPTY or w8 == WEIGHT_COPIED) else QUEUE_INTERSECTING
                 else:
@@ -169,7 +188,9 @@ def candidate_map(volume, voxels, camera, depth=None, config=None):
     score = np.zeros(shape, np.float32)
     dist = np.zeros(shape, np.float32)
     classify_probes(volume.weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view,
-                    tan_x, tan_y, near, cam, d, float(cfg.probe_occlusion_cells), queue, score, dist)
+                    tan_x, tan_y, near, cam, d, float(cfg.probe_occlusion_cells),
+                    float(cfg.probe_intersect_margin_cells), float(cfg.border_fade_cells_xz),
+                    float(cfg.border_fade_cells_y), queue, score, dist)
     return queue, score, dist
 
 
