@@ -7,7 +7,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 EXIT_BAD_INPUT = 2
+# default lights for scene files that have none (relative magnitudes as in the built-in village)
+DEFAULT_SUN_ELEVATION, DEFAULT_SUN_AZIMUTH = 50.0, 135.0
+DEFAULT_SUN_IRRADIANCE = (100.0, 96.0, 88.0)  # W/m^2
+DEFAULT_SKY_RADIANCE = (5.0, 6.3, 8.5)  # W/(m^2 sr): pi L ~ 20 % of the sun
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -105,7 +111,7 @@ def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: in
             return Renderer().render(scene, camera)
     from clipgi import GI
 
-    engine = GI(scene, quality=quality, seed=seed)
+    engine = GI(scene, quality=quality, seed=seed, **scale_to_scene(scene, quality))
     with progress("Converging GI", total=frames) as advance:
         for _ in range(frames):
             engine.update(camera)
@@ -113,10 +119,59 @@ def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: in
     return engine.render(camera)
 
 
+def _has_lights(scene) -> tuple[bool, bool]:
+    """(punctual / sun / sky light present, emissive surfaces present)."""
+    sky = scene.sky
+    sky_lit = float(np.max(sky.mean_radiance)) > 0.0
+    lit = scene.sun is not None or sky_lit or bool(scene.point_lights) or bool(scene.spot_lights)
+    return lit, any(m.is_emissive for m in scene.materials)
+
+
+def _default_lights(scene, args) -> None:
+    """A scene file with no light at all would render black: give it a default sun and sky (and say so)."""
+    import clipgi
+
+    lit, emissive = _has_lights(scene)
+    if lit or args.no_default_lights:
+        if not lit and not emissive:
+            print("clipgi: note: the scene has no lights; the image will be black", file=sys.stderr)
+        return
+    if emissive:
+        if not args.gi:
+            print("clipgi: note: the scene is lit only by emissive surfaces; direct rendering shows just the "
+                  "emitters -- add --gi to see the light they cast", file=sys.stderr)
+        return
+    scene.sun = clipgi.Sun.from_angles(DEFAULT_SUN_ELEVATION, DEFAULT_SUN_AZIMUTH, DEFAULT_SUN_IRRADIANCE)
+    scene.sky = clipgi.UniformSky(DEFAULT_SKY_RADIANCE)
+    print("clipgi: note: the scene has no lights; added a default sun and sky (--no-default-lights: none)",
+          file=sys.stderr)
+
+
+SMALL_SCENE_VOXELS = 48  # a scene smaller than this many finest voxels across gets finer cells
+
+
+def scale_to_scene(scene, quality: str) -> dict:
+    """Cell-size overrides for scenes much smaller than the preset's voxels (a 2 m Cornell box at 0.5 m voxels
+    would be 4 voxels wide): the finest voxel becomes extent / SMALL_SCENE_VOXELS, probes keep the preset's
+    probe-to-voxel ratio. Large scenes keep the preset."""
+    from clipgi import preset
+
+    cfg = preset(quality)
+    lo, hi = scene.bounds
+    extent = float(np.max(hi - lo))
+    if extent <= 0 or extent >= SMALL_SCENE_VOXELS * cfg.voxel_cell_size:
+        return {}
+    voxel = extent / SMALL_SCENE_VOXELS
+    print(f"clipgi: note: small scene ({extent:.2f} m): voxel cell {voxel:.3g} m instead of {cfg.voxel_cell_size:g} m",
+          file=sys.stderr)
+    return dict(voxel_cell_size=voxel, probe_cell_size=voxel * cfg.probe_cell_size / cfg.voxel_cell_size)
+
+
 def cmd_render(args) -> int:
     from clipgi.render import write_image
 
     scene = _load_scene(args)
+    _default_lights(scene, args)
     _apply_sun(scene, args)
     camera = _camera_for(scene, args)
     t0 = time.perf_counter()
@@ -179,6 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--frames", type=int, default=30, help="GI frames to converge before writing (with --gi)")
     r.add_argument("--quality", default="medium", help="GI preset: low, medium, high")
     r.add_argument("--exposure", type=float, help="exposure in stops for PNG (default: automatic)")
+    r.add_argument("--no-default-lights", action="store_true",
+                   help="render a scene without lights as it is (black) instead of adding a sun and sky")
     r.add_argument("-o", "--output", required=True)
     r.set_defaults(func=cmd_render)
 
