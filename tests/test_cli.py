@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import shared_scene
 
 from clipgi.cli import main
 from clipgi.render import read_image
-from conftest import shared_scene
 
 
 def test_info_builtin(capsys):

@@ -3,8 +3,13 @@
 import numpy as np
 import pytest
 
-from clipgi.packing import (RGB9E5_MAX, decode_albedo565_array, decode_rgb9e5_array, encode_albedo565_array,
-                            encode_rgb9e5_array)
+from clipgi.packing import (
+    RGB9E5_MAX,
+    decode_albedo565_array,
+    decode_rgb9e5_array,
+    encode_albedo565_array,
+    encode_rgb9e5_array,
+)
 
 
 def test_rgb9e5_relative_precision():

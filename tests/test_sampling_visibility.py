@@ -11,7 +11,13 @@ import pytest
 import clipgi
 from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
-from clipgi.probes.sampling import FADE_DONE, VISIBILITY_BIAS_VOXELS, VISIBILITY_FLOOR, SOLID_ALPHA8, irradiance_at
+from clipgi.probes.sampling import (
+    FADE_DONE,
+    SOLID_ALPHA8,
+    VISIBILITY_BIAS_VOXELS,
+    VISIBILITY_FLOOR,
+    irradiance_at,
+)
 from clipgi.probes.volume import WEIGHT_BURIED, IrradianceVolume
 from clipgi.trace.sky import sky_arrays
 from clipgi.trace.voxel_march import trace_transmittance

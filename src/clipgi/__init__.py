@@ -15,14 +15,46 @@ from __future__ import annotations
 from .config import PRESETS, GIConfig, preset
 from .errors import SceneError
 from .gbuffer import GBuffer
-from .scene import (Camera, EnvironmentSky, Heightmap, Instance, Material, Mesh, PointLight, Scene, SpotLight,
-                    Sun, Texture, UniformSky)
+from .scene import (
+    Camera,
+    EnvironmentSky,
+    Heightmap,
+    Instance,
+    Material,
+    Mesh,
+    PointLight,
+    Scene,
+    SpotLight,
+    Sun,
+    Texture,
+    UniformSky,
+)
 
 __version__ = "0.1.0"
 
-__all__ = ["Scene", "Camera", "Mesh", "Instance", "Material", "Texture", "Heightmap", "Sun", "UniformSky",
-           "EnvironmentSky", "PointLight", "SpotLight", "SceneError", "GBuffer", "GIConfig", "PRESETS",
-           "preset", "load", "Renderer", "GI", "scenes"]
+__all__ = [
+    "GI",
+    "PRESETS",
+    "Camera",
+    "EnvironmentSky",
+    "GBuffer",
+    "GIConfig",
+    "Heightmap",
+    "Instance",
+    "Material",
+    "Mesh",
+    "PointLight",
+    "Renderer",
+    "Scene",
+    "SceneError",
+    "SpotLight",
+    "Sun",
+    "Texture",
+    "UniformSky",
+    "load",
+    "preset",
+    "scenes",
+]
 
 
 def load(path, **options) -> Scene:

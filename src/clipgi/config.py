@@ -90,7 +90,7 @@ class GIConfig:
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
-    def with_overrides(self, **overrides) -> "GIConfig":
+    def with_overrides(self, **overrides) -> GIConfig:
         known = {f.name for f in fields(self)}
         bad = sorted(set(overrides) - known)
         if bad:

@@ -8,6 +8,22 @@ from .mesh import Instance, Mesh
 from .scene import Change, DrawItem, Scene
 from .texture import Texture, linear_to_srgb, srgb_to_linear
 
-__all__ = ["Scene", "Camera", "Mesh", "Instance", "Material", "Texture", "Heightmap", "Sun", "UniformSky",
-           "EnvironmentSky", "PointLight", "SpotLight", "Change", "DrawItem", "direction_from_angles",
-           "srgb_to_linear", "linear_to_srgb"]
+__all__ = [
+           "Camera",
+           "Change",
+           "DrawItem",
+           "EnvironmentSky",
+           "Heightmap",
+           "Instance",
+           "Material",
+           "Mesh",
+           "PointLight",
+           "Scene",
+           "SpotLight",
+           "Sun",
+           "Texture",
+           "UniformSky",
+           "direction_from_angles",
+           "linear_to_srgb",
+           "srgb_to_linear",
+]

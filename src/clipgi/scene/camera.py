@@ -102,10 +102,10 @@ class Camera:
         d = x[..., None] * self.right + y[..., None] * self.true_up + self.forward
         return (d / np.linalg.norm(d, axis=-1, keepdims=True)).astype(np.float32)
 
-    def with_size(self, width: int, height: int) -> "Camera":
+    def with_size(self, width: int, height: int) -> Camera:
         return Camera(self.position, self.target, self.up, self.fov_deg, width, height, self.near, self.far)
 
-    def moved_to(self, position, target) -> "Camera":
+    def moved_to(self, position, target) -> Camera:
         return Camera(position, target, self.up, self.fov_deg, self.width, self.height, self.near, self.far)
 
     def __repr__(self) -> str:

@@ -54,7 +54,7 @@ class Sun:
         self.irradiance = as_rgb(self.irradiance, "Sun.irradiance")
 
     @classmethod
-    def from_angles(cls, elevation_deg: float, azimuth_deg: float, irradiance=(1.0, 1.0, 1.0)) -> "Sun":
+    def from_angles(cls, elevation_deg: float, azimuth_deg: float, irradiance=(1.0, 1.0, 1.0)) -> Sun:
         return cls(direction_from_angles(elevation_deg, azimuth_deg), irradiance)
 
     @property

@@ -65,7 +65,7 @@ class Mesh:
 
     @property
     def triangle_count(self) -> int:
-        return int(len(self.faces))
+        return len(self.faces)
 
     def face_normals(self) -> np.ndarray:
         """Unit geometric normals (M, 3) in object space (zero for degenerate faces)."""

@@ -7,8 +7,8 @@ re-voxelize just the dirty region and knows when the light changed.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
-from typing import Iterator
 
 import numpy as np
 

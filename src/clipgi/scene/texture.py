@@ -46,7 +46,7 @@ class Texture:
         self.pixels = np.ascontiguousarray(p)
 
     @classmethod
-    def from_srgb8(cls, image: np.ndarray, path: str | None = None) -> "Texture":
+    def from_srgb8(cls, image: np.ndarray, path: str | None = None) -> Texture:
         """From an 8-bit sRGB image (H, W, 3|4); alpha, if any, is kept linear."""
         img = np.asarray(image)
         if img.ndim == 2:
