@@ -50,7 +50,7 @@ def encode_rgb9e5(r, g, b):
 def decode_rgb9e5(v):
     """Unpack a uint32 written by encode_rgb9e5 -> (r, g, b) float64."""
     v = np.uint32(v)
-    e = np.int64(v >> np.uint32(27))
+    e = int(v >> np.uint32(27))
     s = math.ldexp(1.0, e - RGB9E5_EXP_BIAS - RGB9E5_MANTISSA_BITS)
     return (float(v & np.uint32(511)) * s, float((v >> np.uint32(9)) & np.uint32(511)) * s,
             float((v >> np.uint32(18)) & np.uint32(511)) * s)
