@@ -261,3 +261,30 @@ def test_feedback_bad_input():
         feedback(v, np.zeros((1, 3)), np.ones((1, 3)), np.zeros((1, 3)), -np.ones((1, 3)), rng)
     with pytest.raises(ValueError, match="positions"):
         feedback(v, np.zeros((1, 2)), np.ones((1, 3)), np.zeros((1, 3)), np.ones((1, 3)), rng)
+
+
+def test_feedback_goes_to_the_voxel_holding_the_surface():
+    """A face in the last quarter of its voxel (a ceiling at 0.95 of the voxel, seen from below): its samples
+    must land in that voxel (the one the voxelizer binned the face into and rays hit), not 0.25 voxel
+    deeper in a never-seen voxel behind it. A pixel a hair in front of a face on a voxel boundary (a floor at
+    y = k h, float error) still reaches the face's voxel through the push."""
+    cfg = CFG.with_overrides(feedback_coarse_fraction=0.0)
+    h = 0.25
+    v = VoxelVolume(cfg)
+    v.clipmap.recenter((0, 0, 0))
+    ceiling = (1, 2, 1)
+    floor = (1, -2, 1)
+    for w in (ceiling, floor):
+        v.alpha[voxel(v, 0, w)] = 255
+    rng = np.random.default_rng(0)
+    p = np.array([[(ceiling[0] + 0.5) * h, (ceiling[1] + 0.95) * h, (ceiling[2] + 0.5) * h],
+                  [(floor[0] + 0.5) * h, (floor[1] + 1) * h + 2e-3 * h, (floor[2] + 0.5) * h]])
+    n = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
+    feedback(v, p, n, np.full((2, 3), 0.5), [[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]], rng)
+    for w, L in ((ceiling, 1.0), (floor, 2.0)):
+        got = decode_rgb9e5_array(v.radiance[voxel(v, 0, w)]).reshape(3)
+        # one blend step from 0 toward L: w = c_b + c_x * 1 (relative luminance difference 1), alpha stays 1
+        np.testing.assert_allclose(got, (cfg.feedback_color_blend + cfg.feedback_color_blend_extra) * L, rtol=0.02)
+    behind = (ceiling[0], ceiling[1] + 1, ceiling[2])
+    in_front = (floor[0], floor[1] + 1, floor[2])
+    assert v.alpha[voxel(v, 0, behind)] == 0 and v.alpha[voxel(v, 0, in_front)] == 0

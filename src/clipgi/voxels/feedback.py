@@ -1,8 +1,13 @@
 """G-buffer feedback (seed: "Scene feedback loop"; notes "G-buffer feedback").
 
 The lead relights random g-buffer pixels (radiance = albedo / pi (E_direct + E_indirect) + emission) and
-hands them here; each sample is blended into the voxel holding the pixel pushed ``feedback_push_cells``
-voxels inside its surface (along -normal): the finest cascade containing it, but with probability
+hands them here; each sample is blended into the voxel that holds its surface -- the one containing the
+pixel moved a hair (SURFACE_HAIR_CELLS) behind it along -normal, where the voxelizer binned the face -- or,
+when that voxel is empty (the pixel a little in front of its face's voxel), the voxel holding the pixel
+pushed ``feedback_push_cells`` voxels inside its surface. Pushing always by a fixed 0.25 voxel was wrong for
+faces in the last quarter of their voxel (a ceiling at 0.95 of its voxel): the samples went into a new,
+never-seen layer behind the face while the face's own voxel kept its fill-time light. Cascade: the finest
+containing the pixel, but with probability
 ``feedback_coarse_fraction`` the next coarser one (so coarse cascades learn too). Moving averages:
 
     alpha' = alpha + a_b (1 - alpha),  capped at alpha_transparent_cap unless the voxel is already opaque
@@ -37,6 +42,10 @@ from ..packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX, decode_
 LUMA = (0.2126, 0.7152, 0.0722)
 OPAQUE = 255
 MIN_LUMA = 1e-6
+# The voxel a sample belongs to is the one holding its surface: the voxelizer bins a face as if moved
+# voxelize.BEHIND_SHIFT (1e-4) voxels against its normal; we look this far behind the pixel (a little more, for
+# the g-buffer's float error). Only when that voxel is empty is the pixel pushed feedback_push_cells deeper.
+SURFACE_HAIR_CELLS = 1e-3
 
 
 @jit
@@ -100,6 +109,14 @@ def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, c
         found = False
         wx = wy = wz = 0
         while c < n_casc:
+            # the voxel the voxelizer binned this surface into (the point a hair behind its face) ...
+            hair = SURFACE_HAIR_CELLS * cell_sizes[c]
+            wx, wy, wz, inside = _cell_in(px - nx * hair, py - ny * hair, pz - nz * hair, c, origins, cell_sizes,
+                                          res)
+            if inside and vox_alpha[c, wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])] > 0:
+                found = True
+                break
+            # ... else (the pixel lies a little in front of its face's voxel) the voxel push_cells deeper
             push = push_cells * cell_sizes[c]
             wx, wy, wz, inside = _cell_in(px - nx * push, py - ny * push, pz - nz * push, c, origins, cell_sizes, res)
             if inside:
