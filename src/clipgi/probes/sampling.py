@@ -27,6 +27,7 @@ from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
 from ..trace.sky import sky_irradiance
 from ..trace.voxel_march import transmittance_ray
+from ..validation import check_points_directions
 from .nudge import NUDGE_DIRECTIONS, nudged_position
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 
@@ -201,19 +202,7 @@ def sample_irradiance_many(points, normals, faces, weight, nudge, origins, cell_
 
 def check_points_normals(points, normals) -> tuple[np.ndarray, np.ndarray]:
     """Validate (N,3) finite points and non-zero finite normals; ValueError naming the argument."""
-    p = np.asarray(points, dtype=np.float64)
-    n = np.asarray(normals, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"points must have shape (N, 3), got {p.shape}")
-    if n.shape != p.shape:
-        raise ValueError(f"normals must have the same shape as points {p.shape}, got {n.shape}")
-    if not np.all(np.isfinite(p)):
-        raise ValueError("points contain NaN or Inf")
-    if not np.all(np.isfinite(n)):
-        raise ValueError("normals contain NaN or Inf")
-    if np.any(np.linalg.norm(n, axis=1) < 1e-12):
-        raise ValueError("normals contain a zero vector")
-    return np.ascontiguousarray(p), np.ascontiguousarray(n)
+    return check_points_directions(points, normals, ("points", "normals"))
 
 
 def irradiance_at(volume, points, normals, sky_cube, voxels=None) -> np.ndarray:

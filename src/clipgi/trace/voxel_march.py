@@ -30,6 +30,7 @@ import numpy as np
 
 from .._jit import jit, pjit, prange
 from ..packing import decode_rgb9e5
+from ..validation import check_points_directions
 from .sky import sky_radiance
 
 HIT_TRANSMITTANCE = 0.5  # t_hit: where T first drops below this
@@ -182,20 +183,8 @@ def transmittance_rays(ray_origins, dirs, t_max, alpha, origins, cell_sizes, res
 
 
 def _check_rays(origins, dirs):
-    o = np.asarray(origins, np.float64)
-    d = np.asarray(dirs, np.float64)
-    if o.ndim != 2 or o.shape[1] != 3:
-        raise ValueError(f"origins must have shape (N, 3), got {o.shape}")
-    if d.shape != o.shape:
-        raise ValueError(f"dirs must have the same shape as origins {o.shape}, got {d.shape}")
-    if not np.all(np.isfinite(o)):
-        raise ValueError("origins contain NaN or Inf")
-    if not np.all(np.isfinite(d)):
-        raise ValueError("dirs contain NaN or Inf")
-    ln = np.linalg.norm(d, axis=1)
-    if np.any(ln < 1e-12):
-        raise ValueError("dirs contain a zero vector")
-    return np.ascontiguousarray(o), np.ascontiguousarray(d / ln[:, None])
+    o, d = check_points_directions(origins, dirs, ("origins", "dirs"))
+    return o, np.ascontiguousarray(d / np.linalg.norm(d, axis=1)[:, None])
 
 
 def _check_t_max(t_max):
