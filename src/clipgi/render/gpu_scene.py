@@ -188,34 +188,33 @@ class GpuScene:
             if item.mesh_id in dirty_meshes:
                 copies.setdefault(item.mesh_id, []).append((item.object_id, item.world_from_object))
         for mid in dirty_meshes:
-            key = ("mesh", mid)
-            old = self.batches.get(key)
             mesh = scene.meshes.get(mid)
-            if old is not None and (mesh is None or old.source is not mesh):
-                old.release()
-                del self.batches[key]
-                old = None
-            if mesh is None:
-                continue
-            if old is None:
-                old = self.batches[key] = self._upload_mesh(mid, mesh)
-            old.material = mesh.material
-            self._set_instances(old, copies.get(mid, []))
+            batch, _ = self._sync_batch(("mesh", mid), mesh, lambda m=mid, x=mesh: self._upload_mesh(m, x))
+            if batch is not None:
+                batch.material = mesh.material
+                self._set_instances(batch, copies.get(mid, []))
         for hid in dirty_hms:
-            key = ("heightmap", hid)
-            old = self.batches.get(key)
             hm = scene.heightmaps.get(hid)
-            if old is not None and (hm is None or old.source is not hm):
-                old.release()
-                del self.batches[key]
-                old = None
-            if hm is None:
-                continue
-            if old is None:
-                old = self.batches[key] = self._upload_heightmap(hid, hm)
-                self._set_instances(old, [(hid, np.eye(4))])
+            batch, new = self._sync_batch(("heightmap", hid), hm, lambda h=hid, x=hm: self._upload_heightmap(h, x))
+            if new:
+                self._set_instances(batch, [(hid, np.eye(4))])
         self.instance_owner = {iid: inst.mesh_id for iid, inst in scene.instances.items()}
         self.revision = scene.revision
+
+    def _sync_batch(self, key, source, upload):
+        """Drop the batch of ``key`` when its source object is gone or replaced; upload it when missing.
+        Returns (batch or None, whether it was uploaded now)."""
+        old = self.batches.get(key)
+        if old is not None and (source is None or old.source is not source):
+            old.release()
+            del self.batches[key]
+            old = None
+        if source is None:
+            return None, False
+        if old is None:
+            self.batches[key] = upload()
+            return self.batches[key], True
+        return old, False
 
     def refresh_materials(self) -> None:
         """Material objects may be replaced on a mesh in place: pick up the current ones and their textures."""
