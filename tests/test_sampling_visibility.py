@@ -15,6 +15,7 @@ from clipgi.probes.sampling import (
     FADE_DONE,
     SOLID_ALPHA8,
     VISIBILITY_BIAS_VOXELS,
+    VISIBILITY_ESCAPE_VOXELS,
     VISIBILITY_FLOOR,
     irradiance_at,
 )
@@ -41,11 +42,13 @@ def visibility_start(p, n, vox):
     c = finest(p, o, h, r)
     if c < 0:
         return p
-    w = np.floor(p / h[c]).astype(int)
-    if alpha[c][tuple(np.mod(w, r))] < SOLID_ALPHA8:
-        return p
-    t = min(((w[a] + (1 if n[a] > 0 else 0)) * h[c] - p[a]) / n[a] for a in range(3) if abs(n[a]) > 1e-9)
-    return p + n * (t + VISIBILITY_BIAS_VOXELS * h[c])
+    for _ in range(VISIBILITY_ESCAPE_VOXELS):
+        w = np.floor(p / h[c]).astype(int)
+        if alpha[c][tuple(np.mod(w, r))] < SOLID_ALPHA8:
+            return p
+        t = min(((w[a] + (1 if n[a] > 0 else 0)) * h[c] - p[a]) / n[a] for a in range(3) if abs(n[a]) > 1e-9)
+        p = p + n * (t + VISIBILITY_BIAS_VOXELS * h[c])
+    return p
 
 
 def nudged_position(q, code, c, vox, nudge_min):

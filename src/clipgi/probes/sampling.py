@@ -34,6 +34,7 @@ from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 FADE_DONE = 0.9999  # notes: cascade 0 alone when its border fade weight is above 0.9999
 VISIBILITY_FLOOR = 1e-3  # a hidden probe keeps this much of its trilinear weight (1000:1 against leaks)
 VISIBILITY_BIAS_VOXELS = 0.05  # the visibility segment starts this far (in voxels) beyond the sample's voxel
+VISIBILITY_ESCAPE_VOXELS = 3  # solid voxels a sample's visibility start may step through along its normal
 SOLID_ALPHA8 = 128  # a sample point in a voxel at least this opaque starts its visibility segments outside it
 
 
@@ -125,32 +126,37 @@ def border_fade(x, y, z, c, origins, cell_sizes, res, fade_xz, fade_y):
 @jit
 def visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res):
     """Where visibility segments from a sample start: the point itself when its voxel is (mostly) empty, else
-    the exit of that voxel along the normal plus VISIBILITY_BIAS_VOXELS -- a surface point lies in or on the
-    voxel that holds its own surface, which must not hide every probe."""
+    the point where the ray along the normal leaves the solid voxels it starts in (at most
+    VISIBILITY_ESCAPE_VOXELS voxels: a tilted face voxelizes into a staircase, and stopping in the next step
+    would hide every probe from every other column of pixels), plus VISIBILITY_BIAS_VOXELS -- a surface
+    point lies in or on the voxels that hold its own surface, which must not hide every probe."""
     vc = finest_cascade(x, y, z, v_origins, v_cell_sizes, v_res, 0.0)
     if vc < 0:
         return x, y, z
     h = v_cell_sizes[vc]
-    wx, wy, wz = math.floor(x / h), math.floor(y / h), math.floor(z / h)
-    if alpha[vc, wrap(wx, v_res[0]), wrap(wy, v_res[1]), wrap(wz, v_res[2])] < SOLID_ALPHA8:
-        return x, y, z
-    t = 1e30  # slab exit distance along n from the voxel [w h, (w + 1) h)
-    if nx > 1e-9:
-        t = min(t, ((wx + 1) * h - x) / nx)
-    elif nx < -1e-9:
-        t = min(t, (wx * h - x) / nx)
-    if ny > 1e-9:
-        t = min(t, ((wy + 1) * h - y) / ny)
-    elif ny < -1e-9:
-        t = min(t, (wy * h - y) / ny)
-    if nz > 1e-9:
-        t = min(t, ((wz + 1) * h - z) / nz)
-    elif nz < -1e-9:
-        t = min(t, (wz * h - z) / nz)
-    if t > 1e29:
-        return x, y, z
-    t += VISIBILITY_BIAS_VOXELS * h
-    return x + nx * t, y + ny * t, z + nz * t
+    px, py, pz = x, y, z
+    for _ in range(VISIBILITY_ESCAPE_VOXELS):
+        wx, wy, wz = math.floor(px / h), math.floor(py / h), math.floor(pz / h)
+        if alpha[vc, wrap(wx, v_res[0]), wrap(wy, v_res[1]), wrap(wz, v_res[2])] < SOLID_ALPHA8:
+            return px, py, pz
+        t = 1e30  # slab exit distance along n from the voxel [w h, (w + 1) h)
+        if nx > 1e-9:
+            t = min(t, ((wx + 1) * h - px) / nx)
+        elif nx < -1e-9:
+            t = min(t, (wx * h - px) / nx)
+        if ny > 1e-9:
+            t = min(t, ((wy + 1) * h - py) / ny)
+        elif ny < -1e-9:
+            t = min(t, (wy * h - py) / ny)
+        if nz > 1e-9:
+            t = min(t, ((wz + 1) * h - pz) / nz)
+        elif nz < -1e-9:
+            t = min(t, (wz * h - pz) / nz)
+        if t > 1e29:
+            return px, py, pz
+        t += VISIBILITY_BIAS_VOXELS * h
+        px, py, pz = px + nx * t, py + ny * t, pz + nz * t
+    return px, py, pz
 
 
 @jit
