@@ -55,6 +55,10 @@ class GIConfig:
     border_fade_cells_xz: float = 10.0
     border_fade_cells_y: float = 4.0
     normal_bias_cells: float = 0.2
+    # --- light changes (sun, sky, lights) re-voxelize the clipmaps spread over frames: each cascade in this
+    # many slabs, this many slabs per frame (0 = all at once)
+    refill_chunks_per_cascade: int = 8
+    refill_chunks_per_frame: int = 4
     # --- scene edits: probes this far (metres) around an edited box are re-traced soon (light floods in / out)
     edit_reach: float = 10.0
     # --- teleport: camera jumps farther than this (metres; None = the finest voxel cascade's half extent)

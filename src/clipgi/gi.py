@@ -49,6 +49,7 @@ class FrameStats:
     rays: int = 0  # probe rays traced this frame (queues + new-probe init)
     voxel_slabs: int = 0
     voxels_filled: int = 0
+    voxels_refilled: int = 0  # re-voxelized this frame after a light change (spread over frames)
     probes_initialized: int = 0
     feedback_samples: int = 0
     teleported: bool = False
@@ -62,6 +63,7 @@ class FrameStats:
     def as_dict(self) -> dict:
         return {"frame": self.frame, "ms": dict(self.ms), "update_ms": self.update_ms, "probes": dict(self.probes),
                 "rays": self.rays, "voxel_slabs": self.voxel_slabs, "voxels_filled": self.voxels_filled,
+                "voxels_refilled": self.voxels_refilled,
                 "probes_initialized": self.probes_initialized, "feedback_samples": self.feedback_samples,
                 "teleported": self.teleported, "relit": self.relit, "edits": self.edits}
 
@@ -90,6 +92,7 @@ class GI:
         self._revision = scene.revision
         self._sky_map, self._sky_cube = sky_arrays(scene.sky)
         self._last_position: np.ndarray | None = None
+        self._refill: list = []  # voxel slabs still to re-voxelize after a light change
         self.stats = FrameStats()
         self.frame = 0
 
@@ -180,11 +183,19 @@ class GI:
                 if c.kind == "geometry" and c.bounds is not None:
                     self._unsettle_probes(c.bounds)
         if lighting_changed:
-            # re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
-            # which cannot tell a thin wall's sunlit side from its dark one
-            fill_slabs(self.voxels, self.scene, self._all_voxel_slabs(), args)
+            # Re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
+            # which cannot tell a thin wall's sunlit side from its dark one -- spread over frames (a sun that
+            # moves every frame must not cost a whole re-fill every frame): the queue restarts on each change.
+            self._refill = self._all_voxel_chunks()
             reset_after_sky_change(self.probes)
             st.relit = True
+        if self._refill:
+            n = len(self._refill) if self.config.refill_chunks_per_frame <= 0 else self.config.refill_chunks_per_frame
+            todo = [c for c in (self._clip_to_cascade(x) for x in self._refill[:n]) if c is not None]
+            del self._refill[:n]
+            if todo:
+                fill_slabs(self.voxels, self.scene, todo, args)
+                st.voxels_refilled = sum(x.cell_count for x in todo)
         self._revision = self.scene.revision
         if p_slabs:
             s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)
@@ -216,12 +227,30 @@ class GI:
                     w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_SKY_CHANGED
                 self.probes.weight[c][idx] = w
 
-    def _all_voxel_slabs(self):
+    def _all_voxel_chunks(self) -> list:
+        """Every voxel cascade cut into config.refill_chunks_per_cascade slabs along x, finest first."""
         from .clipmap import Slab
 
         cm = self.voxels.clipmap
-        return [Slab(c, tuple(cm.origins[c].tolist()), tuple((cm.origins[c] + cm.resolution).tolist()))
-                for c in range(cm.cascades)]
+        k = max(int(self.config.refill_chunks_per_cascade), 1)
+        out = []
+        for c in range(cm.cascades):
+            lo, hi = cm.origins[c], cm.origins[c] + cm.resolution
+            cuts = np.linspace(lo[0], hi[0], k + 1).round().astype(np.int64)
+            out += [Slab(c, (int(a), int(lo[1]), int(lo[2])), (int(b), int(hi[1]), int(hi[2])))
+                    for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        return out
+
+    def _clip_to_cascade(self, slab):
+        """A queued slab cut to its cascade's current box (it may have scrolled since); None if nothing is left."""
+        from .clipmap import Slab
+
+        cm = self.voxels.clipmap
+        lo = np.maximum(slab.lo, cm.origins[slab.cascade])
+        hi = np.minimum(slab.hi, cm.origins[slab.cascade] + cm.resolution)
+        if np.any(hi <= lo):
+            return None
+        return Slab(slab.cascade, tuple(int(v) for v in lo), tuple(int(v) for v in hi))
 
     def _teleport(self, pos, st: FrameStats):
         """Seed "Initial lighting -- chicken-and-egg problem": (1) voxelize, light with direct light only;
@@ -235,6 +264,7 @@ class GI:
         self._revision = self.scene.revision
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
         self.probes.clipmap.recenter(pos, force=True)
+        self._refill = []  # everything is re-voxelized below
         fill_slabs(self.voxels, self.scene, v_slabs, self._lighting(indirect=False))  # (1)
         st.rays += self._trace_all_probes()  # (2)
         fill_slabs(self.voxels, self.scene, v_slabs, self._lighting())  # (3) re-voxelize, exact normals
