@@ -41,13 +41,15 @@ def border_fade(p, c, origins, cell_sizes, res, fade_xz, fade_y):
     return min(dxz / fade_xz, dy / fade_y, 1.0)
 
 
-def sample_irradiance(p, n, faces_f, weight, origins, cell_sizes, res, sky_cube, bias, fade_xz, fade_y):
+def blend_cascades(p, n, sample_c, origins, cell_sizes, res, sky_cube, fade_xz, fade_y):
+    """Finest cascade first, faded toward coarser ones near borders, sky for what is left.
+    sample_c(c) -> (irradiance (3,), plain trilinear weight of the probes with data)."""
     out, remaining = np.zeros(3), 1.0
     for c in range(len(origins)):
         f = border_fade(p, c, origins, cell_sizes, res, fade_xz, fade_y)
         if f <= 0:
             continue
-        v, ws = sample_cascade(p, n, c, faces_f, weight, origins, cell_sizes, res, bias)
+        v, ws = sample_c(c)
         if ws <= 0:
             continue
         take = remaining * (1.0 if f >= FADE_DONE else f)
@@ -57,6 +59,11 @@ def sample_irradiance(p, n, faces_f, weight, origins, cell_sizes, res, sky_cube,
             return out
     sel = [0 if n[0] >= 0 else 1, 2 if n[1] >= 0 else 3, 4 if n[2] >= 0 else 5]
     return out + remaining * sum(n[a] ** 2 * sky_cube[sel[a]] for a in range(3))
+
+
+def sample_irradiance(p, n, faces_f, weight, origins, cell_sizes, res, sky_cube, bias, fade_xz, fade_y):
+    return blend_cascades(p, n, lambda c: sample_cascade(p, n, c, faces_f, weight, origins, cell_sizes, res, bias),
+                          origins, cell_sizes, res, sky_cube, fade_xz, fade_y)
 
 
 # ---- tests -------------------------------------------------------------------------------------------

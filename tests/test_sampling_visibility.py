@@ -12,7 +12,6 @@ import clipgi
 from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
 from clipgi.probes.sampling import (
-    FADE_DONE,
     SOLID_ALPHA8,
     VISIBILITY_BIAS_VOXELS,
     VISIBILITY_ESCAPE_VOXELS,
@@ -23,6 +22,7 @@ from clipgi.probes.volume import WEIGHT_BURIED, IrradianceVolume
 from clipgi.trace.sky import sky_arrays
 from clipgi.trace.voxel_march import trace_transmittance
 from clipgi.voxels.volume import VoxelVolume
+from test_sampling import blend_cascades
 
 CFG = clipgi.preset("low", voxel_resolution=(16, 8, 16), voxel_cascades=2, voxel_cell_size=0.25,
                     probe_resolution=(8, 4, 8), probe_cascades=2, probe_cell_size=0.5,
@@ -91,23 +91,8 @@ def sample_cascade(p, n, c, irr, vox, start):
 def sample_irradiance(p, n, irr, vox, sky_cube):
     o, h, r = irr.clipmap.kernel_args()
     start = visibility_start(p, n, vox)
-    out, remaining = np.zeros(3), 1.0
-    for c in range(len(o)):
-        g = p / h[c] - o[c]
-        fade = min((min(g[0], r[0] - g[0], g[2], r[2] - g[2]) - 1) / CFG.border_fade_cells_xz,
-                   (min(g[1], r[1] - g[1]) - 1) / CFG.border_fade_cells_y, 1.0)
-        if fade <= 0:
-            continue
-        v, ws = sample_cascade(p, n, c, irr, vox, start)
-        if ws <= 0:
-            continue
-        take = remaining * (1.0 if fade >= FADE_DONE else fade)
-        out += take * v
-        remaining -= take
-        if remaining <= 1e-6:
-            return out
-    sel = [0 if n[0] >= 0 else 1, 2 if n[1] >= 0 else 3, 4 if n[2] >= 0 else 5]
-    return out + remaining * sum(n[a] ** 2 * sky_cube[sel[a]] for a in range(3))
+    return blend_cascades(p, n, lambda c: sample_cascade(p, n, c, irr, vox, start), o, h, r, sky_cube,
+                          CFG.border_fade_cells_xz, CFG.border_fade_cells_y)
 
 
 def world_with_wall(seed=0):
