@@ -220,6 +220,12 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from clipgi.bench import main as bench_main
+
+    return bench_main(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="clipgi", description="Real-time dynamic global illumination.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -251,6 +257,13 @@ def build_parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="print triangles, materials, lights and bounds of a scene")
     _add_scene_args(i)
     i.set_defaults(func=cmd_info)
+
+    b = sub.add_parser("bench", help="measure the GI's per-frame cost, rays/s vs Embree, memory, first frame, "
+                                     "time vs Mitsuba 3")
+    from clipgi.bench import add_arguments as _bench_arguments
+
+    _bench_arguments(b)
+    b.set_defaults(func=cmd_bench)
     return parser
 
 

@@ -1,0 +1,140 @@
+"""``clipgi bench``: the performance figures of the seed, measured on this machine in one run.
+
+    clipgi bench [--quality low medium] [--scene village] [--frames 120] [--json FILE] [--plot FILE]
+                 [--readme README.md] [--quick]
+
+Sections (``--only`` picks some):
+
+- ``breakdown``: per-frame milliseconds along each scene's scripted fly-through, in the seed's terms --
+  movement amortized, scene feedback, irradiance update (their sum: the GI update) -- plus the GI's g-buffer
+  rasterization, the lighting pass (``gi.irradiance`` for every pixel of the frame) and the rest of shading
+  (raster + direct light + compose), median and 95th percentile over the frames after the first;
+- ``rays``: rays per second of clipgi's voxel tracer and of Embree on the same probe rays and threads;
+- ``memory``: the seed's "Memory footprint" table;
+- ``first_frame``: process start to the first rendered frame with a cold and a warm numba cache;
+- ``mitsuba``: a converged clipgi frame vs the time Mitsuba 3 needs to reach the same image error.
+
+Benchmarks are not tests: nothing here asserts a time. ``--quick`` (tests) runs a few tiny frames, skips the
+cold-cache compile and shrinks the Mitsuba comparison.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+from . import measure, report
+from .scenes import SCENES, available
+
+SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba")
+# the issue's targets
+# --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
+QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
+TARGETS = {"update_ms": {"low": 16.0, "medium": 100.0}, "memory_MB_medium": 31.0, "rays_ratio": 2.0,
+           "first_frame_warm_s": 5.0, "mitsuba_ratio": 50.0}
+
+
+def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_room"), frames: int = 120,
+              size=(640, 360), only=SECTIONS, quick: bool = False, threads: int = 2, render_every: int = 1,
+              log=print) -> dict:
+    """Every section, as one JSON-ready dict."""
+    only = tuple(only)
+    if quick:
+        frames = min(frames, 4)
+        size = (64, 36)
+    out = {"machine": {"platform": platform.platform(), "python": platform.python_version(),
+                       "cpus": _cpus()},
+           "settings": {"qualities": list(qualities), "scenes": list(scenes), "frames": frames, "size": list(size),
+                        "threads": threads, "quick": quick},
+           "targets": TARGETS, "breakdown": [], "rays": [], "memory": {}, "skipped": []}
+    t0 = time.perf_counter()
+    needs_gi = any(s in only for s in ("breakdown", "rays", "memory"))
+    for name in scenes if needs_gi else ():
+        ok, why = available(name)
+        if not ok:
+            out["skipped"].append(f"scene {name}: {why}")
+            log(f"bench: skipping {name}: {why}")
+            continue
+        for q in qualities:
+            log(f"bench: {name} / {q}: {frames} frames at {size[0]}x{size[1]}")
+            overrides = dict(QUICK_OVERRIDES) if quick else {}
+            br, gi = measure.frame_breakdown(name, q, frames, size, render_every, overrides=overrides)
+            if "breakdown" in only:
+                out["breakdown"].append(br)
+            if "memory" in only:
+                out["memory"].setdefault(name, {})[q] = measure.memory(gi)
+            if "rays" in only:
+                cam = measure.fly_through(gi.scene, name, frames, *size)[-1]
+                r = measure.rays_per_second(gi, cam, threads=threads, probes=8 if quick else 256,
+                                            ray_count=64 if quick else 1024, repeats=1 if quick else 3)
+                out["rays"].append({"scene": name, "quality": q} | r)
+            _close(gi)
+    if "first_frame" in only:
+        q = "low" if quick else ("medium" if "medium" in qualities else qualities[0])
+        log(f"bench: first frame ({'warm only' if quick else 'cold + warm'} numba cache, village, {q})")
+        out["first_frame"] = measure.first_frame("village", q, size, cold=not quick,
+                                                 overrides=QUICK_OVERRIDES if quick else None)
+    if "mitsuba" in only:
+        q = "medium" if "medium" in qualities else qualities[0]
+        log("bench: clipgi vs Mitsuba 3 time to the same image error (Cornell box)")
+        kw = {"size": (32, 32), "frames": 3, "reference_spp": 16, "max_spp": 4, "timed_frames": 2,
+              "overrides": QUICK_OVERRIDES} if quick else {}
+        out["mitsuba"] = measure.mitsuba_ratio(q, **kw)
+    out["wall_s"] = time.perf_counter() - t0
+    out["summary"] = report.summary(out)
+    return out
+
+
+def _close(gi):
+    close = getattr(gi, "close", None)
+    if callable(close):
+        close()
+
+
+def _cpus() -> int:
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--quality", nargs="+", default=["low", "medium"], help="presets (default: low medium)")
+    p.add_argument("--scene", nargs="+", default=list(SCENES), choices=list(SCENES),
+                   help="fly-through scenes (default: all three)")
+    p.add_argument("--frames", type=int, default=120, help="frames per fly-through (default 120)")
+    p.add_argument("--size", default="640x360", help="frame size of the lighting / shading passes")
+    p.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS), help="sections to run")
+    p.add_argument("--threads", type=int, default=2, help="threads for the voxel-vs-Embree rays/s (default 2)")
+    p.add_argument("--render-every", type=int, default=1, help="render (lighting + shading) every N-th frame")
+    p.add_argument("--json", metavar="FILE", help="write the whole report as JSON")
+    p.add_argument("--plot", metavar="FILE", help="write a PNG of frame time along the fly-through")
+    p.add_argument("--readme", metavar="FILE", help="rewrite FILE's performance section (and its plot)")
+    p.add_argument("--quick", action="store_true", help="a few tiny frames (tests; numbers meaningless)")
+
+
+def main(args) -> int:
+    w, h = (int(v) for v in str(args.size).lower().split("x"))
+    res = run_bench(tuple(args.quality), tuple(args.scene), args.frames, (w, h), tuple(args.only), args.quick,
+                    args.threads, args.render_every)
+    print(report.text(res))
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=1, default=float))
+        print(f"wrote {args.json}")
+    plot = args.plot
+    if args.readme and not plot:
+        plot = str(Path(args.readme).resolve().parent / report.README_PLOT)
+    if plot and res["breakdown"]:
+        report.plot(res, plot)
+        print(f"wrote {plot}")
+    if args.readme:
+        report.update_readme(args.readme, res)
+        print(f"updated {args.readme}")
+    return 0
+
+
+__all__ = ["SECTIONS", "TARGETS", "add_arguments", "main", "run_bench"]

@@ -1,0 +1,187 @@
+"""Turning a bench result into the target table, text tables, a plot and the README's performance section."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+README_BEGIN, README_END = "<!-- performance:begin -->", "<!-- performance:end -->"
+README_PLOT = "docs/images/perf_frame_time.png"
+LABELS = {"movement": "movement amortized", "feedback": "scene feedback", "irradiance_update": "irradiance update",
+          "update": "**GI update** (sum)", "gbuffer": "rasterization (GI g-buffer)",
+          "lighting": "lighting (irradiance per pixel)", "shading": "shading (raster + direct + compose)"}
+
+
+def _f(x, fmt="{:.1f}"):
+    return "–" if x is None else fmt.format(x)
+
+
+def _village(res, q):
+    return next((b for b in res.get("breakdown", []) if b["scene"] == "village" and b["quality"] == q), None)
+
+
+def summary(res) -> list[dict]:
+    """One row per target: name, measured, target, met (None: not measured), what limits it."""
+    t = res["targets"]
+    rows = []
+    for q, lim in t["update_ms"].items():
+        b = _village(res, q)
+        if b is None:
+            rows.append({"target": f"GI update at {q}, village median", "measured": None,
+                         "goal": f"<= {lim:g} ms", "met": None, "limit": "not measured"})
+            continue
+        med = b["passes"]["update"]["median"]
+        parts = {p: b["passes"][p]["median"] or 0.0 for p in ("movement", "feedback", "irradiance_update")}
+        worst = max(parts, key=parts.get)
+        rows.append({"target": f"GI update at {q}, village median", "measured": f"{med:.1f} ms",
+                     "goal": f"<= {lim:g} ms", "met": med <= lim,
+                     "limit": f"largest pass: {LABELS[worst]} {parts[worst]:.1f} ms; "
+                              f"{b['rays_per_frame']['median'] or 0:,.0f} probe rays/frame at "
+                              f"{b['probe_rays_per_second'] / 1e6:.1f} Mrays/s"})
+    mem = res.get("memory", {}).get("village", {}).get("medium")
+    rows.append({"target": "GI memory at medium", "measured": None if mem is None else f"{mem['MB']['total']:.1f} MB",
+                 "goal": f"<= {t['memory_MB_medium']:g} MB",
+                 "met": None if mem is None else mem["MB"]["total"] <= t["memory_MB_medium"],
+                 "limit": "" if mem is None else
+                 f"scene representation {mem['MB']['scene representation']:.1f} MB (7 B/voxel)"})
+    rr = [r for r in res.get("rays", []) if r.get("ratio") is not None]
+    r = next((x for x in rr if x["scene"] == "village" and x["quality"] == "medium"), rr[0] if rr else None)
+    rows.append({"target": "voxel tracer rays/s vs Embree (same rays, threads)",
+                 "measured": None if r is None else f"{r['ratio']:.2f}x ({r['voxel_mrays_s']:.1f} vs "
+                                                    f"{r['embree_mrays_s']:.1f} Mrays/s, {r['scene']})",
+                 "goal": f">= {t['rays_ratio']:g}x", "met": None if r is None else r["ratio"] >= t["rays_ratio"],
+                 "limit": "" if r is None else "DDA steps per ray (every voxel visited, coarse cascades beyond)"})
+    ff = res.get("first_frame") or {}
+    warm = ff.get("warm") or {}
+    if "total_s" in warm:
+        rows.append({"target": "first frame, warm numba cache", "measured": f"{warm['total_s']:.1f} s",
+                     "goal": f"<= {t['first_frame_warm_s']:g} s", "met": warm["total_s"] <= t["first_frame_warm_s"],
+                     "limit": f"teleport update {warm['update_s']:.1f} s, import {warm['import_s']:.1f} s, "
+                              f"render {warm['render_s']:.1f} s"})
+    else:
+        rows.append({"target": "first frame, warm numba cache", "measured": None,
+                     "goal": f"<= {t['first_frame_warm_s']:g} s", "met": None, "limit": warm.get("error", "")[-200:]})
+    m = res.get("mitsuba") or {}
+    if m.get("ratio") is not None:
+        reached = m["mitsuba_reached"]
+        rows.append({"target": "converged clipgi frame vs Mitsuba 3 to the same error",
+                     "measured": f"{m['ratio']:.0f}x ({m['clipgi_frame_s'] * 1e3:.0f} ms vs {reached['s']:.2f} s "
+                                 f"at {reached['spp']} spp)",
+                     "goal": f">= {t['mitsuba_ratio']:g}x", "met": m["ratio"] >= t["mitsuba_ratio"],
+                     "limit": f"clipgi relMSE {m['clipgi_rel_mse']:.3f} is reached by Mitsuba at {reached['spp']} spp"
+                              + (" (its minimum: the ratio is an upper bound)" if reached["spp"] == 1 else "")})
+    else:
+        rows.append({"target": "converged clipgi frame vs Mitsuba 3 to the same error", "measured": None,
+                     "goal": f">= {t['mitsuba_ratio']:g}x", "met": None,
+                     "limit": m.get("skipped", "Mitsuba never reached clipgi's error within max_spp")})
+    return rows
+
+
+def _met(x):
+    return "–" if x is None else ("yes" if x else "**no**")
+
+
+def markdown(res) -> str:
+    lines = []
+    lines.append("| target | measured | goal | met | what limits it |")
+    lines.append("|---|---|---|---|---|")
+    for r in res["summary"]:
+        lines.append(f"| {r['target']} | {_f(r['measured'], '{}')} | {r['goal']} | {_met(r['met'])} | {r['limit']} |")
+    br = res.get("breakdown", [])
+    if br:
+        lines.append("")
+        head = " | ".join(f"{b['scene']} {b['quality']}" for b in br)
+        lines.append(f"| ms per frame, median / p95 | {head} |")
+        lines.append("|---|" + "---|" * len(br))
+        for p in ("movement", "feedback", "irradiance_update", "update", "gbuffer", "lighting", "shading"):
+            cells = " | ".join(f"{_f(b['passes'][p]['median'])} / {_f(b['passes'][p]['p95'])}" for b in br)
+            lines.append(f"| {LABELS[p]} | {cells} |")
+        lines.append("| probe rays per frame (median) | " + " | ".join(
+            f"{b['rays_per_frame']['median'] or 0:,.0f}" for b in br) + " |")
+        lines.append("| first frame (teleport update), ms | " + " | ".join(
+            f"{b['first_frame_ms']['update']:,.0f}" for b in br) + " |")
+    rays = res.get("rays", [])
+    if rays:
+        lines.append("")
+        lines.append("| rays/s, same probe rays and threads | rays | voxel tracer | Embree | ratio |")
+        lines.append("|---|---|---|---|---|")
+        for r in rays:
+            lines.append(f"| {r['scene']} {r['quality']} ({r['threads']} threads, {r.get('triangles', 0):,} triangles) "
+                         f"| {r['rays']:,} | {_f(r.get('voxel_mrays_s'), '{:.2f} M')} "
+                         f"| {_f(r.get('embree_mrays_s'), '{:.2f} M')} | {_f(r.get('ratio'), '{:.2f}x')} |")
+    mem = res.get("memory", {}).get("village", {})
+    if mem:
+        lines.append("")
+        qs = list(mem)
+        lines.append("| memory (MB) | " + " | ".join(qs) + " | seed |")
+        lines.append("|---|" + "---|" * (len(qs) + 1))
+        for k in ("irradiance map", "scene representation", "temporal buffers", "total"):
+            seed = mem[qs[0]]["seed_MB"][k]
+            lines.append(f"| {k} | " + " | ".join(f"{mem[q]['MB'][k]:.2f}" for q in qs)
+                         + f" | {'< ' if k == 'temporal buffers' else ''}{seed:g} |")
+    ff = res.get("first_frame")
+    if ff:
+        lines.append("")
+        lines.append("| first frame (fresh process, village " + ff["quality"] + ") | import | scene + GI | update "
+                     "(teleport) | render | total |")
+        lines.append("|---|---|---|---|---|---|")
+        for k in ("cold", "warm"):
+            v = ff.get(k)
+            if v and "total_s" in v:
+                lines.append(f"| {k} numba cache | {v['import_s']:.1f} s | {v['scene_s']:.1f} s | {v['update_s']:.1f} s "
+                             f"| {v['render_s']:.1f} s | {v['total_s']:.1f} s |")
+    m = res.get("mitsuba") or {}
+    if m.get("mitsuba"):
+        lines.append("")
+        lines.append(f"Mitsuba 3 ({m.get('mitsuba_variant', '?')}) on the Cornell box {m['size'][0]}x{m['size'][1]}, "
+                     f"relMSE vs {m['reference_spp']} spp ({m['metric']}): clipgi {m['quality']} after "
+                     f"{m['frames']} frames {m['clipgi_rel_mse']:.4f} at {m['clipgi_frame_s'] * 1e3:.0f} ms per frame "
+                     f"({m['clipgi_from_scratch_s']:.1f} s from scratch); Mitsuba "
+                     + ", ".join(f"{x['spp']} spp {x['rel_mse']:.4f} in {x['s']:.2f} s" for x in m["mitsuba"]) + ".")
+    return "\n".join(lines)
+
+
+def text(res) -> str:
+    return "\n" + markdown(res) + f"\n\n(bench wall time {res.get('wall_s', 0):.0f} s)"
+
+
+def plot(res, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    br = [b for b in res["breakdown"] if b["scene"] == "village"] or res["breakdown"]
+    fig, ax = plt.subplots(figsize=(6.4, 3.0), dpi=100)
+    for b in br:
+        y = b["per_frame"]["update"][1:]
+        ax.plot(range(1, len(y) + 1), y, lw=1.2, label=f"GI update, {b['scene']} {b['quality']}")
+        lim = res["targets"]["update_ms"].get(b["quality"])
+        if lim:
+            ax.axhline(lim, ls="--", lw=0.8, color=ax.lines[-1].get_color())
+    ax.set_xlabel("frame of the fly-through (frame 0, the teleport, left out)")
+    ax.set_ylabel("ms")
+    ax.set_yscale("log")
+    ax.set_title("clipgi GI update per frame (dashed: target), 2-core CPU", fontsize=9)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def update_readme(path, res) -> None:
+    p = Path(path)
+    s = p.read_text()
+    body = (f"{README_BEGIN}\n`clipgi bench --readme README.md` (this section and `{README_PLOT}`; "
+            f"{res['settings']['frames']} frames per fly-through at {res['settings']['size'][0]}x"
+            f"{res['settings']['size'][1]}, {res['machine']['cpus']} CPU cores, no GPU, "
+            f"{res['machine']['platform']}). Medians in one run; benchmarks are not tests.\n\n"
+            + markdown(res) + f"\n\n![GI update per frame along the village fly-through]({README_PLOT})\n"
+            + README_END)
+    if README_BEGIN in s and README_END in s:
+        s = re.sub(re.escape(README_BEGIN) + r".*?" + re.escape(README_END), lambda _: body, s, flags=re.DOTALL)
+    else:
+        s = s.rstrip("\n") + "\n\n" + body + "\n"
+    p.write_text(s)

@@ -1,0 +1,76 @@
+"""`clipgi bench --quick`: every section runs and the report has its structure (no timing assertion)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from clipgi.bench import SECTIONS, run_bench
+from clipgi.bench.measure import rel_mse
+from clipgi.bench.report import markdown, update_readme
+
+
+@pytest.fixture(scope="module")
+def report():
+    return run_bench(qualities=("low",), scenes=("village",), quick=True, log=lambda *_: None)
+
+
+def _positive(x):
+    return isinstance(x, (int, float)) and x > 0
+
+
+@pytest.mark.gl
+def test_breakdown_structure(report):
+    (b,) = report["breakdown"]
+    assert b["scene"] == "village" and b["quality"] == "low" and b["frames"] == 4
+    for p in ("movement", "feedback", "irradiance_update", "update", "gbuffer", "lighting", "shading"):
+        s = b["passes"][p]
+        assert set(s) == {"median", "p95", "mean"}
+        assert s["median"] >= 0 and s["p95"] >= s["median"] - 1e-9
+    assert _positive(b["passes"]["update"]["median"])
+    assert len(b["per_frame"]["update"]) == 4
+    assert _positive(b["rays_per_frame"]["median"]) and _positive(b["probe_rays_per_second"])
+
+
+@pytest.mark.gl
+def test_rays_memory_first_frame(report):
+    (r,) = report["rays"]
+    assert r["rays"] > 0 and r["threads"] == 2
+    assert _positive(r["voxel_mrays_s"])
+    if r.get("embree_mrays_s") is not None:
+        assert _positive(r["embree_mrays_s"]) and _positive(r["ratio"]) and r["triangles"] > 0
+    mem = report["memory"]["village"]["low"]
+    assert set(mem["bytes"]) == {"irradiance map", "scene representation", "temporal buffers", "total"}
+    assert mem["bytes"]["total"] == sum(v for k, v in mem["bytes"].items() if k != "total")
+    warm = report["first_frame"]["warm"]
+    assert "error" not in warm, warm.get("error")
+    for k in ("import_s", "scene_s", "update_s", "render_s", "total_s"):
+        assert _positive(warm[k])
+
+
+@pytest.mark.gl
+def test_mitsuba_and_summary(report, tmp_path):
+    m = report["mitsuba"]
+    if "skipped" not in m:
+        assert m["clipgi_rel_mse"] >= 0 and _positive(m["clipgi_frame_s"])
+        assert m["mitsuba"] and all(_positive(x["s"]) for x in m["mitsuba"])
+    names = [row["target"] for row in report["summary"]]
+    assert len(names) == 6 and all({"measured", "goal", "met", "limit"} <= set(row) for row in report["summary"])
+    json.dumps(report, default=float)  # JSON-ready
+    text = markdown(report)
+    assert "GI update" in text and "| target |" in text
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\n## Performance\n\n<!-- performance:begin -->\nold\n<!-- performance:end -->\n\nrest\n")
+    update_readme(readme, report)
+    s = readme.read_text()
+    assert "old" not in s and s.count("<!-- performance:begin -->") == 1 and s.endswith("rest\n")
+    assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba"}
+
+
+def test_rel_mse():
+    import numpy as np
+
+    ref = np.ones((4, 4, 3))
+    assert rel_mse(ref, ref) == 0.0
+    assert rel_mse(2 * ref, ref) > rel_mse(1.1 * ref, ref) > 0
