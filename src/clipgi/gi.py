@@ -74,9 +74,12 @@ class GI:
     quality: "low", "medium" or "high" (clipgi.config presets); overrides: any GIConfig field, e.g.
     ``GI(scene, "medium", voxel_cell_size=0.01, probe_cell_size=0.02, feedback=False)``.
     renderer: a clipgi.Renderer to share (one is created on first need otherwise).
+    async_update: run the GI update in a worker thread at its own rate (clipgi.async_update); ``update``
+    then only hands over the frame and installs the newest finished state. ``close()`` or ``with`` ends it.
     """
 
-    def __init__(self, scene: Scene, quality: str = "medium", seed: int = 0, *, renderer=None, **overrides):
+    def __init__(self, scene: Scene, quality: str = "medium", seed: int = 0, *, renderer=None,
+                 async_update: bool = False, **overrides):
         if not isinstance(scene, Scene):
             raise ValueError(f"scene must be a clipgi.Scene, got {type(scene).__name__}")
         self.config: GIConfig = preset(quality, **overrides)
@@ -95,6 +98,11 @@ class GI:
         self._refill: list = []  # voxel slabs still to re-voxelize after a light change
         self.stats = FrameStats()
         self.frame = 0
+        self._async = None
+        if async_update:
+            from .async_update import AsyncUpdater
+
+            self._async = AsyncUpdater(self, seed, overrides)
 
     # -- helpers --------------------------------------------------------------------------------------
     @property
@@ -126,6 +134,8 @@ class GI:
             raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
         if gbuffer is not None and not isinstance(gbuffer, GBuffer):
             raise ValueError(f"gbuffer must be a clipgi.GBuffer or None, got {type(gbuffer).__name__}")
+        if self._async is not None:
+            return self._async.submit(camera, gbuffer)
         st = FrameStats(frame=self.frame)
         pos = camera.position
 
@@ -338,6 +348,23 @@ class GI:
         """The seed's "Memory footprint" slide, in bytes."""
         return {"irradiance map": self.probes.memory_bytes(), "scene representation": self.voxels.memory_bytes(),
                 "temporal buffers": self._selection_bytes(), "total": self.memory_bytes()}
+
+    # -- async mode ---------------------------------------------------------------------------------
+    def wait(self, timeout: float | None = None) -> bool:
+        """Async mode: block until the worker has finished every submitted frame and install its result
+        (False on timeout). A no-op returning True otherwise."""
+        return True if self._async is None else self._async.wait(timeout)
+
+    def close(self) -> None:
+        """Stop the async worker (if any); re-raises an error it met that was not raised yet."""
+        if self._async is not None:
+            self._async.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
     def __repr__(self) -> str:
         return f"GI({self.scene.name!r}, quality={self.quality!r}, frame={self.frame})"
