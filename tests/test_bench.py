@@ -56,6 +56,7 @@ def test_mitsuba_and_summary(report, tmp_path):
         assert m["clipgi_rel_mse"] >= 0 and _positive(m["clipgi_frame_s"])
         assert m["mitsuba"] and all(_positive(x["s"]) for x in m["mitsuba"])
     names = [row["target"] for row in report["summary"]]
+    assert report["errors"] == []
     assert len(names) == 6 and all({"measured", "goal", "met", "limit"} <= set(row) for row in report["summary"])
     json.dumps(report, default=float)  # JSON-ready
     text = markdown(report)

@@ -48,7 +48,21 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
                        "cpus": _cpus()},
            "settings": {"qualities": list(qualities), "scenes": list(scenes), "frames": frames, "size": list(size),
                         "threads": threads, "quick": quick},
-           "targets": TARGETS, "breakdown": [], "rays": [], "memory": {}, "skipped": []}
+           "targets": TARGETS, "breakdown": [], "rays": [], "memory": {}, "skipped": [], "errors": []}
+
+    def guarded(what, fn, *a, **kw):
+        """A failing section is reported in "errors" and the bench goes on (one failure must not cost the
+        rest of a long run)."""
+        try:
+            return fn(*a, **kw)
+        except Exception as e:  # noqa: BLE001
+            import traceback
+
+            out["errors"].append({"section": what, "error": f"{type(e).__name__}: {e}",
+                                  "traceback": traceback.format_exc()[-3000:]})
+            log(f"bench: {what} failed: {type(e).__name__}: {e}")
+            return None
+
     t0 = time.perf_counter()
     needs_gi = any(s in only for s in ("breakdown", "rays", "memory"))
     for name in scenes if needs_gi else ():
@@ -60,28 +74,33 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
         for q in qualities:
             log(f"bench: {name} / {q}: {frames} frames at {size[0]}x{size[1]}")
             overrides = dict(QUICK_OVERRIDES) if quick else {}
-            br, gi = measure.frame_breakdown(name, q, frames, size, render_every, overrides=overrides)
+            got = guarded(f"breakdown {name}/{q}", measure.frame_breakdown, name, q, frames, size, render_every,
+                          overrides=overrides)
+            if got is None:
+                continue
+            br, gi = got
             if "breakdown" in only:
                 out["breakdown"].append(br)
             if "memory" in only:
                 out["memory"].setdefault(name, {})[q] = measure.memory(gi)
             if "rays" in only:
                 cam = measure.fly_through(gi.scene, name, frames, *size)[-1]
-                r = measure.rays_per_second(gi, cam, threads=threads, probes=8 if quick else 256,
-                                            ray_count=64 if quick else 1024, repeats=1 if quick else 3)
-                out["rays"].append({"scene": name, "quality": q} | r)
+                r = guarded(f"rays {name}/{q}", measure.rays_per_second, gi, cam, threads=threads,
+                            probes=8 if quick else 256, ray_count=64 if quick else 1024, repeats=1 if quick else 3)
+                if r is not None:
+                    out["rays"].append({"scene": name, "quality": q} | r)
             _close(gi)
     if "first_frame" in only:
         q = "low" if quick else ("medium" if "medium" in qualities else qualities[0])
         log(f"bench: first frame ({'warm only' if quick else 'cold + warm'} numba cache, village, {q})")
-        out["first_frame"] = measure.first_frame("village", q, size, cold=not quick,
-                                                 overrides=QUICK_OVERRIDES if quick else None)
+        out["first_frame"] = guarded("first_frame", measure.first_frame, "village", q, size, cold=not quick,
+                                     overrides=QUICK_OVERRIDES if quick else None)
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]
         log("bench: clipgi vs Mitsuba 3 time to the same image error (Cornell box)")
         kw = {"size": (32, 32), "frames": 3, "reference_spp": 16, "max_spp": 4, "timed_frames": 2,
               "overrides": QUICK_OVERRIDES} if quick else {}
-        out["mitsuba"] = measure.mitsuba_ratio(q, **kw)
+        out["mitsuba"] = guarded("mitsuba", measure.mitsuba_ratio, q, **kw)
     out["wall_s"] = time.perf_counter() - t0
     out["summary"] = report.summary(out)
     return out

@@ -52,7 +52,7 @@ def summary(res) -> list[dict]:
                  "goal": f">= {t['rays_ratio']:g}x", "met": None if r is None else r["ratio"] >= t["rays_ratio"],
                  "limit": "" if r is None else "DDA steps per ray (every voxel visited, coarse cascades beyond)"})
     ff = res.get("first_frame") or {}
-    warm = ff.get("warm") or {}
+    warm = ff.get("warm") or {"error": "not measured"}
     if "total_s" in warm:
         rows.append({"target": "first frame, warm numba cache", "measured": f"{warm['total_s']:.1f} s",
                      "goal": f"<= {t['first_frame_warm_s']:g} s", "met": warm["total_s"] <= t["first_frame_warm_s"],
@@ -138,6 +138,9 @@ def markdown(res) -> str:
                      f"{m['frames']} frames {m['clipgi_rel_mse']:.4f} at {m['clipgi_frame_s'] * 1e3:.0f} ms per frame "
                      f"({m['clipgi_from_scratch_s']:.1f} s from scratch); Mitsuba "
                      + ", ".join(f"{x['spp']} spp {x['rel_mse']:.4f} in {x['s']:.2f} s" for x in m["mitsuba"]) + ".")
+    for e in res.get("errors", []):
+        lines.append("")
+        lines.append(f"(bench section {e['section']} failed: {e['error']})")
     return "\n".join(lines)
 
 
