@@ -226,6 +226,12 @@ def cmd_bench(args) -> int:
     return bench_main(args)
 
 
+def cmd_compare(args) -> int:
+    from clipgi.fidelity import command as fidelity_command
+
+    return fidelity_command.run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="clipgi", description="Real-time dynamic global illumination.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -264,6 +270,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     _bench_arguments(b)
     b.set_defaults(func=cmd_bench)
+
+    c = sub.add_parser("compare", help="clipgi against Mitsuba 3 path tracing: error table and images")
+    from clipgi.fidelity.command import add_arguments as _compare_arguments
+
+    _compare_arguments(c)
+    c.set_defaults(func=cmd_compare)
     return parser
 
 
