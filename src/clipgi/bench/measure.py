@@ -108,8 +108,9 @@ def memory(gi) -> dict:
 
 # -- rays per second -----------------------------------------------------------------------------------
 def probe_rays(gi, camera, probes: int, ray_count: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """The rays of up to ``probes`` scene-intersecting, not buried probes of the finest cascade in view:
-    their nudged origins x the fixed clustered directions (what the irradiance update traces)."""
+    """The rays of up to ``probes`` scene-intersecting (or never computed), not buried probes in view (any
+    cascade, as the selection sees them): their nudged origins x the fixed clustered directions -- what the
+    irradiance update traces."""
     import copy
 
     from ..probes.selection import QUEUE_INITIAL, QUEUE_INTERSECTING, candidate_map

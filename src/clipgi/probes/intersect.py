@@ -36,13 +36,19 @@ def probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes
         if (x0 < ox or y0 < oy or z0 < oz or x1 >= ox + v_res[0] or y1 >= oy + v_res[1]
                 or z1 >= oz + v_res[2]):
             continue  # the cell is not wholly inside this cascade: try a coarser one
+        nz = v_res[2]
+        sz0 = wrap(z0, nz)
         for ix in range(x0, x1 + 1):
             sx = wrap(ix, v_res[0])
             for iy in range(y0, y1 + 1):
                 sy = wrap(iy, v_res[1])
-                for iz in range(z0, z1 + 1):
-                    if alpha[vc, sx, sy, wrap(iz, v_res[2])] > 0:
+                sz = sz0  # storage z kept incrementally (no modulo per voxel)
+                for _ in range(z1 - z0 + 1):
+                    if alpha[vc, sx, sy, sz] > 0:
                         return True
+                    sz += 1
+                    if sz == nz:
+                        sz = 0
         return False
     return False
 

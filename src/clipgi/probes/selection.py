@@ -1,7 +1,9 @@
 """Choosing which probes to trace this frame (seed: "computation loop", "computation queues"; notes
 "Choosing probes").
 
-Candidates (one numba pass over every probe, ``classify_probes``):
+Candidates (one numba pass over the probes, ``classify_probes``; along each (cascade, x, y) row of storage
+the frustum tests are linear in world z, so only the z interval that can pass them is visited --
+``frustum_z_range`` -- and the rest of the row is not a candidate without further work):
 - inside the camera frustum grown by the probe's reach r = sqrt(3) h_c (the sampler filters probes up to one
   cell from a shaded point), near plane included, far plane ignored (the cascades bound the distance);
 - not occluded, when a depth buffer (H, W) of view depth (distance along the view axis, inf = background)
@@ -37,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._jit import jit, pjit, prange
+from ..clipmap import wrap
 from .addressing import probe_world_cell, voxel_kernel_args
 from .intersect import probe_intersects
 from .volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
@@ -88,6 +91,35 @@ def covered_by_finer(x, y, z, h, f, p_origins, p_cell_sizes, p_res, fade_xz, fad
             and y - h >= loy + my and y + h <= hiy - my)
 
 
+@jit
+def _keep_range(alpha, beta, limit, lo, hi):
+    """Narrow [lo, hi] to the z with alpha + beta z <= limit."""
+    if beta > 0.0:
+        hi = min(hi, (limit - alpha) / beta)
+    elif beta < 0.0:
+        lo = max(lo, (limit - alpha) / beta)
+    elif alpha > limit:
+        hi = -math.inf
+    return lo, hi
+
+
+@jit
+def frustum_z_range(x, y, view, tan_x, tan_y, inv_x, inv_y, near, reach):
+    """World z interval where a probe at (x, y, z) passes classify_probes' near-plane and side-plane tests
+    (each is linear in z); empty when lo > hi."""
+    ax = view[0, 0] * x + view[0, 1] * y + view[0, 3]
+    ay = view[1, 0] * x + view[1, 1] * y + view[1, 3]
+    ad = -(view[2, 0] * x + view[2, 1] * y + view[2, 3])
+    bx, by, bd = view[0, 2], view[1, 2], -view[2, 2]
+    lo, hi = -math.inf, math.inf
+    lo, hi = _keep_range(-ad, -bd, reach - near, lo, hi)  # zd >= near - reach
+    lo, hi = _keep_range((ax - tan_x * ad) * inv_x, (bx - tan_x * bd) * inv_x, reach, lo, hi)
+    lo, hi = _keep_range((-ax - tan_x * ad) * inv_x, (-bx - tan_x * bd) * inv_x, reach, lo, hi)
+    lo, hi = _keep_range((ay - tan_y * ad) * inv_y, (by - tan_y * bd) * inv_y, reach, lo, hi)
+    lo, hi = _keep_range((-ay - tan_y * ad) * inv_y, (-by - tan_y * bd) * inv_y, reach, lo, hi)
+    return lo, hi
+
+
 @pjit
 def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view, tan_x,
                     tan_y, near, cam, depth, occlusion_cells, margin, fade_xz, fade_y, queue_out, score_out,
@@ -108,11 +140,24 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
         for sy in range(py):
             for sz in range(pz):
                 queue_out[c, sx, sy, sz] = QUEUE_NONE
+            # A row (c, sx, sy) holds every world z cell of the box; the frustum tests below are linear in z
+            # along it, so only the z cells that can pass them (a cell of slack each side) are visited.
+            wx, wy, _ = probe_world_cell(c, sx, sy, 0, p_origins, p_res)
+            x, y = (wx + 0.5) * h, (wy + 0.5) * h
+            z_lo, z_hi = frustum_z_range(x, y, view, tan_x, tan_y, inv_x, inv_y, near, reach)
+            if not z_lo <= z_hi:
+                continue
+            wz0 = p_origins[c, 2]
+            lo_cell = min(max(z_lo / h - 0.5, wz0 - 2.0), wz0 + pz + 2.0)  # clamped before int()
+            hi_cell = min(max(z_hi / h - 0.5, wz0 - 2.0), wz0 + pz + 2.0)
+            z_first = max(wz0, math.floor(lo_cell) - 1)
+            z_last = min(wz0 + pz - 1, math.ceil(hi_cell) + 1)
+            for wz in range(z_first, z_last + 1):
+                sz = wrap(wz, pz)
                 w8 = weight[c, sx, sy, sz]
                 if w8 == WEIGHT_CONVERGED:
                     continue
-                wx, wy, wz = probe_world_cell(c, sx, sy, sz, p_origins, p_res)
-                x, y, z = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
+                z = (wz + 0.5) * h
                 if c > 0 and covered_by_finer(x, y, z, h, c - 1, p_origins, p_cell_sizes, p_res, fade_xz, fade_y):
                     continue
                 xc = view[0, 0] * x + view[0, 1] * y + view[0, 2] * z + view[0, 3]
