@@ -203,7 +203,7 @@ def test_tiny_compare_run_and_report(cornell_small, tmp_path):
 @pytest.mark.gl
 @pytest.mark.mitsuba
 @pytest.mark.xfail(reason="GI core: Cornell irradiance error measured 27.4 % (harness, these small settings; "
-                          "20.4 % in the full table) against the 10 % target", strict=False)
+                          "20.5 % in the full table) against the 10 % target", strict=False)
 def test_cornell_irradiance_error_within_10_percent(cornell_small):
     err = cornell_small.method("medium").irradiance_error
     print(f"Cornell (small settings): medium irradiance error {100 * err:.1f} %, reference noise "
@@ -230,7 +230,10 @@ def test_closed_thin_wall_room_leaks_under_1_percent(gl_context, private_cache):
 # ---------------------------------------------------------------------------------------------------------
 
 # Where clipgi medium does not beat both baselines, and why (the README's Fidelity note says the same).
-KNOWN_SHORTFALLS: dict[str, str] = {}
+KNOWN_SHORTFALLS: dict[str, str] = {
+    "veach_ajar": "almost no light gets through the door gap into the room: clipgi ~ the black no-GI baseline",
+    "zdm2": "uniform albedo-0.8 map under a uniform sky: the constant ambient is close; clipgi too dark",
+}
 
 
 @pytest.mark.slow

@@ -135,7 +135,7 @@ def run(args) -> int:
         except (OSError, SceneError) as e:
             _bad(f"{spec.label}: {e}")
         results.append(r)
-        report.write_scene_files(r, out)
+        report.write_scene_files(r, out, side_by_side_only=bool(args.readme))  # README: keep the repo light
     leak = None
     if args.all and not args.no_leak:
         print("== closed thin-wall room (leak)", file=sys.stderr, flush=True)
@@ -179,6 +179,16 @@ Where clipgi medium does not beat both baselines (the verdict lines above) and w
   emitter and the walls it lights are behind the door, out of the camera's view: their voxels are never
   refreshed by the g-buffer feedback, and the probes there are never chosen by the view-driven queues, so the
   light behind the door is only what the two-bounce teleport init put there. An open GI-core limitation.
+  (clipgi low, with 20 cm voxels, gets more through and reads lower.)
+- **Sauerbraten zdm2**: here the constant ambient wins. The map is one grey surface of albedo 0.8 (the file
+  has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect light nearly
+  uniform, so pi x mean sky radiance is a good guess, while clipgi is far too dark (E / E_ref) and still
+  converging at frame 32 (see the plot): the extra bounces build up only through the feedback of
+  camera-visible pixels (7.5 % blend per frame), everything out of view keeps its two teleport bounces.
+
+Leak: the closed thin-wall room (10 cm walls, full sun; the GI acceptance test's points and definition) stays
+dark at medium (25 cm voxels) as the acceptance asks (<= 1 %); at low (50 cm voxels, five times the wall
+thickness) it does not -- an open GI-core issue at that preset, listed as measured.
 
 Tungsten comparison (Veach, Ajar and the breakfast room; Bitterli's renders at 1280x720, box-downsampled to
 the table's size, same camera): Tungsten renders the full materials and clipgi and Mitsuba here do not. In

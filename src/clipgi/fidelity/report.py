@@ -130,6 +130,18 @@ def _plt():
 PANELS = ("no_gi", "single_bounce", "medium")
 
 
+def shrink_png(path) -> Path:
+    """Re-save a matplotlib PNG with a 256-colour adaptive palette: ~3x smaller, so the README's images keep
+    the repository light."""
+    from PIL import Image
+
+    path = Path(path)
+    with Image.open(path) as im:
+        small = im.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    small.save(path, optimize=True)
+    return path
+
+
 def panels(result: SceneResult) -> list[tuple[str, np.ndarray]]:
     out = [(LABELS[m], result.method(m).image) for m in PANELS if result.method(m) is not None]
     if result.reference is not None:
@@ -168,7 +180,7 @@ def write_side_by_side(result: SceneResult, path, heatmap: bool = True) -> Path:
     path = Path(path)
     fig.savefig(path)
     plt.close(fig)
-    return path
+    return shrink_png(path)
 
 
 def write_heatmap(result: SceneResult, path, method: str = "medium") -> Path:
@@ -233,16 +245,19 @@ def write_error_plot(results: list[SceneResult], path) -> Path:
     path = Path(path)
     fig.savefig(path)
     plt.close(fig)
-    return path
+    return shrink_png(path)
 
 
-def write_scene_files(result: SceneResult, out_dir) -> dict:
-    """side-by-side, heat map and error plot of one scene under ``out_dir``; returns kind -> path."""
+def write_scene_files(result: SceneResult, out_dir, side_by_side_only: bool = False) -> dict:
+    """side-by-side, heat map and error plot of one scene under ``out_dir``; returns kind -> path.
+    ``side_by_side_only``: just the side-by-side (which has the heat map as its last panel; for the README)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     files = {}
     if result.reference is not None:
         files["side_by_side"] = write_side_by_side(result, out / f"{result.name}_side_by_side.png")
+        if side_by_side_only:
+            return files
         if result.method("medium") is not None:
             files["heatmap"] = write_heatmap(result, out / f"{result.name}_heatmap.png")
         files["error_plot"] = write_error_plot([result], out / f"{result.name}_error_vs_frame.png")
