@@ -173,12 +173,13 @@ def test_relight_all_matches_fill_on_flat_ground_and_keeps_emission():
     # a small emissive patch floating at y = 1.3 (4 x 4 voxels, axis-aligned)
     s.add_mesh([[0, 1.3, 0], [1, 1.3, 0], [1, 1.3, 1], [0, 1.3, 1]], [[0, 2, 1], [0, 3, 2]], emission=(3.0, 2.0, 1.0),
                albedo=0.0)
-    v, _ = filled(s)
+    cfg = CFG.with_overrides(area_light_max_triangles=0)  # the seed's way: emission stored in the voxels
+    v, _ = filled(s, cfg=cfg)
     before = decode_rgb9e5_array(v.radiance)
     patch = voxel(v, 0, (1, 5, 1))
     np.testing.assert_allclose(before[patch], [3.0, 2.0, 1.0], rtol=5e-3)
     s.sun = Sun.from_angles(50.0, 10.0, irradiance=2 * E)
-    relight_all(v, lighting_args(s, CFG))
+    relight_all(v, lighting_args(s, cfg))
     after = decode_rgb9e5_array(v.radiance)
     g = voxel(v, 0, (-3, 0, 4))
     # ground under the sheet of two-sided / one-sided estimate: the ground layer has solid nowhere below;

@@ -51,6 +51,15 @@ class GIConfig:
     alpha_transparent_cap: float = 0.992  # notes: transparent alpha capped; opaque stays opaque
     # --- lighting of new voxels
     fill_point_lights: int = 8  # "the most important lights in the area"
+    # --- area lights (clipgi.scene.area_lights): emissive triangles lit like the sun -- exact polygon
+    # irradiance x voxel shadow rays at every lit point -- instead of as emissive voxels, when the scene has at
+    # most this many (0 = never: all emission stays in the voxels, as in the seed)
+    area_light_max_triangles: int = 64
+    area_light_shadow_rays: int = 8  # per triangle and lit point (0: unshadowed)
+    # shadow rays stop this far (voxels) before the light's voxel layer: one whole voxel, because the g-buffer
+    # feedback thickens a thin emitter seen from its back by a voxel on the other side of its plane (+5 %: off
+    # the cell boundary)
+    area_light_backoff_cells: float = 1.05
     # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
     border_fade_cells_xz: float = 10.0
     border_fade_cells_y: float = 4.0

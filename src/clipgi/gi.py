@@ -96,6 +96,8 @@ class GI:
         self._sky_map, self._sky_cube = sky_arrays(scene.sky)
         self._last_position: np.ndarray | None = None
         self._refill: list = []  # voxel slabs still to re-voxelize after a light change
+        self._area = None  # AreaLights, cached per scene revision
+        self._area_revision = -1
         self.stats = FrameStats()
         self.frame = 0
         self._async = None
@@ -113,12 +115,23 @@ class GI:
             self._renderer = Renderer()
         return self._renderer
 
+    @property
+    def area_lights(self):
+        """The scene's emissive triangles lit as area lights (clipgi.scene.area_lights; empty, with the
+        reason, when the scene has none or more than config.area_light_max_triangles)."""
+        if self._area is None or self._area_revision != self.scene.revision:
+            from .scene.area_lights import area_lights
+
+            self._area = area_lights(self.scene, self.config.area_light_max_triangles)
+            self._area_revision = self.scene.revision
+        return self._area
+
     def _lighting(self, indirect: bool = True):
         from .voxels.lighting import lighting_args
 
         if indirect:
-            return lighting_args(self.scene, self.config, self.probes, self._sky_cube)
-        return lighting_args(self.scene, self.config)
+            return lighting_args(self.scene, self.config, self.probes, self._sky_cube, area=self.area_lights)
+        return lighting_args(self.scene, self.config, area=self.area_lights)
 
     @property
     def teleport_distance(self) -> float:
@@ -179,6 +192,11 @@ class GI:
 
         changes = self.scene.changes_since(self._revision)
         lighting_changed = any(c.kind == "lighting" for c in changes)
+        if any(c.kind == "geometry" for c in changes):  # an emitter added, moved or removed lights everywhere
+            before = self._area
+            after = self.area_lights
+            lighting_changed |= before is None or not (
+                np.array_equal(before.vertices, after.vertices) and np.array_equal(before.radiance, after.radiance))
         if lighting_changed:
             self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
         v_slabs = self.voxels.clipmap.recenter(pos)
@@ -318,17 +336,28 @@ class GI:
             return a.reshape(-1, a.shape[-1])[pick]
 
         direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
+        # area lights' emission is direct light (added where it lands), not voxel radiance: leave it out
+        emission = rows(gb.emission) if self.area_lights.count == 0 else np.zeros((n, 3), np.float32)
         radiance = relight_samples(self.voxels, self._lighting(), rows(gb.position), rows(gb.normal),
-                                   rows(gb.albedo), rows(gb.emission), direct)
+                                   rows(gb.albedo), emission, direct)
         feedback(self.voxels, rows(gb.position), rows(gb.normal), rows(gb.albedo), radiance, self.rng)
         return n
 
     # -- queries --------------------------------------------------------------------------------------
     def irradiance(self, points, normals) -> np.ndarray:
-        """Diffuse irradiance (N, 3) float32 in W/m^2 from the sky and bounced light at world ``points`` on
-        surfaces with ``normals`` -- excluding the direct sun and punctual lights, which the renderer adds.
-        A point outside every cascade gets the open sky's contribution."""
-        return irradiance_at(self.probes, points, normals, self._sky_cube, self.voxels)
+        """Diffuse irradiance (N, 3) float32 in W/m^2 from the sky, area lights (emissive meshes, direct and
+        bounced) and bounced light at world ``points`` on surfaces with ``normals`` -- excluding the direct
+        sun and punctual lights, which the renderer adds. A point outside every cascade gets the open sky's
+        contribution."""
+        e = irradiance_at(self.probes, points, normals, self._sky_cube, self.voxels)
+        if self.area_lights.count:
+            from .relight import surface_area_irradiance
+
+            n = np.asarray(normals, np.float64)
+            n = n / np.linalg.norm(n, axis=1, keepdims=True)  # irradiance_at has validated them
+            e = (e + surface_area_irradiance(self.voxels, self._lighting(indirect=False), points, n)).astype(
+                np.float32)
+        return e
 
     def render(self, camera: Camera) -> np.ndarray:
         """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``."""

@@ -5,7 +5,9 @@ pixel, we lit it, using its albedo, normal and position with both direct light a
 
 E_indirect always comes from the irradiance volume's one sampler. E_direct comes from the g-buffer when the
 renderer measured it (shadow-mapped sun + punctual lights, exactly what the user sees); otherwise it is
-computed here with shadow rays through the voxels (clipgi.voxels.lighting.surface_irradiance).
+computed here with shadow rays through the voxels (clipgi.voxels.lighting.surface_irradiance). Area lights
+(clipgi.trace.area_light) are always computed here -- the renderer's direct light does not hold them --
+and their emission is left out of ``emission`` by the caller (GI), so it is not counted twice.
 """
 
 from __future__ import annotations
@@ -17,7 +19,8 @@ import numpy as np
 from ._jit import jit, pjit, prange
 from .clipmap import finest_cascade
 from .probes.nudge import NUDGE_DIRECTIONS
-from .probes.sampling import sample_irradiance
+from .probes.sampling import sample_irradiance, visibility_start
+from .trace.area_light import area_light_irradiance, receiver_shift
 from .voxels.lighting import LightingArgs, select_lights, surface_irradiance
 
 INV_PI = 1.0 / math.pi
@@ -27,13 +30,22 @@ INV_PI = 1.0 / math.pi
 def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_direct, alpha, origins, cell_sizes,
                    res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                    spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
-                   probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
+                   probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v,
+                   area_n, area_l, area_rays, area_backoff):
     """Outgoing Lambertian radiance (without emission) of one surface sample."""
     if have_direct:
         ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                        probe_res, sky_cube, normal_bias, fade_xz, fade_y, True, alpha, origins,
                                        cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
         er, eg, eb = er_d + ir, eg_d + ig, eb_d + ib
+        if area_v.shape[0] > 0:
+            sx, sy, sz = visibility_start(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res)
+            c = finest_cascade(sx, sy, sz, origins, cell_sizes, res, 0.0)
+            su, sv = receiver_shift(px, py, pz, cell_sizes[max(c, 0)])
+            lr, lg, lb = area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, area_v, area_n, area_l,
+                                               area_rays, su, sv, alpha, origins, cell_sizes, res, cutoff,
+                                               area_backoff)
+            er, eg, eb = er + lr, eg + lg, eb + lb
     else:
         c = finest_cascade(px, py, pz, origins, cell_sizes, res, 0.0)
         if c < 0:
@@ -42,7 +54,8 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                                         sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
                                         spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                         probe_origins, probe_cell_sizes, probe_res, sky_cube, True, normal_bias,
-                                        fade_xz, fade_y, cutoff, shadow_bias, nudge_min)
+                                        fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l,
+                                        area_rays, area_backoff)
     return ar * INV_PI * er, ag * INV_PI * eg, ab * INV_PI * eb
 
 
@@ -50,14 +63,15 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
 def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                            light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                            spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
-                           sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, out):
+                           sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n,
+                           area_l, area_rays, area_backoff, out):
     for i in prange(pos.shape[0]):
         r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
                                  alb[i, 1], alb[i, 2], direct[i, 0], direct[i, 1], direct[i, 2], have_direct, alpha,
                                  origins, cell_sizes, res, sun_dir, sun_e, light_pos, light_intensity, light_range,
                                  light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                  probe_origins, probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
-                                 cutoff, shadow_bias, nudge_min)
+                                 cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff)
         out[i, 0] = r + emi[i, 0]
         out[i, 1] = g + emi[i, 1]
         out[i, 2] = b + emi[i, 2]
@@ -85,5 +99,33 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
                                args.light_radius, args.spot_dir, args.spot_cos_inner, args.spot_cos_outer, lights,
                                args.faces, args.weight, args.nudge, args.probe_origins, args.probe_cell_sizes, args.probe_res,
                                args.sky_cube, args.normal_bias, args.fade_xz, args.fade_y,
-                               args.transmittance_cutoff, args.shadow_bias, args.nudge_min, out)
+                               args.transmittance_cutoff, args.shadow_bias, args.nudge_min, args.area_v,
+                               args.area_n, args.area_l, args.area_rays, args.area_backoff, out)
     return out.astype(np.float32)
+
+
+@pjit
+def surface_area_irradiance_kernel(pos, nrm, alpha, origins, cell_sizes, res, cutoff, area_v, area_n, area_l,
+                                   area_rays, area_backoff, out):
+    for i in prange(pos.shape[0]):
+        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
+        nx, ny, nz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
+        sx, sy, sz = visibility_start(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res)
+        c = finest_cascade(sx, sy, sz, origins, cell_sizes, res, 0.0)
+        su, sv = receiver_shift(px, py, pz, cell_sizes[max(c, 0)])
+        r, g, b = area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, area_v, area_n, area_l, area_rays, su,
+                                        sv, alpha, origins, cell_sizes, res, cutoff, area_backoff)
+        out[i, 0], out[i, 1], out[i, 2] = r, g, b
+
+
+def surface_area_irradiance(voxels, args: LightingArgs, points, normals) -> np.ndarray:
+    """Direct irradiance (N, 3) float64 from the area lights at surface points (unit normals), shadow rays
+    through the voxels from where each point leaves its own surface's voxels (as the sampler's visibility)."""
+    p = np.ascontiguousarray(points, np.float64)
+    n = np.ascontiguousarray(normals, np.float64)
+    out = np.zeros((len(p), 3), np.float64)
+    if len(p) and args.area_v.shape[0]:
+        _, alpha, _, origins, cell_sizes, res = voxels.kernel_args()
+        surface_area_irradiance_kernel(p, n, alpha, origins, cell_sizes, res, args.transmittance_cutoff, args.area_v,
+                                       args.area_n, args.area_l, args.area_rays, args.area_backoff, out)
+    return out

@@ -37,8 +37,9 @@ def scene_geometry(scene, config) -> SceneGeometry:
     return g
 
 
-def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry) -> np.ndarray:
-    """Clear a slab and write its voxels' alpha and albedo (radiance 0) and its emissive voxels to the table.
+def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: bool = True) -> np.ndarray:
+    """Clear a slab and write its voxels' alpha and albedo (radiance 0) and, when ``emissive``, its emissive
+    voxels to the table (False: the scene's emitters are area lights, lit analytically instead).
     Returns the per-voxel normals (sx, sy, sz, 3) for lighting."""
     volume.clear(slab)
     c = slab.cascade
@@ -56,7 +57,7 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry) -> np.ndar
     volume.albedo[c][idx] = np.where(a8 > 0, encode_albedo565_array(albedo), 0).astype(np.uint16)
     volume.radiance[c][idx] = 0
     em = np.argwhere(emission.max(axis=-1) > 0.0)
-    if len(em):
+    if len(em) and emissive:
         cells = np.concatenate([np.full((len(em), 1), c, np.int64), em + np.asarray(slab.lo, np.int64)], axis=1)
         volume.add_emissive(cells, emission[em[:, 0], em[:, 1], em[:, 2]])
     return normal
@@ -69,7 +70,8 @@ def fill_slabs(volume, scene, slabs, args: LightingArgs, geometry: SceneGeometry
     geometry = geometry or scene_geometry(scene, volume.config)
     volume.drop_emissive_outside()
     slabs = list(slabs)
-    normals = [voxelize_slab(volume, scene, s, geometry) for s in slabs]
+    emissive = args.area_v.shape[0] == 0  # area lights' emission is direct light, not voxel radiance
+    normals = [voxelize_slab(volume, scene, s, geometry, emissive) for s in slabs]
     for s, n in zip(slabs, normals):
         light_box(volume, s.cascade, s.lo, s.hi, args, normals=n)
 

@@ -3,7 +3,7 @@ important lights in the area").
 
 Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage alpha, stored premultiplied:
 
-    E   = E_sun max(0, n.l) V_sun + sum_k I_k f_k max(0, n.l_k) / d_k^2 V_k + E_indirect(n)
+    E   = E_sun max(0, n.l) V_sun + sum_k I_k f_k max(0, n.l_k) / d_k^2 V_k + E_area + E_indirect(n)
     R   = alpha * rho / pi * E                    (+ the emissive table, added afterwards)
 
 - V: a shadow ray (clipgi.trace.voxel_march.transmittance_ray) through the voxels, starting on the lit side
@@ -13,6 +13,9 @@ Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage
   (importance = max(I) / max(d_box^2, h^2) with d_box the distance from the light to the region, lights
   beyond their range dropped); the rest are left out here (the g-buffer feedback brings in what the camera
   sees). f_k is the spot cone falloff (smoothstep in cos, as SpotLight.falloff).
+- area lights (clipgi.scene.area_lights, emissive triangles when the scene has few): exact polygon
+  irradiance x voxel shadow-ray visibility (clipgi.trace.area_light), from the same shadow-ray start;
+  their emission is then not in the voxels (fill leaves them out of the emissive table).
 - E_indirect = clipgi.probes.sampling.sample_irradiance at the voxel centre with normal n (0 when the
   lighting has no irradiance volume yet: the first pass of a teleport is direct light only).
 
@@ -47,6 +50,8 @@ from ..clipmap import wrap
 from ..packing import decode_albedo565, decode_rgb9e5, encode_rgb9e5
 from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import sample_irradiance
+from ..scene.area_lights import AreaLights, area_lights
+from ..trace.area_light import area_light_irradiance, receiver_shift
 from ..trace.voxel_march import transmittance_ray
 
 NORMAL_GIVEN = 0  # the caller's normal (triangles / terrain)
@@ -90,11 +95,19 @@ class LightingArgs:
     shadow_bias: float  # cells
     max_lights: int
     nudge_min: float  # config.probe_nudge_min_voxels (decodes the nudge codes)
+    area_v: np.ndarray  # (T, 3, 3) area-light triangles (clipgi.scene.area_lights.AreaLights)
+    area_n: np.ndarray  # (T, 3)
+    area_l: np.ndarray  # (T, 3) radiance
+    area_rays: int  # shadow rays per triangle
+    area_backoff: float  # cells
 
 
-def lighting_args(scene, config, irradiance=None, sky_cube=None) -> LightingArgs:
-    """Lighting inputs from a Scene: sun, point and spot lights, and (optionally) an IrradianceVolume with the
-    sky's ambient cube (clipgi.trace.sky.sky_arrays) for the indirect term; irradiance=None: direct only."""
+def lighting_args(scene, config, irradiance=None, sky_cube=None, area: AreaLights | None = None) -> LightingArgs:
+    """Lighting inputs from a Scene: sun, point and spot lights, area lights (``area``, default: extracted from
+    the scene with config.area_light_max_triangles), and (optionally) an IrradianceVolume with the sky's
+    ambient cube (clipgi.trace.sky.sky_arrays) for the indirect term; irradiance=None: direct only."""
+    if area is None:
+        area = area_lights(scene, config.area_light_max_triangles)
     sun = scene.sun
     if sun is not None:
         sd, se = np.asarray(sun.direction, np.float64), np.asarray(sun.irradiance, np.float64)
@@ -130,7 +143,8 @@ def lighting_args(scene, config, irradiance=None, sky_cube=None) -> LightingArgs
                         float(config.normal_bias_cells), float(config.border_fade_cells_xz),
                         float(config.border_fade_cells_y), float(config.transmittance_cutoff),
                         float(config.voxel_shadow_bias_cells), int(config.fill_point_lights),
-                        float(config.probe_nudge_min_voxels))
+                        float(config.probe_nudge_min_voxels), area.vertices, area.normal, area.radiance,
+                        int(config.area_light_shadow_rays), float(config.area_light_backoff_cells))
 
 
 def select_lights(args: LightingArgs, box_lo, box_hi, cell_size) -> np.ndarray:
@@ -210,7 +224,8 @@ def is_interior(c, wx, wy, wz, alpha, origins, res):
 def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e, light_pos,
                        light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
                        light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
-                       normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
+                       normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                       area_backoff):
     """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side)."""
     m = max(abs(nx), max(abs(ny), abs(nz)))
     off = h * (0.5 / m + shadow_bias)
@@ -252,6 +267,13 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
         er += light_intensity[k, 0] * s
         eg += light_intensity[k, 1] * s
         eb += light_intensity[k, 2] * s
+    if area_v.shape[0] > 0:
+        su, sv = receiver_shift(px, py, pz, h)
+        ar, ag, ab = area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, area_v, area_n, area_l, area_rays,
+                                           su, sv, alpha, origins, cell_sizes, res, cutoff, area_backoff)
+        er += ar
+        eg += ag
+        eb += ab
     if use_indirect:
         ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                        probe_res, sky_cube, normal_bias, fade_xz, fade_y, True, alpha, origins,
@@ -266,14 +288,15 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
 def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                      light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
-                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
+                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                       area_backoff):
     """Irradiance for a voxel by normal kind: one-sided, sheet (darker of +-n), two-sided (mean of +-n) or isotropic (6 axes)."""
     if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
         return surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                                   spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
-                                  shadow_bias, nudge_min)
+                                  shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff)
     if kind == NORMAL_SHEET:
         # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance: keep the
         # darker face. Averaging would let the sunlit outside shine into a closed room (the "thin walls bleed
@@ -283,12 +306,14 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                                         spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
-                                        fade_y, cutoff, shadow_bias, nudge_min)
+                                        fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                                  area_backoff)
         r2, g2, b2 = surface_irradiance(px, py, pz, -nx, -ny, -nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                                         spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
-                                        fade_y, cutoff, shadow_bias, nudge_min)
+                                        fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                                  area_backoff)
         if 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2:
             return r1, g1, b1
         return r2, g2, b2
@@ -306,7 +331,8 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                      light_pos, light_intensity, light_range, light_radius, spot_dir,
                                      spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                      probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
-                                     fade_y, cutoff, shadow_bias, nudge_min)
+                                     fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                                  area_backoff)
         er += r
         eg += g
         eb += b
@@ -317,7 +343,8 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
 def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha, albedo, origins, cell_sizes, res,
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
-                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min):
+                     use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                       area_backoff):
     """Relight every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``;
     reads alpha / albedo; each iteration owns its voxels: no races). normals: (sx,sy,sz,3) given normals when
     use_normals (zero rows fall back to the alpha estimate)."""
@@ -352,7 +379,8 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha
                                               sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
                                               spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                               probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
-                                              normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min)
+                                              normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                                  area_backoff)
                 ar, ag, ab = decode_albedo565(albedo[c, qx, qy, qz])
                 s = a8 * (1.0 / 255.0) * INV_PI
                 radiance[c, qx, qy, qz] = encode_rgb9e5(s * ar * er, s * ag * eg, s * ab * eb)
@@ -398,7 +426,8 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, normals=None) ->
                      a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
                      a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, idx, a.faces, a.weight, a.nudge, a.probe_origins,
                      a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias, a.fade_xz, a.fade_y,
-                     a.transmittance_cutoff, a.shadow_bias, a.nudge_min)
+                     a.transmittance_cutoff, a.shadow_bias, a.nudge_min, a.area_v, a.area_n, a.area_l, a.area_rays,
+                     a.area_backoff)
     add_emission(volume, cascade, clo, chi)
 
 
