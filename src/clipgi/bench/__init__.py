@@ -134,12 +134,17 @@ def add_arguments(p) -> None:
     p.add_argument("--plot", metavar="FILE", help="write a PNG of frame time along the fly-through")
     p.add_argument("--readme", metavar="FILE", help="rewrite FILE's performance section (and its plot)")
     p.add_argument("--quick", action="store_true", help="a few tiny frames (tests; numbers meaningless)")
+    p.add_argument("--from-json", metavar="FILE", help="no run: report (and --readme / --plot) a saved --json")
 
 
 def main(args) -> int:
     w, h = (int(v) for v in str(args.size).lower().split("x"))
-    res = run_bench(tuple(args.quality), tuple(args.scene), args.frames, (w, h), tuple(args.only), args.quick,
-                    args.threads, args.render_every)
+    if args.from_json:
+        res = json.loads(Path(args.from_json).read_text())
+        res["summary"] = report.summary(res)
+    else:
+        res = run_bench(tuple(args.quality), tuple(args.scene), args.frames, (w, h), tuple(args.only), args.quick,
+                        args.threads, args.render_every)
     print(report.text(res))
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1, default=float))
