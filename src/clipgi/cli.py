@@ -147,24 +147,17 @@ def _default_lights(scene, args) -> None:
           file=sys.stderr)
 
 
-SMALL_SCENE_VOXELS = 48  # a scene smaller than this many finest voxels across gets finer cells
-
-
 def scale_to_scene(scene, quality: str) -> dict:
-    """Cell-size overrides for scenes much smaller than the preset's voxels (a 2 m Cornell box at 0.5 m voxels
-    would be 4 voxels wide): the finest voxel becomes extent / SMALL_SCENE_VOXELS, probes keep the preset's
-    probe-to-voxel ratio. Large scenes keep the preset."""
-    from clipgi import preset
+    """clipgi.config.small_scene_cells for the scene's bounds, with a note on stderr when it applies."""
+    from clipgi.config import preset, small_scene_cells
 
-    cfg = preset(quality)
     lo, hi = scene.bounds
     extent = float(np.max(hi - lo))
-    if extent <= 0 or extent >= SMALL_SCENE_VOXELS * cfg.voxel_cell_size:
-        return {}
-    voxel = extent / SMALL_SCENE_VOXELS
-    print(f"clipgi: note: small scene ({extent:.2f} m): voxel cell {voxel:.3g} m instead of {cfg.voxel_cell_size:g} m",
-          file=sys.stderr)
-    return dict(voxel_cell_size=voxel, probe_cell_size=voxel * cfg.probe_cell_size / cfg.voxel_cell_size)
+    cells = small_scene_cells(extent, quality)
+    if cells:
+        print(f"clipgi: note: small scene ({extent:.2f} m): voxel cell {cells['voxel_cell_size']:.3g} m instead of "
+              f"{preset(quality).voxel_cell_size:g} m", file=sys.stderr)
+    return cells
 
 
 def cmd_render(args) -> int:

@@ -130,3 +130,18 @@ def preset(quality: str = "medium", **overrides) -> GIConfig:
     if quality not in _PRESET_OVERRIDES:
         raise ValueError(f"unknown quality {quality!r}; choose one of {', '.join(PRESETS)}")
     return GIConfig(**_PRESET_OVERRIDES[quality]).with_overrides(**overrides)
+
+
+SMALL_SCENE_VOXELS = 48  # a scene smaller than this many finest voxels across gets finer cells
+
+
+def small_scene_cells(extent: float, quality: str = "medium") -> dict:
+    """Cell-size overrides for a scene of ``extent`` metres (its largest side) much smaller than the preset's
+    voxels (a 2 m Cornell box at 0.5 m voxels would be 4 voxels wide): the finest voxel becomes
+    extent / SMALL_SCENE_VOXELS, probes keep the preset's probe-to-voxel ratio. {} for large scenes."""
+    cfg = preset(quality)
+    extent = float(extent)
+    if not extent > 0 or extent >= SMALL_SCENE_VOXELS * cfg.voxel_cell_size:
+        return {}
+    voxel = extent / SMALL_SCENE_VOXELS
+    return {"voxel_cell_size": voxel, "probe_cell_size": voxel * cfg.probe_cell_size / cfg.voxel_cell_size}

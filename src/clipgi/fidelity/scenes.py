@@ -15,11 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import preset
+from ..config import preset, small_scene_cells
 from ..scene import Camera, Scene
 
 REPO = Path(__file__).resolve().parents[3]
-SMALL_SCENE_VOXELS = 48  # as the CLI: a scene smaller than this many finest voxels gets finer cells
 # Compact clipmaps for every table run: 96 x 48 x 96 voxels and 48 x 24 x 48 probes, 0.42x the presets'
 # counts with the presets' balance kept (at medium cells the finest voxel cascade spans 24 m, the probe one
 # 21.6 m; the presets: 32 m and 28.8 m). The teleport init traces every probe and re-voxelizes everything
@@ -82,15 +81,9 @@ class FidelityScene:
 
 
 def scaled_cells(scene: Scene, quality: str) -> dict:
-    """The CLI's rule, quietly: a scene smaller than SMALL_SCENE_VOXELS finest voxels gets voxels of
-    extent / SMALL_SCENE_VOXELS, probes keeping the preset's probe-to-voxel ratio."""
-    cfg = preset(quality)
+    """The CLI's rule (clipgi.config.small_scene_cells), quietly."""
     lo, hi = scene.bounds
-    extent = float(np.max(hi - lo))
-    if extent <= 0 or extent >= SMALL_SCENE_VOXELS * cfg.voxel_cell_size:
-        return {}
-    voxel = extent / SMALL_SCENE_VOXELS
-    return {"voxel_cell_size": voxel, "probe_cell_size": voxel * cfg.probe_cell_size / cfg.voxel_cell_size}
+    return small_scene_cells(float(np.max(hi - lo)), quality)
 
 
 def default_camera(scene: Scene) -> Camera:
