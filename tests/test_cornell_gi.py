@@ -1,8 +1,8 @@
 """GI core acceptance against the path tracer: the measured Cornell box, irradiance at visible surface points
 within 10 % mean relative error of Mitsuba 3. Slow (Mitsuba reference + 60 GI frames).
 
-Status: NOT met yet -- measured 18.1 % (mean ratio 0.844; 21.6 % before the lamp became an analytic area
-light). The direct part is within 2.6 % of an exact Embree-shadowed integral; the rest is the indirect light
+Status: NOT met yet -- measured 16.6 % (mean ratio 0.874; 21.6 % before the lamp became an analytic area
+light, 18.1 % before the background refresh of unseen voxels and probes). The direct part is within 2.6 % of an exact Embree-shadowed integral; the rest is the indirect light
 through 2.5 cm voxels (0.8-0.93 of the reference on the walls and ceiling, 0.47 on the short block's front
 face, lit at grazing angles past its own voxel staircase). The test states the target and is marked xfail
 (non-strict) until it holds; see README "Fidelity" for what limits it."""
@@ -22,7 +22,7 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 CORNELL = dict(voxel_cell_size=0.025, probe_cell_size=0.05, probe_ray_rotation=True)
 
 
-@pytest.mark.xfail(reason="Cornell irradiance error measured 18.1 % against the 10 % target", strict=False)
+@pytest.mark.xfail(reason="Cornell irradiance error measured 16.6 % against the 10 % target", strict=False)
 def test_cornell_box_surface_irradiance_matches_mitsuba():
     from clipgi.reference import reference_irradiance
 

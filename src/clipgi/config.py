@@ -68,6 +68,14 @@ class GIConfig:
     # many slabs, this many slabs per frame (0 = all at once)
     refill_chunks_per_cascade: int = 8
     refill_chunks_per_frame: int = 4
+    # --- background refresh (not in the seed): what the camera never sees is never refreshed by the view-driven
+    # queues and the g-buffer feedback, so it keeps the 2-bounce light of the teleport -- a closed box of albedo
+    # 0.5 lit by its walls stayed at 0.88 of its analytic irradiance, Veach's room behind its door at 0.08.
+    # Each frame, round-robin over the finest cascade: this many probes near geometry are traced with
+    # rays_initial rays (out of view too), and one of this many slabs (cut along x) is re-voxelized and lit
+    # with the current irradiance (0 = off: the seed's behaviour)
+    background_probes_per_frame: int = 128
+    background_voxel_slabs: int = 32
     # --- scene edits: probes this far (metres) around an edited box are re-traced soon (light floods in / out)
     edit_reach: float = 10.0
     # --- teleport: camera jumps farther than this (metres; None = the finest voxel cascade's half extent)
@@ -117,10 +125,12 @@ class GIConfig:
 _PRESET_OVERRIDES: dict[str, dict] = {
     # low-end: double cell sizes (the seed's numbers), fewer rays and pixels.
     "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=256, queue_intersecting=48,
-                queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=8192, ray_budget=60_000),
+                queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=8192, ray_budget=60_000,
+                background_probes_per_frame=32, background_voxel_slabs=64),
     "medium": dict(),
     # high: 2048 rays per probe (the seed: "1024-2048 rays depending on settings"), more feedback.
     "high": dict(rays_intersecting=2048, rays_free=2048, queue_intersecting=768, feedback_pixels=65536,
+                 background_probes_per_frame=256,
                  ray_budget=2_000_000, gbuffer_size=(640, 360)),
 }
 

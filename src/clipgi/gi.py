@@ -50,6 +50,7 @@ class FrameStats:
     voxel_slabs: int = 0
     voxels_filled: int = 0
     voxels_refilled: int = 0  # re-voxelized this frame after a light change (spread over frames)
+    voxels_refreshed: int = 0  # re-voxelized this frame by the background refresh (config.background_voxel_slabs)
     probes_initialized: int = 0
     feedback_samples: int = 0
     teleported: bool = False
@@ -63,7 +64,7 @@ class FrameStats:
     def as_dict(self) -> dict:
         return {"frame": self.frame, "ms": dict(self.ms), "update_ms": self.update_ms, "probes": dict(self.probes),
                 "rays": self.rays, "voxel_slabs": self.voxel_slabs, "voxels_filled": self.voxels_filled,
-                "voxels_refilled": self.voxels_refilled,
+                "voxels_refilled": self.voxels_refilled, "voxels_refreshed": self.voxels_refreshed,
                 "probes_initialized": self.probes_initialized, "feedback_samples": self.feedback_samples,
                 "teleported": self.teleported, "relit": self.relit, "edits": self.edits}
 
@@ -96,6 +97,9 @@ class GI:
         self._sky_map, self._sky_cube = sky_arrays(scene.sky)
         self._last_position: np.ndarray | None = None
         self._refill: list = []  # voxel slabs still to re-voxelize after a light change
+        self._bg_list = np.zeros((0, 4), np.int64)  # background refresh: probes to visit, and the cursors
+        self._bg_probe = 0
+        self._bg_chunk = 0
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
         self.stats = FrameStats()
@@ -180,6 +184,8 @@ class GI:
                             self.config, self.rng, self._selection)
         st.probes = out["probes"]
         st.rays += out["rays"]
+        st.probes["background"] = self._background_probes()
+        st.rays += st.probes["background"] * self.config.rays_initial
         st.ms["irradiance_update"] = (time.perf_counter() - t) * 1e3
 
         self.frame += 1
@@ -224,6 +230,13 @@ class GI:
             if todo:
                 fill_slabs(self.voxels, self.scene, todo, args)
                 st.voxels_refilled = sum(x.cell_count for x in todo)
+        if not self._refill and self.config.background_voxel_slabs > 0:
+            # background refresh of cascade 0 (config.py says why), one slab after another
+            slabs = self._voxel_chunks(0, int(self.config.background_voxel_slabs))
+            slab = slabs[self._bg_chunk % len(slabs)]
+            self._bg_chunk = (self._bg_chunk + 1) % len(slabs)
+            fill_slabs(self.voxels, self.scene, [slab], args)
+            st.voxels_refreshed = slab.cell_count
         self._revision = self.scene.revision
         if p_slabs:
             s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)
@@ -231,6 +244,29 @@ class GI:
             st.rays += s["rays"]
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(s.cell_count for s in v_slabs)
+
+    def _background_probes(self) -> int:
+        """Trace config.background_probes_per_frame probes of the finest cascade that hold geometry (in view
+        or not), round-robin through a list of them rebuilt once per pass, with rays_initial rays."""
+        from .probes import WEIGHT_BURIED, WEIGHT_EMPTY
+        from .probes.intersect import probes_intersect
+        from .probes.update import trace_probes
+
+        k = int(self.config.background_probes_per_frame)
+        if k <= 0:
+            return 0
+        if self._bg_probe >= len(self._bg_list):  # a new pass: which cascade-0 probes hold geometry now
+            w0 = self.probes.weight[0]
+            flat = np.flatnonzero((w0 != WEIGHT_EMPTY) & (w0 != WEIGHT_BURIED))
+            ids = np.concatenate([np.zeros((len(flat), 1), np.int64),
+                                  np.stack(np.unravel_index(flat, w0.shape), axis=1)], axis=1).astype(np.int64)
+            self._bg_list = ids[probes_intersect(self.probes, self.voxels, ids)] if len(ids) else ids
+            self._bg_probe = 0
+        ids = self._bg_list[self._bg_probe:self._bg_probe + k]
+        self._bg_probe += k
+        if len(ids):
+            trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config)
+        return int(len(ids))
 
     def _unsettle_probes(self, box):
         """After a geometry edit: probes within config.edit_reach metres of the edited box may see different
@@ -257,17 +293,18 @@ class GI:
 
     def _all_voxel_chunks(self) -> list:
         """Every voxel cascade cut into config.refill_chunks_per_cascade slabs along x, finest first."""
+        k = int(self.config.refill_chunks_per_cascade)
+        return [s for c in range(self.voxels.clipmap.cascades) for s in self._voxel_chunks(c, k)]
+
+    def _voxel_chunks(self, cascade: int, k: int) -> list:
+        """Voxel cascade ``cascade``'s current box cut into k slabs along x."""
         from .clipmap import Slab
 
         cm = self.voxels.clipmap
-        k = max(int(self.config.refill_chunks_per_cascade), 1)
-        out = []
-        for c in range(cm.cascades):
-            lo, hi = cm.origins[c], cm.origins[c] + cm.resolution
-            cuts = np.linspace(lo[0], hi[0], k + 1).round().astype(np.int64)
-            out += [Slab(c, (int(a), int(lo[1]), int(lo[2])), (int(b), int(hi[1]), int(hi[2])))
-                    for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
-        return out
+        lo, hi = cm.origins[cascade], cm.origins[cascade] + cm.resolution
+        cuts = np.linspace(lo[0], hi[0], max(k, 1) + 1).round().astype(np.int64)
+        return [Slab(cascade, (int(a), int(lo[1]), int(lo[2])), (int(b), int(hi[1]), int(hi[2])))
+                for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
 
     def _clip_to_cascade(self, slab):
         """A queued slab cut to its cascade's current box (it may have scrolled since); None if nothing is left."""
