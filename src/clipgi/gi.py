@@ -36,6 +36,7 @@ from .trace.sky import sky_arrays
 from .voxels.volume import VoxelVolume
 
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
+BACKGROUND_LIST_MAX = 32768  # background refresh: probes listed per pass (128 KB at most)
 PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
 
 
@@ -97,8 +98,9 @@ class GI:
         self._sky_map, self._sky_cube = sky_arrays(scene.sky)
         self._last_position: np.ndarray | None = None
         self._refill: list = []  # voxel slabs still to re-voxelize after a light change
-        self._bg_list = np.zeros((0, 4), np.int64)  # background refresh: probes to visit, and the cursors
+        self._bg_list = np.zeros(0, np.uint32)  # background refresh: cascade-0 probes to visit, and the cursors
         self._bg_probe = 0
+        self._bg_pass = 0
         self._bg_chunk = 0
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
@@ -255,14 +257,23 @@ class GI:
         k = int(self.config.background_probes_per_frame)
         if k <= 0:
             return 0
+        w0 = self.probes.weight[0]
+
+        def storage_ids(flat):
+            return np.concatenate([np.zeros((len(flat), 1), np.int64),
+                                   np.stack(np.unravel_index(flat, w0.shape), axis=1)], axis=1).astype(np.int64)
+
         if self._bg_probe >= len(self._bg_list):  # a new pass: which cascade-0 probes hold geometry now
-            w0 = self.probes.weight[0]
             flat = np.flatnonzero((w0 != WEIGHT_EMPTY) & (w0 != WEIGHT_BURIED))
-            ids = np.concatenate([np.zeros((len(flat), 1), np.int64),
-                                  np.stack(np.unravel_index(flat, w0.shape), axis=1)], axis=1).astype(np.int64)
-            self._bg_list = ids[probes_intersect(self.probes, self.voxels, ids)] if len(ids) else ids
+            keep = probes_intersect(self.probes, self.voxels, storage_ids(flat)) if len(flat) else flat > 0
+            flat = flat[keep]
+            if len(flat) > BACKGROUND_LIST_MAX:  # bounded memory: every n-th, a different share each pass
+                n = -(-len(flat) // BACKGROUND_LIST_MAX)
+                self._bg_pass = (self._bg_pass + 1) % n
+                flat = flat[self._bg_pass::n]
+            self._bg_list = flat.astype(np.uint32)  # 4 B a probe, counted in the temporal buffers
             self._bg_probe = 0
-        ids = self._bg_list[self._bg_probe:self._bg_probe + k]
+        ids = storage_ids(self._bg_list[self._bg_probe:self._bg_probe + k].astype(np.int64))
         self._bg_probe += k
         if len(ids):
             trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config)
@@ -408,7 +419,9 @@ class GI:
         return int(self.voxels.memory_bytes() + self.probes.memory_bytes() + self._selection_bytes())
 
     def _selection_bytes(self) -> int:
-        return int(sum(np.asarray(v).nbytes for v in vars(self._selection).values() if isinstance(v, np.ndarray)))
+        """Temporal buffers: the selection state and the background refresh's probe list."""
+        return int(sum(np.asarray(v).nbytes for v in vars(self._selection).values() if isinstance(v, np.ndarray))
+                   + self._bg_list.nbytes)
 
     def memory_table(self) -> dict:
         """The seed's "Memory footprint" slide, in bytes."""
