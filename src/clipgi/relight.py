@@ -27,6 +27,18 @@ INV_PI = 1.0 / math.pi
 
 
 @jit
+def surface_area_light(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res, cutoff, area_v, area_n, area_l,
+                       area_rays, area_backoff):
+    """Area-light irradiance at a surface point: shadow rays start where the point leaves its own surface's
+    voxels (the sampler's visibility start)."""
+    sx, sy, sz = visibility_start(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res)
+    c = finest_cascade(sx, sy, sz, origins, cell_sizes, res, 0.0)
+    su, sv = receiver_shift(px, py, pz, cell_sizes[max(c, 0)])
+    return area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, area_v, area_n, area_l, area_rays, su, sv,
+                                 alpha, origins, cell_sizes, res, cutoff, area_backoff)
+
+
+@jit
 def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_direct, alpha, origins, cell_sizes,
                    res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                    spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
@@ -39,12 +51,8 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                                        cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
         er, eg, eb = er_d + ir, eg_d + ig, eb_d + ib
         if area_v.shape[0] > 0:
-            sx, sy, sz = visibility_start(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res)
-            c = finest_cascade(sx, sy, sz, origins, cell_sizes, res, 0.0)
-            su, sv = receiver_shift(px, py, pz, cell_sizes[max(c, 0)])
-            lr, lg, lb = area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, area_v, area_n, area_l,
-                                               area_rays, su, sv, alpha, origins, cell_sizes, res, cutoff,
-                                               area_backoff)
+            lr, lg, lb = surface_area_light(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res, cutoff, area_v,
+                                            area_n, area_l, area_rays, area_backoff)
             er, eg, eb = er + lr, eg + lg, eb + lb
     else:
         c = finest_cascade(px, py, pz, origins, cell_sizes, res, 0.0)
@@ -108,13 +116,8 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
 def surface_area_irradiance_kernel(pos, nrm, alpha, origins, cell_sizes, res, cutoff, area_v, area_n, area_l,
                                    area_rays, area_backoff, out):
     for i in prange(pos.shape[0]):
-        px, py, pz = pos[i, 0], pos[i, 1], pos[i, 2]
-        nx, ny, nz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
-        sx, sy, sz = visibility_start(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res)
-        c = finest_cascade(sx, sy, sz, origins, cell_sizes, res, 0.0)
-        su, sv = receiver_shift(px, py, pz, cell_sizes[max(c, 0)])
-        r, g, b = area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, area_v, area_n, area_l, area_rays, su,
-                                        sv, alpha, origins, cell_sizes, res, cutoff, area_backoff)
+        r, g, b = surface_area_light(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alpha, origins,
+                                     cell_sizes, res, cutoff, area_v, area_n, area_l, area_rays, area_backoff)
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
 
 
