@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 
 PRESETS = ("low", "medium", "high")
+AREA_LIGHT_SHADOWS = ("triangles", "voxels")
 
 
 @dataclass(frozen=True)
@@ -60,6 +61,13 @@ class GIConfig:
     # feedback thickens a thin emitter seen from its back by a voxel on the other side of its plane (+5 %: off
     # the cell boundary)
     area_light_backoff_cells: float = 1.05
+    # which shadow rays light SURFACE points (g-buffer feedback samples, gi.irradiance, gi.render):
+    # "triangles" -- exact, against the scene's triangles through Embree (clipgi.trace.embree); "voxels" -- through
+    # the voxels, which grow every occluder by up to a cell (at 2.5 cm voxels the Cornell box's short block
+    # shadowed the floor strip in front of it that the path tracer lights: mean error 16.6 % -> 10.0 %).
+    # Voxel centres (fill, refresh, teleport) always use the voxels.
+    area_light_shadows: str = "triangles"
+    area_light_shadow_offset: float = 1e-4  # m: exact shadow rays start this far off the surface (+ float32 ulps)
     # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
     border_fade_cells_xz: float = 10.0
     border_fade_cells_y: float = 4.0
@@ -107,6 +115,8 @@ class GIConfig:
         for name in ("voxel_cell_size", "probe_cell_size", "max_distance"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
+            raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
         for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")

@@ -22,7 +22,7 @@ The passes of ``update`` (seed: "Performance breakdown"):
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -104,6 +104,8 @@ class GI:
         self._bg_chunk = 0
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
+        self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
+        self._occluder_key = None
         self.stats = FrameStats()
         self.frame = 0
         self._async = None
@@ -131,6 +133,38 @@ class GI:
             self._area = area_lights(self.scene, self.config.area_light_max_triangles)
             self._area_revision = self.scene.revision
         return self._area
+
+    def _triangle_occluder(self):
+        """The scene's triangles inside the coarsest voxel cascade, for exact shadow rays (rebuilt after an edit
+        or when that cascade scrolls)."""
+        from .trace.embree import TriangleOccluder
+        from .voxels.fill import scene_geometry
+
+        cm = self.voxels.clipmap
+        c = cm.cascades - 1
+        key = (self.scene.revision, tuple(int(v) for v in cm.origins[c]))
+        if self._occluder is None or self._occluder_key != key:
+            lo, hi = cm.bounds(c)
+            tris = scene_geometry(self.scene, self.config).gather(lo, hi, include_heightmaps=True).vertices
+            if self._occluder is not None:
+                self._occluder.close()
+            self._occluder, self._occluder_key = TriangleOccluder(tris), key
+        return self._occluder
+
+    def _area_direct(self, points, normals) -> np.ndarray:
+        """Direct area-light irradiance (N, 3) float64 at surface points (unit normals), shadowed as
+        config.area_light_shadows says."""
+        if self.area_lights.count == 0:
+            return np.zeros((len(points), 3))
+        if self.config.area_light_shadows == "triangles":
+            from .trace.area_light import area_irradiance_exact
+
+            return area_irradiance_exact(self.area_lights, points, normals, self._triangle_occluder(),
+                                         self.config.area_light_shadow_rays, self.config.area_light_shadow_offset,
+                                         float(self.voxels.clipmap.cell_sizes[0]))
+        from .relight import surface_area_irradiance
+
+        return surface_area_irradiance(self.voxels, self._lighting(indirect=False), points, normals)
 
     def _lighting(self, indirect: bool = True):
         from .voxels.lighting import lighting_args
@@ -384,11 +418,18 @@ class GI:
             return a.reshape(-1, a.shape[-1])[pick]
 
         direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
+        pos, nrm, alb = rows(gb.position), rows(gb.normal), rows(gb.albedo)
         # area lights' emission is direct light (added where it lands), not voxel radiance: leave it out
         emission = rows(gb.emission) if self.area_lights.count == 0 else np.zeros((n, 3), np.float32)
-        radiance = relight_samples(self.voxels, self._lighting(), rows(gb.position), rows(gb.normal),
-                                   rows(gb.albedo), emission, direct)
-        feedback(self.voxels, rows(gb.position), rows(gb.normal), rows(gb.albedo), radiance, self.rng)
+        args = self._lighting()
+        exact = self.area_lights.count and self.config.area_light_shadows == "triangles"
+        if exact:  # the kernel lights everything else; the area lights come with exact shadows, added here
+            args = replace(args, area_v=np.zeros((0, 3, 3)), area_n=np.zeros((0, 3)), area_l=np.zeros((0, 3)))
+        radiance = relight_samples(self.voxels, args, pos, nrm, alb, emission, direct)
+        if exact:
+            unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
+            radiance = radiance + (np.clip(alb, 0.0, None) / np.pi * self._area_direct(pos, unit)).astype(np.float32)
+        feedback(self.voxels, pos, nrm, alb, radiance, self.rng)
         return n
 
     # -- queries --------------------------------------------------------------------------------------
@@ -399,12 +440,9 @@ class GI:
         contribution."""
         e = irradiance_at(self.probes, points, normals, self._sky_cube, self.voxels)
         if self.area_lights.count:
-            from .relight import surface_area_irradiance
-
             n = np.asarray(normals, np.float64)
             n = n / np.linalg.norm(n, axis=1, keepdims=True)  # irradiance_at has validated them
-            e = (e + surface_area_irradiance(self.voxels, self._lighting(indirect=False), points, n)).astype(
-                np.float32)
+            e = (e + self._area_direct(np.asarray(points, np.float64), n)).astype(np.float32)
         return e
 
     def render(self, camera: Camera) -> np.ndarray:
@@ -436,6 +474,8 @@ class GI:
 
     def close(self) -> None:
         """Stop the async worker (if any); re-raises an error it met that was not raised yet."""
+        if self._occluder is not None:
+            self._occluder.close()
         if self._async is not None:
             self._async.close()
 

@@ -6,8 +6,10 @@ pixel, we lit it, using its albedo, normal and position with both direct light a
 E_indirect always comes from the irradiance volume's one sampler. E_direct comes from the g-buffer when the
 renderer measured it (shadow-mapped sun + punctual lights, exactly what the user sees); otherwise it is
 computed here with shadow rays through the voxels (clipgi.voxels.lighting.surface_irradiance). Area lights
-(clipgi.trace.area_light) are always computed here -- the renderer's direct light does not hold them --
-and their emission is left out of ``emission`` by the caller (GI), so it is not counted twice.
+(clipgi.trace.area_light) are never in the renderer's direct light: with ``args.area_v`` set they are
+computed here with voxel shadow rays; GI passes none and adds them itself when config.area_light_shadows is
+"triangles" (exact shadows). Their emission is left out of ``emission`` by the caller (GI), so it is not
+counted twice.
 """
 
 from __future__ import annotations

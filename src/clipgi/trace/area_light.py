@@ -18,6 +18,13 @@ confined to penumbrae. S = 0: no shadow rays (V = 1).
 
 Layers: ``projected_solid_angle`` and ``area_light_irradiance`` (inner, scalars and arrays), the parallel
 driver ``area_irradiance_many``, the public ``area_irradiance`` (validates, allocates).
+
+Exact shadows (config.area_light_shadows = "triangles"): the same estimator with V_j from shadow rays against
+the scene's real triangles (clipgi.trace.embree.TriangleOccluder) instead of the voxels, from p itself moved
+``offset`` along n, stopped ``offset`` short of q_j. Embree is called between two kernels:
+``shadow_ray_batch`` (per receiver and triangle: Omega, the S lattice rays and their weights w_j) and
+``combine_shadowed`` (E = sum_k L_k Omega_k sum_j w_j V_j / sum_j w_j); ``area_irradiance_exact`` is the public
+function.
 """
 
 from __future__ import annotations
@@ -34,6 +41,8 @@ from .voxel_march import transmittance_ray
 BACKOFF_COS_MIN = 0.25  # layer_backoff: rays more grazing than cos = 1/16 are cut at 16 layer depths
 HORIZON_EPS = 1e-12  # m: vertices this close to the receiver's tangent plane count as on it
 GOLDEN = 0.6180339887498949  # rank-1 lattice generator (Fibonacci lattice on the unit square)
+FLOAT32_REL = 8.0 / (1 << 23)  # exact shadows: the offset grows by 8 float32 ulps of |p|
+EXACT_RAY_CHUNK = 1 << 19  # area_irradiance_exact: shadow rays per Embree batch (bounded scratch memory)
 
 
 @jit
@@ -239,4 +248,116 @@ def area_irradiance(lights, points, normals, voxels=None, starts=None, shadow_ra
         _, alpha, _, origins, cell_sizes, res = voxels.kernel_args()
     area_irradiance_many(p, n, s, lights.vertices, lights.normal, lights.radiance, int(shadow_rays), alpha, origins,
                          cell_sizes, res, float(transmittance_cutoff), float(backoff_cells), out)
+    return out
+
+
+# -- exact shadows: rays for Embree, then the ratio estimator ------------------------------------------------
+@jit
+def _receiver_rays(i, px, py, pz, nx, ny, nz, tri_v, tri_n, shadow_rays, shift_u, shift_v, offset, omega, ray_o,
+                   ray_d, ray_t, ray_w):
+    """Fill receiver i's rows: omega[i, k] and, for ray r = (i * T + k) * S + j, origin, unit direction,
+    length and weight w_j (0 and length 0 where q_j is behind the receiver or the emitter)."""
+    n_tri = tri_v.shape[0]
+    offset = offset + FLOAT32_REL * max(abs(px), abs(py), abs(pz))  # g-buffer positions are float32
+    ox, oy, oz = px + offset * nx, py + offset * ny, pz + offset * nz
+    for k in range(n_tri):
+        lnx, lny, lnz = tri_n[k, 0], tri_n[k, 1], tri_n[k, 2]
+        front = (px - tri_v[k, 0, 0]) * lnx + (py - tri_v[k, 0, 1]) * lny + (pz - tri_v[k, 0, 2]) * lnz > 0.0
+        f = projected_solid_angle(px, py, pz, nx, ny, nz, tri_v[k]) if front else 0.0
+        omega[i, k] = f
+        e1x, e1y, e1z = tri_v[k, 1, 0] - tri_v[k, 0, 0], tri_v[k, 1, 1] - tri_v[k, 0, 1], tri_v[k, 1, 2] - tri_v[k, 0, 2]
+        e2x, e2y, e2z = tri_v[k, 2, 0] - tri_v[k, 0, 0], tri_v[k, 2, 1] - tri_v[k, 0, 1], tri_v[k, 2, 2] - tri_v[k, 0, 2]
+        for j in range(shadow_rays):
+            r = (i * n_tri + k) * shadow_rays + j
+            ray_o[r, 0], ray_o[r, 1], ray_o[r, 2] = ox, oy, oz
+            ray_d[r, 0], ray_d[r, 1], ray_d[r, 2] = 0.0, 0.0, 1.0
+            ray_t[r] = 0.0
+            ray_w[r] = 0.0
+            if f <= 0.0:
+                continue
+            u, v = lattice_point(j, shadow_rays, shift_u, shift_v)
+            qx = tri_v[k, 0, 0] + u * e1x + v * e2x
+            qy = tri_v[k, 0, 1] + u * e1y + v * e2y
+            qz = tri_v[k, 0, 2] + u * e1z + v * e2z
+            dx, dy, dz = qx - px, qy - py, qz - pz
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 <= 0.0:
+                continue
+            d = math.sqrt(d2)
+            cos_p = (nx * dx + ny * dy + nz * dz) / d
+            cos_l = -(lnx * dx + lny * dy + lnz * dz) / d
+            if cos_p <= 0.0 or cos_l <= 0.0:
+                continue
+            ray_w[r] = cos_p * cos_l / d2
+            tx, ty, tz = qx - ox, qy - oy, qz - oz
+            ts = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if ts <= 2.0 * offset:
+                continue  # the light point touches the receiver: nothing can come between them
+            ray_d[r, 0], ray_d[r, 1], ray_d[r, 2] = tx / ts, ty / ts, tz / ts
+            ray_t[r] = ts - offset
+
+
+@pjit
+def shadow_ray_batch(points, normals, tri_v, tri_n, shadow_rays, shift_cell, offset, omega, ray_o, ray_d, ray_t,
+                     ray_w):
+    """Parallel driver of ``_receiver_rays`` (lattice shift hashed from each point in eighths of shift_cell)."""
+    for i in prange(points.shape[0]):
+        su, sv = receiver_shift(points[i, 0], points[i, 1], points[i, 2], shift_cell)
+        _receiver_rays(i, points[i, 0], points[i, 1], points[i, 2], normals[i, 0], normals[i, 1], normals[i, 2],
+                       tri_v, tri_n, shadow_rays, su, sv, offset, omega, ray_o, ray_d, ray_t, ray_w)
+
+
+@pjit
+def combine_shadowed(omega, ray_w, occluded, tri_l, shadow_rays, out):
+    """out[i] = sum_k L_k omega[i, k] V_ik, V_ik = sum_j w_j (1 - occluded_j) / sum_j w_j (1 without rays)."""
+    n_tri = omega.shape[1]
+    for i in prange(omega.shape[0]):
+        er = eg = eb = 0.0
+        for k in range(n_tri):
+            f = omega[i, k]
+            if f <= 0.0:
+                continue
+            vis = 1.0
+            wsum = 0.0
+            vsum = 0.0
+            for j in range(shadow_rays):
+                r = (i * n_tri + k) * shadow_rays + j
+                wsum += ray_w[r]
+                if not occluded[r]:
+                    vsum += ray_w[r]
+            if wsum > 0.0:
+                vis = vsum / wsum
+            er += tri_l[k, 0] * f * vis
+            eg += tri_l[k, 1] * f * vis
+            eb += tri_l[k, 2] * f * vis
+        out[i, 0], out[i, 1], out[i, 2] = er, eg, eb
+
+
+def area_irradiance_exact(lights, points, normals, occluder, shadow_rays: int = 8, offset: float = 1e-4,
+                          shift_cell: float = 0.25) -> np.ndarray:
+    """Direct irradiance (N, 3) float64 from ``lights`` at world ``points`` (on surfaces with ``normals``) with
+    shadow rays against real triangles: ``occluder`` a clipgi.trace.embree.TriangleOccluder (None: unshadowed).
+    ``offset`` (m): the rays start this far along n and stop this far short of the light; ``shift_cell``: the
+    lattice shift is hashed per eighth of this length (the finest voxel, as the voxel variant)."""
+    p, n = check_points_directions(points, normals, ("points", "normals"))
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    out = np.zeros((len(p), 3))
+    if lights.count == 0 or len(p) == 0:
+        return out
+    s = int(shadow_rays) if occluder is not None else 0
+    if s < 0:
+        raise ValueError(f"shadow_rays must be >= 0, got {shadow_rays}")
+    if not (offset >= 0 and shift_cell > 0):
+        raise ValueError(f"offset must be >= 0 and shift_cell > 0, got {offset}, {shift_cell}")
+    step = max(1, EXACT_RAY_CHUNK // max(lights.count * s, 1))  # bounded scratch: ~EXACT_RAY_CHUNK rays a batch
+    for a in range(0, len(p), step):
+        pc, nc = p[a:a + step], n[a:a + step]
+        omega = np.zeros((len(pc), lights.count))
+        m = len(pc) * lights.count * s
+        ray_o, ray_d = np.zeros((m, 3)), np.zeros((m, 3))
+        ray_t, ray_w = np.zeros(m), np.zeros(m)
+        shadow_ray_batch(pc, nc, lights.vertices, lights.normal, s, float(shift_cell), float(offset), omega, ray_o,
+                         ray_d, ray_t, ray_w)
+        occluded = occluder.occluded(ray_o, ray_d, ray_t) if m else np.zeros(0, bool)
+        combine_shadowed(omega, ray_w, occluded, lights.radiance, s, out[a:a + step])
     return out

@@ -1,0 +1,92 @@
+"""Exact triangle hits through Embree 4 (embreex): the bridge for what the voxels cannot resolve.
+
+The voxel clipmap is a conservative, one-voxel-thick stand-in for the scene: it grows every occluder by up to a
+cell, which is right for the probes' diffuse gathering but wrong for a sharp shadow seen up close (the Cornell
+box's short block shadowed the floor strip in front of it -- lit in the path tracer -- at 2.5 cm voxels).
+``TriangleOccluder`` answers shadow-ray queries against the real triangles instead.
+
+Threads: one ``EmbreeScene.run`` call uses one core but releases the GIL (toolchain notes), so a batch is cut
+into chunks run on a small thread pool of numba's thread count -- the same threads the voxel kernels use.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+CHUNKS_PER_THREAD = 4  # a batch is cut into threads x this many chunks (load balance)
+MIN_CHUNK = 4096  # rays: smaller batches run in one call
+
+
+def embree_available() -> str | None:
+    """None when embreex imports, else why not (for error messages)."""
+    try:
+        from embreex import rtcore_scene  # noqa: F401
+    except ImportError as e:  # pragma: no cover - embreex is a core dependency
+        return f"embreex (Embree 4) is not installed: {e}"
+    return None
+
+
+class TriangleOccluder:
+    """Shadow-ray queries against a fixed set of world-space triangles (T, 3, 3)."""
+
+    def __init__(self, triangles, threads: int | None = None):
+        tris = np.ascontiguousarray(triangles, np.float32)
+        if tris.ndim != 3 or tris.shape[1:] != (3, 3):
+            raise ValueError(f"triangles must have shape (T, 3, 3), got {tris.shape}")
+        if not np.all(np.isfinite(tris)):
+            raise ValueError("triangles contain NaN or Inf")
+        self.triangle_count = len(tris)
+        self._scene = None
+        if len(tris):
+            why = embree_available()
+            if why:
+                raise RuntimeError(why)
+            from embreex import rtcore_scene as rtcs
+            from embreex.mesh_construction import TriangleMesh
+
+            self._scene = rtcs.EmbreeScene()
+            TriangleMesh(self._scene, tris)
+        if threads is None:
+            import numba
+
+            threads = numba.get_num_threads()
+        self.threads = max(1, int(threads))
+        self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
+
+    def occluded(self, origins, directions, t_max) -> np.ndarray:
+        """(N,) bool: does a triangle cross o + t d for 0 < t < t_max[i]? (directions need not be unit:
+        t is in units of |d|). Rays with t_max <= 0 are never occluded."""
+        o = np.ascontiguousarray(origins, np.float32)
+        d = np.ascontiguousarray(directions, np.float32)
+        t = np.ascontiguousarray(t_max, np.float32).reshape(-1)
+        n = len(o)
+        if o.shape != (n, 3) or d.shape != (n, 3) or t.shape != (n,):
+            raise ValueError(f"origins, directions must be (N, 3) and t_max (N,), got {o.shape}, {d.shape}, "
+                             f"{t.shape}")
+        out = np.zeros(n, bool)
+        live = np.flatnonzero(t > 0)
+        if self._scene is None or len(live) == 0:
+            return out
+        o, d, t = o[live], d[live], t[live]
+
+        def run(idx):
+            return self._scene.run(o[idx], d[idx], dists=t[idx], query="OCCLUDED")
+
+        if self._pool is None or len(live) < 2 * MIN_CHUNK:
+            hit = run(np.arange(len(live)))
+        else:
+            parts = np.array_split(np.arange(len(live)), min(self.threads * CHUNKS_PER_THREAD,
+                                                             len(live) // MIN_CHUNK))
+            hit = np.concatenate(list(self._pool.map(run, parts)))
+        out[live] = hit >= 0  # embreex: 0 = occluded, -1 = free
+        return out
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False)
+            self._pool = None
+
+    def __repr__(self) -> str:
+        return f"TriangleOccluder({self.triangle_count} triangles, {self.threads} threads)"
