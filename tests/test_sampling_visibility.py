@@ -14,6 +14,7 @@ from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VO
 from clipgi.probes.sampling import (
     SOLID_ALPHA8,
     VISIBILITY_BIAS_VOXELS,
+    VISIBILITY_END_VOXELS,
     VISIBILITY_ESCAPE_VOXELS,
     VISIBILITY_FLOOR,
     irradiance_at,
@@ -80,8 +81,10 @@ def sample_cascade(p, n, c, irr, vox, start):
         q = nudged_position(q, irr.nudge[c][s], c, vox, CFG.probe_nudge_min_voxels)
         dist = np.linalg.norm(q - start)
         vis = 1.0
-        if dist > 0 and finest(start, *vox.kernel_args()[3:]) >= 0:
-            vis = float(trace_transmittance(vox, start[None], ((q - start) / dist)[None], t_max=dist)[0])
+        vc = finest(start, *vox.kernel_args()[3:])
+        t_end = dist - VISIBILITY_END_VOXELS * vox.clipmap.cell_sizes[max(vc, 0)]
+        if dist > 0 and vc >= 0 and t_end > 0:
+            vis = float(trace_transmittance(vox, start[None], ((q - start) / dist)[None], t_max=t_end)[0])
         w *= max(vis, VISIBILITY_FLOOR)
         acc += w * sum(n[a] ** 2 * faces[c][s][sel[a]] for a in range(3))
         wvis += w

@@ -9,7 +9,7 @@ One implementation serves shading, g-buffer feedback, voxel lighting and ``GI.ir
    (notes: normal-biased trilinear) and empty / buried probes left out of the filter; with the voxel scene
    at hand each probe's trilinear weight is also multiplied by its *visibility*: the transmittance of the
    voxel segment from the sample point (moved just outside its own voxel along the normal) to the probe,
-   floored at VISIBILITY_FLOOR. A probe on the other side of a wall then has (almost) no say, so light
+   floored at VISIBILITY_FLOOR (the segment ends VISIBILITY_END_VOXELS short of the probe). A probe on the other side of a wall then has (almost) no say, so light
    does not leak through walls thinner than a probe cell (the seed's "Interiors and outdoors: trilinear
    filtering" problem) -- and where every probe is hidden the floor makes it plain trilinear again;
 3. near the cascade's border (``fade_xz`` / ``fade_y`` cells) blend with the next coarser cascade;
@@ -34,6 +34,10 @@ from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 FADE_DONE = 0.9999  # notes: cascade 0 alone when its border fade weight is above 0.9999
 VISIBILITY_FLOOR = 1e-3  # a hidden probe keeps this much of its trilinear weight (1000:1 against leaks)
 VISIBILITY_BIAS_VOXELS = 0.05  # the visibility segment starts this far (in voxels) beyond the sample's voxel
+# ... and ends this far (in voxels of the start's cascade) short of the probe: a probe's ray origin is in free
+# space by construction, but it may lie exactly on a voxel face (5 cm probes over 2.5 cm voxels put every centre
+# on one), where the DDA would count the solid voxel beyond it and hide a probe the sample sees
+VISIBILITY_END_VOXELS = 0.05
 VISIBILITY_ESCAPE_VOXELS = 3  # solid voxels a sample's visibility start may step through along its normal
 SOLID_ALPHA8 = 128  # a sample point in a voxel at least this opaque starts its visibility segments outside it
 
@@ -94,9 +98,11 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
             vis = 1.0
             if dist > 0.0:
                 vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0)
-                if vc >= 0:
-                    vis = transmittance_ray(vx, vy, vz, qx / dist, qy / dist, qz / dist, dist, alpha, v_origins,
-                                            v_cell_sizes, v_res, vis_cutoff, vc)
+                if vc >= 0:  # the segment stops VISIBILITY_END_VOXELS short of the probe (module docstring)
+                    t_end = dist - VISIBILITY_END_VOXELS * v_cell_sizes[vc]
+                    if t_end > 0.0:
+                        vis = transmittance_ray(vx, vy, vz, qx / dist, qy / dist, qz / dist, t_end, alpha, v_origins,
+                                                v_cell_sizes, v_res, vis_cutoff, vc)
             w *= max(vis, VISIBILITY_FLOOR)
         ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
         bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])
