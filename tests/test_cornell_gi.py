@@ -1,11 +1,13 @@
 """GI core acceptance against the path tracer: the measured Cornell box, irradiance at visible surface points
 within 10 % mean relative error of Mitsuba 3. Slow (Mitsuba reference + 60 GI frames).
 
-Status: NOT met yet -- measured 16.6 % (mean ratio 0.874; 21.6 % before the lamp became an analytic area
-light, 18.1 % before the background refresh of unseen voxels and probes). The direct part is within 2.6 % of an exact Embree-shadowed integral; the rest is the indirect light
-through 2.5 cm voxels (0.8-0.93 of the reference on the walls and ceiling, 0.47 on the short block's front
-face, lit at grazing angles past its own voxel staircase). The test states the target and is marked xfail
-(non-strict) until it holds; see README "Fidelity" for what limits it."""
+Measured 9.2 % (mean ratio 0.963) against a 65,536-spp reference (reference noise ~2 %). History: 21.6 % with
+the lamp as emissive voxels, 18.1 % as an analytic area light with voxel shadows, 16.6 % with the background
+refresh, 9.6 % (16,384 spp) once the lamp's shadows at surface points became exact (Embree). The target is met
+on these 64 points but not with margin: two other draws of 256 points read 9.0 % and 10.5 %. What is left is
+on the blocks (the short block's front face, lit at grazing angles from the floor strip before it, reads ~0.75 of
+the reference; the gap between the tall block and the red wall ~0.5): corners and gaps narrower than two 5 cm
+probe cells."""
 
 from __future__ import annotations
 
@@ -22,7 +24,6 @@ LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 CORNELL = dict(voxel_cell_size=0.025, probe_cell_size=0.05, probe_ray_rotation=True)
 
 
-@pytest.mark.xfail(reason="Cornell irradiance error measured 16.6 % against the 10 % target", strict=False)
 def test_cornell_box_surface_irradiance_matches_mitsuba():
     from clipgi.reference import reference_irradiance
 
@@ -35,7 +36,7 @@ def test_cornell_box_surface_irradiance_matches_mitsuba():
     pick = rng.choice(surface, 64, replace=False)
     pts = gb.position.reshape(-1, 3)[pick].astype(float)
     nrm = gb.normal.reshape(-1, 3)[pick].astype(float)
-    ref = reference_irradiance(scene, pts, nrm, spp=16384, seed=0)
+    ref = reference_irradiance(scene, pts, nrm, spp=65536, seed=7)
     gi = clipgi.GI(scene, "medium", renderer=renderer, **CORNELL)
     for _ in range(60):
         gi.update(cam)

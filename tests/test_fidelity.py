@@ -165,15 +165,15 @@ def test_compare_readme_without_markers_exits_2(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def cornell_small(tmp_path_factory, gl_context):
-    """The Cornell box through the harness on small settings: the table's cells and compact clipmaps (halving
-    those too reads 47 % instead of 27 %: the border fade then reaches the box), 8 frames, 64 points at 16384
-    spp (reference noise ~4 %), a 48 px image."""
+    """The Cornell box through the harness as the table runs it (preset clipmaps, 60 frames, 128 points of a
+    128 px view at 65,536 spp: reference noise ~2 %), but only no-GI and medium and a 32-spp reference image.
+    (The compact clipmaps of the other scenes put the back half of the box into the coarser probe cascade:
+    18.9 % there.)"""
     pytest.importorskip("mitsuba", reason=MITSUBA_REASON)
     mp = pytest.MonkeyPatch()
     mp.setenv("CLIPGI_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
     try:
-        yield compare.compare_scene(scenes.get("cornell_box"), frames=8, methods=("no_gi", "medium"),
-                                    width=48, points=64, irradiance_spp=16384, image_spp=32)
+        yield compare.compare_scene(scenes.get("cornell_box"), methods=("no_gi", "medium"), image_spp=32)
     finally:
         mp.undo()
 
@@ -183,16 +183,16 @@ def cornell_small(tmp_path_factory, gl_context):
 def test_tiny_compare_run_and_report(cornell_small, tmp_path):
     r = cornell_small
     assert [m.method for m in r.methods] == ["no_gi", "medium"]
-    assert (r.width, r.height, r.points) == (48, 48, 64)
+    assert (r.width, r.height, r.points) == (128, 128, 128)
     for m in r.methods:
-        assert m.image.shape == (48, 48, 3) and np.all(np.isfinite(m.image))
+        assert m.image.shape == (128, 128, 3) and np.all(np.isfinite(m.image))
         assert math.isfinite(m.irradiance_error) and math.isfinite(m.image_rel_mse) and -1 <= m.ssim <= 1
     # the box has no sky: the constant ambient is zero, so the no-GI irradiance error is exactly 1
     assert r.method("no_gi").irradiance_error == pytest.approx(1.0)
     med = r.method("medium")
-    assert len(med.errors_per_frame) == 8 and med.ms_per_frame > 0 and med.first_frame_s > 0
+    assert len(med.errors_per_frame) == 60 and med.ms_per_frame > 0 and med.first_frame_s > 0
     assert med.irradiance_error < r.method("no_gi").irradiance_error
-    assert r.reference.noise < 0.08  # 16384 cosine samples per point
+    assert r.reference.noise < 0.04  # 65536 cosine samples per point
     files = report.write_scene_files(r, tmp_path)
     files["all"] = report.write_error_plot([r, r], tmp_path / "error_vs_frame.png")
     for p in files.values():
@@ -202,11 +202,9 @@ def test_tiny_compare_run_and_report(cornell_small, tmp_path):
 
 @pytest.mark.gl
 @pytest.mark.mitsuba
-@pytest.mark.xfail(reason="GI core: Cornell irradiance error measured 27.4 % (harness, these small settings; "
-                          "20.5 % in the full table) against the 10 % target", strict=False)
 def test_cornell_irradiance_error_within_10_percent(cornell_small):
     err = cornell_small.method("medium").irradiance_error
-    print(f"Cornell (small settings): medium irradiance error {100 * err:.1f} %, reference noise "
+    print(f"Cornell (harness): medium irradiance error {100 * err:.1f} %, reference noise "
           f"{100 * cornell_small.reference.noise:.1f} %")
     assert err <= 0.10
 

@@ -162,9 +162,11 @@ def _zdm2_camera(scene):
 
 
 SCENES: tuple[FidelityScene, ...] = (
+    # the preset clipmaps, not the compact ones: those put the back half of the box (1.1-1.4 m from the camera)
+    # into the second probe cascade (15 cm probes), 18.9 % instead of 13.1 % on the small test's settings
     FidelityScene("cornell_box", "Cornell box (measured)", _cornell, voxel_cell_size=0.025, probe_cell_size=0.05,
-                  width=128, irradiance_spp=16384,
-                  note="0.55 m box: 2.5 cm voxels, 5 cm probes at medium"),
+                  width=128, irradiance_spp=65536, frames=60, config={},
+                  note="0.55 m box: 2.5 cm voxels, 5 cm probes at medium; preset clipmaps, 60 frames"),
     FidelityScene("thin_wall_room", "thin-wall room (window)", _thin_wall_room,
                   note="10 cm walls, 6 x 3 x 6 m, sun through a north window; preset cells"),
     FidelityScene("village", "village", _village, note="heightmap terrain, houses, trees; preset cells"),
