@@ -230,7 +230,7 @@ def test_closed_thin_wall_room_leaks_under_1_percent(gl_context, private_cache):
 # Where clipgi medium does not beat both baselines, and why (the README's Fidelity note says the same).
 KNOWN_SHORTFALLS: dict[str, str] = {
     "veach_ajar": "little light gets through the door gap into the room: medium beats the baselines only just "
-                  "(92.3 % vs 93.1 % / 100 %), so noise may flip it",
+                  "(93.5 % vs 94.3 % / 100 %), so noise may flip it",
     "zdm2": "uniform albedo-0.8 map under a uniform sky: the constant ambient is close; clipgi too dark",
 }
 

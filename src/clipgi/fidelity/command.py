@@ -167,19 +167,22 @@ constant ambient pi x mean sky radiance (zero in the two scenes without a sky: C
 its irradiance error is therefore exactly 100 %). *ms / frame* is the median `gi.update` (with its g-buffer)
 after the first frame; *time* is the whole run of that row, teleport init included.
 
-Settings: every GI row uses compact clipmaps (96 x 48 x 96 voxels, 48 x 24 x 48 probes, 0.42x the presets,
-see `fidelity/scenes.py`) so that the table fits in 30 minutes; the cell sizes are the presets' (low = 2x
-coarser) or, for small interiors, the ones in each scene's note, with the presets' rays, queues and feedback.
+Settings: every GI row but the Cornell box's uses compact clipmaps (96 x 48 x 96 voxels, 48 x 24 x 48 probes,
+0.42x the presets, see `fidelity/scenes.py`) so that the table fits in 30 minutes; the Cornell box runs the
+presets' clipmaps for 60 frames (compact ones put the back half of the box into the 15 cm probe cascade:
+18.9 %). The cell sizes are the presets' (low = 2x coarser) or, for small interiors, the ones in each scene's
+note, with the presets' rays, queues and feedback.
 
 Where clipgi medium does not beat both baselines (the verdict lines above) and why:
 
-- **Veach, Ajar**: the room is lit only by light that got through the gap of the ajar door after bouncing
-  off the walls behind it. clipgi gets almost none of it into the room (E / E_ref about 0.01-0.1), with 10 cm
-  and with 5 cm voxels alike, so its error sits at or above the 100 % of the black no-GI baseline. The
-  emitter and the walls it lights are behind the door, out of the camera's view: their voxels are never
-  refreshed by the g-buffer feedback, and the probes there are never chosen by the view-driven queues, so the
-  light behind the door is only what the two-bounce teleport init put there. An open GI-core limitation.
-  (clipgi low, with 20 cm voxels, gets more through and reads lower.)
+- **Veach, Ajar**: medium beats both baselines, but only just (93.5 % against 94.3 % and 100 %), so noise may
+  flip it. The room is lit only by light that got through the gap of the ajar door after bouncing off the
+  walls behind it, and clipgi gets little of it into the room (E / E_ref 0.15). The emitter and the walls it
+  lights are behind the door, out of the camera's view. The g-buffer feedback never refreshes their voxels,
+  and the view-driven queues never choose the probes there. Only the background refresh (a few probes and
+  one voxel slab per frame) lifts them above the teleport's two bounces. Exact lamp shadows changed nothing
+  here (92.3 % -> 93.5 %, within the 6.7 % reference noise). clipgi low, with 20 cm voxels, gets more through
+  the gap and reads 71.3 %.
 - **Sauerbraten zdm2**: here the constant ambient wins. The map is one grey surface of albedo 0.8 (the file
   has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect light nearly
   uniform, so pi x mean sky radiance is a good guess, while clipgi is far too dark (E / E_ref) and still
