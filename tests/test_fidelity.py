@@ -127,8 +127,10 @@ def test_scene_cells_scale_with_quality():
     med = spec.cells(None, "medium")
     low = spec.cells(None, "low")
     assert (med["voxel_cell_size"], med["probe_cell_size"]) == (0.025, 0.05)
-    assert med["voxel_resolution"] == low["voxel_resolution"] == scenes.COMPACT_CLIPMAPS["voxel_resolution"]
+    assert "voxel_resolution" not in med and "voxel_resolution" not in low  # the box runs the preset clipmaps
     assert low["voxel_cell_size"] == pytest.approx(0.05) and low["probe_cell_size"] == pytest.approx(0.1)
+    room = scenes.get("living_room").cells(None, "low")
+    assert room["voxel_resolution"] == scenes.COMPACT_CLIPMAPS["voxel_resolution"]  # the others: compact
     assert {s.name for s in scenes.SCENES} == {"cornell_box", "thin_wall_room", "village", "living_room", "zdm2",
                                                "veach_ajar", "breakfast_room"}
 
