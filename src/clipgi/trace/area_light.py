@@ -157,6 +157,26 @@ def receiver_shift(px, py, pz, h):
 
 
 @jit
+def light_sample(px, py, pz, nx, ny, nz, tri, lnx, lny, lnz, j, count, shift_u, shift_v):
+    """Shadow-ray sample j of ``count`` on triangle tri (3, 3) seen from receiver p (unit normal n): the
+    lattice point q and its weight w = max(0, n.d) max(0, -n_l.d) / |q - p|^2 (0: behind either side)."""
+    u, v = lattice_point(j, count, shift_u, shift_v)
+    qx = tri[0, 0] + u * (tri[1, 0] - tri[0, 0]) + v * (tri[2, 0] - tri[0, 0])
+    qy = tri[0, 1] + u * (tri[1, 1] - tri[0, 1]) + v * (tri[2, 1] - tri[0, 1])
+    qz = tri[0, 2] + u * (tri[1, 2] - tri[0, 2]) + v * (tri[2, 2] - tri[0, 2])
+    dx, dy, dz = qx - px, qy - py, qz - pz
+    d2 = dx * dx + dy * dy + dz * dz
+    if d2 <= 0.0:
+        return qx, qy, qz, 0.0
+    d = math.sqrt(d2)
+    cos_p = (nx * dx + ny * dy + nz * dz) / d
+    cos_l = -(lnx * dx + lny * dy + lnz * dz) / d
+    if cos_p <= 0.0 or cos_l <= 0.0:
+        return qx, qy, qz, 0.0
+    return qx, qy, qz, cos_p * cos_l / d2
+
+
+@jit
 def area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, tri_v, tri_n, tri_l, shadow_rays, shift_u, shift_v,
                           alpha, origins, cell_sizes, res, cutoff, backoff_cells):
     """Direct irradiance (RGB, W/m^2) at receiver p (unit normal n) from every area light, shadow rays from s
@@ -172,25 +192,13 @@ def area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, tri_v, tri_n, t
             continue
         vis = 1.0
         if shadow_rays > 0 and c >= 0:
-            e1x, e1y, e1z = tri_v[k, 1, 0] - tri_v[k, 0, 0], tri_v[k, 1, 1] - tri_v[k, 0, 1], tri_v[k, 1, 2] - tri_v[k, 0, 2]
-            e2x, e2y, e2z = tri_v[k, 2, 0] - tri_v[k, 0, 0], tri_v[k, 2, 1] - tri_v[k, 0, 1], tri_v[k, 2, 2] - tri_v[k, 0, 2]
             wsum = 0.0
             vsum = 0.0
             for j in range(shadow_rays):
-                u, v = lattice_point(j, shadow_rays, shift_u, shift_v)
-                qx = tri_v[k, 0, 0] + u * e1x + v * e2x
-                qy = tri_v[k, 0, 1] + u * e1y + v * e2y
-                qz = tri_v[k, 0, 2] + u * e1z + v * e2z
-                dx, dy, dz = qx - px, qy - py, qz - pz
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 <= 0.0:
+                qx, qy, qz, w = light_sample(px, py, pz, nx, ny, nz, tri_v[k], lnx, lny, lnz, j, shadow_rays, shift_u,
+                                             shift_v)
+                if w <= 0.0:
                     continue
-                d = math.sqrt(d2)
-                cos_p = (nx * dx + ny * dy + nz * dz) / d
-                cos_l = -(lnx * dx + lny * dy + lnz * dz) / d
-                if cos_p <= 0.0 or cos_l <= 0.0:
-                    continue
-                w = cos_p * cos_l / d2
                 tx, ty, tz = qx - sx, qy - sy, qz - sz
                 ts = math.sqrt(tx * tx + ty * ty + tz * tz)
                 cq = finest_cascade(qx, qy, qz, origins, cell_sizes, res, 0.0)
@@ -265,8 +273,6 @@ def _receiver_rays(i, px, py, pz, nx, ny, nz, tri_v, tri_n, shadow_rays, shift_u
         front = (px - tri_v[k, 0, 0]) * lnx + (py - tri_v[k, 0, 1]) * lny + (pz - tri_v[k, 0, 2]) * lnz > 0.0
         f = projected_solid_angle(px, py, pz, nx, ny, nz, tri_v[k]) if front else 0.0
         omega[i, k] = f
-        e1x, e1y, e1z = tri_v[k, 1, 0] - tri_v[k, 0, 0], tri_v[k, 1, 1] - tri_v[k, 0, 1], tri_v[k, 1, 2] - tri_v[k, 0, 2]
-        e2x, e2y, e2z = tri_v[k, 2, 0] - tri_v[k, 0, 0], tri_v[k, 2, 1] - tri_v[k, 0, 1], tri_v[k, 2, 2] - tri_v[k, 0, 2]
         for j in range(shadow_rays):
             r = (i * n_tri + k) * shadow_rays + j
             ray_o[r, 0], ray_o[r, 1], ray_o[r, 2] = ox, oy, oz
@@ -275,20 +281,11 @@ def _receiver_rays(i, px, py, pz, nx, ny, nz, tri_v, tri_n, shadow_rays, shift_u
             ray_w[r] = 0.0
             if f <= 0.0:
                 continue
-            u, v = lattice_point(j, shadow_rays, shift_u, shift_v)
-            qx = tri_v[k, 0, 0] + u * e1x + v * e2x
-            qy = tri_v[k, 0, 1] + u * e1y + v * e2y
-            qz = tri_v[k, 0, 2] + u * e1z + v * e2z
-            dx, dy, dz = qx - px, qy - py, qz - pz
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 <= 0.0:
+            qx, qy, qz, w = light_sample(px, py, pz, nx, ny, nz, tri_v[k], lnx, lny, lnz, j, shadow_rays, shift_u,
+                                         shift_v)
+            if w <= 0.0:
                 continue
-            d = math.sqrt(d2)
-            cos_p = (nx * dx + ny * dy + nz * dz) / d
-            cos_l = -(lnx * dx + lny * dy + lnz * dz) / d
-            if cos_p <= 0.0 or cos_l <= 0.0:
-                continue
-            ray_w[r] = cos_p * cos_l / d2
+            ray_w[r] = w
             tx, ty, tz = qx - ox, qy - oy, qz - oz
             ts = math.sqrt(tx * tx + ty * ty + tz * tz)
             if ts <= 2.0 * offset:
