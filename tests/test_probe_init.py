@@ -177,3 +177,33 @@ def test_scroll_initialises_only_the_new_slab():
     assert np.array_equal(irr.faces[~mask], before_f[~mask])
     assert np.all(irr.weight[mask] == WEIGHT_COPIED)  # empty scene: nothing intersects, not coarsest
     np.testing.assert_allclose(decode_rgb9e5_array(irr.faces[mask]), 9.0, rtol=Q9)  # copied from cascade 1
+
+
+def occupancy_bricks(alpha, brick=4):
+    """Plain NumPy: 1 where a storage brick of ``brick``^3 voxels (partial at the far ends) holds any alpha."""
+    c, *r = alpha.shape
+    nb = [-(-x // brick) for x in r]
+    pad = np.zeros((c,) + tuple(n * brick for n in nb), bool)
+    pad[:, :r[0], :r[1], :r[2]] = alpha > 0
+    return pad.reshape(c, nb[0], brick, nb[1], brick, nb[2], brick).any(axis=(2, 4, 6)).astype(np.uint8)
+
+
+def test_brick_occupancy_and_the_brick_scan_match_the_plain_scan():
+    """Resolutions that are not multiples of the brick (partial bricks), a world off-centre (wrapped storage),
+    nearly empty and half full alpha: the brick-skipping scan answers exactly as the reference."""
+    from clipgi.probes.intersect import occupancy_bricks as kernel_occupancy_bricks
+
+    rng = np.random.default_rng(7)
+    cfg = small_config(voxel_resolution=(22, 10, 18))
+    irr, voxels, _ = make_world(cfg, center=(3.3, -1.7, 2.1))
+    al = voxels[1]
+    ids = np.concatenate([ids_of(irr, 0), ids_of(irr, 1)])
+    po, ph, pr = irr.clipmap.kernel_args()
+    for density in (0.002, 0.5):
+        al[...] = np.where(rng.random(al.shape) < density, rng.integers(1, 256, al.shape), 0).astype(np.uint8)
+        np.testing.assert_array_equal(kernel_occupancy_bricks(al), occupancy_bricks(al))
+        got = probes_intersect(irr, voxels, ids)
+        want = [probe_intersects_ref(c, po[c] + np.mod(np.array(s) - po[c], pr), ph, al, *voxels[2:])
+                for c, *s in ids]
+        np.testing.assert_array_equal(got, want)
+        assert 0 < got.sum() < len(got) or density > 0.1

@@ -41,7 +41,7 @@ import numpy as np
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
 from .addressing import probe_world_cell, voxel_kernel_args
-from .intersect import probe_intersects
+from .intersect import occupancy_bricks, probe_intersects
 from .volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
 
 QUEUE_INITIAL, QUEUE_INTERSECTING, QUEUE_FREE = 0, 1, 2
@@ -122,7 +122,7 @@ def frustum_z_range(x, y, view, tan_x, tan_y, inv_x, inv_y, near, reach):
 
 @pjit
 def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view, tan_x,
-                    tan_y, near, cam, depth, occlusion_cells, margin, fade_xz, fade_y, queue_out, score_out,
+                    tan_y, near, cam, depth, occlusion_cells, margin, fade_xz, fade_y, bricks, queue_out, score_out,
                     dist_out):
     """Per probe: queue (QUEUE_* or -1 when not a candidate), score (1 - (1 - w)^2) saturate((1 + dist)/B)
     and distance to the camera (see module docstring)."""
@@ -193,7 +193,8 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                 if w8 == WEIGHT_BURIED:
                     q = QUEUE_INTERSECTING
                     w = 1.0
-                elif probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res, margin):
+                elif probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res, margin,
+                                      bricks):
                     # notes: never computed, or only copied and intersecting geometry -> the initial queue
                     q = QUEUE_INITIAL if (w8 == WEIGHT_EMPTY or w8 == WEIGHT_COPIED) else QUEUE_INTERSECTING
                 else:
@@ -235,7 +236,7 @@ def candidate_map(volume, voxels, camera, depth=None, config=None):
     classify_probes(volume.weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view,
                     tan_x, tan_y, near, cam, d, float(cfg.probe_occlusion_cells),
                     float(cfg.probe_intersect_margin_cells), float(cfg.border_fade_cells_xz),
-                    float(cfg.border_fade_cells_y), queue, score, dist)
+                    float(cfg.border_fade_cells_y), occupancy_bricks(alpha), queue, score, dist)
     return queue, score, dist
 
 
