@@ -27,7 +27,7 @@ from .._jit import pjit, prange
 from ..clipmap import Slab
 from ..packing import encode_rgb9e5
 from .addressing import check_probe_ids, probe_ids_in_box, probe_position, voxel_kernel_args
-from .intersect import probes_intersect
+from .intersect import occupancy_bricks, probes_intersect
 from .sampling import sample_cascade
 from .update import STATUS_BURIED, trace_probes
 from .volume import (
@@ -105,13 +105,19 @@ def init_new_probes(volume, slabs, voxels, sky_map, sky_cube, config=None) -> di
     res = volume.clipmap.resolution
     coarsest = volume.clipmap.cascades - 1
     stats = {"copied": 0, "traced": 0, "buried": 0, "rays": 0}
+    bricks = None  # the voxels' occupancy, built once for every slab (tracing does not change the voxels)
     for s in sorted(slabs, key=lambda s: -s.cascade):  # coarse first: finer slabs copy fresh coarse data
         if s.cell_count == 0:
             continue
         ids = probe_ids_in_box(s.cascade, s.lo, s.hi, res)
         copy_probes_from_coarser(volume, ids, cube)
         stats["copied"] += len(ids)
-        trace = ids if s.cascade == coarsest else ids[probes_intersect(volume, voxels, ids)]
+        if s.cascade == coarsest:
+            trace = ids
+        else:
+            if bricks is None:
+                bricks = occupancy_bricks(voxel_kernel_args(voxels)[1])
+            trace = ids[probes_intersect(volume, voxels, ids, bricks)]
         if len(trace):
             out = trace_probes(volume, voxels, trace, cfg.rays_new_probe, sky_map, cfg,
                                fixed_weight=WEIGHT_FIRST_RAYCAST)

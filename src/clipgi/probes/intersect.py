@@ -128,13 +128,15 @@ def probes_intersect_many(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins,
                                   bricks)
 
 
-def probes_intersect(volume, voxels, ids) -> np.ndarray:
-    """(N,) bool: does each probe (ids (N, 4) storage indices of ``volume``) hold geometry?"""
+def probes_intersect(volume, voxels, ids, bricks=None) -> np.ndarray:
+    """(N,) bool: does each probe (ids (N, 4) storage indices of ``volume``) hold geometry? ``bricks``:
+    occupancy_bricks of the voxels' alpha when the caller has it (built here otherwise)."""
     ids = check_probe_ids(ids, volume)
     _, alpha, v_origins, v_cell_sizes, v_res = voxel_kernel_args(voxels)
     p_origins, p_cell_sizes, p_res = volume.clipmap.kernel_args()
     out = np.zeros(len(ids), np.bool_)
     if len(ids):
         probes_intersect_many(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res,
-                              float(volume.config.probe_intersect_margin_cells), occupancy_bricks(alpha), out)
+                              float(volume.config.probe_intersect_margin_cells),
+                              occupancy_bricks(alpha) if bricks is None else bricks, out)
     return out

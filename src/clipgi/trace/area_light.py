@@ -351,8 +351,9 @@ def area_irradiance_exact(lights, points, normals, occluder, shadow_rays: int = 
         pc, nc = p[a:a + step], n[a:a + step]
         omega = np.zeros((len(pc), lights.count))
         m = len(pc) * lights.count * s
-        ray_o, ray_d = np.zeros((m, 3)), np.zeros((m, 3))
-        ray_t, ray_w = np.zeros(m), np.zeros(m)
+        # float32 rays: what Embree takes (TriangleOccluder would convert them)
+        ray_o, ray_d = np.zeros((m, 3), np.float32), np.zeros((m, 3), np.float32)
+        ray_t, ray_w = np.zeros(m, np.float32), np.zeros(m)
         shadow_ray_batch(pc, nc, lights.vertices, lights.normal, s, float(shift_cell), float(offset), omega, ray_o,
                          ray_d, ray_t, ray_w)
         occluded = occluder.occluded(ray_o, ray_d, ray_t) if m else np.zeros(0, bool)

@@ -66,20 +66,21 @@ class TriangleOccluder:
             raise ValueError(f"origins, directions must be (N, 3) and t_max (N,), got {o.shape}, {d.shape}, "
                              f"{t.shape}")
         out = np.zeros(n, bool)
-        live = np.flatnonzero(t > 0)
-        if self._scene is None or len(live) == 0:
+        live = t > 0
+        n_live = int(np.count_nonzero(live))
+        if self._scene is None or n_live == 0:
             return out
-        o, d, t = o[live], d[live], t[live]
+        if n_live < n:
+            o, d, t = o[live], d[live], t[live]
 
         def run(idx):
             return self._scene.run(o[idx], d[idx], dists=t[idx], query="OCCLUDED")
 
-        if self._pool is None or len(live) < 2 * MIN_CHUNK:
-            hit = run(np.arange(len(live)))
+        if self._pool is None or n_live < 2 * MIN_CHUNK:
+            hit = run(slice(None))
         else:
-            parts = np.array_split(np.arange(len(live)), min(self.threads * CHUNKS_PER_THREAD,
-                                                             len(live) // MIN_CHUNK))
-            hit = np.concatenate(list(self._pool.map(run, parts)))
+            cuts = np.linspace(0, n_live, min(self.threads * CHUNKS_PER_THREAD, n_live // MIN_CHUNK) + 1).astype(int)
+            hit = np.concatenate(list(self._pool.map(run, [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:])])))
         out[live] = hit >= 0  # embreex: 0 = occluded, -1 = free
         return out
 
