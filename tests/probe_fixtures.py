@@ -144,3 +144,12 @@ def trace_probes(irr, voxels, ids, n_rays, sky_map, cfg):
         faces[c, sx, sy, sz], weight[c, sx, sy, sz] = f, wn
         status[i] = 1 if tag in (WEIGHT_EMPTY, WEIGHT_COPIED, WEIGHT_BURIED) else 0
     return faces, weight, traced, status
+
+
+def occupancy_bricks(alpha, brick=4):
+    """Plain NumPy: 1 where a storage brick of ``brick``^3 voxels (partial at the far ends) holds any alpha."""
+    c, *r = alpha.shape
+    nb = [-(-x // brick) for x in r]
+    pad = np.zeros((c,) + tuple(n * brick for n in nb), bool)
+    pad[:, :r[0], :r[1], :r[2]] = alpha > 0
+    return pad.reshape(c, nb[0], brick, nb[1], brick, nb[2], brick).any(axis=(2, 4, 6)).astype(np.uint8)

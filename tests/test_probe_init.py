@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from probe_fixtures import fill_cells, make_world, small_config
+from probe_fixtures import fill_cells, make_world, occupancy_bricks, small_config
 from probe_fixtures import probe_intersects as probe_intersects_ref
 
 from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
@@ -177,15 +177,6 @@ def test_scroll_initialises_only_the_new_slab():
     assert np.array_equal(irr.faces[~mask], before_f[~mask])
     assert np.all(irr.weight[mask] == WEIGHT_COPIED)  # empty scene: nothing intersects, not coarsest
     np.testing.assert_allclose(decode_rgb9e5_array(irr.faces[mask]), 9.0, rtol=Q9)  # copied from cascade 1
-
-
-def occupancy_bricks(alpha, brick=4):
-    """Plain NumPy: 1 where a storage brick of ``brick``^3 voxels (partial at the far ends) holds any alpha."""
-    c, *r = alpha.shape
-    nb = [-(-x // brick) for x in r]
-    pad = np.zeros((c,) + tuple(n * brick for n in nb), bool)
-    pad[:, :r[0], :r[1], :r[2]] = alpha > 0
-    return pad.reshape(c, nb[0], brick, nb[1], brick, nb[2], brick).any(axis=(2, 4, 6)).astype(np.uint8)
 
 
 def test_brick_occupancy_and_the_brick_scan_match_the_plain_scan():

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 from probe_fixtures import fill_cells, make_world, small_config
+from probe_fixtures import occupancy_bricks as occupancy_bricks_ref
 from probe_fixtures import probe_intersects as probe_intersects_ref
 
 from clipgi.probes.frame import update_probes
@@ -221,3 +222,71 @@ def test_bad_arguments():
         candidate_map(irr, voxels, CAM, np.zeros(5), cfg)
     with pytest.raises(ValueError, match="camera"):
         candidate_map(irr, voxels, object(), None, cfg)
+
+
+def test_intersect_cache_matches_a_fresh_classification_through_edits_scrolls_and_feedback():
+    """The selection keeps the probes' intersect answers across frames (IntersectCache) and forgets them only
+    where the voxel volume recorded a dirty box or a clipmap scrolled: after every kind of change the cached
+    classification equals a fresh one, and most answers survive a local change."""
+    from clipgi.clipmap import Slab
+    from clipgi.probes.intersect import IntersectCache
+    from clipgi.probes.volume import IrradianceVolume
+    from clipgi.voxels.feedback import feedback
+    from clipgi.voxels.volume import VoxelVolume
+
+    rng = np.random.default_rng(3)
+    cfg = small_config()
+    irr, vox = IrradianceVolume(cfg), VoxelVolume(cfg)
+    pos = np.array(CAM.position, float)
+    irr.clipmap.recenter(pos)
+    vox.clipmap.recenter(pos)
+    vox.alpha[:] = np.where(rng.random(vox.alpha.shape) < 0.01, 255, 0).astype(np.uint8)
+    irr.weight[...] = rng.choice([WEIGHT_EMPTY, WEIGHT_COPIED, 3, 50, 250], irr.weight.shape)
+    cam = Camera(CAM.position, CAM.target, fov_deg=100, width=64, height=36)
+    cache = IntersectCache()
+    res = vox.clipmap.resolution
+
+    def random_fill(slab):
+        vox.clear(slab)
+        idx = vox.storage_indices(slab)
+        vox.alpha[slab.cascade][idx] = np.where(rng.random(slab.shape) < 0.05, 200, 0).astype(np.uint8)
+
+    def check(step):
+        q_cached, _, _ = candidate_map(irr, vox, cam, None, cfg, cache)
+        q_fresh, _, _ = candidate_map(irr, vox, cam, None, cfg)
+        assert np.array_equal(q_cached, q_fresh), step
+        assert np.array_equal(cache.bricks, occupancy_bricks_ref(vox.alpha)), step
+
+    check("first")
+    for step in range(15):
+        kind = step % 5
+        if kind == 0:  # a re-voxelized slab (scroll fill, refresh, edit)
+            c = int(rng.integers(vox.cascades))
+            lo = vox.clipmap.origins[c] + rng.integers(0, res - 4)
+            random_fill(Slab(c, tuple(int(v) for v in lo), tuple(int(v) for v in lo + rng.integers(1, 5, 3))))
+        elif kind == 1:  # feedback samples in empty space create voxels
+            p = pos + rng.normal(0, 1.0, (200, 3))
+            n = rng.normal(size=(200, 3))
+            feedback(vox, p, n, np.full((200, 3), 0.5), np.ones((200, 3)), rng)
+        elif kind == 2:  # the voxels scroll (left unfilled: storage now means other world cells), then the probes
+            pos = pos + rng.choice([-1, 1], 3) * rng.integers(2, 4, 3) * cfg.voxel_cell_size * cfg.voxel_scroll_cells
+            assert vox.clipmap.recenter(pos)
+            check(f"{step} voxels moved")
+            assert irr.clipmap.recenter(pos)
+            cam = Camera(tuple(pos), tuple(pos + np.array([0.3, -0.2, -5.0])), fov_deg=100, width=64, height=36)
+        elif kind == 3:  # a scroll as the GI does it: the exposed voxel slabs are filled
+            pos = pos + np.array([1.0, 0.0, -1.0]) * cfg.voxel_cell_size * cfg.voxel_scroll_cells
+            for s in vox.clipmap.recenter(pos):
+                random_fill(s)
+            irr.clipmap.recenter(pos)
+        else:  # a direct write, declared with mark_dirty
+            c = 0
+            w = vox.clipmap.origins[c] + rng.integers(0, res)
+            vox.alpha[(c,) + tuple(int(v) for v in np.mod(w, res))] = 255
+            h = vox.clipmap.cell_sizes[c]
+            vox.mark_dirty(w * h, (w + 1) * h)
+        before = None if cache.known is None else np.unpackbits(cache.known).sum()
+        check(step)
+        if kind in (0, 4):
+            cache.refresh(irr, vox)  # nothing new: nothing forgotten
+            assert np.unpackbits(cache.known).sum() >= 0.5 * before

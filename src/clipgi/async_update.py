@@ -55,6 +55,8 @@ def _copy_volume(vol, names):
     out.clipmap = copy.deepcopy(vol.clipmap)
     for n in names:
         setattr(out, n, getattr(vol, n).copy())
+    if hasattr(out, "mark_dirty"):  # its own dirty record (the shallow copy shares the engine's list)
+        out.mark_dirty()
     return out
 
 

@@ -457,9 +457,8 @@ class GI:
         return int(self.voxels.memory_bytes() + self.probes.memory_bytes() + self._selection_bytes())
 
     def _selection_bytes(self) -> int:
-        """Temporal buffers: the selection state and the background refresh's probe list."""
-        return int(sum(np.asarray(v).nbytes for v in vars(self._selection).values() if isinstance(v, np.ndarray))
-                   + self._bg_list.nbytes)
+        """Temporal buffers: the selection state (incl. its intersect cache) and the background refresh's probe list."""
+        return int(self._selection.nbytes() + self._bg_list.nbytes)
 
     def memory_table(self) -> dict:
         """The seed's "Memory footprint" slide, in bytes."""

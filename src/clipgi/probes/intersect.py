@@ -140,3 +140,162 @@ def probes_intersect(volume, voxels, ids, bricks=None) -> np.ndarray:
                               float(volume.config.probe_intersect_margin_cells),
                               occupancy_bricks(alpha) if bricks is None else bricks, out)
     return out
+
+
+# -- the per-frame cache ----------------------------------------------------------------------------------
+# The selection asks probe_intersects of every probe in view every frame (7 of the 9 ms of candidate_map at
+# low), although the answer only changes where the voxels' occupancy changed or a clipmap scrolled. So the
+# answers are kept, two bits a probe (known, intersecting), with the occupancy bricks, and only what the voxel
+# volume's dirty boxes (clipgi.voxels.volume) and the scrolls touch is forgotten and asked again.
+
+@jit
+def _clear_bits(bits, c, sx, sy, sz):
+    bits[c, sx, sy, sz >> 3] &= np.uint8(255 - (1 << (sz & 7)))
+
+
+@jit
+def _axis_range(lo, hi, h, margin, origin, res):
+    """World cells w of one axis whose tested box [(w - m) h, (w + 1 + m) h) may overlap [lo, hi) (a cell of
+    slack each side), clipped to [origin, origin + res)."""
+    a = max(math.floor(lo / h - 1.0 - margin) - 1, origin)
+    b = min(math.floor(hi / h + margin) + 1, origin + res - 1)
+    return a, b
+
+
+@jit
+def probe_intersects_cached(c, sx, sy, sz, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res,
+                            margin, bricks, known, flag):
+    """probe_intersects of storage probe (c, sx, sy, sz) at world cell (wx, wy, wz), from the IntersectCache
+    bit planes when known there, else computed and recorded."""
+    byte, bit = sz >> 3, np.uint8(1 << (sz & 7))
+    if known[c, sx, sy, byte] & bit:
+        return (flag[c, sx, sy, byte] & bit) != 0
+    hit = probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res, margin, bricks)
+    known[c, sx, sy, byte] |= bit
+    if hit:
+        flag[c, sx, sy, byte] |= bit
+    else:
+        flag[c, sx, sy, byte] &= np.uint8(255 - bit)
+    return hit
+
+
+@jit
+def forget_probes_kernel(known, boxes, p_origins, p_cell_sizes, p_res, margin):
+    """Clear the known bit of every probe whose tested box may overlap one of ``boxes`` (K, 6)."""
+    for k in range(boxes.shape[0]):
+        for c in range(p_origins.shape[0]):
+            h = p_cell_sizes[c]
+            x0, x1 = _axis_range(boxes[k, 0], boxes[k, 3], h, margin, p_origins[c, 0], p_res[0])
+            y0, y1 = _axis_range(boxes[k, 1], boxes[k, 4], h, margin, p_origins[c, 1], p_res[1])
+            z0, z1 = _axis_range(boxes[k, 2], boxes[k, 5], h, margin, p_origins[c, 2], p_res[2])
+            for wx in range(x0, x1 + 1):
+                for wy in range(y0, y1 + 1):
+                    for wz in range(z0, z1 + 1):
+                        _clear_bits(known, c, wrap(wx, p_res[0]), wrap(wy, p_res[1]), wrap(wz, p_res[2]))
+
+
+@jit
+def _brick_mask(lo, hi, h, origin, res, mask):
+    """mask[b] = 1 for the storage bricks of the voxel cells overlapping [lo, hi) inside the cascade."""
+    a = max(math.floor(lo / h), origin)
+    b = min(math.ceil(hi / h) - 1, origin + res - 1)
+    for w in range(a, b + 1):
+        mask[wrap(w, res) // BRICK] = 1
+    return a <= b
+
+
+@jit
+def refresh_bricks_kernel(alpha, boxes, v_origins, v_cell_sizes, v_res, bricks, mx, my, mz):
+    """Recompute the occupancy bricks under each dirty box (mx, my, mz: scratch masks over brick indices)."""
+    for k in range(boxes.shape[0]):
+        for c in range(v_origins.shape[0]):
+            h = v_cell_sizes[c]
+            mx[:] = 0
+            my[:] = 0
+            mz[:] = 0
+            if not (_brick_mask(boxes[k, 0], boxes[k, 3], h, v_origins[c, 0], v_res[0], mx)
+                    and _brick_mask(boxes[k, 1], boxes[k, 4], h, v_origins[c, 1], v_res[1], my)
+                    and _brick_mask(boxes[k, 2], boxes[k, 5], h, v_origins[c, 2], v_res[2], mz)):
+                continue
+            for bx in range(bricks.shape[1]):
+                if not mx[bx]:
+                    continue
+                for by in range(bricks.shape[2]):
+                    if not my[by]:
+                        continue
+                    for bz in range(bricks.shape[3]):
+                        if not mz[bz]:
+                            continue
+                        hit = 0
+                        for x in range(bx * BRICK, min((bx + 1) * BRICK, v_res[0])):
+                            for y in range(by * BRICK, min((by + 1) * BRICK, v_res[1])):
+                                for z in range(bz * BRICK, min((bz + 1) * BRICK, v_res[2])):
+                                    if alpha[c, x, y, z] > 0:
+                                        hit = 1
+                        bricks[c, bx, by, bz] = hit
+
+
+def _scroll_boxes(old, new, res, cell_sizes) -> list:
+    """World boxes of (old box \\ new box) and (new box \\ old box) of every cascade that moved: where a probe's
+    box may have entered or left a voxel cascade, which changes the cascade probe_intersects reads."""
+    out = []
+    for c in range(len(new)):
+        if np.array_equal(old[c], new[c]):
+            continue
+        for a_lo, b_lo in ((old[c], new[c]), (new[c], old[c])):
+            lo, hi = a_lo.astype(np.int64).copy(), (a_lo + res).astype(np.int64)
+            for ax in range(3):  # a \ b as disjoint slabs
+                if b_lo[ax] > lo[ax]:
+                    s_hi = hi.copy()
+                    s_hi[ax] = min(hi[ax], b_lo[ax])
+                    out.append(np.concatenate([lo, s_hi]) * cell_sizes[c])
+                if b_lo[ax] + res[ax] < hi[ax]:
+                    s_lo = lo.copy()
+                    s_lo[ax] = max(lo[ax], b_lo[ax] + res[ax])
+                    out.append(np.concatenate([s_lo, hi]) * cell_sizes[c])
+                lo[ax], hi[ax] = max(lo[ax], b_lo[ax]), min(hi[ax], b_lo[ax] + res[ax])
+                if hi[ax] <= lo[ax]:
+                    break
+    return out
+
+
+class IntersectCache:
+    """probe_intersects answers of an IrradianceVolume's probes against a VoxelVolume, kept across frames:
+    ``known`` / ``flag`` bit planes (C, px, py, ceil(pz / 8)) uint8 (bit sz & 7 of byte sz >> 3) and the
+    occupancy ``bricks``. ``refresh`` forgets what the voxels' dirty boxes and the scrolls of either clipmap
+    may have changed; the classification asks the rest again and records the answers."""
+
+    def __init__(self):
+        self.known = self.flag = self.bricks = None
+        self._v_origins = self._p_origins = None
+
+    def nbytes(self) -> int:
+        return sum(a.nbytes for a in (self.known, self.flag, self.bricks) if a is not None)
+
+    def refresh(self, volume, voxels) -> None:
+        alpha = voxels.alpha
+        shape = volume.weight.shape
+        planes = shape[:3] + (-(-shape[3] // 8),)
+        everything, boxes = voxels.take_dirty()
+        v_o, v_h, v_r = voxels.clipmap.kernel_args()
+        p_o, p_h, p_r = volume.clipmap.kernel_args()
+        if (self.known is None or self.known.shape != planes or self._v_origins.shape != v_o.shape
+                or self.bricks.shape[0] != alpha.shape[0]):
+            everything = True
+        if everything:
+            self.known = np.zeros(planes, np.uint8)
+            self.flag = np.zeros(planes, np.uint8)
+            self.bricks = occupancy_bricks(alpha)
+        else:
+            if len(boxes):
+                nb = self.bricks.shape
+                refresh_bricks_kernel(alpha, boxes, v_o, v_h, v_r, self.bricks, np.zeros(nb[1], np.uint8),
+                                      np.zeros(nb[2], np.uint8), np.zeros(nb[3], np.uint8))
+            moved = _scroll_boxes(self._v_origins, v_o, v_r, v_h)
+            moved += _scroll_boxes(self._p_origins, p_o, p_r, p_h)
+            if moved:
+                boxes = np.concatenate([boxes, np.array(moved, np.float64)])
+            if len(boxes):
+                forget_probes_kernel(self.known, np.ascontiguousarray(boxes, np.float64), p_o, p_h, p_r,
+                                     float(volume.config.probe_intersect_margin_cells))
+        self._v_origins, self._p_origins = v_o.copy(), p_o.copy()

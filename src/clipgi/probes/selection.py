@@ -41,7 +41,7 @@ import numpy as np
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
 from .addressing import probe_world_cell, voxel_kernel_args
-from .intersect import occupancy_bricks, probe_intersects
+from .intersect import IntersectCache, occupancy_bricks, probe_intersects_cached
 from .volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
 
 QUEUE_INITIAL, QUEUE_INTERSECTING, QUEUE_FREE = 0, 1, 2
@@ -57,10 +57,15 @@ BUDGET_SHARES = (0.4, 0.45, 0.15)  # guaranteed share of config.ray_budget per q
 
 @dataclass
 class SelectionState:
-    """Per-queue selection thresholds p (adapted every frame) and a frame counter."""
+    """Per-queue selection thresholds p (adapted every frame), a frame counter, and the probes' intersect
+    answers kept across frames (used when the voxels are a VoxelVolume, which records its dirty regions)."""
 
     p: np.ndarray = field(default_factory=lambda: np.full(3, P_INIT))
     frame: int = 0
+    intersect: IntersectCache = field(default_factory=IntersectCache)
+
+    def nbytes(self) -> int:
+        return int(self.p.nbytes + self.intersect.nbytes())
 
 
 @dataclass
@@ -122,8 +127,8 @@ def frustum_z_range(x, y, view, tan_x, tan_y, inv_x, inv_y, near, reach):
 
 @pjit
 def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view, tan_x,
-                    tan_y, near, cam, depth, occlusion_cells, margin, fade_xz, fade_y, bricks, queue_out, score_out,
-                    dist_out):
+                    tan_y, near, cam, depth, occlusion_cells, margin, fade_xz, fade_y, bricks, known, flag, queue_out,
+                    score_out, dist_out):
     """Per probe: queue (QUEUE_* or -1 when not a candidate), score (1 - (1 - w)^2) saturate((1 + dist)/B)
     and distance to the camera (see module docstring)."""
     n_c = weight.shape[0]
@@ -193,8 +198,8 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                 if w8 == WEIGHT_BURIED:
                     q = QUEUE_INTERSECTING
                     w = 1.0
-                elif probe_intersects(c, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes, v_res, margin,
-                                      bricks):
+                elif probe_intersects_cached(c, sx, sy, sz, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes,
+                                             v_res, margin, bricks, known, flag):
                     # notes: never computed, or only copied and intersecting geometry -> the initial queue
                     q = QUEUE_INITIAL if (w8 == WEIGHT_EMPTY or w8 == WEIGHT_COPIED) else QUEUE_INTERSECTING
                 else:
@@ -217,8 +222,9 @@ def _camera_args(camera):
     return view, 1.0 / proj[0, 0], 1.0 / proj[1, 1], near, cam
 
 
-def candidate_map(volume, voxels, camera, depth=None, config=None):
-    """(queue (C,px,py,pz) int8, score float32, dist float32) of every probe -- the classification pass."""
+def candidate_map(volume, voxels, camera, depth=None, config=None, cache: IntersectCache | None = None):
+    """(queue (C,px,py,pz) int8, score float32, dist float32) of every probe -- the classification pass.
+    ``cache``: an IntersectCache kept across frames (needs a VoxelVolume); None asks every probe afresh."""
     cfg = volume.config if config is None else config
     _, alpha, v_origins, v_cell_sizes, v_res = voxel_kernel_args(voxels)
     view, tan_x, tan_y, near, cam = _camera_args(camera)
@@ -233,10 +239,17 @@ def candidate_map(volume, voxels, camera, depth=None, config=None):
     queue = np.empty(shape, np.int8)
     score = np.zeros(shape, np.float32)
     dist = np.zeros(shape, np.float32)
+    if cache is None:
+        bricks = occupancy_bricks(alpha)
+        known = np.zeros(shape[:3] + (-(-shape[3] // 8),), np.uint8)
+        flag = known.copy()
+    else:
+        cache.refresh(volume, voxels)
+        bricks, known, flag = cache.bricks, cache.known, cache.flag
     classify_probes(volume.weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view,
                     tan_x, tan_y, near, cam, d, float(cfg.probe_occlusion_cells),
                     float(cfg.probe_intersect_margin_cells), float(cfg.border_fade_cells_xz),
-                    float(cfg.border_fade_cells_y), occupancy_bricks(alpha), queue, score, dist)
+                    float(cfg.border_fade_cells_y), bricks, known, flag, queue, score, dist)
     return queue, score, dist
 
 
@@ -247,7 +260,8 @@ def select_probes(volume, voxels, camera, depth, config, rng: np.random.Generato
         raise ValueError("rng must be a numpy.random.Generator (seeded, for reproducible selection)")  # noqa: TRY004
     if not isinstance(state, SelectionState):
         raise ValueError("state must be a SelectionState")  # noqa: TRY004
-    queue, score, dist = candidate_map(volume, voxels, camera, depth, config)
+    cache = state.intersect if hasattr(voxels, "take_dirty") else None
+    queue, score, dist = candidate_map(volume, voxels, camera, depth, config, cache)
     flat_q = queue.reshape(-1)
     cand = np.flatnonzero(flat_q >= 0)
     keys_all = rng.random(len(cand)) * score.reshape(-1)[cand]

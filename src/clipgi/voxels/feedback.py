@@ -46,6 +46,7 @@ MIN_LUMA = 1e-6
 # voxelize.BEHIND_SHIFT (1e-4) voxels against its normal; we look this far behind the pixel (a little more, for
 # the g-buffer's float error). Only when that voxel is empty is the pixel pushed feedback_push_cells deeper.
 SURFACE_HAIR_CELLS = 1e-3
+CREATED_REACH_CELLS = 2.0  # a voxel the feedback created is marked dirty within this many voxels of its pixel
 
 
 @jit
@@ -94,7 +95,7 @@ def _cell_in(x, y, z, c, origins, cell_sizes, res):
 @jit
 def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
                     color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, vox_albedo, origins, cell_sizes,
-                    res, out_cascade):
+                    res, out_cascade, created):
     n_casc = origins.shape[0]
     cap8 = min(int(alpha_cap * 255.0 + 0.5), OPAQUE - 1)
     for i in range(positions.shape[0]):
@@ -130,6 +131,7 @@ def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, c
         a8 = vox_alpha[c, qx, qy, qz]
         sr, sg, sb = radiance_in[i, 0], radiance_in[i, 1], radiance_in[i, 2]
         if a8 == 0:
+            created[i] = 1  # a voxel the voxelizer left empty now holds alpha (occupancy changed here)
             a_new = alpha_blend
             lr, lg, lb = sr, sg, sb
             ar, ag, ab = albedo_in[i, 0], albedo_in[i, 1], albedo_in[i, 2]
@@ -189,10 +191,15 @@ def feedback(volume, positions, normals, albedo, radiance, rng) -> np.ndarray:
     draws = rng.random(len(p))
     dither = rng.random(len(p))
     out = np.full(len(p), -1, np.int32)
+    created = np.zeros(len(p), np.uint8)
     if len(p):
         rad, alpha, alb, origins, cell_sizes, res = volume.kernel_args()
         feedback_kernel(p, n, np.clip(a, 0.0, 1.0), r, draws, dither, float(cfg.feedback_coarse_fraction),
                         float(cfg.feedback_push_cells), float(cfg.feedback_alpha_blend),
                         float(cfg.feedback_color_blend), float(cfg.feedback_color_blend_extra),
-                        float(cfg.alpha_transparent_cap), rad, alpha, alb, origins, cell_sizes, res, out)
+                        float(cfg.alpha_transparent_cap), rad, alpha, alb, origins, cell_sizes, res, out, created)
+    new = np.flatnonzero(created)
+    if len(new):  # the voxel lies within push_cells (< 1) voxels of the pixel: a 2-voxel box holds it
+        reach = (CREATED_REACH_CELLS * cell_sizes[out[new]])[:, None]
+        volume.mark_dirty(np.concatenate([p[new] - reach, p[new] + reach], axis=1))
     return out

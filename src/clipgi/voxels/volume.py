@@ -13,6 +13,11 @@ Emission must survive relighting, so the few emissive voxels are kept in a small
 float32 premultiplied emitted radiance) that lighting adds back after every relight.
 
 Storage of world cell w of cascade c is ``w mod res`` (clipgi.clipmap).
+
+Dirty regions: every change of *which voxels hold alpha* (a cleared / re-voxelized slab, a voxel the g-buffer
+feedback created) is recorded as a world box, for consumers that cache something derived from the occupancy
+(the probe selection's intersect cache, clipgi.probes.intersect). Code that writes ``alpha`` directly should
+call ``mark_dirty`` (no arguments: everything).
 """
 
 from __future__ import annotations
@@ -21,6 +26,8 @@ import numpy as np
 
 from ..clipmap import Clipmap, Slab
 from ..config import GIConfig
+
+DIRTY_MAX_BOXES = 4096  # more dirty boxes than this between two takes collapse into "everything changed"
 
 
 class VoxelVolume:
@@ -34,6 +41,8 @@ class VoxelVolume:
         self.albedo = np.zeros(shape, np.uint16)
         self.emissive_cells = np.zeros((0, 4), np.int64)
         self.emissive_radiance = np.zeros((0, 3), np.float32)
+        self._dirty: list[np.ndarray] = []  # (K, 6) world boxes (lo xyz, hi xyz) whose occupancy changed
+        self._dirty_all = True  # everything may have changed (new volume, clear_all, too many boxes)
 
     @property
     def cascades(self) -> int:
@@ -52,6 +61,29 @@ class VoxelVolume:
         return int(self.radiance.nbytes + self.alpha.nbytes + self.albedo.nbytes
                    + self.emissive_cells.nbytes + self.emissive_radiance.nbytes)
 
+    # -- dirty regions ---------------------------------------------------------------------------
+    def mark_dirty(self, lo=None, hi=None) -> None:
+        """Record that the occupancy (alpha > 0) may have changed inside the world box [lo, hi) (metres);
+        no arguments: anywhere. ``lo`` may also be a (K, 6) array of boxes."""
+        if lo is None:
+            self._dirty_all = True
+            self._dirty = []
+            return
+        if self._dirty_all:
+            return
+        boxes = np.asarray(lo, np.float64).reshape(-1, 6) if hi is None else np.concatenate(
+            [np.asarray(lo, np.float64), np.asarray(hi, np.float64)]).reshape(1, 6)
+        if len(boxes):
+            self._dirty.append(boxes)
+            if sum(len(b) for b in self._dirty) > DIRTY_MAX_BOXES:
+                self.mark_dirty()
+
+    def take_dirty(self) -> tuple[bool, np.ndarray]:
+        """(everything changed?, (K, 6) world boxes) recorded since the last take, and forget them."""
+        everything, boxes = self._dirty_all, self._dirty
+        self._dirty_all, self._dirty = False, []
+        return everything, (np.concatenate(boxes) if boxes and not everything else np.zeros((0, 6)))
+
     # -- slabs ----------------------------------------------------------------------------------
     def storage_indices(self, slab: Slab):
         """np.ix_ index tuple (storage x, y, z) of a slab's world cells (a slab spans <= res per axis)."""
@@ -69,11 +101,13 @@ class VoxelVolume:
         self.radiance[c][idx] = 0
         self.alpha[c][idx] = 0
         self.albedo[c][idx] = 0
+        self.mark_dirty(*self.world_box(slab))
         if len(self.emissive_cells):
             self.emissive_cells, self.emissive_radiance = _drop_inside(
                 self.emissive_cells, self.emissive_radiance, slab)
 
     def clear_all(self) -> None:
+        self.mark_dirty()
         self.radiance[:] = 0
         self.alpha[:] = 0
         self.albedo[:] = 0
