@@ -290,3 +290,29 @@ def test_intersect_cache_matches_a_fresh_classification_through_edits_scrolls_an
         if kind in (0, 4):
             cache.refresh(irr, vox)  # nothing new: nothing forgotten
             assert np.unpackbits(cache.known).sum() >= 0.5 * before
+
+
+def test_footprint_max_depth_is_the_max_over_the_pyramid_texels_that_cover_the_footprint():
+    """NumPy twin: the 4 taps read the max over exactly the pixels of the 2 x 2 texels (of the finest level
+    spanning the rectangle in <= 2 texels per axis), so never less than the footprint's true maximum; invalid
+    depth (<= 0, NaN) counts as inf; odd sizes repeat the edge."""
+    from clipgi.probes.selection import depth_max_pyramid, footprint_max_depth
+
+    rng = np.random.default_rng(11)
+    for h, w in ((36, 64), (17, 5), (1, 1), (180, 320)):
+        d = rng.uniform(0.5, 50.0, (h, w)).astype(np.float32)
+        d[rng.random((h, w)) < 0.01] = 0.0
+        d[rng.random((h, w)) < 0.01] = np.nan
+        valid = np.where(d > 0, d, np.inf)
+        pyr = depth_max_pyramid(d)
+        for _ in range(300):
+            c0, c1 = np.sort(rng.integers(0, w, 2))
+            r0, r1 = np.sort(rng.integers(0, h, 2))
+            got = footprint_max_depth(*pyr, int(c0), int(r0), int(c1), int(r1))
+            lv = 0
+            while (c1 >> lv) - (c0 >> lv) > 1 or (r1 >> lv) - (r0 >> lv) > 1:
+                lv += 1
+            s = 1 << lv
+            want = valid[(r0 >> lv) * s:((r1 >> lv) + 1) * s, (c0 >> lv) * s:((c1 >> lv) + 1) * s].max()
+            assert got == want
+            assert got >= valid[r0:r1 + 1, c0:c1 + 1].max()

@@ -7,8 +7,11 @@ the frustum tests are linear in world z, so only the z interval that can pass th
 - inside the camera frustum grown by the probe's reach r = sqrt(3) h_c (the sampler filters probes up to one
   cell from a shaded point), near plane included, far plane ignored (the cascades bound the distance);
 - not occluded, when a depth buffer (H, W) of view depth (distance along the view axis, inf = background)
-  is given: the probe is projected and compared with the farthest depth in its footprint (a 5 x 5 grid of
-  taps over the projected reach, at most FOOTPRINT_MAX_PX pixels); it is occluded when it lies more than
+  is given: the probe is projected and compared with the farthest depth in its footprint (the square of
+  the projected reach, at most FOOTPRINT_MAX_PX pixels in radius, clamped to the image). That maximum is
+  read from a max-depth pyramid (``depth_max_pyramid``, level l = max over 2^l x 2^l pixels) at the finest
+  level where the footprint spans at most 2 x 2 texels: 4 taps, never less than the true maximum over the
+  footprint's pixels (it is the maximum over the texels' pixels, a square up to ~4x the footprint's). It is occluded when it lies more than
   config.probe_occlusion_cells probe cells behind it, so probes at and just behind visible surfaces (the
   scene-intersecting ones) stay candidates. Off-screen parts of the grown frustum count as visible;
 - not converged (WEIGHT_CONVERGED is skipped);
@@ -47,7 +50,6 @@ from .volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
 QUEUE_INITIAL, QUEUE_INTERSECTING, QUEUE_FREE = 0, 1, 2
 QUEUE_NAMES = ("initial", "intersecting", "free")
 QUEUE_NONE = -1
-FOOTPRINT_TAPS = 5  # taps per axis over a probe's projected reach in the depth buffer
 FOOTPRINT_MAX_PX = 32.0  # largest footprint radius sampled, pixels
 P_INIT = 1.0  # first frame: everything may be picked, the limit keeps the most urgent
 P_MIN = 1e-6
@@ -80,6 +82,39 @@ class ProbeSelection:
     @property
     def total_rays(self) -> int:
         return int(sum(len(q) * r for q, r in zip(self.queues, self.rays)))
+
+
+def depth_max_pyramid(depth) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Max-depth pyramid of a view-depth buffer (H, W) (invalid / non-positive depth counts as inf, seen past):
+    level 0 is the buffer, level l + 1 the max over 2 x 2 texels of level l (edge texels repeated), down to
+    1 x 1. Returns (texels (N,) float32 of every level row-major one after the other, offsets (L,), widths
+    (L,), heights (L,) int64)."""
+    d = np.asarray(depth, np.float32)
+    level = np.where(d > 0.0, d, np.float32(np.inf)).astype(np.float32)  # NaN and <= 0 -> inf
+    levels = [level]
+    while level.shape[0] > 1 or level.shape[1] > 1:
+        h, w = level.shape
+        p = np.pad(level, ((0, h % 2), (0, w % 2)), mode="edge")
+        level = np.maximum(np.maximum(p[0::2, 0::2], p[1::2, 0::2]), np.maximum(p[0::2, 1::2], p[1::2, 1::2]))
+        levels.append(level)
+    sizes = np.array([lv.size for lv in levels], np.int64)
+    offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    return (np.concatenate([lv.ravel() for lv in levels]), offsets,
+            np.array([lv.shape[1] for lv in levels], np.int64), np.array([lv.shape[0] for lv in levels], np.int64))
+
+
+@jit
+def footprint_max_depth(texels, offsets, widths, heights, c0, r0, c1, r1):
+    """Max depth over the pixel rectangle [c0, c1] x [r0, r1] (inclusive, inside the image) or more: 4 taps at
+    the finest pyramid level where it spans at most 2 x 2 texels."""
+    lv = 0
+    while lv + 1 < offsets.shape[0] and ((c1 >> lv) - (c0 >> lv) > 1 or (r1 >> lv) - (r0 >> lv) > 1):
+        lv += 1
+    w = widths[lv]
+    base = offsets[lv]
+    a0, a1, b0, b1 = c0 >> lv, c1 >> lv, r0 >> lv, r1 >> lv
+    return max(max(texels[base + b0 * w + a0], texels[base + b0 * w + a1]),
+               max(texels[base + b1 * w + a0], texels[base + b1 * w + a1]))
 
 
 @jit
@@ -127,13 +162,12 @@ def frustum_z_range(x, y, view, tan_x, tan_y, inv_x, inv_y, near, reach):
 
 @pjit
 def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view, tan_x,
-                    tan_y, near, cam, depth, occlusion_cells, margin, fade_xz, fade_y, bricks, known, flag, queue_out,
-                    score_out, dist_out):
+                    tan_y, near, cam, dh, dw, texels, offsets, widths, heights, occlusion_cells, margin, fade_xz,
+                    fade_y, bricks, known, flag, queue_out, score_out, dist_out):
     """Per probe: queue (QUEUE_* or -1 when not a candidate), score (1 - (1 - w)^2) saturate((1 + dist)/B)
     and distance to the camera (see module docstring)."""
     n_c = weight.shape[0]
     px, py, pz = weight.shape[1], weight.shape[2], weight.shape[3]
-    dh, dw = depth.shape[0], depth.shape[1]
     inv_x = 1.0 / math.sqrt(1.0 + tan_x * tan_x)
     inv_y = 1.0 / math.sqrt(1.0 + tan_y * tan_y)
     for k in prange(n_c * px):
@@ -179,17 +213,9 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                     row = (1.0 - yc / (zd * tan_y)) * 0.5 * dh
                     if 0.0 <= col < dw and 0.0 <= row < dh:
                         rad = min(reach / (zd * tan_y) * 0.5 * dh, FOOTPRINT_MAX_PX)
-                        far = 0.0
-                        for a in range(FOOTPRINT_TAPS):
-                            rr = int(min(max(row + rad * (2.0 * a / (FOOTPRINT_TAPS - 1) - 1.0), 0.0), dh - 1.0))
-                            for b in range(FOOTPRINT_TAPS):
-                                cc = int(min(max(col + rad * (2.0 * b / (FOOTPRINT_TAPS - 1) - 1.0), 0.0),
-                                             dw - 1.0))
-                                d = depth[rr, cc]
-                                if not (d > 0.0) or d == np.inf:  # background / invalid: sees past
-                                    far = np.inf
-                                elif d > far:
-                                    far = d
+                        far = footprint_max_depth(
+                            texels, offsets, widths, heights, int(max(col - rad, 0.0)), int(max(row - rad, 0.0)),
+                            int(min(col + rad, dw - 1.0)), int(min(row + rad, dh - 1.0)))
                         if zd > far + occlusion_cells * h:
                             continue
                 dx, dy, dz = x - cam[0], y - cam[1], z - cam[2]
@@ -229,16 +255,19 @@ def candidate_map(volume, voxels, camera, depth=None, config=None, cache: Inters
     _, alpha, v_origins, v_cell_sizes, v_res = voxel_kernel_args(voxels)
     view, tan_x, tan_y, near, cam = _camera_args(camera)
     if depth is None:
-        d = np.zeros((0, 0), np.float32)
+        dh = dw = 0
+        pyramid = depth_max_pyramid(np.zeros((1, 1), np.float32))
     else:
-        d = np.ascontiguousarray(depth, dtype=np.float32)
+        d = np.asarray(depth)
         if d.ndim != 2 or d.size == 0:
             raise ValueError(f"depth must be an (H, W) view-depth buffer, got shape {d.shape}")
+        dh, dw = d.shape
+        pyramid = depth_max_pyramid(d)
     p_origins, p_cell_sizes, p_res = volume.clipmap.kernel_args()
     shape = volume.weight.shape
     queue = np.empty(shape, np.int8)
-    score = np.zeros(shape, np.float32)
-    dist = np.zeros(shape, np.float32)
+    score = np.empty(shape, np.float32)  # written where queue >= 0, read only there
+    dist = np.empty(shape, np.float32)
     if cache is None:
         bricks = occupancy_bricks(alpha)
         known = np.zeros(shape[:3] + (-(-shape[3] // 8),), np.uint8)
@@ -247,7 +276,7 @@ def candidate_map(volume, voxels, camera, depth=None, config=None, cache: Inters
         cache.refresh(volume, voxels)
         bricks, known, flag = cache.bricks, cache.known, cache.flag
     classify_probes(volume.weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view,
-                    tan_x, tan_y, near, cam, d, float(cfg.probe_occlusion_cells),
+                    tan_x, tan_y, near, cam, dh, dw, *pyramid, float(cfg.probe_occlusion_cells),
                     float(cfg.probe_intersect_margin_cells), float(cfg.border_fade_cells_xz),
                     float(cfg.border_fade_cells_y), bricks, known, flag, queue, score, dist)
     return queue, score, dist
