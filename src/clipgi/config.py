@@ -36,6 +36,10 @@ class GIConfig:
     rays_free: int = 1024  # free-space probes (for dynamic objects, volumetrics)
     queue_free: int = 128
     rays_new_probe: int = 64  # notes: new cascade-intersecting / coarsest probes trace 64 rays at once
+    # the teleport's first irradiance pass (GI._teleport (2)) only lights the voxels of its second bounce, each
+    # voxel averaging several probes: every probe traces this many rays (the notes' 64: 9.3 s of a 9.9 s first
+    # frame at medium in the village)
+    rays_teleport_first: int = 16
     ray_group_size: int = 64  # 1024 directions traced in groups of 64 (clustered for coherence)
     ray_budget: int = 600_000  # rays per frame across all queues (bounded per-frame cost)
     max_distance: float = 35.0  # metres (notes: maximum trace distance 35 m)

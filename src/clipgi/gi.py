@@ -36,7 +36,7 @@ from .trace.sky import sky_arrays
 from .voxels.volume import VoxelVolume
 
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
-BACKGROUND_LIST_MAX = 32768  # background refresh: probes listed per pass (128 KB at most)
+BACKGROUND_LIST_MAX = 16384  # background refresh: probes listed per pass (64 KB at most, in the 31 MiB budget)
 PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
 
 
@@ -364,10 +364,14 @@ class GI:
 
     def _teleport(self, pos, st: FrameStats):
         """Seed "Initial lighting -- chicken-and-egg problem": (1) voxelize, light with direct light only;
-        (2) irradiance from sky and that second bounce, every probe traced (notes: "the whole 3-D volume
-        re-initialised with 64 rays per probe"); (3) re-voxelize lit with that irradiance; (4) trace every probe
-        once more, so the first frame starts from two bounces everywhere, enclosed rooms included (copying
-        from a coarser cascade there would let the coarse probes' outdoor light into them)."""
+        (2) irradiance from sky and that second bounce: every probe traced with config.rays_teleport_first
+        rays (this pass only lights the voxels of (3), each voxel averaging several probes); (3) re-voxelize lit
+        with that irradiance; (4) every probe traced once more through the lit voxels, so the first frame
+        starts from two bounces everywhere, enclosed rooms included (copying from a coarser cascade there would
+        let the coarse probes' outdoor light in): the probes whose trilinear support holds geometry -- all that
+        surfaces are shaded with -- and the coarsest cascade with config.rays_new_probe rays (the notes' first
+        raycast), free-space probes with config.rays_teleport_first (the free queue refines them)."""
+        from .probes.intersect import occupancy_bricks, probes_intersect
         from .voxels.fill import fill_slabs
 
         self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
@@ -376,33 +380,43 @@ class GI:
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
         fill_slabs(self.voxels, self.scene, v_slabs, self._lighting(indirect=False))  # (1)
-        st.rays += self._trace_all_probes()  # (2)
+        first = int(self.config.rays_teleport_first)
+        st.rays += self._trace_all_probes(lambda ids: np.full(len(ids), first))  # (2)
         fill_slabs(self.voxels, self.scene, v_slabs, self._lighting())  # (3) re-voxelize, exact normals
-        st.rays += self._trace_all_probes()  # (4)
+        bricks = occupancy_bricks(self.voxels.alpha)
+        coarsest = self.probes.clipmap.cascades - 1
+
+        def rays_of(ids):  # (4)
+            full = (ids[:, 0] == coarsest) | probes_intersect(self.probes, self.voxels, ids, bricks)
+            return np.where(full, int(self.config.rays_new_probe), first)
+
+        st.rays += self._trace_all_probes(rays_of)
         st.teleported = True
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(x.cell_count for x in v_slabs)
         st.probes_initialized = int(self.probes.weight.size)
 
-    def _trace_all_probes(self) -> int:
-        """Trace every probe with config.rays_new_probe rays, taking the result at once (first raycast);
-        coarse cascades first. Returns the rays traced."""
+    def _trace_all_probes(self, rays_of) -> int:
+        """Trace every probe, taking the result at once (first raycast), coarse cascades first; ``rays_of(ids)``
+        gives the rays of each probe of a chunk. Returns the rays traced."""
         from .probes import WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST
         from .probes.update import trace_probes
 
         w = self.probes.weight
         w[:] = WEIGHT_EMPTY
-        rays = 0
+        total = 0
         shape = w.shape
         for c in reversed(range(shape[0])):
             ids = np.stack(np.unravel_index(np.arange(int(np.prod(shape[1:]))), shape[1:]), axis=1)
             ids = np.concatenate([np.full((len(ids), 1), c), ids], axis=1).astype(np.int64)
             for chunk in range(0, len(ids), TELEPORT_CHUNK):
-                out = trace_probes(self.probes, self.voxels, ids[chunk:chunk + TELEPORT_CHUNK],
-                                   self.config.rays_new_probe, self._sky_map, self.config,
-                                   fixed_weight=WEIGHT_FIRST_RAYCAST)
-                rays += out["rays"]
-        return rays
+                part = ids[chunk:chunk + TELEPORT_CHUNK]
+                rays = rays_of(part)
+                for n in np.unique(rays):
+                    out = trace_probes(self.probes, self.voxels, part[rays == n], int(n), self._sky_map,
+                                       self.config, fixed_weight=WEIGHT_FIRST_RAYCAST)
+                    total += out["rays"]
+        return total
 
     def _feedback(self, gb: GBuffer) -> int:
         from .relight import relight_samples
