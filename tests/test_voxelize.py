@@ -305,3 +305,41 @@ def test_bad_input():
         vox.voxelize(gather(s), 0.0, (0, 0, 0), (1, 1, 1))
     with pytest.raises(ValueError, match="empty cell box"):
         vox.voxelize(gather(s), 0.25, (0, 0, 0), (0, 1, 1))
+
+
+def finalize_reference(buffers):
+    """Plain NumPy twin of clipgi.voxels.voxelize.finalize."""
+    from clipgi.voxels.voxelize import SHEET_WEAK_NORMAL
+
+    cov = buffers.coverage
+    alpha = np.clip(cov, 0.0, 1.0)
+    alpha = np.where(cov > 0.0, np.maximum(alpha, 1.0 / 255.0), 0.0)
+    area = buffers.area[..., None].astype(np.float64)
+    safe = np.where(area > 0.0, area, 1.0)
+    albedo = np.where(area > 0.0, buffers.albedo_sum / safe, 0.0)
+    emission = buffers.emission_sum / (buffers.cell_size ** 2)
+    mean = np.where(area > 0.0, buffers.normal_sum[..., :3] / safe, 0.0)
+    strong = np.linalg.norm(mean, axis=-1, keepdims=True) >= 0.5
+    axis = np.argmax(buffers.normal_sum[..., 3:], axis=-1)
+    sheet = np.eye(3)[axis] * SHEET_WEAK_NORMAL * (area > 0.0)
+    return alpha, albedo, emission, np.where(strong, mean, sheet)
+
+
+def test_finalize_kernel_matches_numpy_reference():
+    """Random accumulators with empty voxels, over-full coverage, cancelling sheets (ties in |n| included)."""
+    from clipgi.voxels.voxelize import SlabBuffers
+
+    rng = np.random.default_rng(5)
+    b = SlabBuffers.empty(0, (0, 0, 0), (7, 5, 9), 0.3)
+    shape = b.coverage.shape
+    b.coverage[...] = np.where(rng.random(shape) < 0.3, 0.0, rng.uniform(0.0, 1.6, shape))
+    b.area[...] = np.where(b.coverage > 0, rng.uniform(0.01, 0.2, shape), 0.0)
+    b.albedo_sum[...] = rng.random(shape + (3,)) * b.area[..., None]
+    b.emission_sum[...] = rng.random(shape + (3,)) * (rng.random(shape + (1,)) < 0.1)
+    b.normal_sum[..., :3] = rng.normal(0, 1, shape + (3,)) * b.area[..., None] * rng.uniform(0, 1.5, shape + (1,))
+    b.normal_sum[..., 3:] = np.abs(rng.normal(0, 1, shape + (3,)))
+    b.normal_sum[0, 0, :, 3:] = 1.0  # ties: the first axis wins
+    got, want = finalize(b), finalize_reference(b)
+    for g, w in zip(got, want):
+        assert g.dtype == np.float32
+        np.testing.assert_allclose(g, w, rtol=1e-5, atol=1e-6)

@@ -365,29 +365,31 @@ class GI:
     def _teleport(self, pos, st: FrameStats):
         """Seed "Initial lighting -- chicken-and-egg problem": (1) voxelize, light with direct light only;
         (2) irradiance from sky and that second bounce: every probe traced with config.rays_teleport_first
-        rays (this pass only lights the voxels of (3), each voxel averaging several probes); (3) re-voxelize lit
-        with that irradiance; (4) every probe traced once more through the lit voxels, so the first frame
-        starts from two bounces everywhere, enclosed rooms included (copying from a coarser cascade there would
-        let the coarse probes' outdoor light in): the probes whose trilinear support holds geometry -- all that
-        surfaces are shaded with -- and the coarsest cascade with config.rays_new_probe rays (the notes' first
-        raycast), free-space probes with config.rays_teleport_first (the free queue refines them)."""
+        rays (this pass only lights the voxels of (3), each voxel averaging several probes); (3) light the
+        same voxels again, with their triangle normals, from that irradiance (what re-voxelizing would give);
+        (4) every probe traced once more through the lit voxels, so the first frame starts from two bounces
+        everywhere, enclosed rooms included (copying from a coarser cascade there would let the coarse probes'
+        outdoor light in): the probes whose trilinear support holds geometry -- all that surfaces are shaded
+        with -- with config.rays_new_probe rays (the notes' first raycast), free-space probes (every cascade)
+        with config.rays_teleport_first (the free queue refines them)."""
         from .probes.intersect import occupancy_bricks, probes_intersect
-        from .voxels.fill import fill_slabs
+        from .voxels.fill import fill_slabs, light_slabs
 
         self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
         self._revision = self.scene.revision
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
-        fill_slabs(self.voxels, self.scene, v_slabs, self._lighting(indirect=False))  # (1)
+        direct_only = self._lighting(indirect=False)
+        normals = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_normals=True)  # (1)
         first = int(self.config.rays_teleport_first)
         st.rays += self._trace_all_probes(lambda ids: np.full(len(ids), first))  # (2)
-        fill_slabs(self.voxels, self.scene, v_slabs, self._lighting())  # (3) re-voxelize, exact normals
+        light_slabs(self.voxels, v_slabs, self._lighting(), normals)  # (3) the same voxels, their exact normals
+        del normals
         bricks = occupancy_bricks(self.voxels.alpha)
-        coarsest = self.probes.clipmap.cascades - 1
 
         def rays_of(ids):  # (4)
-            full = (ids[:, 0] == coarsest) | probes_intersect(self.probes, self.voxels, ids, bricks)
+            full = probes_intersect(self.probes, self.voxels, ids, bricks)
             return np.where(full, int(self.config.rays_new_probe), first)
 
         st.rays += self._trace_all_probes(rays_of)

@@ -148,8 +148,10 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     traced = np.zeros((len(ids), FACE_COUNT, 3), np.float64)
     origins_out = np.zeros((len(ids), 3), np.float64)
     status = np.zeros(len(ids), np.int8)
-    if len(ids) and len(np.unique(ids, axis=0)) != len(ids):
-        raise ValueError("probe ids must not repeat (each probe is blended once per call)")
+    if len(ids) > 1:  # 1-D sort of the flat indices (np.unique over rows sorted 0.5 s of a 5 s teleport)
+        flat = np.sort(np.ravel_multi_index(tuple(ids.T), volume.weight.shape))
+        if np.any(flat[1:] == flat[:-1]):
+            raise ValueError("probe ids must not repeat (each probe is blended once per call)")
     if len(ids):
         faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
         trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,

@@ -5,6 +5,7 @@
     revoxelize_box(volume, scene, box, args)    a scene edit: every cascade's cells touching the box (+1 cell)
                                                 are cleared and rebuilt from the current scene
     revoxelize_changes(volume, scene, since, args)   the same for every geometry change since a revision
+    light_slabs(volume, slabs, args, normals)   light slabs fill_slabs voxelized again (its normals kept)
     relight_all(volume, args)                   sun / sky / light change: relight all voxels in place
 
 ``args`` is a clipgi.voxels.lighting.LightingArgs (``lighting_args(scene, config, irradiance, sky_cube)``).
@@ -63,15 +64,27 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     return normal
 
 
-def fill_slabs(volume, scene, slabs, args: LightingArgs, geometry: SceneGeometry | None = None) -> None:
-    """Voxelize every slab of the frame, then light them all (shadow rays see every new voxel)."""
+def fill_slabs(volume, scene, slabs, args: LightingArgs, geometry: SceneGeometry | None = None,
+               keep_normals: bool = False) -> list | None:
+    """Voxelize every slab of the frame, then light them all (shadow rays see every new voxel).
+    ``keep_normals``: return the slabs' voxel normals (float32 (sx, sy, sz, 3) each) for ``light_slabs``."""
     if not isinstance(args, LightingArgs):
         raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")  # noqa: TRY004
     geometry = geometry or scene_geometry(scene, volume.config)
     volume.drop_emissive_outside()
     slabs = list(slabs)
     emissive = args.area_v.shape[0] == 0  # area lights' emission is direct light, not voxel radiance
-    normals = [voxelize_slab(volume, scene, s, geometry, emissive) for s in slabs]
+    normals = [np.asarray(voxelize_slab(volume, scene, s, geometry, emissive), np.float32) for s in slabs]
+    light_slabs(volume, slabs, args, normals)
+    return normals if keep_normals else None
+
+
+def light_slabs(volume, slabs, args: LightingArgs, normals) -> None:
+    """Light slabs again that fill_slabs voxelized (same voxels since), with the voxel normals it returned:
+    what re-voxelizing them would give, without voxelizing (the teleport's second pass, new irradiance)."""
+    slabs = list(slabs)
+    if len(normals) != len(slabs):
+        raise ValueError(f"one normals array per slab: {len(slabs)} slabs, {len(normals)} normals")
     for s, n in zip(slabs, normals):
         light_box(volume, s.cascade, s.lo, s.hi, args, normals=n)
 

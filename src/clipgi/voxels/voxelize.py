@@ -414,25 +414,52 @@ def voxelize(triangles: TriangleSet, cell_size: float, lo, hi, cascade: int = 0,
     return buffers
 
 
+@pjit
+def finalize_kernel(cov, area, albedo_sum, emission_sum, normal_sum, inv_h2, alpha, albedo, emission, normal):
+    """finalize's per-voxel arithmetic (see there); writes alpha, albedo, emission, normal."""
+    nx, ny, nz = cov.shape
+    for i in prange(nx):
+        for j in range(ny):
+            for k in range(nz):
+                c = cov[i, j, k]
+                alpha[i, j, k] = max(min(c, 1.0), 1.0 / 255.0) if c > 0.0 else 0.0
+                for ch in range(3):
+                    emission[i, j, k, ch] = emission_sum[i, j, k, ch] * inv_h2
+                a = area[i, j, k]
+                if not a > 0.0:
+                    for ch in range(3):
+                        albedo[i, j, k, ch] = 0.0
+                        normal[i, j, k, ch] = 0.0
+                    continue
+                for ch in range(3):
+                    albedo[i, j, k, ch] = albedo_sum[i, j, k, ch] / a
+                mx, my, mz = normal_sum[i, j, k, 0] / a, normal_sum[i, j, k, 1] / a, normal_sum[i, j, k, 2] / a
+                if math.sqrt(mx * mx + my * my + mz * mz) >= 0.5:
+                    normal[i, j, k, 0], normal[i, j, k, 1], normal[i, j, k, 2] = mx, my, mz
+                else:  # the sheet axis: the first axis with the most |n| (as np.argmax)
+                    ax = 0
+                    for q in range(1, 3):
+                        if normal_sum[i, j, k, 3 + q] > normal_sum[i, j, k, 3 + ax]:
+                            ax = q
+                    for q in range(3):
+                        normal[i, j, k, q] = SHEET_WEAK_NORMAL if q == ax else 0.0
+
+
 def finalize(buffers: SlabBuffers):
     """Per-voxel results of a slab: (alpha (S) float32 in [0, 1], albedo (S,3), emission_premult (S,3)
     W/(m^2 sr) = sum A e / h^2, normal (S,3): the area-weighted mean face normal when its length is >= 0.5,
     else the sheet axis at length SHEET_WEAK_NORMAL, zero where no surface).
-    A voxel with any contact gets alpha >= 1/255."""
-    cov = buffers.coverage
-    alpha = np.clip(cov, 0.0, 1.0)
-    alpha = np.where(cov > 0.0, np.maximum(alpha, 1.0 / 255.0), 0.0).astype(np.float32)
-    area = buffers.area[..., None]
-    safe = np.where(area > 0.0, area, 1.0)
-    albedo = np.where(area > 0.0, buffers.albedo_sum / safe, 0.0).astype(np.float32)
-    emission = (buffers.emission_sum / (buffers.cell_size ** 2)).astype(np.float32)
-    # The area-weighted MEAN normal, not normalised: its length says how much the voxel's faces agree (1: one
-    # side). Where opposite faces of a sheet thinner than the voxel cancel (length < 0.5), return instead the
-    # sheet's axis -- the axis with the most |n| -- at length SHEET_WEAK_NORMAL, which lighting reads as
-    # "two-sided along this axis" (clipgi.voxels.lighting).
-    mean = np.where(area > 0.0, buffers.normal_sum[..., :3] / safe, 0.0)
-    strong = np.linalg.norm(mean, axis=-1, keepdims=True) >= 0.5
-    axis = np.argmax(buffers.normal_sum[..., 3:], axis=-1)
-    sheet = np.eye(3)[axis] * SHEET_WEAK_NORMAL * (area > 0.0)
-    normal = np.where(strong, mean, sheet).astype(np.float32)
+    A voxel with any contact gets alpha >= 1/255.
+
+    The mean normal is the area-weighted MEAN, not normalised: its length says how much the voxel's faces
+    agree (1: one side). Where opposite faces of a sheet thinner than the voxel cancel (length < 0.5), it is
+    the sheet's axis -- the axis with the most |n| -- at length SHEET_WEAK_NORMAL, which lighting reads as
+    "two-sided along this axis" (clipgi.voxels.lighting)."""
+    shape = buffers.coverage.shape
+    alpha = np.empty(shape, np.float32)
+    albedo = np.empty(shape + (3,), np.float32)
+    emission = np.empty(shape + (3,), np.float32)
+    normal = np.empty(shape + (3,), np.float32)
+    finalize_kernel(buffers.coverage, buffers.area, buffers.albedo_sum, buffers.emission_sum, buffers.normal_sum,
+                    1.0 / float(buffers.cell_size) ** 2, alpha, albedo, emission, normal)
     return alpha, albedo, emission, normal
