@@ -45,7 +45,9 @@ def summary(res) -> list[dict]:
                  "goal": f"<= {t['memory_MB_medium']:g} MiB",
                  "met": None if mem is None else mem["MiB_total"] <= t["memory_MB_medium"],
                  "limit": "" if mem is None else
-                 f"scene representation {mem['MB']['scene representation']:.1f} MB (7 B/voxel); over 31 in decimal MB"})
+                 f"scene representation {mem['MB']['scene representation']:.1f} MB; "
+                 + ("within" if mem["MB"]["total"] <= t["memory_MB_medium"] else "over")
+                 + f" {t['memory_MB_medium']:g} in decimal MB too"})
     rr = [r for r in res.get("rays", []) if r.get("ratio") is not None]
     r = next((x for x in rr if x["scene"] == "village" and x["quality"] == "medium"), rr[0] if rr else None)
     rows.append({"target": "voxel tracer rays/s vs Embree (same rays, threads)",
