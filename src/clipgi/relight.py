@@ -65,7 +65,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                                         spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                         probe_origins, probe_cell_sizes, probe_res, sky_cube, True, normal_bias,
                                         fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l,
-                                        area_rays, area_backoff)
+                                        area_rays, area_backoff, False)
     return ar * INV_PI * er, ag * INV_PI * eg, ab * INV_PI * eb
 
 

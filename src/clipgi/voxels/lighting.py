@@ -225,8 +225,12 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
                        light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
                        light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
                        normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff):
-    """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side)."""
+                       area_backoff, indirect_at_face):
+    """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side). ``indirect_at_face``
+    (a voxel centre): the indirect light is sampled where the voxel's cube ends along n, p + n h / (2 max|n_i|),
+    not at the centre: a coarse voxel's centre lies up to half its size inside the solid under its surface,
+    where the probes around it are buried or see the inside (a 1.5 m voxel of ground read 0-40 % of the
+    irradiance above it)."""
     m = max(abs(nx), max(abs(ny), abs(nz)))
     off = h * (0.5 / m + shadow_bias)
     sx, sy, sz = px + nx * off, py + ny * off, pz + nz * off  # shadow rays start here
@@ -275,7 +279,11 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
         eg += ag
         eb += ab
     if use_indirect:
-        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
+        qx, qy, qz = px, py, pz
+        if indirect_at_face:
+            f = h * 0.5 / m
+            qx, qy, qz = px + nx * f, py + ny * f, pz + nz * f
+        ir, ig, ib = sample_irradiance(qx, qy, qz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                        probe_res, sky_cube, normal_bias, fade_xz, fade_y, True, alpha, origins,
                                        cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
         er += ir
@@ -296,7 +304,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                                   spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
-                                  shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff)
+                                  shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True)
     if kind == NORMAL_SHEET:
         # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance: keep the
         # darker face. Averaging would let the sunlit outside shine into a closed room (the "thin walls bleed
@@ -307,13 +315,13 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                         spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff)
+                                  area_backoff, True)
         r2, g2, b2 = surface_irradiance(px, py, pz, -nx, -ny, -nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                                         spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff)
+                                  area_backoff, True)
         if 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2:
             return r1, g1, b1
         return r2, g2, b2
@@ -332,7 +340,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                      spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                      probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                      fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff)
+                                  area_backoff, True)
         er += r
         eg += g
         eb += b
