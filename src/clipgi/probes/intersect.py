@@ -29,27 +29,27 @@ from .addressing import check_probe_ids, probe_world_cell, voxel_kernel_args
 BRICK = 4  # voxels per brick edge in the occupancy map (storage space; the last brick of an axis may be partial)
 
 
+@jit
+def brick_occupied(alpha, c, bx, by, bz):
+    """1 when any voxel of storage brick (bx, by, bz) of cascade c has alpha > 0, else 0."""
+    rx, ry, rz = alpha.shape[1], alpha.shape[2], alpha.shape[3]
+    for x in range(bx * BRICK, min((bx + 1) * BRICK, rx)):
+        for y in range(by * BRICK, min((by + 1) * BRICK, ry)):
+            for z in range(bz * BRICK, min((bz + 1) * BRICK, rz)):
+                if alpha[c, x, y, z] > 0:
+                    return 1
+    return 0
+
+
 @pjit
 def occupancy_bricks_kernel(alpha, out):
-    """out[c, bx, by, bz] = 1 when any voxel of that storage brick has alpha > 0."""
-    n_c, rx, ry, rz = alpha.shape
+    """out[c, bx, by, bz] = brick_occupied(alpha, c, bx, by, bz) for every storage brick."""
     nbx = out.shape[1]
-    for k in prange(n_c * nbx):
+    for k in prange(alpha.shape[0] * nbx):
         c, bx = k // nbx, k % nbx
         for by in range(out.shape[2]):
             for bz in range(out.shape[3]):
-                hit = 0
-                for x in range(bx * BRICK, min((bx + 1) * BRICK, rx)):
-                    for y in range(by * BRICK, min((by + 1) * BRICK, ry)):
-                        for z in range(bz * BRICK, min((bz + 1) * BRICK, rz)):
-                            if alpha[c, x, y, z] > 0:
-                                hit = 1
-                                break
-                        if hit:
-                            break
-                    if hit:
-                        break
-                out[c, bx, by, bz] = hit
+                out[c, bx, by, bz] = brick_occupied(alpha, c, bx, by, bz)
 
 
 def occupancy_bricks(alpha) -> np.ndarray:
@@ -224,15 +224,8 @@ def refresh_bricks_kernel(alpha, boxes, v_origins, v_cell_sizes, v_res, bricks, 
                     if not my[by]:
                         continue
                     for bz in range(bricks.shape[3]):
-                        if not mz[bz]:
-                            continue
-                        hit = 0
-                        for x in range(bx * BRICK, min((bx + 1) * BRICK, v_res[0])):
-                            for y in range(by * BRICK, min((by + 1) * BRICK, v_res[1])):
-                                for z in range(bz * BRICK, min((bz + 1) * BRICK, v_res[2])):
-                                    if alpha[c, x, y, z] > 0:
-                                        hit = 1
-                        bricks[c, bx, by, bz] = hit
+                        if mz[bz]:
+                            bricks[c, bx, by, bz] = brick_occupied(alpha, c, bx, by, bz)
 
 
 def _scroll_boxes(old, new, res, cell_sizes) -> list:

@@ -74,7 +74,7 @@ def fill_slabs(volume, scene, slabs, args: LightingArgs, geometry: SceneGeometry
     volume.drop_emissive_outside()
     slabs = list(slabs)
     emissive = args.area_v.shape[0] == 0  # area lights' emission is direct light, not voxel radiance
-    normals = [np.asarray(voxelize_slab(volume, scene, s, geometry, emissive), np.float32) for s in slabs]
+    normals = [voxelize_slab(volume, scene, s, geometry, emissive) for s in slabs]  # float32 (finalize)
     light_slabs(volume, slabs, args, normals)
     return normals if keep_normals else None
 
