@@ -18,6 +18,11 @@ Endings:
   transmittance takes the sky (notes: "leftover transmittance samples the sky"), C += T * L_sky(d). The
   returned T is the value *before* the sky was added (1 = clean miss, 0 = hit).
 
+Speed: the walk keeps the storage index as one flat index into the C-ordered (C, rx, ry, rz) arrays (read
+through ``.flat``), stepped by the axis stride, with per-axis counters of the steps left before the ray leaves
+the cascade's box and before the index wraps around the torus; no modulo, no 4-D index arithmetic per step.
+Village probe rays, 2 threads, same minute: 5.9 -> 7.2-7.5 Mrays/s.
+
 t_hit is the entry distance of the voxel where T first dropped below 0.5 (inf if it never did).
 A ray starting inside an opaque voxel is blocked by it at t = 0 (the first voxel counts).
 """
@@ -60,8 +65,13 @@ def _contains(x, y, z, c, origins, cell_sizes, res):
 @jit
 def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, cutoff, start_cascade,
            with_radiance):
-    """The walk shared by march_ray and transmittance_ray. Returns (r, g, b, T, t_hit, absorbed)."""
+    """The walk shared by march_ray and transmittance_ray, over flat views of the (C, rx, ry, rz) arrays.
+    Returns (r, g, b, T, t_hit, absorbed)."""
     n_casc = origins.shape[0]
+    rx, ry, rz = res[0], res[1], res[2]
+    stride_x, stride_y = ry * rz, rz  # C order: storage (c, qx, qy, qz) is c * cascade_size + qx * stride_x + ...
+    cascade_size = rx * ry * rz
+    alpha_flat, radiance_flat = alpha.flat, radiance.flat  # flat views (the arrays are C-contiguous)
     r = 0.0
     g = 0.0
     b = 0.0
@@ -80,29 +90,32 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
         ix = math.floor(px / h) - origins[c, 0]
         iy = math.floor(py / h) - origins[c, 1]
         iz = math.floor(pz / h) - origins[c, 2]
-        if not (0 <= ix < res[0] and 0 <= iy < res[1] and 0 <= iz < res[2]):
+        if not (0 <= ix < rx and 0 <= iy < ry and 0 <= iz < rz):
             c += 1  # the exit point is outside this cascade too: try the next coarser one
             continue
         sx, tnx, tdx = _axis_setup(ox, dx, ix, origins[c, 0], h)
         sy, tny, tdy = _axis_setup(oy, dy, iy, origins[c, 1], h)
         sz, tnz, tdz = _axis_setup(oz, dz, iz, origins[c, 2], h)
-        # storage index = (origin + i) mod res, kept incrementally
-        bx = (origins[c, 0] % res[0] + res[0]) % res[0]
-        by = (origins[c, 1] % res[1] + res[1]) % res[1]
-        bz = (origins[c, 2] % res[2] + res[2]) % res[2]
+        # storage index = (origin + i) mod res, kept as one flat index; per axis the steps left before the
+        # walk leaves the cascade's box (left_*) and before the storage index wraps around (wrap_*)
+        qx = (origins[c, 0] + ix) % rx
+        qy = (origins[c, 1] + iy) % ry
+        qz = (origins[c, 2] + iz) % rz
+        idx = c * cascade_size + qx * stride_x + qy * stride_y + qz
+        left_x = rx - 1 - ix if sx > 0 else ix
+        left_y = ry - 1 - iy if sy > 0 else iy
+        left_z = rz - 1 - iz if sz > 0 else iz
+        wrap_x = rx - 1 - qx if sx > 0 else qx
+        wrap_y = ry - 1 - qy if sy > 0 else qy
+        wrap_z = rz - 1 - qz if sz > 0 else qz
+        step_x, step_y, step_z = sx * stride_x, sy * stride_y, sz
         while True:
             if t >= t_max:
                 return r, g, b, T, t_hit, False
-            qx = bx + ix
-            qx = qx - res[0] if qx >= res[0] else qx
-            qy = by + iy
-            qy = qy - res[1] if qy >= res[1] else qy
-            qz = bz + iz
-            qz = qz - res[2] if qz >= res[2] else qz
-            a8 = alpha[c, qx, qy, qz]
+            a8 = alpha_flat[idx]
             if a8 != 0:
                 if with_radiance:
-                    lr, lg, lb = decode_rgb9e5(radiance[c, qx, qy, qz])
+                    lr, lg, lb = decode_rgb9e5(radiance_flat[idx])
                     r += T * lr
                     g += T * lg
                     b += T * lb
@@ -114,22 +127,37 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
             # step into the neighbour across the nearest boundary
             if tnx <= tny and tnx <= tnz:
                 t = tnx
-                ix += sx
                 tnx += tdx
-                if ix < 0 or ix >= res[0]:
+                left_x -= 1
+                if left_x < 0:
                     break
+                idx += step_x
+                wrap_x -= 1
+                if wrap_x < 0:
+                    idx -= sx * rx * stride_x
+                    wrap_x = rx - 1
             elif tny <= tnz:
                 t = tny
-                iy += sy
                 tny += tdy
-                if iy < 0 or iy >= res[1]:
+                left_y -= 1
+                if left_y < 0:
                     break
+                idx += step_y
+                wrap_y -= 1
+                if wrap_y < 0:
+                    idx -= sy * ry * stride_y
+                    wrap_y = ry - 1
             else:
                 t = tnz
-                iz += sz
                 tnz += tdz
-                if iz < 0 or iz >= res[2]:
+                left_z -= 1
+                if left_z < 0:
                     break
+                idx += step_z
+                wrap_z -= 1
+                if wrap_z < 0:
+                    idx -= sz * rz
+                    wrap_z = rz - 1
         c += 1
     return r, g, b, T, t_hit, False
 
