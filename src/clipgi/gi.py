@@ -315,9 +315,17 @@ class GI:
 
     def _unsettle_probes(self, box):
         """After a geometry edit: probes within config.edit_reach metres of the edited box may see different
-        light now. Computed ones drop to WEIGHT_SKY_CHANGED (values kept, re-traced soon, like a sky change);
-        buried ones inside the box itself become empty (the solid that buried them may be gone)."""
-        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_SKY_CHANGED
+        light now, so their history no longer describes what they see. Computed ones become WEIGHT_COPIED
+        ("not really computed"): their values are kept for shading, the intersecting ones go to the initial
+        queue (relit as soon as seen, with rays_initial rays) and the next trace of any of them replaces its
+        values instead of blending into them. Buried ones inside the box itself become empty (the solid that
+        buried them may be gone).
+
+        Why not WEIGHT_SKY_CHANGED, as a sky change does: kept values are then blended 0.29 a trace and the
+        unsettled probes wait in the intersecting queue among ~10^5 others. In test_gi's room-opening test the
+        floor read 0.27-0.45 of the open sky 6 frames after the wall and ceiling went (seeds 0-3, converged
+        ~0.77); this way it reads 0.27-0.68 after one frame and 0.69-0.70 after two."""
+        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY
 
         cm = self.probes.clipmap
         lo, hi = np.asarray(box[0], float), np.asarray(box[1], float)
@@ -333,7 +341,7 @@ class GI:
                 if buried_only:
                     w[w == WEIGHT_BURIED] = WEIGHT_EMPTY
                 else:
-                    w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_SKY_CHANGED
+                    w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_COPIED
                 self.probes.weight[c][idx] = w
 
     def _all_voxel_chunks(self) -> list:
