@@ -94,7 +94,7 @@ def random_volume(seed, density=0.15, centre=(-13.3, -2.1, 7.7)):
 
 
 def reference_many(v, o, d, t_max, start=0):
-    rad, alpha, _, org, cs, res = v.kernel_args()
+    rad, alpha, org, cs, res = v.kernel_args()
     return np.array([march_ray(o[i], d[i], t_max, rad, alpha, org, cs, res, SKY, CUTOFF, start)
                      for i in range(len(o))])
 
@@ -251,7 +251,7 @@ def test_transmittance_matches_reference():
     d = rng.normal(size=(150, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     got = trace_transmittance(v, o, d, t_max=12.0)
-    _, alpha, _, org, cs, res = v.kernel_args()
+    _, alpha, org, cs, res = v.kernel_args()
     ref = np.array([transmittance_ray(o[i], d[i], 12.0, alpha, org, cs, res, CUTOFF, 0) for i in range(len(o))])
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
 

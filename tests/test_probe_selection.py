@@ -267,7 +267,7 @@ def test_intersect_cache_matches_a_fresh_classification_through_edits_scrolls_an
         elif kind == 1:  # feedback samples in empty space create voxels
             p = pos + rng.normal(0, 1.0, (200, 3))
             n = rng.normal(size=(200, 3))
-            feedback(vox, p, n, np.full((200, 3), 0.5), np.ones((200, 3)), rng)
+            feedback(vox, p, n, np.ones((200, 3)), rng)
         elif kind == 2:  # the voxels scroll (left unfilled: storage now means other world cells), then the probes
             pos = pos + rng.choice([-1, 1], 3) * rng.integers(2, 4, 3) * cfg.voxel_cell_size * cfg.voxel_scroll_cells
             assert vox.clipmap.recenter(pos)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import clipgi
-from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_rgb9e5_array
+from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
 from clipgi.probes.sampling import (
     SOLID_ALPHA8,
@@ -39,7 +39,7 @@ def finest(p, o, h, r):
 
 
 def visibility_start(p, n, vox):
-    _, alpha, _, o, h, r = vox.kernel_args()
+    _, alpha, o, h, r = vox.kernel_args()
     c = finest(p, o, h, r)
     if c < 0:
         return p
@@ -55,7 +55,7 @@ def visibility_start(p, n, vox):
 def nudged_position(q, code, c, vox, nudge_min):
     if code == 0:
         return q
-    _, _, _, o, h, r = vox.kernel_args()
+    _, _, o, h, r = vox.kernel_args()
     vc = next((k for k in range(min(c, len(o) - 1), len(o)) if np.all((q / h[k] - o[k] >= 0) & (q / h[k] - o[k] < r))), -1)
     if vc < 0:
         return q
@@ -81,7 +81,7 @@ def sample_cascade(p, n, c, irr, vox, start):
         q = nudged_position(q, irr.nudge[c][s], c, vox, CFG.probe_nudge_min_voxels)
         dist = np.linalg.norm(q - start)
         vis = 1.0
-        vc = finest(start, *vox.kernel_args()[3:])
+        vc = finest(start, *vox.kernel_args()[2:])
         t_end = dist - VISIBILITY_END_VOXELS * vox.clipmap.cell_sizes[max(vc, 0)]
         if dist > 0 and vc >= 0 and t_end > 0:
             vis = float(trace_transmittance(vox, start[None], ((q - start) / dist)[None], t_max=t_end)[0])
@@ -199,4 +199,3 @@ def test_relight_samples_computes_the_sun_when_no_direct_light_is_given():
     vox.alpha[:, :, 3:5, :] = 255
     shade = relight_samples(vox, args, [[0.1, -1.2, 0.3]], [[0, 1.0, 0]], [[0.5, 0.5, 0.5]], [[0, 0, 0.0]])
     np.testing.assert_allclose(shade, 0.5 / math.pi * math.pi * 0.2, rtol=1e-3)
-    assert decode_albedo565_array(vox.albedo[0, 0, 0, 0]).shape[-1] == 3

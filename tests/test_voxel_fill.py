@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from clipgi.config import preset
-from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_rgb9e5_array
+from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.volume import WEIGHT_VALID, IrradianceVolume
 from clipgi.scene import Heightmap, Scene, Sun
 from clipgi.scene.lights import UniformSky
 from clipgi.trace.sky import sky_arrays
 from clipgi.voxels.feedback import feedback
-from clipgi.voxels.fill import fill_slabs, relight_all, revoxelize_box
+from clipgi.voxels.fill import fill_slabs, light_slabs, revoxelize_box
 from clipgi.voxels.heightmap_fill import fill_heightmap
 from clipgi.voxels.lighting import (
     NORMAL_ISOTROPIC,
@@ -110,9 +110,8 @@ def test_ground_under_sun_matches_lambert(elevation):
     s = ground_scene(0.5, sun=Sun.from_angles(elevation, 30.0, irradiance=E))
     v, _ = filled(s)
     w = voxel(v, 0, (0, 0, 0))
-    alb = decode_albedo565_array(v.albedo[w])
     got = decode_rgb9e5_array(v.radiance[w]).reshape(3)
-    expect = alb / math.pi * E * math.sin(math.radians(elevation))
+    expect = 0.5 / math.pi * E * math.sin(math.radians(elevation))  # the voxelizer's albedo, never quantised
     print(f"sun {elevation} deg: L {np.ravel(got)[0]:.4f} expected {np.ravel(expect)[0]:.4f}")
     np.testing.assert_allclose(got, expect, rtol=5e-3)  # RGB9E5: 9-bit mantissa
     assert v.alpha[w] == 255
@@ -130,10 +129,9 @@ def test_ground_with_sky_irradiance_and_shadow_under_a_slab():
     sun_dir = np.asarray(s.sun.direction)
     for wx, shadowed in [(-7, False), (0, True)]:
         w = voxel(v, 0, (wx, 0, 0))
-        alb = decode_albedo565_array(v.albedo[w])
         got = decode_rgb9e5_array(v.radiance[w]).reshape(3)
         direct = 0.0 if shadowed else E * sun_dir[1]
-        expect = alb / math.pi * (direct + math.pi * L_sky)
+        expect = 0.5 / math.pi * (direct + math.pi * L_sky)
         np.testing.assert_allclose(got, expect, rtol=5e-3)
     print(f"sunlit {decode_rgb9e5_array(v.radiance[voxel(v, 0, (-7, 0, 0))]).reshape(3)[0]:.4f}, "
           f"shadowed {decode_rgb9e5_array(v.radiance[voxel(v, 0, (0, 0, 0))]).reshape(3)[0]:.4f}")
@@ -167,27 +165,31 @@ def test_alpha_normal_matches_reference():
     assert NORMAL_ONE_SIDED in kinds
 
 
-def test_relight_all_matches_fill_on_flat_ground_and_keeps_emission():
+def test_light_slabs_equals_a_new_fill_and_keeps_emission():
+    """Lighting voxelized slabs again from the albedo and normals fill_slabs returned (the teleport's second
+    pass) gives what voxelizing them again under the new light gives, and the emissive table survives."""
     E = 8.0
     s = ground_scene(0.5, sun=Sun.from_angles(50.0, 10.0, irradiance=E))
     # a small emissive patch floating at y = 1.3 (4 x 4 voxels, axis-aligned)
     s.add_mesh([[0, 1.3, 0], [1, 1.3, 0], [1, 1.3, 1], [0, 1.3, 1]], [[0, 2, 1], [0, 3, 2]], emission=(3.0, 2.0, 1.0),
                albedo=0.0)
     cfg = CFG.with_overrides(area_light_max_triangles=0)  # the seed's way: emission stored in the voxels
-    v, _ = filled(s, cfg=cfg)
-    before = decode_rgb9e5_array(v.radiance)
+    v = VoxelVolume(cfg)
+    slabs = v.clipmap.recenter((0.1, 0.6, 0.1))
+    surfaces = fill_slabs(v, s, slabs, lighting_args(s, cfg), keep_surfaces=True)
     patch = voxel(v, 0, (1, 5, 1))
-    np.testing.assert_allclose(before[patch], [3.0, 2.0, 1.0], rtol=5e-3)
+    np.testing.assert_allclose(decode_rgb9e5_array(v.radiance)[patch], [3.0, 2.0, 1.0], rtol=5e-3)
     s.sun = Sun.from_angles(50.0, 10.0, irradiance=2 * E)
-    relight_all(v, lighting_args(s, cfg))
-    after = decode_rgb9e5_array(v.radiance)
+    light_slabs(v, slabs, lighting_args(s, cfg), surfaces)
+    fresh, _ = filled(s, cfg=cfg)
+    np.testing.assert_array_equal(v.alpha, fresh.alpha)
+    np.testing.assert_array_equal(v.radiance, fresh.radiance)
     g = voxel(v, 0, (-3, 0, 4))
-    # ground under the sheet of two-sided / one-sided estimate: the ground layer has solid nowhere below;
-    # the alpha estimate sees a thin sheet (two-sided): half the one-sided irradiance
-    assert after[g][0] > 0
-    np.testing.assert_allclose(after[patch], [3.0, 2.0, 1.0], rtol=5e-3)  # emission survived the relight
-    print(f"ground before {np.ravel(before[g])[0]:.4f} after relight with 2x sun {np.ravel(after[g])[0]:.4f}")
-    np.testing.assert_allclose(after[g], before[g], rtol=1e-2)  # two-sided half of 2x = 1x
+    print(f"ground under 2x sun {decode_rgb9e5_array(v.radiance)[g]}")
+    np.testing.assert_allclose(decode_rgb9e5_array(v.radiance)[g], 0.5 / math.pi * 2 * E * math.sin(math.radians(50)),
+                               rtol=5e-3)
+    with pytest.raises(ValueError, match="one"):
+        light_slabs(v, slabs, lighting_args(s, cfg), surfaces[:-1] if len(surfaces) > 1 else [])
 
 
 def test_revoxelize_removes_and_adds_a_wall():
@@ -214,28 +216,26 @@ def test_feedback_empty_takes_sample_converges_and_opaque_stays():
     rng = np.random.default_rng(0)
     p = np.array([[0.3, 0.1, 0.3]])
     n = np.array([[0.0, 1.0, 0.0]])
-    out = feedback(v, p, n, [[0.5, 0.4, 0.3]], [[2.0, 1.0, 0.5]], rng)
+    out = feedback(v, p, n, [[2.0, 1.0, 0.5]], rng)
     q = voxel(v, 0, np.floor((p[0] - n[0] * 0.25 * 0.25) / 0.25).astype(int))
     assert out[0] == 0
     a = v.alpha[q] / 255
     np.testing.assert_allclose(decode_rgb9e5_array(v.radiance[q]).reshape(3) / a, [2.0, 1.0, 0.5], rtol=5e-3)
     for _ in range(150):
-        feedback(v, p, n, [[0.2, 0.2, 0.2]], [[0.4, 0.8, 1.2]], rng)
+        feedback(v, p, n, [[0.4, 0.8, 1.2]], rng)
     # stochastic rounding: the voxel wanders around the target; average its value over further updates
-    Ls, albs = [], []
+    Ls = []
     for _ in range(400):
-        feedback(v, p, n, [[0.2, 0.2, 0.2]], [[0.4, 0.8, 1.2]], rng)
+        feedback(v, p, n, [[0.4, 0.8, 1.2]], rng)
         Ls.append(decode_rgb9e5_array(v.radiance[q]).reshape(3) / (v.alpha[q] / 255))
-        albs.append(decode_albedo565_array(v.albedo[q]).reshape(3))
     a = v.alpha[q] / 255
-    L_mean, alb_mean = np.mean(Ls, axis=0), np.mean(albs, axis=0)
-    print(f"feedback converged: L {L_mean} (target 0.4 0.8 1.2), albedo {alb_mean} (0.2), alpha {a:.3f}")
+    L_mean = np.mean(Ls, axis=0)
+    print(f"feedback converged: L {L_mean} (target 0.4 0.8 1.2), alpha {a:.3f}")
     np.testing.assert_allclose(L_mean, [0.4, 0.8, 1.2], rtol=5e-3)
-    np.testing.assert_allclose(alb_mean, 0.2, rtol=0.03)
     assert 0.95 < a < 1.0  # transparent voxels approach the cap, never opaque
     # opaque stays opaque
     v.alpha[q] = 255
-    feedback(v, p, n, [[0.2, 0.2, 0.2]], [[0.4, 0.8, 1.2]], rng)
+    feedback(v, p, n, [[0.4, 0.8, 1.2]], rng)
     assert v.alpha[q] == 255
 
 
@@ -246,7 +246,7 @@ def test_feedback_coarse_fraction():
     N = 4000
     p = rng.uniform(-1.5, 1.5, (N, 3)) * [1, 0.3, 1]
     n = np.tile([0.0, 1.0, 0.0], (N, 1))
-    out = feedback(v, p, n, np.full((N, 3), 0.5), np.ones((N, 3)), rng)
+    out = feedback(v, p, n, np.ones((N, 3)), rng)
     frac = (out == 1).mean()
     sigma = math.sqrt(0.25 * 0.75 / N)
     print(f"coarse fraction {frac:.4f} (expected 0.25 +- {3 * sigma:.4f})")
@@ -257,11 +257,11 @@ def test_feedback_bad_input():
     v = VoxelVolume(CFG)
     rng = np.random.default_rng(0)
     with pytest.raises(ValueError, match="normals"):
-        feedback(v, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), rng)
+        feedback(v, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), rng)
     with pytest.raises(ValueError, match="radiance"):
-        feedback(v, np.zeros((1, 3)), np.ones((1, 3)), np.zeros((1, 3)), -np.ones((1, 3)), rng)
+        feedback(v, np.zeros((1, 3)), np.ones((1, 3)), -np.ones((1, 3)), rng)
     with pytest.raises(ValueError, match="positions"):
-        feedback(v, np.zeros((1, 2)), np.ones((1, 3)), np.zeros((1, 3)), np.ones((1, 3)), rng)
+        feedback(v, np.zeros((1, 2)), np.ones((1, 3)), np.ones((1, 3)), rng)
 
 
 def test_feedback_goes_to_the_voxel_holding_the_surface():
@@ -281,7 +281,7 @@ def test_feedback_goes_to_the_voxel_holding_the_surface():
     p = np.array([[(ceiling[0] + 0.5) * h, (ceiling[1] + 0.95) * h, (ceiling[2] + 0.5) * h],
                   [(floor[0] + 0.5) * h, (floor[1] + 1) * h + 2e-3 * h, (floor[2] + 0.5) * h]])
     n = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
-    feedback(v, p, n, np.full((2, 3), 0.5), [[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]], rng)
+    feedback(v, p, n, [[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]], rng)
     for w, L in ((ceiling, 1.0), (floor, 2.0)):
         got = decode_rgb9e5_array(v.radiance[voxel(v, 0, w)]).reshape(3)
         # one blend step from 0 toward L: w = c_b + c_x * 1 (relative luminance difference 1), alpha stays 1

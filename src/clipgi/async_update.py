@@ -63,7 +63,7 @@ def _copy_volume(vol, names):
 def snapshot_of(engine, request: int) -> Snapshot:
     """Copies of everything ``GI.irradiance`` / ``GI.render`` read, taken from a GI between updates."""
     probes = _copy_volume(engine.probes, ("faces", "weight", "nudge"))
-    voxels = _copy_volume(engine.voxels, ("radiance", "alpha", "albedo", "emissive_cells", "emissive_radiance"))
+    voxels = _copy_volume(engine.voxels, ("radiance", "alpha", "emissive_cells", "emissive_radiance"))
     return Snapshot(probes, voxels, engine._sky_map.copy(), engine._sky_cube.copy(), copy.deepcopy(engine.stats),
                     engine.frame, request, time.perf_counter())
 

@@ -389,11 +389,11 @@ class GI:
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
         direct_only = self._lighting(indirect=False)
-        normals = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_normals=True)  # (1)
+        surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
         first = int(self.config.rays_teleport_first)
         st.rays += self._trace_all_probes(lambda ids: np.full(len(ids), first))  # (2)
-        light_slabs(self.voxels, v_slabs, self._lighting(), normals)  # (3) the same voxels, their exact normals
-        del normals
+        light_slabs(self.voxels, v_slabs, self._lighting(), surfaces)  # (3) the same voxels, albedo, normals
+        del surfaces
         bricks = occupancy_bricks(self.voxels.alpha)
 
         def rays_of(ids):  # (4)
@@ -453,7 +453,7 @@ class GI:
         if exact:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
             radiance = radiance + (np.clip(alb, 0.0, None) / np.pi * self._area_direct(pos, unit)).astype(np.float32)
-        feedback(self.voxels, pos, nrm, alb, radiance, self.rng)
+        feedback(self.voxels, pos, nrm, radiance, self.rng)
         return n
 
     # -- queries --------------------------------------------------------------------------------------

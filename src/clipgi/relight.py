@@ -99,7 +99,7 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
             raise ValueError(f"{name} must have shape ({len(p)}, 3), got {arr.shape}")
     have = direct is not None
     d = np.ascontiguousarray(direct, np.float64) if have else np.zeros((len(p), 3))
-    _, alpha, _, origins, cell_sizes, res = voxels.kernel_args()
+    _, alpha, origins, cell_sizes, res = voxels.kernel_args()
     lo, hi = voxels.clipmap.bounds(voxels.clipmap.cascades - 1)
     lights = select_lights(args, lo, hi, float(cell_sizes[-1]))
     out = np.zeros((len(p), 3), np.float64)
@@ -130,7 +130,7 @@ def surface_area_irradiance(voxels, args: LightingArgs, points, normals) -> np.n
     n = np.ascontiguousarray(normals, np.float64)
     out = np.zeros((len(p), 3), np.float64)
     if len(p) and args.area_v.shape[0]:
-        _, alpha, _, origins, cell_sizes, res = voxels.kernel_args()
+        _, alpha, origins, cell_sizes, res = voxels.kernel_args()
         surface_area_irradiance_kernel(p, n, alpha, origins, cell_sizes, res, args.transmittance_cutoff, args.area_v,
                                        args.area_n, args.area_l, args.area_rays, args.area_backoff, out)
     return out

@@ -159,7 +159,7 @@ def rays_per_second(gi, camera, threads: int = 2, probes: int = 256, ray_count: 
     out = {"rays": int(n), "threads": int(threads), "t_max_m": t_max, "probes": int(n // ray_count)}
     if n == 0:
         return out | {"voxel_mrays_s": None, "embree_mrays_s": None, "ratio": None}
-    radiance, alpha, _, org, cs, res = gi.voxels.kernel_args()
+    radiance, alpha, org, cs, res = gi.voxels.kernel_args()
     sky = np.ascontiguousarray(gi._sky_map, np.float32)
     buf = np.zeros((n, 5))
     old = numba.get_num_threads()

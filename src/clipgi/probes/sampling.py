@@ -227,7 +227,7 @@ def irradiance_at(volume, points, normals, sky_cube, voxels=None) -> np.ndarray:
         use_vis, alpha, v_origins, v_cell_sizes, v_res = False, weight, origins, cell_sizes, res
     else:
         use_vis = True
-        _, alpha, _, v_origins, v_cell_sizes, v_res = voxels.kernel_args()
+        _, alpha, v_origins, v_cell_sizes, v_res = voxels.kernel_args()
     out = np.zeros((len(p), 3), np.float64)
     if len(p):
         sample_irradiance_many(p, n, faces, weight, volume.nudge, origins, cell_sizes, res,

@@ -253,7 +253,7 @@ def area_irradiance(lights, points, normals, voxels=None, starts=None, shadow_ra
         origins, cell_sizes, res = np.full((1, 3), 1 << 40, np.int64), np.ones(1), np.full(3, 2, np.int64)
         shadow_rays = 0
     else:
-        _, alpha, _, origins, cell_sizes, res = voxels.kernel_args()
+        _, alpha, origins, cell_sizes, res = voxels.kernel_args()
     area_irradiance_many(p, n, s, lights.vertices, lights.normal, lights.radiance, int(shadow_rays), alpha, origins,
                          cell_sizes, res, float(transmittance_cutoff), float(backoff_cells), out)
     return out

@@ -231,7 +231,7 @@ def trace_rays(volume, origins, dirs, sky_map, t_max=None, start_cascade: int = 
     sky = np.ascontiguousarray(np.asarray(sky_map, np.float32))
     if sky.ndim != 3 or sky.shape[2] != 3:
         raise ValueError(f"sky_map must be (h, w, 3), got {sky.shape}")
-    radiance, alpha, _, org, cs, res = volume.kernel_args()
+    radiance, alpha, org, cs, res = volume.kernel_args()
     out = np.zeros((len(o), 5), np.float64)
     if len(o):
         march_rays(o, d, t, radiance, alpha, org, cs, res, sky, float(volume.config.transmittance_cutoff),
@@ -243,7 +243,7 @@ def trace_transmittance(volume, origins, dirs, t_max=math.inf, start_cascade: in
     """Shadow rays through a VoxelVolume: (N,) transmittance (0 once below the cutoff)."""
     o, d = _check_rays(origins, dirs)
     t = _check_t_max(t_max)
-    _, alpha, _, org, cs, res = volume.kernel_args()
+    _, alpha, org, cs, res = volume.kernel_args()
     out = np.zeros(len(o), np.float64)
     if len(o):
         transmittance_rays(o, d, t, alpha, org, cs, res, float(volume.config.transmittance_cutoff),

@@ -13,14 +13,15 @@ containing the pixel, but with probability
     alpha' = alpha + a_b (1 - alpha),  capped at alpha_transparent_cap unless the voxel is already opaque
              (an opaque voxel never becomes transparent; a transparent one only approaches the cap)
     w      = c_b + c_x * |Y_s - Y_v| / max(Y_s, Y_v)     (Y: luminance of sample / voxel radiance)
-    L'     = L + w (L_s - L),   albedo' = albedo + w (albedo_s - albedo)
+    L'     = L + w (L_s - L)
     stored radiance = L' alpha'   (premultiplied)
 
 with a_b = 0.125, c_b = 0.075, c_x = 0.02 (config). The brightness-difference term (our choice of the notes'
 "0.02 x a brightness-difference term") is the relative luminance change in [0, 1]: a voxel far from the
-sample moves a little faster. An empty voxel takes the sample's colour and albedo at once (alpha a_b).
+sample moves a little faster. An empty voxel takes the sample's colour at once (alpha a_b). The voxels keep
+no albedo (clipgi.voxels.volume): the feedback blends lit radiance only.
 
-Quantisation: a moving average with a 7.5 % step stalls in 9-bit RGB9E5 / 5-6-bit 565 storage about
+Quantisation: a moving average with a 7.5 % step stalls in 9-bit RGB9E5 storage about
 0.5 quantum / w (~7 quanta) away from the target (the step rounds away). The blended values are therefore
 stored with stochastic rounding (floor(x / q + u), u uniform per sample): unbiased, so repeated samples do
 converge to the sample value on average.
@@ -37,7 +38,7 @@ import numpy as np
 
 from .._jit import jit
 from ..clipmap import finest_cascade, wrap
-from ..packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX, decode_albedo565, decode_rgb9e5
+from ..packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX, decode_rgb9e5
 
 LUMA = (0.2126, 0.7152, 0.0722)
 OPAQUE = 255
@@ -71,18 +72,6 @@ def encode_rgb9e5_dither(r, g, b, u):
 
 
 @jit
-def encode_albedo565_dither(r, g, b, u):
-    """565 of sqrt(albedo) like clipgi.packing.encode_albedo565, rounding floor(x * levels + u)."""
-    r = math.sqrt(min(max(r, 0.0), 1.0))
-    g = math.sqrt(min(max(g, 0.0), 1.0))
-    b = math.sqrt(min(max(b, 0.0), 1.0))
-    ri = min(int(r * 31.0 + u), 31)
-    gi = min(int(g * 63.0 + u), 63)
-    bi = min(int(b * 31.0 + u), 31)
-    return np.uint16((ri << 11) | (gi << 5) | bi)
-
-
-@jit
 def _cell_in(x, y, z, c, origins, cell_sizes, res):
     """World cell of point in cascade c and whether it lies inside the cascade's box."""
     h = cell_sizes[c]
@@ -93,9 +82,9 @@ def _cell_in(x, y, z, c, origins, cell_sizes, res):
 
 
 @jit
-def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
-                    color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, vox_albedo, origins, cell_sizes,
-                    res, out_cascade, created):
+def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
+                    color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, origins, cell_sizes, res, out_cascade,
+                    created):
     n_casc = origins.shape[0]
     cap8 = min(int(alpha_cap * 255.0 + 0.5), OPAQUE - 1)
     for i in range(positions.shape[0]):
@@ -134,7 +123,6 @@ def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, c
             created[i] = 1  # a voxel the voxelizer left empty now holds alpha (occupancy changed here)
             a_new = alpha_blend
             lr, lg, lb = sr, sg, sb
-            ar, ag, ab = albedo_in[i, 0], albedo_in[i, 1], albedo_in[i, 2]
         else:
             a_old = a8 / 255.0
             rr, rg, rb = decode_rgb9e5(vox_radiance[c, qx, qy, qz])
@@ -146,10 +134,6 @@ def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, c
             lr += w * (sr - lr)
             lg += w * (sg - lg)
             lb += w * (sb - lb)
-            ar, ag, ab = decode_albedo565(vox_albedo[c, qx, qy, qz])
-            ar += w * (albedo_in[i, 0] - ar)
-            ag += w * (albedo_in[i, 1] - ag)
-            ab += w * (albedo_in[i, 2] - ab)
             a_new = a_old + alpha_blend * (1.0 - a_old)
         if a8 == OPAQUE:
             n8 = OPAQUE
@@ -158,7 +142,6 @@ def feedback_kernel(positions, normals, albedo_in, radiance_in, draws, dither, c
         a_stored = n8 / 255.0
         vox_alpha[c, qx, qy, qz] = np.uint8(n8)
         vox_radiance[c, qx, qy, qz] = encode_rgb9e5_dither(lr * a_stored, lg * a_stored, lb * a_stored, dither[i])
-        vox_albedo[c, qx, qy, qz] = encode_albedo565_dither(ar, ag, ab, dither[i])
 
 
 def _rows(name, a, n=None):
@@ -171,13 +154,12 @@ def _rows(name, a, n=None):
     return np.ascontiguousarray(x)
 
 
-def feedback(volume, positions, normals, albedo, radiance, rng) -> np.ndarray:
+def feedback(volume, positions, normals, radiance, rng) -> np.ndarray:
     """Blend relit g-buffer samples into the voxels (see the module docstring).
-    positions, normals (unit), albedo, radiance: (N, 3); rng: numpy Generator (cascade choice).
+    positions, normals (unit), radiance: (N, 3); rng: numpy Generator (cascade choice).
     Returns the cascade each sample went to, (N,) int32 (-1: outside every cascade)."""
     p = _rows("positions", positions)
     n = _rows("normals", normals, len(p))
-    a = _rows("albedo", albedo, len(p))
     r = _rows("radiance", radiance, len(p))
     if np.any(r < 0):
         raise ValueError("radiance must be >= 0")
@@ -193,11 +175,11 @@ def feedback(volume, positions, normals, albedo, radiance, rng) -> np.ndarray:
     out = np.full(len(p), -1, np.int32)
     created = np.zeros(len(p), np.uint8)
     if len(p):
-        rad, alpha, alb, origins, cell_sizes, res = volume.kernel_args()
-        feedback_kernel(p, n, np.clip(a, 0.0, 1.0), r, draws, dither, float(cfg.feedback_coarse_fraction),
-                        float(cfg.feedback_push_cells), float(cfg.feedback_alpha_blend),
-                        float(cfg.feedback_color_blend), float(cfg.feedback_color_blend_extra),
-                        float(cfg.alpha_transparent_cap), rad, alpha, alb, origins, cell_sizes, res, out, created)
+        rad, alpha, origins, cell_sizes, res = volume.kernel_args()
+        feedback_kernel(p, n, r, draws, dither, float(cfg.feedback_coarse_fraction), float(cfg.feedback_push_cells),
+                        float(cfg.feedback_alpha_blend), float(cfg.feedback_color_blend),
+                        float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap), rad, alpha, origins,
+                        cell_sizes, res, out, created)
     new = np.flatnonzero(created)
     if len(new):  # the voxel lies within push_cells (< 1) voxels of the pixel: a 2-voxel box holds it
         reach = (CREATED_REACH_CELLS * cell_sizes[out[new]])[:, None]

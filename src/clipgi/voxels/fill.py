@@ -5,8 +5,8 @@
     revoxelize_box(volume, scene, box, args)    a scene edit: every cascade's cells touching the box (+1 cell)
                                                 are cleared and rebuilt from the current scene
     revoxelize_changes(volume, scene, since, args)   the same for every geometry change since a revision
-    light_slabs(volume, slabs, args, normals)   light slabs fill_slabs voxelized again (its normals kept)
-    relight_all(volume, args)                   sun / sky / light change: relight all voxels in place
+    light_slabs(volume, slabs, args, surfaces)  light slabs fill_slabs voxelized again (it returned their
+                                                albedo and normals; the volume stores neither)
 
 ``args`` is a clipgi.voxels.lighting.LightingArgs (``lighting_args(scene, config, irradiance, sky_cube)``).
 The scene's triangle caches live in a SceneGeometry kept per scene (``scene_geometry``), or pass your own.
@@ -19,10 +19,9 @@ import weakref
 import numpy as np
 
 from ..clipmap import Slab
-from ..packing import encode_albedo565_array
 from .geometry import SceneGeometry
 from .heightmap_fill import fill_heightmap
-from .lighting import LightingArgs, add_emission, light_box, relight_all  # noqa: F401  (re-exported)
+from .lighting import LightingArgs, add_emission, light_box  # noqa: F401  (re-exported)
 from .voxelize import finalize, voxelize
 
 _GEOMETRY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -38,10 +37,10 @@ def scene_geometry(scene, config) -> SceneGeometry:
     return g
 
 
-def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: bool = True) -> np.ndarray:
-    """Clear a slab and write its voxels' alpha and albedo (radiance 0) and, when ``emissive``, its emissive
-    voxels to the table (False: the scene's emitters are area lights, lit analytically instead).
-    Returns the per-voxel normals (sx, sy, sz, 3) for lighting."""
+def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: bool = True):
+    """Clear a slab and write its voxels' alpha (radiance 0) and, when ``emissive``, its emissive voxels to
+    the table (False: the scene's emitters are area lights, lit analytically instead).
+    Returns the per-voxel (albedo, normals), float32 (sx, sy, sz, 3) each, for lighting."""
     volume.clear(slab)
     c = slab.cascade
     h = float(volume.clipmap.cell_sizes[c])
@@ -55,38 +54,37 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     a8 = np.where(alpha > 0.0, np.maximum(np.rint(alpha * 255.0), 1.0), 0.0).astype(np.uint8)
     idx = volume.storage_indices(slab)
     volume.alpha[c][idx] = a8
-    volume.albedo[c][idx] = np.where(a8 > 0, encode_albedo565_array(albedo), 0).astype(np.uint16)
     volume.radiance[c][idx] = 0
     em = np.argwhere(emission.max(axis=-1) > 0.0)
     if len(em) and emissive:
         cells = np.concatenate([np.full((len(em), 1), c, np.int64), em + np.asarray(slab.lo, np.int64)], axis=1)
         volume.add_emissive(cells, emission[em[:, 0], em[:, 1], em[:, 2]])
-    return normal
+    return albedo, normal
 
 
 def fill_slabs(volume, scene, slabs, args: LightingArgs, geometry: SceneGeometry | None = None,
-               keep_normals: bool = False) -> list | None:
+               keep_surfaces: bool = False) -> list | None:
     """Voxelize every slab of the frame, then light them all (shadow rays see every new voxel).
-    ``keep_normals``: return the slabs' voxel normals (float32 (sx, sy, sz, 3) each) for ``light_slabs``."""
+    ``keep_surfaces``: return each slab's (albedo, normals) for ``light_slabs``."""
     if not isinstance(args, LightingArgs):
         raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")  # noqa: TRY004
     geometry = geometry or scene_geometry(scene, volume.config)
     volume.drop_emissive_outside()
     slabs = list(slabs)
     emissive = args.area_v.shape[0] == 0  # area lights' emission is direct light, not voxel radiance
-    normals = [voxelize_slab(volume, scene, s, geometry, emissive) for s in slabs]  # float32 (finalize)
-    light_slabs(volume, slabs, args, normals)
-    return normals if keep_normals else None
+    surfaces = [voxelize_slab(volume, scene, s, geometry, emissive) for s in slabs]
+    light_slabs(volume, slabs, args, surfaces)
+    return surfaces if keep_surfaces else None
 
 
-def light_slabs(volume, slabs, args: LightingArgs, normals) -> None:
-    """Light slabs again that fill_slabs voxelized (same voxels since), with the voxel normals it returned:
-    what re-voxelizing them would give, without voxelizing (the teleport's second pass, new irradiance)."""
+def light_slabs(volume, slabs, args: LightingArgs, surfaces) -> None:
+    """Light slabs that fill_slabs voxelized (the same voxels since) with the (albedo, normals) it returned for
+    each: what re-voxelizing them would give, without voxelizing (the teleport's second pass)."""
     slabs = list(slabs)
-    if len(normals) != len(slabs):
-        raise ValueError(f"one normals array per slab: {len(slabs)} slabs, {len(normals)} normals")
-    for s, n in zip(slabs, normals):
-        light_box(volume, s.cascade, s.lo, s.hi, args, normals=n)
+    if len(surfaces) != len(slabs):
+        raise ValueError(f"one (albedo, normals) per slab: {len(slabs)} slabs, {len(surfaces)} given")
+    for s, (albedo, normals) in zip(slabs, surfaces):
+        light_box(volume, s.cascade, s.lo, s.hi, args, albedo, normals=normals)
 
 
 def box_slabs(volume, box) -> list[Slab]:

@@ -23,8 +23,9 @@ Normals. Fill-time lighting uses the area-weighted triangle / terrain normal of 
 voxel's faces point opposite ways (a wall or slab thinner than a voxel: the mean normal is short), it is a
 SHEET along the axis the voxelizer reports, lit with the DARKER of its two faces: its one radiance cannot
 be both, and the darker keeps the sunlit outside from shining into a closed room (the "thin walls bleed
-light" failure of voxel GI); the bright side is repaired by the g-buffer feedback wherever the camera looks. Relighting
-(no triangles at hand) estimates the normal from the alpha of the 26 neighbours,
+light" failure of voxel GI); the bright side is repaired by the g-buffer feedback wherever the camera looks. Without a
+triangle normal (light_box called without normals, or a zero row) the normal is estimated from the alpha of
+the 26 neighbours,
 g = sum_nb alpha_nb (nb - v) / |nb - v|^2, n = -g / |g| (pointing from solid to empty). When |g| is small:
 - a thin sheet (a wall one voxel thick in the middle of the clipmap: empty on both sides along one axis,
   occupied along the others) is lit TWO-SIDED along that axis: E = (E(+a) + E(-a)) / 2 (a guess: which faces
@@ -47,7 +48,7 @@ import numpy as np
 
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
-from ..packing import decode_albedo565, decode_rgb9e5, encode_rgb9e5
+from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
@@ -348,14 +349,14 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
 
 
 @pjit
-def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha, albedo, origins, cell_sizes, res,
+def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radiance, alpha, origins, cell_sizes, res,
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                        area_backoff):
-    """Relight every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``;
-    reads alpha / albedo; each iteration owns its voxels: no races). normals: (sx,sy,sz,3) given normals when
-    use_normals (zero rows fall back to the alpha estimate)."""
+    """Light every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``, reads
+    alpha; each iteration owns its voxels: no races). albedo: (sx,sy,sz,3) per voxel of the box; normals:
+    (sx,sy,sz,3) given normals when use_normals (zero rows fall back to the alpha estimate)."""
     h = cell_sizes[c]
     for i in prange(box_shape[0]):
         wx = box_lo[0] + i
@@ -380,7 +381,7 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha
                         # faces agree on a side: trust it; else voxelize gave the axis of a thin sheet
                         kind = NORMAL_GIVEN if ln2 > GIVEN_NORMAL_MIN * GIVEN_NORMAL_MIN else NORMAL_SHEET
                         nx, ny, nz = nx / ln, ny / ln, nz / ln
-                if kind == NORMAL_UNKNOWN:  # no triangles at hand (relight): estimate from the neighbours
+                if kind == NORMAL_UNKNOWN:  # no triangle normal: estimate from the neighbours
                     nx, ny, nz, kind = alpha_normal(c, wx, wy, wz, alpha, origins, res)
                 px, py, pz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
                 er, eg, eb = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res,
@@ -389,7 +390,7 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, radiance, alpha
                                               probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
                                               normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                                   area_backoff)
-                ar, ag, ab = decode_albedo565(albedo[c, qx, qy, qz])
+                ar, ag, ab = albedo[i, j, k, 0], albedo[i, j, k, 1], albedo[i, j, k, 2]
                 s = a8 * (1.0 / 255.0) * INV_PI
                 radiance[c, qx, qy, qz] = encode_rgb9e5(s * ar * er, s * ag * eg, s * ab * eb)
 
@@ -405,32 +406,39 @@ def add_emission_kernel(cells, emitted, radiance, res):
 
 
 # -- public ---------------------------------------------------------------------------------------
-def light_box(volume, cascade: int, lo, hi, args: LightingArgs, normals=None) -> None:
+def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=None) -> None:
     """Light the voxels of world cells [lo, hi) of one cascade (clamped to the cascade's box), then add back
-    the emissive table's voxels in that box. normals: optional (sx,sy,sz,3) per-voxel normals over [lo, hi)."""
+    the emissive table's voxels in that box. albedo: (sx,sy,sz,3) diffuse albedo per voxel over [lo, hi)
+    (the voxelizer's: the volume stores none); normals: optional (sx,sy,sz,3) per-voxel normals over [lo, hi)."""
     if not isinstance(args, LightingArgs):
         raise ValueError("args must be a LightingArgs (clipgi.voxels.lighting.lighting_args)")  # noqa: TRY004
     if not 0 <= cascade < volume.cascades:
         raise ValueError(f"cascade {cascade} out of range 0..{volume.cascades - 1}")
-    radiance, alpha, albedo, origins, cell_sizes, res = volume.kernel_args()
+    radiance, alpha, origins, cell_sizes, res = volume.kernel_args()
     lo = np.asarray(lo, np.int64).reshape(3)
     hi = np.asarray(hi, np.int64).reshape(3)
     clo = np.maximum(lo, origins[cascade])
     chi = np.minimum(hi, origins[cascade] + res)
     if np.any(chi <= clo):
         return
+    inner = tuple(slice(a, b) for a, b in zip(clo - lo, chi - lo))
+    want = tuple((hi - lo).tolist()) + (3,)
+
+    def per_voxel(name, a):
+        a = np.asarray(a, np.float32)
+        if a.shape != want:
+            raise ValueError(f"{name} must be {want}, got {a.shape}")
+        return np.ascontiguousarray(a[inner])
+
+    albedo = per_voxel("albedo", albedo)
     if normals is not None:
-        normals = np.asarray(normals, np.float32)
-        if normals.shape != tuple((hi - lo).tolist()) + (3,):
-            raise ValueError(f"normals must be {tuple((hi - lo).tolist()) + (3,)}, got {normals.shape}")
-        normals = np.ascontiguousarray(normals[tuple(slice(a, b) for a, b in zip(clo - lo, chi - lo))])
-        use = True
+        normals, use = per_voxel("normals", normals), True
     else:
         normals, use = np.zeros((1, 1, 1, 3), np.float32), False
     h = cell_sizes[cascade]
     idx = select_lights(args, clo * h, chi * h, h)
     a = args
-    light_box_kernel(int(cascade), clo, chi - clo, normals, use, radiance, alpha, albedo, origins, cell_sizes, res,
+    light_box_kernel(int(cascade), clo, chi - clo, normals, use, albedo, radiance, alpha, origins, cell_sizes, res,
                      a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
                      a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, idx, a.faces, a.weight, a.nudge, a.probe_origins,
                      a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias, a.fade_xz, a.fade_y,
@@ -452,10 +460,3 @@ def add_emission(volume, cascade=None, lo=None, hi=None) -> None:
     if sel.any():
         add_emission_kernel(np.ascontiguousarray(cells[sel]), np.ascontiguousarray(volume.emissive_radiance[sel],
                             np.float64), volume.radiance, volume.resolution)
-
-
-def relight_all(volume, args: LightingArgs) -> None:
-    """Relight every voxel of every cascade (sun / sky / lights changed), normals from the alpha gradient."""
-    origins, res = volume.clipmap.origins, volume.resolution
-    for c in range(volume.cascades):
-        light_box(volume, c, origins[c], origins[c] + res, args)

@@ -1,13 +1,15 @@
 """The voxel scene: nested toroidal clipmaps of lit, coverage-premultiplied radiance (seed: "Basic scene
 parametrization": 128x64x128 per cascade, cell 0.25 m * 3^i; notes "Voxel scene").
 
-Per voxel (C, nx, ny, nz), 7 bytes:
+Per voxel (C, nx, ny, nz), 5 bytes -- the seed's "lit colour + alpha" (its 16 MB scene representation):
 
 - ``radiance`` uint32 RGB9E5: outgoing Lambertian radiance times coverage, R = L_o * alpha, W/(m^2 sr);
-- ``alpha``    uint8 coverage / opacity 0..255;
-- ``albedo``   uint16 565 diffuse albedo (for relighting without the triangles).
+- ``alpha``    uint8 coverage / opacity 0..255.
 
-Normals are not stored: relighting estimates them from the alpha gradient (clipgi.voxels.lighting).
+No albedo is stored: a voxel is lit when it is voxelized (from the voxelizer's own albedo), and any later
+change of light re-voxelizes it (GI refill), as the seed does; the g-buffer feedback blends lit radiance.
+
+Normals are not stored either (the voxelizer hands them to the lighting at fill time).
 Emission must survive relighting, so the few emissive voxels are kept in a small side table
 (``emissive_cells`` (K, 4) int64 rows (cascade, wx, wy, wz) in world cells, ``emissive_radiance`` (K, 3)
 float32 premultiplied emitted radiance) that lighting adds back after every relight.
@@ -38,7 +40,6 @@ class VoxelVolume:
         shape = (config.voxel_cascades,) + tuple(config.voxel_resolution)
         self.radiance = np.zeros(shape, np.uint32)
         self.alpha = np.zeros(shape, np.uint8)
-        self.albedo = np.zeros(shape, np.uint16)
         self.emissive_cells = np.zeros((0, 4), np.int64)
         self.emissive_radiance = np.zeros((0, 3), np.float32)
         self._dirty: list[np.ndarray] = []  # (K, 6) world boxes (lo xyz, hi xyz) whose occupancy changed
@@ -53,12 +54,13 @@ class VoxelVolume:
         return self.clipmap.resolution
 
     def kernel_args(self):
-        """(radiance, alpha, albedo, origins (C,3) int64, cell_sizes (C,) float64, res (3,) int64)."""
+        """(radiance, alpha, origins (C,3) int64, cell_sizes (C,) float64, res (3,) int64) -- the 5-tuple the
+        kernels and clipgi.probes.addressing.voxel_kernel_args take."""
         o, h, r = self.clipmap.kernel_args()
-        return self.radiance, self.alpha, self.albedo, o, h, r
+        return self.radiance, self.alpha, o, h, r
 
     def memory_bytes(self) -> int:
-        return int(self.radiance.nbytes + self.alpha.nbytes + self.albedo.nbytes
+        return int(self.radiance.nbytes + self.alpha.nbytes
                    + self.emissive_cells.nbytes + self.emissive_radiance.nbytes)
 
     # -- dirty regions ---------------------------------------------------------------------------
@@ -100,7 +102,6 @@ class VoxelVolume:
         c = slab.cascade
         self.radiance[c][idx] = 0
         self.alpha[c][idx] = 0
-        self.albedo[c][idx] = 0
         self.mark_dirty(*self.world_box(slab))
         if len(self.emissive_cells):
             self.emissive_cells, self.emissive_radiance = _drop_inside(
@@ -110,7 +111,6 @@ class VoxelVolume:
         self.mark_dirty()
         self.radiance[:] = 0
         self.alpha[:] = 0
-        self.albedo[:] = 0
         self.emissive_cells = np.zeros((0, 4), np.int64)
         self.emissive_radiance = np.zeros((0, 3), np.float32)
 
