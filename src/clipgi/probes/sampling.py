@@ -76,6 +76,8 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     r = g = b = 0.0
     wsum = 0.0
     wvis = 0.0
+    # the visibility segments' start cascade: the same for every corner
+    vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0) if use_vis else -1
     for corner in range(8):
         dx, dy, dz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
         w = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy) * (fz if dz else 1.0 - fz)
@@ -97,7 +99,6 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
             dist = math.sqrt(qx * qx + qy * qy + qz * qz)
             vis = 1.0
             if dist > 0.0:
-                vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0)
                 if vc >= 0:  # the segment stops VISIBILITY_END_VOXELS short of the probe (module docstring)
                     t_end = dist - VISIBILITY_END_VOXELS * v_cell_sizes[vc]
                     if t_end > 0.0:

@@ -5,8 +5,8 @@ Per probe (c, sx, sy, sz) at its cell centre p:
 
 1. ray origin: p, nudged out of solid voxels (probes.nudge); no way out -> *buried*;
 2. N rays along the fixed clustered directions d_i (trace.directions) marched through the voxel clipmap with
-   ``march_ray`` (start cascade = the probe's cascade, t_max = config.max_distance; the leftover
-   transmittance takes the sky inside march_ray) giving radiance L_i; the six faces are
+   ``march_ray_sky_given`` (start cascade = the probe's cascade, t_max = config.max_distance; the leftover
+   transmittance takes the sky, looked up once per direction of the set) giving radiance L_i; the six faces are
        E_f = sum_i W[i, f] L_i,   W[i, f] = k_f max(0, a_f . d_i),  k_f = pi / sum_i max(0, a_f . d_i)
    (the uniform-sphere estimator (4 pi / N) sum_i L_i max(0, a_f . d_i) with its quadrature normalised);
    a probe with >= probe_buried_fraction of its rays stopped within probe_buried_voxels voxels is buried too;
@@ -33,7 +33,8 @@ import numpy as np
 from .._jit import jit, pjit, prange
 from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..trace.directions import face_weights, ray_directions
-from ..trace.voxel_march import march_ray
+from ..trace.sky import sky_radiance
+from ..trace.voxel_march import march_ray_sky_given
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
 from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
@@ -76,6 +77,9 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                         brightness_floor, fixed_weight, nudge, traced, origins_out, status):
     n_rays = dirs.shape[0]
     n_vc = v_origins.shape[0]
+    sky = np.empty((n_rays, 3))  # every probe traces the same directions: the sky along each, looked up once
+    for r in range(n_rays):
+        sky[r, 0], sky[r, 1], sky[r, 2] = sky_radiance(dirs[r, 0], dirs[r, 1], dirs[r, 2], sky_map)
     for i in prange(ids.shape[0]):
         c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
         px, py, pz = probe_position(c, sx, sy, sz, p_origins, p_cell_sizes, p_res)
@@ -94,8 +98,9 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
             near = buried_voxels * v_cell_sizes[vc] if vc >= 0 else 0.0
             blocked = 0
             for r in range(n_rays):
-                lr, lg, lb, _t, t_hit = march_ray(ox, oy, oz, dirs[r, 0], dirs[r, 1], dirs[r, 2], t_max, radiance,
-                                                  alpha, v_origins, v_cell_sizes, v_res, sky_map, cutoff, start)
+                lr, lg, lb, _t, t_hit = march_ray_sky_given(ox, oy, oz, dirs[r, 0], dirs[r, 1], dirs[r, 2], t_max,
+                                                            radiance, alpha, v_origins, v_cell_sizes, v_res,
+                                                            sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start)
                 if t_hit <= near:
                     blocked += 1
                 for f in range(FACE_COUNT):

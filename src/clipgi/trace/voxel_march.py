@@ -178,6 +178,20 @@ def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_size
 
 
 @jit
+def march_ray_sky_given(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, sky_r, sky_g,
+                        sky_b, transmittance_cutoff, start_cascade):
+    """march_ray with the sky radiance along d handed in (sky_r, sky_g, sky_b): for callers that trace many
+    rays along one direction set and look the sky up once per direction (atan2 + acos per ray otherwise)."""
+    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes,
+                                         res, transmittance_cutoff, start_cascade, True)
+    if not absorbed and T > 0.0:
+        r += T * sky_r
+        g += T * sky_g
+        b += T * sky_b
+    return r, g, b, T, t_hit
+
+
+@jit
 def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes, res, transmittance_cutoff,
                       start_cascade):
     """Shadow ray: transmittance through the voxels along o + t d, t < t_max (0 once below the cutoff)."""
