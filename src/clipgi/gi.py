@@ -372,8 +372,9 @@ class GI:
 
     def _teleport(self, pos, st: FrameStats):
         """Seed "Initial lighting -- chicken-and-egg problem": (1) voxelize, light with direct light only;
-        (2) irradiance from sky and that second bounce: every probe traced with config.rays_teleport_first
-        rays (this pass only lights the voxels of (3), each voxel averaging several probes); (3) light the
+        (2) irradiance from sky and that second bounce: the probes whose trilinear support holds geometry
+        traced with config.rays_teleport_first rays (this pass only lights the voxels of (3), each voxel
+        averaging several probes, and a voxel face is only ever interpolated from such probes); (3) light the
         same voxels again, with their triangle normals, from that irradiance (what re-voxelizing would give);
         (4) every probe traced once more through the lit voxels, so the first frame starts from two bounces
         everywhere, enclosed rooms included (copying from a coarser cascade there would let the coarse probes'
@@ -391,16 +392,15 @@ class GI:
         direct_only = self._lighting(indirect=False)
         surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
         first = int(self.config.rays_teleport_first)
-        st.rays += self._trace_all_probes(lambda ids: np.full(len(ids), first))  # (2)
+        bricks = occupancy_bricks(self.voxels.alpha)  # the occupancy stays as (1) left it until the end
+
+        def rays_of(ids, full_rays, free_rays):
+            return np.where(probes_intersect(self.probes, self.voxels, ids, bricks), full_rays, free_rays)
+
+        st.rays += self._trace_all_probes(lambda ids: rays_of(ids, first, 0))  # (2)
         light_slabs(self.voxels, v_slabs, self._lighting(), surfaces)  # (3) the same voxels, albedo, normals
         del surfaces
-        bricks = occupancy_bricks(self.voxels.alpha)
-
-        def rays_of(ids):  # (4)
-            full = probes_intersect(self.probes, self.voxels, ids, bricks)
-            return np.where(full, int(self.config.rays_new_probe), first)
-
-        st.rays += self._trace_all_probes(rays_of)
+        st.rays += self._trace_all_probes(lambda ids: rays_of(ids, int(self.config.rays_new_probe), first))  # (4)
         st.teleported = True
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(x.cell_count for x in v_slabs)
@@ -408,7 +408,7 @@ class GI:
 
     def _trace_all_probes(self, rays_of) -> int:
         """Trace every probe, taking the result at once (first raycast), coarse cascades first; ``rays_of(ids)``
-        gives the rays of each probe of a chunk. Returns the rays traced."""
+        gives the rays of each probe of a chunk (0: left empty). Returns the rays traced."""
         from .probes import WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST
         from .probes.update import trace_probes
 
@@ -422,7 +422,7 @@ class GI:
             for chunk in range(0, len(ids), TELEPORT_CHUNK):
                 part = ids[chunk:chunk + TELEPORT_CHUNK]
                 rays = rays_of(part)
-                for n in np.unique(rays):
+                for n in np.unique(rays[rays > 0]):
                     out = trace_probes(self.probes, self.voxels, part[rays == n], int(n), self._sky_map,
                                        self.config, fixed_weight=WEIGHT_FIRST_RAYCAST)
                     total += out["rays"]
