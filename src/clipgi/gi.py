@@ -436,7 +436,8 @@ class GI:
         if len(idx) == 0:
             return 0
         n = min(int(self.config.feedback_pixels), len(idx))
-        pick = idx[self.rng.integers(0, len(idx), n)]
+        # in scanline order: neighbouring samples then read neighbouring probes and voxels (the draws stay random)
+        pick = np.sort(idx[self.rng.integers(0, len(idx), n)])
 
         def rows(a):
             return a.reshape(-1, a.shape[-1])[pick]
