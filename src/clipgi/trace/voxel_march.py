@@ -54,15 +54,6 @@ def _axis_setup(o, d, g, org, h):
 
 
 @jit
-def _contains(x, y, z, c, origins, cell_sizes, res):
-    h = cell_sizes[c]
-    gx = math.floor(x / h) - origins[c, 0]
-    gy = math.floor(y / h) - origins[c, 1]
-    gz = math.floor(z / h) - origins[c, 2]
-    return 0 <= gx < res[0] and 0 <= gy < res[1] and 0 <= gz < res[2]
-
-
-@jit
 def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, cutoff, start_cascade,
            with_radiance):
     """The walk shared by march_ray and transmittance_ray, over flat views of the (C, rx, ry, rz) arrays.
@@ -78,9 +69,7 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
     T = 1.0
     t_hit = INF
     t = 0.0
-    c = max(start_cascade, 0)
-    while c < n_casc and not _contains(ox, oy, oz, c, origins, cell_sizes, res):
-        c += 1
+    c = max(start_cascade, 0)  # the first cascade from here that holds o (the loop skips those that do not)
     while c < n_casc:
         h = cell_sizes[c]
         eps_t = SWITCH_EPS_CELLS * h if t > 0.0 else 0.0
