@@ -129,7 +129,8 @@ def trace_probes(irr, voxels, ids, n_rays, sky_map, cfg):
         if ok:
             out = np.zeros((n_rays, 5))
             march_rays(np.tile(o, (n_rays, 1)), dirs, cfg.max_distance, rad, al, vo, vh, vr,
-                       np.ascontiguousarray(sky_map, np.float32), cfg.transmittance_cutoff, start, out)
+                       np.ascontiguousarray(sky_map, np.float32), cfg.transmittance_cutoff, start,
+                       float(cfg.probe_ray_hop_cells), out)
             traced[i] = fw.T @ out[:, :3]
             vc = voxel_cascade_at(o, start, vo, vh, vr)
             near = cfg.probe_buried_voxels * vh[vc] if vc >= 0 else 0.0

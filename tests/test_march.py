@@ -35,7 +35,7 @@ def _inside(p, c, origins, h, res):
     return bool(np.all((g >= 0) & (g < res)))
 
 
-def march_ray(o, d, t_max, radiance, alpha, origins, cell_sizes, res, sky, cutoff, start_cascade):
+def march_ray(o, d, t_max, radiance, alpha, origins, cell_sizes, res, sky, cutoff, start_cascade, hop_cells=math.inf):
     """Reference: (r, g, b, T_before_sky, t_hit) with the semantics of clipgi.trace.voxel_march.march_ray."""
     o, d = np.asarray(o, float), np.asarray(d, float)
     L = decode_rgb9e5_array(radiance).astype(np.float64)
@@ -55,9 +55,14 @@ def march_ray(o, d, t_max, radiance, alpha, origins, cell_sizes, res, sky, cutof
                 tk = (k * h - o[a]) / d[a]
                 ts += tk[(tk > t) & (tk < t_exit)].tolist()
         ts = np.unique(ts)
+        t_hop = hop_cells * h if c < len(cell_sizes) - 1 else math.inf
+        t_next = t_exit  # where the walk goes on in the next cascade
         for t0, t1 in itertools.pairwise(ts):
             if t0 >= t_max:
                 return (*(C + T * sky[0, 0]), T, t_hit)
+            if t0 >= t_hop:  # level of detail: the first cell entered at or past the hop distance
+                t_next = t0
+                break
             w = np.floor((o + d * 0.5 * (t0 + t1)) / h).astype(np.int64)
             q = np.mod(w, res)
             a = alpha[c, q[0], q[1], q[2]] / 255.0
@@ -68,7 +73,7 @@ def march_ray(o, d, t_max, radiance, alpha, origins, cell_sizes, res, sky, cutof
                     t_hit = t0
                 if T < cutoff:
                     return (*C, 0.0, t_hit)
-        t = t_exit
+        t = t_next
         c += 1
         while c < len(cell_sizes) and not _inside(o + d * (t + 1e-7 * cell_sizes[min(c, len(cell_sizes) - 1)]), c,
                                                   origins, cell_sizes, res):
@@ -93,9 +98,9 @@ def random_volume(seed, density=0.15, centre=(-13.3, -2.1, 7.7)):
     return v, rng
 
 
-def reference_many(v, o, d, t_max, start=0):
+def reference_many(v, o, d, t_max, start=0, hop_cells=math.inf):
     rad, alpha, org, cs, res = v.kernel_args()
-    return np.array([march_ray(o[i], d[i], t_max, rad, alpha, org, cs, res, SKY, CUTOFF, start)
+    return np.array([march_ray(o[i], d[i], t_max, rad, alpha, org, cs, res, SKY, CUTOFF, start, hop_cells)
                      for i in range(len(o))])
 
 
@@ -121,6 +126,31 @@ def test_random_rays_match_reference_across_cascades_and_wrap():
     assert_match(got, ref)
     assert (v.clipmap.origins % v.resolution != 0).any() and (v.clipmap.origins < 0).any()
     print(f"random: {n} rays, hits {(ref[:, 3] == 0).mean():.2f}, partial {((ref[:, 3] > 0) & (ref[:, 3] < 1)).mean():.2f}")
+
+
+def test_level_of_detail_hop_matches_reference():
+    """hop_cells: the walk leaves the fine cascade at the first cell entered at or past hop_cells cells (the
+    original's 3 m hop); random sparse rays and a voxel only the fine cascade holds, beyond the hop."""
+    v, rng = random_volume(5, density=0.03)
+    lo, hi = v.clipmap.bounds(0)
+    n = 200
+    o = lo + rng.random((n, 3)) * (hi - lo)
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    for hop in (1.0, 2.5, 4.0):
+        assert_match(trace_rays(v, o, d, SKY, t_max=30.0, hop_cells=hop), reference_many(v, o, d, 30.0, 0, hop))
+    # one opaque fine voxel 3 cells ahead: hit without the hop, passed over (coarse cascade empty) with hop 2
+    v.alpha[:] = 0
+    v.radiance[:] = 0
+    h = v.clipmap.cell_sizes[0]
+    c0 = (v.clipmap.origins[0] + v.resolution // 2) * h + 0.5 * h  # a fine cell centre, deep in cascade 0
+    q = np.mod(np.floor(c0 / h).astype(np.int64) + [3, 0, 0], v.resolution)
+    v.alpha[0, q[0], q[1], q[2]] = 255
+    ray = (c0[None], np.array([[1.0, 0.0, 0.0]]))
+    assert trace_rays(v, *ray, SKY, t_max=10.0)[0, 3] == 0.0
+    assert trace_rays(v, *ray, SKY, t_max=10.0, hop_cells=2.0)[0, 3] == 1.0
+    with pytest.raises(ValueError):
+        trace_rays(v, *ray, SKY, hop_cells=0.0)
 
 
 def test_sparse_volume_rays_reach_the_coarse_cascade_and_sky():

@@ -8,6 +8,8 @@ e.g. ``GI(scene, "medium", voxel_cell_size=0.01, probe_cell_size=0.02)``.
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import asdict, dataclass, fields, replace
 
 PRESETS = ("low", "medium", "high")
@@ -44,6 +46,14 @@ class GIConfig:
     ray_budget: int = 600_000  # rays per frame across all queues (bounded per-frame cost)
     max_distance: float = 35.0  # metres (notes: maximum trace distance 35 m)
     transmittance_cutoff: float = 0.05  # stop marching below this transmittance (notes)
+    # level of detail of probe rays: a ray goes on in the next coarser voxel cascade once it is this many cells
+    # of the current one from its probe (notes: the original hops 0 -> 1 -> 2 after ~3 m and ~15 m; 12 cells
+    # of 0.25 m is its 3 m). inf (default): only where it leaves the cascade's box. Measured at 12: probe
+    # tracing 16 % faster (village medium), but a coarse voxel only partly covers a wall thinner than it, so
+    # rays hopping inside rooms leak out: the furnace test's unseen walls reach 0.908 of the analytic value, 0.946
+    # without the hop (tests/test_background_refresh.py).
+    # Shadow and visibility rays never hop.
+    probe_ray_hop_cells: float = math.inf
     probe_blend_min: float = 0.24  # notes: new = lerp(old, traced, 0.24 + 0.25 / (1 + tag))
     probe_blend_extra: float = 0.25
     # --- g-buffer feedback (seed: "constantly updated with stochastically chosen 32k g-buffer pixels")
@@ -116,7 +126,7 @@ class GIConfig:
             if len(r) != 3 or min(r) < 4 or any(x % 2 for x in r):
                 raise ValueError(f"{name} must be 3 even integers >= 4, got {getattr(self, name)}")
             object.__setattr__(self, name, r)
-        for name in ("voxel_cell_size", "probe_cell_size", "max_distance"):
+        for name in ("voxel_cell_size", "probe_cell_size", "max_distance", "probe_ray_hop_cells"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:

@@ -167,7 +167,7 @@ def rays_per_second(gi, camera, threads: int = 2, probes: int = 256, ray_count: 
     try:
         def voxel():
             march_rays(o, d, t_max, radiance, alpha, org, cs, res, sky, float(gi.config.transmittance_cutoff), 0,
-                       buf)
+                       float(gi.config.probe_ray_hop_cells), buf)
         voxel()
         tv = _best_of(voxel, repeats)
     finally:

@@ -72,7 +72,7 @@ def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_fl
 
 @pjit
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
-                        v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, nudge_alpha8, nudge_min,
+                        v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, hop_cells, nudge_alpha8, nudge_min,
                         nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
                         brightness_floor, fixed_weight, nudge, traced, origins_out, status):
     n_rays = dirs.shape[0]
@@ -100,7 +100,8 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
             for r in range(n_rays):
                 lr, lg, lb, _t, t_hit = march_ray_sky_given(ox, oy, oz, dirs[r, 0], dirs[r, 1], dirs[r, 2], t_max,
                                                             radiance, alpha, v_origins, v_cell_sizes, v_res,
-                                                            sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start)
+                                                            sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start,
+                                                            hop_cells)
                 if t_hit <= near:
                     blocked += 1
                 for f in range(FACE_COUNT):
@@ -161,7 +162,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
         faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
         trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
                             v_origins, v_cell_sizes, v_res, sky, float(cfg.max_distance),
-                            float(cfg.transmittance_cutoff), alpha_threshold8(cfg.probe_nudge_alpha),
+                            float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells), alpha_threshold8(cfg.probe_nudge_alpha),
                             float(cfg.probe_nudge_min_voxels), float(cfg.probe_nudge_max_voxels),
                             NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels),
                             float(cfg.probe_blend_min), float(cfg.probe_blend_extra),

@@ -23,6 +23,10 @@ through ``.flat``), stepped by the axis stride, with per-axis counters of the st
 the cascade's box and before the index wraps around the torus; no modulo, no 4-D index arithmetic per step.
 Village probe rays, 2 threads, same minute: 5.9 -> 7.2-7.5 Mrays/s.
 
+Level of detail (probe rays, config.probe_ray_hop_cells; notes: the original hops cascade 0 -> 1 -> 2 after
+~3 m and ~15 m): with ``hop_cells`` finite, the walk leaves cascade c (not the coarsest) at the first cell whose
+entry distance is >= hop_cells * h_c and goes on in the next coarser cascade from there, as at a box exit.
+
 t_hit is the entry distance of the voxel where T first dropped below 0.5 (inf if it never did).
 A ray starting inside an opaque voxel is blocked by it at t = 0 (the first voxel counts).
 """
@@ -55,7 +59,7 @@ def _axis_setup(o, d, g, org, h):
 
 @jit
 def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, cutoff, start_cascade,
-           with_radiance):
+           with_radiance, hop_cells):
     """The walk shared by march_ray and transmittance_ray, over flat views of the (C, rx, ry, rz) arrays.
     Returns (r, g, b, T, t_hit, absorbed)."""
     n_casc = origins.shape[0]
@@ -72,6 +76,7 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
     c = max(start_cascade, 0)  # the first cascade from here that holds o (the loop skips those that do not)
     while c < n_casc:
         h = cell_sizes[c]
+        t_hop = hop_cells * h if c < n_casc - 1 else INF  # level of detail: on to the coarser cascade here
         eps_t = SWITCH_EPS_CELLS * h if t > 0.0 else 0.0
         px = ox + dx * (t + eps_t)
         py = oy + dy * (t + eps_t)
@@ -98,9 +103,12 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
         wrap_y = ry - 1 - qy if sy > 0 else qy
         wrap_z = rz - 1 - qz if sz > 0 else qz
         step_x, step_y, step_z = sx * stride_x, sy * stride_y, sz
+        t_stop = min(t_max, t_hop)
         while True:
-            if t >= t_max:
-                return r, g, b, T, t_hit, False
+            if t >= t_stop:
+                if t >= t_max:
+                    return r, g, b, T, t_hit, False
+                break  # hop: the coarser cascade goes on from the cell that holds o + t d
             a8 = alpha_flat[idx]
             if a8 != 0:
                 if with_radiance:
@@ -153,11 +161,11 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
 
 @jit
 def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, sky_map,
-              transmittance_cutoff, start_cascade):
+              transmittance_cutoff, start_cascade, hop_cells):
     """Radiance gathered along a ray through the voxels (+ sky for the leftover transmittance).
-    Returns (r, g, b, T_before_sky, t_hit)."""
+    Returns (r, g, b, T_before_sky, t_hit). ``hop_cells``: see the module docstring (inf: no hop)."""
     r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes,
-                                         res, transmittance_cutoff, start_cascade, True)
+                                         res, transmittance_cutoff, start_cascade, True, hop_cells)
     if not absorbed and T > 0.0:
         sr, sg, sb = sky_radiance(dx, dy, dz, sky_map)
         r += T * sr
@@ -168,11 +176,12 @@ def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_size
 
 @jit
 def march_ray_sky_given(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, sky_r, sky_g,
-                        sky_b, transmittance_cutoff, start_cascade):
+                        sky_b, transmittance_cutoff, start_cascade, hop_cells):
     """march_ray with the sky radiance along d handed in (sky_r, sky_g, sky_b): for callers that trace many
-    rays along one direction set and look the sky up once per direction (atan2 + acos per ray otherwise)."""
+    rays along one direction set and look the sky up once per direction (atan2 + acos per ray otherwise).
+    ``hop_cells`` as march_ray."""
     r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes,
-                                         res, transmittance_cutoff, start_cascade, True)
+                                         res, transmittance_cutoff, start_cascade, True, hop_cells)
     if not absorbed and T > 0.0:
         r += T * sky_r
         g += T * sky_g
@@ -185,18 +194,18 @@ def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes,
                       start_cascade):
     """Shadow ray: transmittance through the voxels along o + t d, t < t_max (0 once below the cutoff)."""
     _, _, _, T, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, alpha, alpha, origins, cell_sizes, res,
-                              transmittance_cutoff, start_cascade, False)
+                              transmittance_cutoff, start_cascade, False, INF)
     return T
 
 
 @pjit
 def march_rays(ray_origins, dirs, t_max, radiance, alpha, origins, cell_sizes, res, sky_map,
-               transmittance_cutoff, start_cascade, out):
+               transmittance_cutoff, start_cascade, hop_cells, out):
     """Parallel driver: out[i] = (r, g, b, T_before_sky, t_hit) for ray i (unit directions)."""
     for i in prange(ray_origins.shape[0]):
         r, g, b, T, th = march_ray(ray_origins[i, 0], ray_origins[i, 1], ray_origins[i, 2], dirs[i, 0],
                                    dirs[i, 1], dirs[i, 2], t_max, radiance, alpha, origins, cell_sizes, res,
-                                   sky_map, transmittance_cutoff, start_cascade)
+                                   sky_map, transmittance_cutoff, start_cascade, hop_cells)
         out[i, 0] = r
         out[i, 1] = g
         out[i, 2] = b
@@ -218,6 +227,13 @@ def _check_rays(origins, dirs):
     return o, np.ascontiguousarray(d / np.linalg.norm(d, axis=1)[:, None])
 
 
+def _check_hop(hop_cells):
+    h = float(hop_cells)
+    if not h > 0:  # also rejects NaN
+        raise ValueError(f"hop_cells must be > 0 (inf: no hop), got {hop_cells}")
+    return h
+
+
 def _check_t_max(t_max):
     t = float(t_max)
     if not t > 0:  # also rejects NaN
@@ -225,10 +241,11 @@ def _check_t_max(t_max):
     return t
 
 
-def trace_rays(volume, origins, dirs, sky_map, t_max=None, start_cascade: int = 0) -> np.ndarray:
+def trace_rays(volume, origins, dirs, sky_map, t_max=None, start_cascade: int = 0,
+               hop_cells: float = math.inf) -> np.ndarray:
     """March (N,3) rays (directions are normalised) through a VoxelVolume.
     Returns (N, 5) float64: r, g, b (radiance incl. sky), transmittance before the sky, t_hit.
-    t_max defaults to config.max_distance."""
+    t_max defaults to config.max_distance; hop_cells: level of detail (module docstring; inf: none)."""
     o, d = _check_rays(origins, dirs)
     t = _check_t_max(volume.config.max_distance if t_max is None else t_max)
     sky = np.ascontiguousarray(np.asarray(sky_map, np.float32))
@@ -238,7 +255,7 @@ def trace_rays(volume, origins, dirs, sky_map, t_max=None, start_cascade: int = 
     out = np.zeros((len(o), 5), np.float64)
     if len(o):
         march_rays(o, d, t, radiance, alpha, org, cs, res, sky, float(volume.config.transmittance_cutoff),
-                   int(start_cascade), out)
+                   int(start_cascade), _check_hop(hop_cells), out)
     return out
 
 
