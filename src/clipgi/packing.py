@@ -22,6 +22,9 @@ RGB9E5_MANTISSA_BITS = 9
 RGB9E5_EXP_BIAS = 15
 RGB9E5_MAX_EXP = 31
 RGB9E5_MAX = (511.0 / 512.0) * 2.0 ** (RGB9E5_MAX_EXP - RGB9E5_EXP_BIAS)  # 65408
+# 2^(e - bias - mantissa bits) for every stored exponent e: a table read instead of a libm ldexp call in the
+# kernels' hottest decode (powers of two, so exactly the same values)
+RGB9E5_SCALE = np.array([2.0 ** (e - RGB9E5_EXP_BIAS - RGB9E5_MANTISSA_BITS) for e in range(RGB9E5_MAX_EXP + 1)])
 
 
 @jit
@@ -50,8 +53,7 @@ def encode_rgb9e5(r, g, b):
 def decode_rgb9e5(v):
     """Unpack a uint32 written by encode_rgb9e5 -> (r, g, b) float64."""
     v = np.uint32(v)
-    e = int(v >> np.uint32(27))
-    s = math.ldexp(1.0, e - RGB9E5_EXP_BIAS - RGB9E5_MANTISSA_BITS)
+    s = RGB9E5_SCALE[int(v >> np.uint32(27))]
     return (float(v & np.uint32(511)) * s, float((v >> np.uint32(9)) & np.uint32(511)) * s,
             float((v >> np.uint32(18)) & np.uint32(511)) * s)
 
