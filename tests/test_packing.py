@@ -5,9 +5,7 @@ import pytest
 
 from clipgi.packing import (
     RGB9E5_MAX,
-    decode_albedo565_array,
     decode_rgb9e5_array,
-    encode_albedo565_array,
     encode_rgb9e5_array,
 )
 
@@ -30,13 +28,3 @@ def test_rgb9e5_edge_values():
     np.testing.assert_allclose(d[4], [0, 2, 0])
     np.testing.assert_allclose(d[5], [0, 1, 0])  # NaN is stored as 0, not spread to the other channels
     assert np.all(np.isfinite(d))
-
-
-def test_albedo565():
-    a = np.random.default_rng(1).uniform(0, 1, (2000, 3))
-    d = decode_albedo565_array(encode_albedo565_array(a))
-    # step in sqrt space 1/31: |d - a| <= 2 sqrt(a) * (0.5/31) + (0.5/31)^2
-    bound = 2 * np.sqrt(a) * (0.5 / 31) + (0.5 / 31) ** 2 + 1e-6
-    assert np.all(np.abs(d - a) <= bound)
-    np.testing.assert_allclose(decode_albedo565_array(encode_albedo565_array([[0, 0, 0], [1, 1, 1]])),
-                               [[0, 0, 0], [1, 1, 1]])

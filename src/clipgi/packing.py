@@ -3,7 +3,6 @@
 - RGB9E5 (shared exponent, as GL's EXT_texture_shared_exponent): three non-negative floats in one uint32,
   9-bit mantissas with a common 5-bit exponent; relative precision 2^-9 of the largest channel, range up to
   65408. Used for lit voxel radiance and ambient-cube faces.
-- Albedo in uint16 as 5:6:5 of sqrt(albedo) (perceptual-ish: fine steps where albedo is dark).
 - Alpha / weights in uint8 (value / 255).
 
 ``encode_*`` / ``decode_*`` are scalar kernels (for use inside other kernels); the ``*_array`` functions
@@ -59,24 +58,6 @@ def decode_rgb9e5(v):
 
 
 @jit
-def encode_albedo565(r, g, b):
-    """Albedo in [0, 1]^3 -> uint16, channels stored as sqrt(a) with 5, 6, 5 bits."""
-    r = math.sqrt(min(max(r, 0.0), 1.0))
-    g = math.sqrt(min(max(g, 0.0), 1.0))
-    b = math.sqrt(min(max(b, 0.0), 1.0))
-    return np.uint16((int(r * 31.0 + 0.5) << 11) | (int(g * 63.0 + 0.5) << 5) | int(b * 31.0 + 0.5))
-
-
-@jit
-def decode_albedo565(v):
-    v = int(v)
-    r = ((v >> 11) & 31) / 31.0
-    g = ((v >> 5) & 63) / 63.0
-    b = (v & 31) / 31.0
-    return r * r, g * g, b * b
-
-
-@jit
 def encode_unorm8(x):
     return np.uint8(int(min(max(x, 0.0), 1.0) * 255.0 + 0.5))
 
@@ -118,17 +99,3 @@ def decode_rgb9e5_array(v) -> np.ndarray:
     out = np.empty((flat.shape[0], 3), np.float64)
     _decode_rgb9e5_flat(flat, out)
     return out.reshape(a.shape + (3,)).astype(np.float32)
-
-
-def encode_albedo565_array(rgb) -> np.ndarray:
-    a = np.sqrt(np.clip(np.asarray(rgb, dtype=np.float64), 0.0, 1.0))
-    r = (a[..., 0] * 31 + 0.5).astype(np.uint16)
-    g = (a[..., 1] * 63 + 0.5).astype(np.uint16)
-    b = (a[..., 2] * 31 + 0.5).astype(np.uint16)
-    return ((r << 11) | (g << 5) | b).astype(np.uint16)
-
-
-def decode_albedo565_array(v) -> np.ndarray:
-    v = np.asarray(v, dtype=np.int64)
-    c = np.stack([((v >> 11) & 31) / 31.0, ((v >> 5) & 63) / 63.0, (v & 31) / 31.0], axis=-1)
-    return (c * c).astype(np.float32)
