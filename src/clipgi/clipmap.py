@@ -128,7 +128,11 @@ class Clipmap:
 # -- kernel-side addressing (inner functions on scalars) --------------------------------------------
 @jit
 def wrap(i, n):
-    """i mod n for possibly negative integers (storage index of a world cell along one axis)."""
+    """i mod n for possibly negative integers (storage index of a world cell along one axis). A power-of-two n
+    (every preset's resolution) takes a mask: two's complement makes i & (n - 1) the non-negative residue,
+    without the integer division that % costs (tens of cycles, several times per sample and ray)."""
+    if n & (n - 1) == 0:
+        return i & (n - 1)
     r = i % n
     return r + n if r < 0 else r
 

@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from .._jit import jit, pjit, prange
+from ..clipmap import wrap
 from ..packing import decode_rgb9e5
 from ..validation import check_points_directions
 from .sky import sky_radiance
@@ -92,9 +93,9 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
         sz, tnz, tdz = _axis_setup(oz, dz, iz, origins[c, 2], h)
         # storage index = (origin + i) mod res, kept as one flat index; per axis the steps left before the
         # walk leaves the cascade's box (left_*) and before the storage index wraps around (wrap_*)
-        qx = (origins[c, 0] + ix) % rx
-        qy = (origins[c, 1] + iy) % ry
-        qz = (origins[c, 2] + iz) % rz
+        qx = wrap(origins[c, 0] + ix, rx)
+        qy = wrap(origins[c, 1] + iy, ry)
+        qz = wrap(origins[c, 2] + iz, rz)
         idx = c * cascade_size + qx * stride_x + qy * stride_y + qz
         left_x = rx - 1 - ix if sx > 0 else ix
         left_y = ry - 1 - iy if sy > 0 else iy
