@@ -13,7 +13,7 @@ from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_STEP_VOXELS, alpha_threshold8
 from clipgi.probes.volume import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID, IrradianceVolume
 from clipgi.trace.directions import face_weights, ray_directions
-from clipgi.trace.voxel_march import march_rays
+from clipgi.trace.voxel_march import march_rays, occupied_bounds
 
 SMALL = {"probe_resolution": (8, 4, 8), "probe_cascades": 2, "voxel_resolution": (16, 8, 16), "voxel_cascades": 3}
 
@@ -128,7 +128,7 @@ def trace_probes(irr, voxels, ids, n_rays, sky_map, cfg):
         buried = not ok
         if ok:
             out = np.zeros((n_rays, 5))
-            march_rays(np.tile(o, (n_rays, 1)), dirs, cfg.max_distance, rad, al, vo, vh, vr,
+            march_rays(np.tile(o, (n_rays, 1)), dirs, cfg.max_distance, rad, al, occupied_bounds(al, vo, vr), vo, vh, vr,
                        np.ascontiguousarray(sky_map, np.float32), cfg.transmittance_cutoff, start,
                        float(cfg.probe_ray_hop_cells), out)
             traced[i] = fw.T @ out[:, :3]

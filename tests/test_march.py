@@ -153,6 +153,48 @@ def test_level_of_detail_hop_matches_reference():
         trace_rays(v, *ray, SKY, hop_cells=0.0)
 
 
+def occupied_bounds(alpha, origins, res):
+    """Reference of voxel_march.occupied_bounds: world-cell bounds of the alpha > 0 voxels per cascade."""
+    out = np.zeros((alpha.shape[0], 6), np.int64)
+    for c in range(alpha.shape[0]):
+        w = [origins[c, a] + np.arange(res[a]) for a in range(3)]
+        occ = alpha[c][np.ix_(*[np.mod(w[a], res[a]) for a in range(3)])] > 0  # in world order
+        if not occ.any():
+            out[c] = np.concatenate([origins[c] + res, origins[c] - 1])
+            continue
+        idx = np.argwhere(occ)
+        out[c] = np.concatenate([origins[c] + idx.min(0), origins[c] + idx.max(0)])
+    return out
+
+
+def test_occupied_bounds_match_reference_and_rays_past_them_skip_to_the_next_cascade():
+    """The marcher leaves a cascade once a ray is past its occupied bounds for good: same results as the
+    plain walk (the NumPy reference knows nothing of the bounds) on clusters of voxels, wrapped storage and
+    an empty cascade."""
+    from clipgi.trace.voxel_march import occupied_bounds as kernel_occupied_bounds
+
+    for seed in range(3):
+        v, rng = random_volume(10 + seed, density=0.0)
+        org, res = v.clipmap.origins, v.resolution
+        for c in range(v.cascades if seed < 2 else 1):  # seed 2: the coarse cascade stays empty
+            lo = rng.integers(0, res - 3)
+            size = rng.integers(1, 4, 3)
+            w = org[c] + lo + np.stack(np.meshgrid(*[np.arange(k) for k in size], indexing="ij"), -1).reshape(-1, 3)
+            q = np.mod(w, res)
+            v.alpha[c, q[:, 0], q[:, 1], q[:, 2]] = rng.integers(100, 256, len(q))
+            v.radiance[c, q[:, 0], q[:, 1], q[:, 2]] = encode_rgb9e5_array(rng.random((len(q), 3)))
+        np.testing.assert_array_equal(kernel_occupied_bounds(v.alpha, org, res), occupied_bounds(v.alpha, org, res))
+        b_lo, b_hi = v.clipmap.bounds(0)
+        n = 300
+        o = b_lo + rng.random((n, 3)) * (b_hi - b_lo)
+        d = rng.normal(size=(n, 3))
+        d[: n // 10, 1:] = 0.0  # axis-aligned rays: past the bounds on one axis, never inside on the others
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        ref = reference_many(v, o, d, 30.0)
+        assert_match(trace_rays(v, o, d, SKY, t_max=30.0), ref)
+        assert (ref[:, 3] < 1).sum() > 5  # some rays do hit the clusters
+
+
 def test_sparse_volume_rays_reach_the_coarse_cascade_and_sky():
     v, rng = random_volume(2, density=0.01)
     lo, hi = v.clipmap.bounds(0)

@@ -411,10 +411,13 @@ class GI:
         gives the rays of each probe of a chunk (0: left empty). Returns the rays traced."""
         from .probes import WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST
         from .probes.update import trace_probes
+        from .trace.voxel_march import occupied_bounds
 
         w = self.probes.weight
         w[:] = WEIGHT_EMPTY
         total = 0
+        _, alpha, v_origins, _, v_res = self.voxels.kernel_args()
+        occupied = occupied_bounds(alpha, v_origins, v_res)
         shape = w.shape
         for c in reversed(range(shape[0])):
             ids = np.stack(np.unravel_index(np.arange(int(np.prod(shape[1:]))), shape[1:]), axis=1)
@@ -424,7 +427,7 @@ class GI:
                 rays = rays_of(part)
                 for n in np.unique(rays[rays > 0]):
                     out = trace_probes(self.probes, self.voxels, part[rays == n], int(n), self._sky_map,
-                                       self.config, fixed_weight=WEIGHT_FIRST_RAYCAST)
+                                       self.config, fixed_weight=WEIGHT_FIRST_RAYCAST, occupied=occupied)
                     total += out["rays"]
         return total
 

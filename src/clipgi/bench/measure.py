@@ -150,7 +150,7 @@ def rays_per_second(gi, camera, threads: int = 2, probes: int = 256, ray_count: 
     ``run`` uses one core and releases the GIL). Best of ``repeats`` after a warm-up."""
     import numba
 
-    from ..trace.voxel_march import march_rays
+    from ..trace.voxel_march import march_rays, occupied_bounds
     from ..voxels.geometry import SceneGeometry
 
     o, d = probe_rays(gi, camera, probes, ray_count)
@@ -166,8 +166,9 @@ def rays_per_second(gi, camera, threads: int = 2, probes: int = 256, ray_count: 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     try:
         def voxel():
-            march_rays(o, d, t_max, radiance, alpha, org, cs, res, sky, float(gi.config.transmittance_cutoff), 0,
-                       float(gi.config.probe_ray_hop_cells), buf)
+            occupied = occupied_bounds(alpha, org, res)  # as trace_probes does, once per call: timed too
+            march_rays(o, d, t_max, radiance, alpha, occupied, org, cs, res, sky,
+                       float(gi.config.transmittance_cutoff), 0, float(gi.config.probe_ray_hop_cells), buf)
         voxel()
         tv = _best_of(voxel, repeats)
     finally:

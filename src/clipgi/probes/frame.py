@@ -16,6 +16,8 @@ import time
 import numpy as np
 
 from ..trace.directions import random_rotation
+from ..trace.voxel_march import occupied_bounds
+from .addressing import voxel_kernel_args
 from .selection import QUEUE_NAMES, select_probes
 from .update import STATUS_BURIED, trace_probes
 
@@ -30,11 +32,13 @@ def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, 
     ms = {"select": (time.perf_counter() - t0) * 1e3}
     rotation = random_rotation(rng) if config.probe_ray_rotation else None
     rays, buried, probes = 0, 0, {}
+    _, alpha, v_origins, _, v_res = voxel_kernel_args(voxels)
+    occupied = occupied_bounds(alpha, v_origins, v_res)  # the voxels do not change while the queues trace
     for name, ids, n_rays in zip(QUEUE_NAMES, sel.queues, sel.rays):
         t = time.perf_counter()
         probes[name] = len(ids)
         if len(ids):
-            out = trace_probes(irr_volume, voxels, ids, n_rays, sky_map, config, rotation)
+            out = trace_probes(irr_volume, voxels, ids, n_rays, sky_map, config, rotation, occupied=occupied)
             rays += out["rays"]
             buried += int(np.count_nonzero(out["status"] == STATUS_BURIED))
         ms["trace_" + name] = (time.perf_counter() - t) * 1e3

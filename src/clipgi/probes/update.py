@@ -34,7 +34,7 @@ from .._jit import jit, pjit, prange
 from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..trace.directions import face_weights, ray_directions
 from ..trace.sky import sky_radiance
-from ..trace.voxel_march import march_ray_sky_given
+from ..trace.voxel_march import march_ray_sky_given, occupied_bounds
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
 from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
@@ -72,7 +72,7 @@ def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_fl
 
 @pjit
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
-                        v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, hop_cells, nudge_alpha8, nudge_min,
+                        occupied, v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, hop_cells, nudge_alpha8, nudge_min,
                         nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
                         brightness_floor, fixed_weight, nudge, traced, origins_out, status):
     n_rays = dirs.shape[0]
@@ -99,7 +99,8 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
             blocked = 0
             for r in range(n_rays):
                 lr, lg, lb, _t, t_hit = march_ray_sky_given(ox, oy, oz, dirs[r, 0], dirs[r, 1], dirs[r, 2], t_max,
-                                                            radiance, alpha, v_origins, v_cell_sizes, v_res,
+                                                            radiance, alpha, occupied, v_origins, v_cell_sizes,
+                                                            v_res,
                                                             sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start,
                                                             hop_cells)
                 if t_hit <= near:
@@ -123,13 +124,14 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
 
 
 def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rotation=None,
-                 fixed_weight: int | None = None) -> dict:
+                 fixed_weight: int | None = None, occupied=None) -> dict:
     """Trace probes ``ids`` ((N, 4) storage indices of IrradianceVolume ``volume``) with ``ray_count`` rays
     through ``voxels`` (VoxelVolume or its 5 arrays) and blend into ``volume`` in place.
 
     sky_map: the world-frame lat-long radiance map (clipgi.trace.sky.sky_arrays); rotation: optional 3x3
     rotation of the whole direction set (config.probe_ray_rotation); fixed_weight: store this weight state
-    instead of the blend rule's (e.g. WEIGHT_FIRST_RAYCAST). Returns {"traced": (N, 6, 3) float64 face
+    instead of the blend rule's (e.g. WEIGHT_FIRST_RAYCAST); occupied: the voxels' current
+    clipgi.trace.voxel_march.occupied_bounds, when the caller has them (computed here otherwise). Returns {"traced": (N, 6, 3) float64 face
     irradiances of this trace, "origins": (N, 3) nudged ray origins, "status": (N,) int8 STATUS_*,
     "rays": N * ray_count}."""
     cfg = volume.config if config is None else config
@@ -161,7 +163,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     if len(ids):
         faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
         trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
-                            v_origins, v_cell_sizes, v_res, sky, float(cfg.max_distance),
+                            occupied_bounds(alpha, v_origins, v_res) if occupied is None else occupied, v_origins, v_cell_sizes, v_res, sky, float(cfg.max_distance),
                             float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells), alpha_threshold8(cfg.probe_nudge_alpha),
                             float(cfg.probe_nudge_min_voxels), float(cfg.probe_nudge_max_voxels),
                             NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels),

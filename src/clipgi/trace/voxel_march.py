@@ -23,6 +23,13 @@ through ``.flat``), stepped by the axis stride, with per-axis counters of the st
 the cascade's box and before the index wraps around the torus; no modulo, no 4-D index arithmetic per step.
 Village probe rays, 2 threads, same minute: 5.9 -> 7.2-7.5 Mrays/s.
 
+Occupied bounds (probe rays, clipgi.trace.voxel_march.occupied_bounds): per cascade the world-cell box of the
+voxels that hold alpha. Once a ray is past it along an axis in its direction of travel (or, not moving along an
+axis, outside it there) nothing more in that cascade can be hit: the walk goes straight to the cascade's box
+exit and on in the next cascade, as the plain walk would (same results). Open sky above a village, or a room
+inside cascades much larger than it: village probe rays +14 %, Godot living room 2x (6.4 -> 12.9 Mrays/s);
+finding the bounds costs ~0.5-1.2 ms a call, once per frame.
+
 Level of detail (probe rays, config.probe_ray_hop_cells; notes: the original hops cascade 0 -> 1 -> 2 after
 ~3 m and ~15 m): with ``hop_cells`` finite, the walk leaves cascade c (not the coarsest) at the first cell whose
 entry distance is >= hop_cells * h_c and goes on in the next coarser cascade from there, as at a box exit.
@@ -46,6 +53,8 @@ from .sky import sky_radiance
 HIT_TRANSMITTANCE = 0.5  # t_hit: where T first drops below this
 SWITCH_EPS_CELLS = 1e-7  # cascade switch: locate the exit point this far (in cells) past the boundary
 INF = math.inf
+OCCUPIED_ALL = 1 << 40  # _steps_in_occupied: no bound along an axis the ray does not move on
+NO_OCCUPIED_BOUNDS = np.zeros((1, 6), np.int64)  # for walks without occupied bounds (use_occupied False)
 
 
 @jit
@@ -59,8 +68,32 @@ def _axis_setup(o, d, g, org, h):
 
 
 @jit
-def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, cutoff, start_cascade,
-           with_radiance, hop_cells):
+def _steps_in_occupied(s, i, lo, hi):
+    """Steps along one axis (step s, cascade index i) the walk can take before it is past the occupied
+    bounds [lo, hi] for good; negative when it already is (s = 0: when i is outside them)."""
+    if s > 0:
+        return hi - i
+    if s < 0:
+        return i - lo
+    return OCCUPIED_ALL if lo <= i <= hi else -1
+
+
+@jit
+def _box_exit(ox, oy, oz, dx, dy, dz, t, c, origins, h, res):
+    """Distance where o + t' d leaves cascade c's box (>= t)."""
+    t_exit = INF
+    if dx != 0.0:
+        t_exit = min(t_exit, ((origins[c, 0] + (res[0] if dx > 0.0 else 0)) * h - ox) / dx)
+    if dy != 0.0:
+        t_exit = min(t_exit, ((origins[c, 1] + (res[1] if dy > 0.0 else 0)) * h - oy) / dy)
+    if dz != 0.0:
+        t_exit = min(t_exit, ((origins[c, 2] + (res[2] if dz > 0.0 else 0)) * h - oz) / dz)
+    return max(t_exit, t)
+
+
+@jit
+def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupied, origins, cell_sizes, res,
+           cutoff, start_cascade, with_radiance, hop_cells):
     """The walk shared by march_ray and transmittance_ray, over flat views of the (C, rx, ry, rz) arrays.
     Returns (r, g, b, T, t_hit, absorbed)."""
     n_casc = origins.shape[0]
@@ -104,6 +137,18 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
         wrap_y = ry - 1 - qy if sy > 0 else qy
         wrap_z = rz - 1 - qz if sz > 0 else qz
         step_x, step_y, step_z = sx * stride_x, sy * stride_y, sz
+        # occupied bounds: once past them along an axis, the rest of this cascade is empty (no hop only)
+        cut_x = cut_y = cut_z = False
+        if use_occupied and t_hop == INF:
+            ex = _steps_in_occupied(sx, ix, occupied[c, 0] - origins[c, 0], occupied[c, 3] - origins[c, 0])
+            ey = _steps_in_occupied(sy, iy, occupied[c, 1] - origins[c, 1], occupied[c, 4] - origins[c, 1])
+            ez = _steps_in_occupied(sz, iz, occupied[c, 2] - origins[c, 2], occupied[c, 5] - origins[c, 2])
+            if ex < 0 or ey < 0 or ez < 0:  # never (again) inside them: straight to the box exit
+                t = _box_exit(ox, oy, oz, dx, dy, dz, t, c, origins, h, res)
+                c += 1
+                continue
+            cut_x, cut_y, cut_z = ex < left_x, ey < left_y, ez < left_z
+            left_x, left_y, left_z = min(left_x, ex), min(left_y, ey), min(left_z, ez)
         t_stop = min(t_max, t_hop)
         while True:
             if t >= t_stop:
@@ -128,6 +173,8 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
                 tnx += tdx
                 left_x -= 1
                 if left_x < 0:
+                    if cut_x:
+                        t = _box_exit(ox, oy, oz, dx, dy, dz, t, c, origins, h, res)
                     break
                 idx += step_x
                 wrap_x -= 1
@@ -139,6 +186,8 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
                 tny += tdy
                 left_y -= 1
                 if left_y < 0:
+                    if cut_y:
+                        t = _box_exit(ox, oy, oz, dx, dy, dz, t, c, origins, h, res)
                     break
                 idx += step_y
                 wrap_y -= 1
@@ -150,6 +199,8 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
                 tnz += tdz
                 left_z -= 1
                 if left_z < 0:
+                    if cut_z:
+                        t = _box_exit(ox, oy, oz, dx, dy, dz, t, c, origins, h, res)
                     break
                 idx += step_z
                 wrap_z -= 1
@@ -161,12 +212,12 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, 
 
 
 @jit
-def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, sky_map,
+def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, origins, cell_sizes, res, sky_map,
               transmittance_cutoff, start_cascade, hop_cells):
     """Radiance gathered along a ray through the voxels (+ sky for the leftover transmittance).
     Returns (r, g, b, T_before_sky, t_hit). ``hop_cells``: see the module docstring (inf: no hop)."""
-    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes,
-                                         res, transmittance_cutoff, start_cascade, True, hop_cells)
+    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, True, occupied, origins,
+                                         cell_sizes, res, transmittance_cutoff, start_cascade, True, hop_cells)
     if not absorbed and T > 0.0:
         sr, sg, sb = sky_radiance(dx, dy, dz, sky_map)
         r += T * sr
@@ -176,13 +227,13 @@ def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_size
 
 
 @jit
-def march_ray_sky_given(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes, res, sky_r, sky_g,
-                        sky_b, transmittance_cutoff, start_cascade, hop_cells):
+def march_ray_sky_given(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, origins, cell_sizes, res, sky_r,
+                        sky_g, sky_b, transmittance_cutoff, start_cascade, hop_cells):
     """march_ray with the sky radiance along d handed in (sky_r, sky_g, sky_b): for callers that trace many
     rays along one direction set and look the sky up once per direction (atan2 + acos per ray otherwise).
     ``hop_cells`` as march_ray."""
-    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins, cell_sizes,
-                                         res, transmittance_cutoff, start_cascade, True, hop_cells)
+    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, True, occupied, origins,
+                                         cell_sizes, res, transmittance_cutoff, start_cascade, True, hop_cells)
     if not absorbed and T > 0.0:
         r += T * sky_r
         g += T * sky_g
@@ -194,19 +245,94 @@ def march_ray_sky_given(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, origins,
 def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes, res, transmittance_cutoff,
                       start_cascade):
     """Shadow ray: transmittance through the voxels along o + t d, t < t_max (0 once below the cutoff)."""
-    _, _, _, T, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, alpha, alpha, origins, cell_sizes, res,
-                              transmittance_cutoff, start_cascade, False, INF)
+    _, _, _, T, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, alpha, alpha, False, NO_OCCUPIED_BOUNDS, origins,
+                              cell_sizes, res, transmittance_cutoff, start_cascade, False, INF)
     return T
 
 
+@jit
+def _yz_slab_occupied(alpha, c, qx):
+    """Does storage slab x = qx of cascade c hold any alpha (contiguous in memory)?"""
+    for y in range(alpha.shape[2]):
+        for z in range(alpha.shape[3]):
+            if alpha[c, qx, y, z] != 0:
+                return True
+    return False
+
+
+@jit
+def _xz_slab_occupied(alpha, c, qy, x0, nx, res):
+    """Does storage slab y = qy of cascade c hold any alpha within world x cells x0 .. x0 + nx - 1?"""
+    for k in range(nx):
+        qx = wrap(x0 + k, res[0])
+        for z in range(alpha.shape[3]):
+            if alpha[c, qx, qy, z] != 0:
+                return True
+    return False
+
+
 @pjit
-def march_rays(ray_origins, dirs, t_max, radiance, alpha, origins, cell_sizes, res, sky_map,
+def occupied_bounds_kernel(alpha, origins, res, out):
+    """Per cascade: x bounds from x slabs, y bounds from y slabs within them, z bounds from the z rows within
+    both (every read streams along z, the storage's contiguous axis)."""
+    for c in prange(alpha.shape[0]):
+        ox, oy, oz = origins[c, 0], origins[c, 1], origins[c, 2]
+        rx, ry, rz = res[0], res[1], res[2]
+        # empty cascade: lo > hi on every axis
+        out[c, 0], out[c, 1], out[c, 2] = ox + rx, oy + ry, oz + rz
+        out[c, 3], out[c, 4], out[c, 5] = ox - 1, oy - 1, oz - 1
+        x_lo = ox
+        while x_lo < ox + rx and not _yz_slab_occupied(alpha, c, wrap(x_lo, rx)):
+            x_lo += 1
+        if x_lo == ox + rx:
+            continue
+        x_hi = ox + rx - 1
+        while not _yz_slab_occupied(alpha, c, wrap(x_hi, rx)):
+            x_hi -= 1
+        nx = x_hi - x_lo + 1
+        y_lo = oy
+        while not _xz_slab_occupied(alpha, c, wrap(y_lo, ry), x_lo, nx, res):
+            y_lo += 1
+        y_hi = oy + ry - 1
+        while not _xz_slab_occupied(alpha, c, wrap(y_hi, ry), x_lo, nx, res):
+            y_hi -= 1
+        k_lo, k_hi = rz, -1  # z offsets from the box's start of the first / last alpha over the rows
+        shift = wrap(oz, rz)  # storage z of the box's first z cell
+        for x in range(x_lo, x_hi + 1):
+            qx = wrap(x, rx)
+            for y in range(y_lo, y_hi + 1):
+                qy = wrap(y, ry)
+                for qz in range(rz):  # storage order (contiguous); the offset k is (qz - shift) mod rz
+                    if alpha[c, qx, qy, qz] != 0:
+                        k = qz - shift if qz >= shift else qz - shift + rz
+                        k_lo, k_hi = min(k_lo, k), max(k_hi, k)
+                if k_lo == 0 and k_hi == rz - 1:
+                    break  # already the whole box
+            if k_lo == 0 and k_hi == rz - 1:
+                break
+        z_lo, z_hi = oz + k_lo, oz + k_hi
+        out[c, 0], out[c, 1], out[c, 2] = x_lo, y_lo, z_lo
+        out[c, 3], out[c, 4], out[c, 5] = x_hi, y_hi, z_hi
+
+
+def occupied_bounds(alpha, origins, res) -> np.ndarray:
+    """(C, 6) int64 world-cell bounds (lo x, y, z, hi x, y, z; inclusive) of the voxels holding alpha in each
+    cascade (lo > hi: none). The marcher leaves a cascade at once where a ray is past them for good, so
+    they must be taken from the alpha the rays will read."""
+    out = np.zeros((alpha.shape[0], 6), np.int64)
+    occupied_bounds_kernel(np.ascontiguousarray(alpha), np.ascontiguousarray(origins, np.int64),
+                           np.ascontiguousarray(res, np.int64), out)
+    return out
+
+
+@pjit
+def march_rays(ray_origins, dirs, t_max, radiance, alpha, occupied, origins, cell_sizes, res, sky_map,
                transmittance_cutoff, start_cascade, hop_cells, out):
     """Parallel driver: out[i] = (r, g, b, T_before_sky, t_hit) for ray i (unit directions)."""
     for i in prange(ray_origins.shape[0]):
         r, g, b, T, th = march_ray(ray_origins[i, 0], ray_origins[i, 1], ray_origins[i, 2], dirs[i, 0],
-                                   dirs[i, 1], dirs[i, 2], t_max, radiance, alpha, origins, cell_sizes, res,
-                                   sky_map, transmittance_cutoff, start_cascade, hop_cells)
+                                   dirs[i, 1], dirs[i, 2], t_max, radiance, alpha, occupied, origins, cell_sizes,
+                                   res, sky_map, transmittance_cutoff, start_cascade, hop_cells)
         out[i, 0] = r
         out[i, 1] = g
         out[i, 2] = b
@@ -255,8 +381,8 @@ def trace_rays(volume, origins, dirs, sky_map, t_max=None, start_cascade: int = 
     radiance, alpha, org, cs, res = volume.kernel_args()
     out = np.zeros((len(o), 5), np.float64)
     if len(o):
-        march_rays(o, d, t, radiance, alpha, org, cs, res, sky, float(volume.config.transmittance_cutoff),
-                   int(start_cascade), _check_hop(hop_cells), out)
+        march_rays(o, d, t, radiance, alpha, occupied_bounds(alpha, org, res), org, cs, res, sky,
+                   float(volume.config.transmittance_cutoff), int(start_cascade), _check_hop(hop_cells), out)
     return out
 
 
