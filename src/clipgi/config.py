@@ -50,8 +50,8 @@ class GIConfig:
     # of the current one from its probe (notes: the original hops 0 -> 1 -> 2 after ~3 m and ~15 m; 12 cells
     # of 0.25 m is its 3 m). inf (default): only where it leaves the cascade's box. Measured at 12: probe
     # tracing 16 % faster (village medium), but a coarse voxel only partly covers a wall thinner than it, so
-    # rays hopping inside rooms leak out: the furnace test's unseen walls reach 0.908 of the analytic value, 0.946
-    # without the hop (tests/test_background_refresh.py).
+    # rays hopping inside rooms leak out: the furnace test's unseen walls reach 0.908 of the analytic value,
+    # 0.946 without the hop (tests/test_background_refresh.py).
     # Shadow and visibility rays never hop.
     probe_ray_hop_cells: float = math.inf
     probe_blend_min: float = 0.24  # notes: new = lerp(old, traced, 0.24 + 0.25 / (1 + tag))

@@ -72,8 +72,8 @@ def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_fl
 
 @pjit
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
-                        occupied, v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, hop_cells, nudge_alpha8, nudge_min,
-                        nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
+                        occupied, v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, hop_cells, nudge_alpha8,
+                        nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
                         brightness_floor, fixed_weight, nudge, traced, origins_out, status):
     n_rays = dirs.shape[0]
     n_vc = v_origins.shape[0]
@@ -131,8 +131,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     sky_map: the world-frame lat-long radiance map (clipgi.trace.sky.sky_arrays); rotation: optional 3x3
     rotation of the whole direction set (config.probe_ray_rotation); fixed_weight: store this weight state
     instead of the blend rule's (e.g. WEIGHT_FIRST_RAYCAST); occupied: the voxels' current
-    clipgi.trace.voxel_march.occupied_bounds, when the caller has them (computed here otherwise). Returns {"traced": (N, 6, 3) float64 face
-    irradiances of this trace, "origins": (N, 3) nudged ray origins, "status": (N,) int8 STATUS_*,
+    clipgi.trace.voxel_march.occupied_bounds, when the caller has them (computed here otherwise).
+    Returns {"traced": (N, 6, 3) float64 face irradiances of this trace, "origins": (N, 3) nudged ray origins, "status": (N,) int8 STATUS_*,
     "rays": N * ray_count}."""
     cfg = volume.config if config is None else config
     ids = check_probe_ids(ids, volume)
@@ -162,9 +162,12 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
             raise ValueError("probe ids must not repeat (each probe is blended once per call)")
     if len(ids):
         faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
-        trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
-                            occupied_bounds(alpha, v_origins, v_res) if occupied is None else occupied, v_origins, v_cell_sizes, v_res, sky, float(cfg.max_distance),
-                            float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells), alpha_threshold8(cfg.probe_nudge_alpha),
+        if occupied is None:
+            occupied = occupied_bounds(alpha, v_origins, v_res)
+        trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha, occupied,
+                            v_origins, v_cell_sizes, v_res, sky, float(cfg.max_distance),
+                            float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells),
+                            alpha_threshold8(cfg.probe_nudge_alpha),
                             float(cfg.probe_nudge_min_voxels), float(cfg.probe_nudge_max_voxels),
                             NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels),
                             float(cfg.probe_blend_min), float(cfg.probe_blend_extra),
