@@ -28,7 +28,9 @@ voxels that hold alpha. Once a ray is past it along an axis in its direction of 
 axis, outside it there) nothing more in that cascade can be hit: the walk goes straight to the cascade's box
 exit and on in the next cascade, as the plain walk would (same results). Open sky above a village, or a room
 inside cascades much larger than it: village probe rays +14 %, Godot living room 2x (6.4 -> 12.9 Mrays/s);
-finding the bounds costs ~0.5-1.2 ms a call, once per frame.
+finding the bounds costs ~0.5-1.2 ms a call, once per frame. Not used in a cascade the ray may hop out of
+(below): the hop's switch point differs from the box exit. Shadow and visibility rays (transmittance_ray) do
+not use them.
 
 Level of detail (probe rays, config.probe_ray_hop_cells; notes: the original hops cascade 0 -> 1 -> 2 after
 ~3 m and ~15 m): with ``hop_cells`` finite, the walk leaves cascade c (not the coarsest) at the first cell whose
