@@ -98,6 +98,14 @@ def random_volume(seed, density=0.15, centre=(-13.3, -2.1, 7.7)):
     return v, rng
 
 
+def random_rays(v, rng, n):
+    """n rays from uniform points of cascade 0's box along uniform unit directions."""
+    lo, hi = v.clipmap.bounds(0)
+    o = lo + rng.random((n, 3)) * (hi - lo)
+    d = rng.normal(size=(n, 3))
+    return o, d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
 def reference_many(v, o, d, t_max, start=0, hop_cells=math.inf):
     rad, alpha, org, cs, res = v.kernel_args()
     return np.array([march_ray(o[i], d[i], t_max, rad, alpha, org, cs, res, SKY, CUTOFF, start, hop_cells)
@@ -115,11 +123,8 @@ def assert_match(got, ref):
 # -- tests ----------------------------------------------------------------------------------------
 def test_random_rays_match_reference_across_cascades_and_wrap():
     v, rng = random_volume(1)
-    lo, hi = v.clipmap.bounds(0)
     n = 300
-    o = lo + rng.random((n, 3)) * (hi - lo)
-    d = rng.normal(size=(n, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o, d = random_rays(v, rng, n)
     t_max = 30.0
     got = trace_rays(v, o, d, SKY, t_max=t_max)
     ref = reference_many(v, o, d, t_max)
@@ -132,11 +137,7 @@ def test_level_of_detail_hop_matches_reference():
     """hop_cells: the walk leaves the fine cascade at the first cell entered at or past hop_cells cells (the
     original's 3 m hop); random sparse rays and a voxel only the fine cascade holds, beyond the hop."""
     v, rng = random_volume(5, density=0.03)
-    lo, hi = v.clipmap.bounds(0)
-    n = 200
-    o = lo + rng.random((n, 3)) * (hi - lo)
-    d = rng.normal(size=(n, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o, d = random_rays(v, rng, 200)
     for hop in (1.0, 2.5, 4.0):
         assert_match(trace_rays(v, o, d, SKY, t_max=30.0, hop_cells=hop), reference_many(v, o, d, 30.0, 0, hop))
     # one opaque fine voxel 3 cells ahead: hit without the hop, passed over (coarse cascade empty) with hop 2
@@ -184,10 +185,8 @@ def test_occupied_bounds_match_reference_and_rays_past_them_skip_to_the_next_cas
             v.alpha[c, q[:, 0], q[:, 1], q[:, 2]] = rng.integers(100, 256, len(q))
             v.radiance[c, q[:, 0], q[:, 1], q[:, 2]] = encode_rgb9e5_array(rng.random((len(q), 3)))
         np.testing.assert_array_equal(kernel_occupied_bounds(v.alpha, org, res), occupied_bounds(v.alpha, org, res))
-        b_lo, b_hi = v.clipmap.bounds(0)
         n = 300
-        o = b_lo + rng.random((n, 3)) * (b_hi - b_lo)
-        d = rng.normal(size=(n, 3))
+        o, d = random_rays(v, rng, n)
         d[: n // 10, 1:] = 0.0  # axis-aligned rays: past the bounds on one axis, never inside on the others
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         ref = reference_many(v, o, d, 30.0)
@@ -197,11 +196,7 @@ def test_occupied_bounds_match_reference_and_rays_past_them_skip_to_the_next_cas
 
 def test_sparse_volume_rays_reach_the_coarse_cascade_and_sky():
     v, rng = random_volume(2, density=0.01)
-    lo, hi = v.clipmap.bounds(0)
-    n = 200
-    o = lo + rng.random((n, 3)) * (hi - lo)
-    d = rng.normal(size=(n, 3))
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o, d = random_rays(v, rng, 200)
     got = trace_rays(v, o, d, SKY, t_max=100.0)
     ref = reference_many(v, o, d, 100.0)
     assert_match(got, ref)
