@@ -194,6 +194,20 @@ def test_occupied_bounds_match_reference_and_rays_past_them_skip_to_the_next_cas
         assert (ref[:, 3] < 1).sum() > 5  # some rays do hit the clusters
 
 
+def test_occupied_bounds_on_rows_not_a_multiple_of_eight_and_sparse_random_storage():
+    """The kernel reads rows 8 voxels at a time where rz allows it and one at a time otherwise: both equal the
+    reference, for random origins (wrapped storage), sparse and empty cascades."""
+    from clipgi.trace.voxel_march import occupied_bounds as kernel_occupied_bounds
+
+    rng = np.random.default_rng(7)
+    for res in (np.array([5, 6, 7]), np.array([8, 4, 16])):
+        for density in (0.0, 0.002, 0.05):
+            alpha = (rng.random((3, *res)) < density).astype(np.uint8) * rng.integers(1, 256, (3, *res)).astype(np.uint8)
+            origins = rng.integers(-50, 50, (3, 3))
+            np.testing.assert_array_equal(kernel_occupied_bounds(alpha, origins, res),
+                                          occupied_bounds(alpha, origins, res))
+
+
 def test_sparse_volume_rays_reach_the_coarse_cascade_and_sky():
     v, rng = random_volume(2, density=0.01)
     o, d = random_rays(v, rng, 200)

@@ -215,12 +215,15 @@ class GI:
 
         t = time.perf_counter()
         from .probes.frame import update_probes
+        from .trace.voxel_march import occupied_bounds
 
+        _, alpha, v_origins, _, v_res = self.voxels.kernel_args()
+        occupied = occupied_bounds(alpha, v_origins, v_res)  # the voxels stay as they are until the next frame
         out = update_probes(self.probes, self.voxels, camera, gbuffer.depth, self._sky_map, self._sky_cube,
-                            self.config, self.rng, self._selection)
+                            self.config, self.rng, self._selection, occupied)
         st.probes = out["probes"]
         st.rays += out["rays"]
-        st.probes["background"] = self._background_probes()
+        st.probes["background"] = self._background_probes(occupied)
         st.rays += st.probes["background"] * self.config.rays_initial
         st.ms["irradiance_update"] = (time.perf_counter() - t) * 1e3
 
@@ -281,9 +284,10 @@ class GI:
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(s.cell_count for s in v_slabs)
 
-    def _background_probes(self) -> int:
+    def _background_probes(self, occupied) -> int:
         """Trace config.background_probes_per_frame probes of the finest cascade that hold geometry (in view
-        or not), round-robin through a list of them rebuilt once per pass, with rays_initial rays."""
+        or not), round-robin through a list of them rebuilt once per pass, with rays_initial rays
+        (``occupied``: the voxels' occupied_bounds)."""
         from .probes import WEIGHT_BURIED, WEIGHT_EMPTY
         from .probes.intersect import probes_intersect
         from .probes.update import trace_probes
@@ -310,7 +314,8 @@ class GI:
         ids = storage_ids(self._bg_list[self._bg_probe:self._bg_probe + k].astype(np.int64))
         self._bg_probe += k
         if len(ids):
-            trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config)
+            trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
+                         occupied=occupied)
         return int(len(ids))
 
     def _unsettle_probes(self, box):

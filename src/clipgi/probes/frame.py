@@ -22,9 +22,11 @@ from .selection import QUEUE_NAMES, select_probes
 from .update import STATUS_BURIED, trace_probes
 
 
-def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, rng, state) -> dict:
+def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, rng, state, occupied=None) -> dict:
     """One frame of probe updates. Returns {"probes": {queue: n}, "rays": total rays traced,
-    "buried": probes found buried, "ms": {"select": ., "trace_<queue>": .}, "selection": selection stats}."""
+    "buried": probes found buried, "ms": {"select": ., "trace_<queue>": .}, "selection": selection stats}.
+    occupied: the voxels' clipgi.trace.voxel_march.occupied_bounds when the caller has them (found here
+    otherwise)."""
     if state is None:
         raise ValueError("state must be a SelectionState kept across frames (probes.SelectionState())")
     t0 = time.perf_counter()
@@ -32,8 +34,9 @@ def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, 
     ms = {"select": (time.perf_counter() - t0) * 1e3}
     rotation = random_rotation(rng) if config.probe_ray_rotation else None
     rays, buried, probes = 0, 0, {}
-    _, alpha, v_origins, _, v_res = voxel_kernel_args(voxels)
-    occupied = occupied_bounds(alpha, v_origins, v_res)  # the voxels do not change while the queues trace
+    if occupied is None:  # the voxels do not change while the queues trace: once for all of them
+        _, alpha, v_origins, _, v_res = voxel_kernel_args(voxels)
+        occupied = occupied_bounds(alpha, v_origins, v_res)
     for name, ids, n_rays in zip(QUEUE_NAMES, sel.queues, sel.rays):
         t = time.perf_counter()
         probes[name] = len(ids)

@@ -28,7 +28,7 @@ voxels that hold alpha. Once a ray is past it along an axis in its direction of 
 axis, outside it there) nothing more in that cascade can be hit: the walk goes straight to the cascade's box
 exit and on in the next cascade, as the plain walk would (same results). Open sky above a village, or a room
 inside cascades much larger than it: village probe rays +14 %, Godot living room 2x (6.4 -> 12.9 Mrays/s);
-finding the bounds costs ~0.5-1.2 ms a call, once per frame. Not used in a cascade the ray may hop out of
+finding the bounds costs ~0.2-0.4 ms a call, once per frame. Not used in a cascade the ray may hop out of
 (below): the hop's switch point differs from the box exit. Shadow and visibility rays (transmittance_ray) do
 not use them.
 
@@ -253,77 +253,74 @@ def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes,
 
 
 @jit
-def _yz_slab_occupied(alpha, c, qx):
-    """Does storage slab x = qx of cascade c hold any alpha (contiguous in memory)?"""
-    for y in range(alpha.shape[2]):
-        for z in range(alpha.shape[3]):
-            if alpha[c, qx, y, z] != 0:
-                return True
-    return False
-
-
-@jit
-def _xz_slab_occupied(alpha, c, qy, x0, nx, res):
-    """Does storage slab y = qy of cascade c hold any alpha within world x cells x0 .. x0 + nx - 1?"""
-    for k in range(nx):
-        qx = wrap(x0 + k, res[0])
-        for z in range(alpha.shape[3]):
-            if alpha[c, qx, qy, z] != 0:
-                return True
+def _row_occupied(words, c, qx, qy):
+    """Does storage row (c, qx, qy) hold any alpha? ``words``: the alpha read 8 voxels at a time (a uint64
+    view) where the rows allow it."""
+    for j in range(words.shape[3]):
+        if words[c, qx, qy, j] != 0:
+            return True
     return False
 
 
 @pjit
-def occupied_bounds_kernel(alpha, origins, res, out):
-    """Per cascade: x bounds from x slabs, y bounds from y slabs within them, z bounds from the z rows within
-    both (every read streams along z, the storage's contiguous axis)."""
-    for c in prange(alpha.shape[0]):
-        ox, oy, oz = origins[c, 0], origins[c, 1], origins[c, 2]
-        rx, ry, rz = res[0], res[1], res[2]
-        # empty cascade: lo > hi on every axis
-        out[c, 0], out[c, 1], out[c, 2] = ox + rx, oy + ry, oz + rz
-        out[c, 3], out[c, 4], out[c, 5] = ox - 1, oy - 1, oz - 1
-        x_lo = ox
-        while x_lo < ox + rx and not _yz_slab_occupied(alpha, c, wrap(x_lo, rx)):
-            x_lo += 1
-        if x_lo == ox + rx:
-            continue
-        x_hi = ox + rx - 1
-        while not _yz_slab_occupied(alpha, c, wrap(x_hi, rx)):
-            x_hi -= 1
-        nx = x_hi - x_lo + 1
-        y_lo = oy
-        while not _xz_slab_occupied(alpha, c, wrap(y_lo, ry), x_lo, nx, res):
+def occupied_bounds_kernel(alpha, words, origins, res, rows_out):
+    """rows_out[c, qx] = offsets from the cascade's box origin (y lo, y hi, z lo, z hi) of the voxels with
+    alpha in storage slab x = qx (lo > hi: none). Every read runs along z, the contiguous axis: y lo / hi
+    from the first occupied row up / down, the z offsets from each occupied row's ends inwards, stopping
+    once they span the whole box (the ground: every row full)."""
+    rx, ry, rz = res[0], res[1], res[2]
+    for k in prange(alpha.shape[0] * rx):
+        c, qx = k // rx, k % rx
+        shift_y, shift_z = wrap(origins[c, 1], ry), wrap(origins[c, 2], rz)
+        rows_out[c, qx, 0], rows_out[c, qx, 1], rows_out[c, qx, 2], rows_out[c, qx, 3] = ry, -1, rz, -1
+        y_lo = 0
+        while y_lo < ry and not _row_occupied(words, c, qx, wrap(shift_y + y_lo, ry)):
             y_lo += 1
-        y_hi = oy + ry - 1
-        while not _xz_slab_occupied(alpha, c, wrap(y_hi, ry), x_lo, nx, res):
+        if y_lo == ry:
+            continue
+        y_hi = ry - 1
+        while not _row_occupied(words, c, qx, wrap(shift_y + y_hi, ry)):
             y_hi -= 1
-        k_lo, k_hi = rz, -1  # z offsets from the box's start of the first / last alpha over the rows
-        shift = wrap(oz, rz)  # storage z of the box's first z cell
-        for x in range(x_lo, x_hi + 1):
-            qx = wrap(x, rx)
-            for y in range(y_lo, y_hi + 1):
-                qy = wrap(y, ry)
-                for qz in range(rz):  # storage order (contiguous); the offset k is (qz - shift) mod rz
-                    if alpha[c, qx, qy, qz] != 0:
-                        k = qz - shift if qz >= shift else qz - shift + rz
-                        k_lo, k_hi = min(k_lo, k), max(k_hi, k)
-                if k_lo == 0 and k_hi == rz - 1:
-                    break  # already the whole box
-            if k_lo == 0 and k_hi == rz - 1:
+        z_lo, z_hi = rz, -1
+        for ky in range(y_lo, y_hi + 1):
+            if z_lo == 0 and z_hi == rz - 1:
                 break
-        z_lo, z_hi = oz + k_lo, oz + k_hi
-        out[c, 0], out[c, 1], out[c, 2] = x_lo, y_lo, z_lo
-        out[c, 3], out[c, 4], out[c, 5] = x_hi, y_hi, z_hi
+            qy = wrap(shift_y + ky, ry)
+            if not _row_occupied(words, c, qx, qy):
+                continue
+            for kz in range(z_lo):  # a smaller lo: from the box's first z cell on
+                if alpha[c, qx, qy, wrap(shift_z + kz, rz)] != 0:
+                    z_lo = kz
+                    break
+            for kz in range(rz - 1, z_hi, -1):  # a larger hi: from the box's last z cell back
+                if alpha[c, qx, qy, wrap(shift_z + kz, rz)] != 0:
+                    z_hi = kz
+                    break
+        rows_out[c, qx, 0], rows_out[c, qx, 1], rows_out[c, qx, 2], rows_out[c, qx, 3] = y_lo, y_hi, z_lo, z_hi
 
 
 def occupied_bounds(alpha, origins, res) -> np.ndarray:
     """(C, 6) int64 world-cell bounds (lo x, y, z, hi x, y, z; inclusive) of the voxels holding alpha in each
     cascade (lo > hi: none). The marcher leaves a cascade at once where a ray is past them for good, so
-    they must be taken from the alpha the rays will read."""
-    out = np.zeros((alpha.shape[0], 6), np.int64)
-    occupied_bounds_kernel(np.ascontiguousarray(alpha), np.ascontiguousarray(origins, np.int64),
-                           np.ascontiguousarray(res, np.int64), out)
+    they must be taken from the alpha the rays will read. One pass over the storage, ~0.3 ms for the three
+    1 M-voxel cascades of medium (the per-cascade slab search it replaced: ~1.2 ms)."""
+    a = np.ascontiguousarray(alpha)
+    org = np.ascontiguousarray(origins, np.int64)
+    r = np.ascontiguousarray(res, np.int64)
+    words = a.view(np.uint64) if a.shape[3] % 8 == 0 else a
+    rows = np.empty((a.shape[0], a.shape[1], 4), np.int64)
+    occupied_bounds_kernel(a, words, org, r, rows)
+    out = np.zeros((a.shape[0], 6), np.int64)
+    for c in range(a.shape[0]):
+        rx = int(r[0])
+        kx = np.flatnonzero(rows[c, :, 1] >= 0)  # storage x slabs holding alpha
+        if len(kx) == 0:
+            out[c, :3], out[c, 3:] = org[c] + r, org[c] - 1  # empty cascade: lo > hi on every axis
+            continue
+        off_x = np.mod(kx - org[c, 0], rx)  # their offsets from the box origin along x
+        occ = rows[c, kx]
+        out[c, :3] = org[c] + (off_x.min(), occ[:, 0].min(), occ[:, 2].min())
+        out[c, 3:] = org[c] + (off_x.max(), occ[:, 1].max(), occ[:, 3].max())
     return out
 
 
