@@ -19,6 +19,8 @@ from clipgi.probes.selection import (
     QUEUE_INTERSECTING,
     SelectionState,
     candidate_map,
+    hash_uniform,
+    pick_candidates,
     select_probes,
 )
 from clipgi.probes.volume import WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY
@@ -128,6 +130,45 @@ def test_selection_respects_frustum_queues_budget_and_is_reproducible():
     for q in range(3):
         assert len(t.queues[q]) >= min(full[q], int(tight.ray_budget * BUDGET_SHARES[q]) // rays[q])
         np.testing.assert_array_equal(t.queues[q], a.queues[q][:len(t.queues[q])])  # the most urgent kept
+
+
+def hash_uniform_ref(seed, i):
+    """NumPy reference of selection.hash_uniform (lowbias32 of i * golden + seed, 32-bit)."""
+    m = np.uint64(0xFFFFFFFF)
+    x = (np.asarray(i, np.uint64) * np.uint64(0x9E3779B1) + np.uint64(seed)) & m
+    x ^= x >> np.uint64(16)
+    x = (x * np.uint64(0x7FEB352D)) & m
+    x ^= x >> np.uint64(15)
+    x = (x * np.uint64(0x846CA68B)) & m
+    x ^= x >> np.uint64(16)
+    return (x.astype(np.float64) + 0.5) / 2.0 ** 32
+
+
+def test_pick_candidates_matches_reference_and_its_draws_are_uniform():
+    """The kernel's pick equals the NumPy one (key = u score <= p[queue]) on random classifications, edge
+    seeds and p in {0, 1} included; its u are uniform and independent of the index (KS and lag correlation)."""
+    rng = np.random.default_rng(3)
+    for seed, p in ((0, (0.3, 0.5, 1.0)), (2 ** 32 - 1, (0.0, 1.0, 0.01)), (12345, (0.7, 0.2, 0.4))):
+        n = 5000
+        queue = rng.integers(-1, 3, n).astype(np.int8)
+        score = rng.random(n).astype(np.float32)
+        counts = np.zeros((2, 3), np.int64)
+        idx, key = np.empty(n, np.int64), np.empty(n, np.float64)
+        k = pick_candidates(queue, score, np.array(p), seed, counts, idx, key)
+        u = hash_uniform_ref(seed, np.arange(n))
+        ref_key = u * score
+        cand = queue >= 0
+        pick = cand & (ref_key <= np.array(p)[np.maximum(queue, 0)])
+        np.testing.assert_array_equal(idx[:k], np.flatnonzero(pick))
+        np.testing.assert_allclose(key[:k], ref_key[pick], rtol=1e-12)
+        np.testing.assert_array_equal(counts, [[np.sum(queue == q) for q in range(3)],
+                                               [np.sum(pick & (queue == q)) for q in range(3)]])
+    assert hash_uniform(7, 11) == hash_uniform_ref(7, 11)
+    u = hash_uniform_ref(99, np.arange(200_000))
+    d = np.abs(np.sort(u) - (np.arange(len(u)) + 0.5) / len(u)).max()
+    assert d < 1.63 / math.sqrt(len(u))  # Kolmogorov-Smirnov at the 1 % level
+    assert abs(np.corrcoef(u[:-1], u[1:])[0, 1]) < 4 / math.sqrt(len(u))  # neighbours' draws uncorrelated
+    assert abs(np.corrcoef(u, hash_uniform_ref(100, np.arange(len(u))))[0, 1]) < 4 / math.sqrt(len(u))  # next seed
 
 
 def test_converged_probes_are_never_chosen():

@@ -27,7 +27,9 @@ cascade of box size B (its largest extent), is picked when
 
     rand * (1 - (1 - w)^2) * saturate((1 + dist) / B) <= p[queue]
 
-so less converged and nearer probes are favoured. Of the picked, at most the queue's limit are kept (smallest
+so less converged and nearer probes are favoured (rand: ``hash_uniform`` of a per-frame seed drawn from the
+caller's rng and the probe's flat index, so one serial pass, ``pick_candidates``, picks without a random
+array the size of the volume: ~0.4 ms instead of ~2 ms of NumPy at 393 k probes). Of the picked, at most the queue's limit are kept (smallest
 left-hand side first, nearer first on ties); p[queue] then moves toward the value that would have picked
 the limit: p *= clamp(limit / picked, 1/4, 4), within [P_MIN, 1]. Finally the frame's ray budget
 (config.ray_budget) is shared: each queue is guaranteed BUDGET_SHARES of it, and what a queue leaves unused goes
@@ -235,6 +237,40 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                 dist_out[c, sx, sy, sz] = dist
 
 
+@jit
+def hash_uniform(seed, i):
+    """A pseudo-random number in (0, 1) from a 32-bit seed and an index (the "lowbias32" integer hash;
+    32-bit arithmetic, the same in plain Python)."""
+    x = (i * 0x9E3779B1 + seed) & 0xFFFFFFFF
+    x ^= x >> 16
+    x = (x * 0x7FEB352D) & 0xFFFFFFFF
+    x ^= x >> 15
+    x = (x * 0x846CA68B) & 0xFFFFFFFF
+    x ^= x >> 16
+    return (x + 0.5) * (1.0 / 4294967296.0)
+
+
+@jit
+def pick_candidates(queue, score, p, seed, counts, out_idx, out_key):
+    """The stochastic pick over the flat classification (module docstring): of every candidate i (queue[i]
+    >= 0), key = u_i score[i] with u_i = hash_uniform(seed, i), picked when key <= p[queue[i]].
+    out_idx / out_key[:n] = the picked, in index order; counts[0, q] = candidates, counts[1, q] = picked.
+    Returns n. One serial pass: no temporary array the size of the probe volume."""
+    n = 0
+    for i in range(queue.shape[0]):
+        q = queue[i]
+        if q < 0:
+            continue
+        counts[0, q] += 1
+        key = hash_uniform(seed, i) * float(score[i])  # float64 (plain Python too)
+        if key <= p[q]:
+            counts[1, q] += 1
+            out_idx[n] = i
+            out_key[n] = key
+            n += 1
+    return n
+
+
 def _camera_args(camera):
     try:
         view = np.ascontiguousarray(camera.camera_from_world, dtype=np.float64)
@@ -292,22 +328,25 @@ def select_probes(volume, voxels, camera, depth, config, rng: np.random.Generato
     cache = state.intersect if hasattr(voxels, "take_dirty") else None
     queue, score, dist = candidate_map(volume, voxels, camera, depth, config, cache)
     flat_q = queue.reshape(-1)
-    cand = np.flatnonzero(flat_q >= 0)
-    keys_all = rng.random(len(cand)) * score.reshape(-1)[cand]
     limits = (config.queue_initial, config.queue_intersecting, config.queue_free)
     rays = (int(config.rays_initial), int(config.rays_intersecting), int(config.rays_free))
+    counts = np.zeros((2, 3), np.int64)
+    picked_idx = np.empty(flat_q.size, np.int64)  # np.empty: only the n picked are ever touched
+    picked_key = np.empty(flat_q.size, np.float64)
+    n = pick_candidates(flat_q, score.reshape(-1), np.asarray(state.p, np.float64), int(rng.integers(0, 2 ** 32)),
+                        counts, picked_idx, picked_key)
+    picked_idx, picked_key = picked_idx[:n], picked_key[:n]
+    picked_q = flat_q[picked_idx]
     chosen, stats = [], {"candidates": [], "picked": [], "selected": [], "p": []}
     for q in range(3):
-        m = flat_q[cand] == q
-        idx, keys = cand[m], keys_all[m]
-        picked = keys <= state.p[q]
-        idx, keys = idx[picked], keys[picked]
+        m = picked_q == q
+        idx, keys = picked_idx[m], picked_key[m]
         order = np.lexsort((dist.reshape(-1)[idx], keys))  # most urgent first, nearer first on ties
         idx = idx[order[:max(int(limits[q]), 0)]]
-        stats["candidates"].append(int(m.sum()))
-        stats["picked"].append(int(picked.sum()))
+        stats["candidates"].append(int(counts[0, q]))
+        stats["picked"].append(int(counts[1, q]))
         stats["p"].append(float(state.p[q]))
-        factor = min(max(limits[q] / max(int(picked.sum()), 1), 1.0 / P_STEP_MAX), P_STEP_MAX)
+        factor = min(max(limits[q] / max(int(counts[1, q]), 1), 1.0 / P_STEP_MAX), P_STEP_MAX)
         state.p[q] = min(max(state.p[q] * factor, P_MIN), 1.0)
         chosen.append(idx)
     # The frame's ray budget: each queue first gets up to its share (BUDGET_SHARES) so that no queue starves
