@@ -32,8 +32,16 @@ def test_instances_bounds_and_triangle_count():
     np.testing.assert_allclose(lo, [-1, 0, -1])
     np.testing.assert_allclose(hi, [11, 2, 1])
     assert s.triangle_count == 4
+    lo[:] = 99.0  # the bounds are kept between edits: a caller's change must not reach them
+    np.testing.assert_allclose(s.bounds[0], [-1, 0, -1])
+    inst = next(iter(s.instances))
+    s.instances[inst].transform[:3, 3] = (-20, 0, 0)  # edited in place, then announced
+    s.mark_moved(inst)
+    np.testing.assert_allclose(s.bounds[0], [-21, 0, -1])
+    np.testing.assert_allclose(s.bounds[1], [1, 0, 1])
     s.remove(m)  # takes its instance with it
     assert not s.instances and s.triangle_count == 0
+    np.testing.assert_allclose(s.bounds, np.zeros((2, 3)))
 
 
 def test_change_log_records_geometry_boxes_and_lighting():

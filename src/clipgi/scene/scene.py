@@ -65,6 +65,7 @@ class Scene:
         self._next_id = 1
         self.revision = 0
         self._log: list[Change] = []
+        self._bounds_cache = None  # (revision, lo, hi): see bounds
 
     # -- ids and change log ---------------------------------------------------------------------
     def _new_id(self) -> int:
@@ -214,12 +215,20 @@ class Scene:
 
     @property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """World AABB (lo, hi) of all geometry; zeros for an empty scene."""
+        """World AABB (lo, hi) of all geometry; zeros for an empty scene. Kept until the next recorded edit
+        (``revision``; transforms edited in place are announced by ``mark_moved``): the renderer asks every
+        frame, and the village's ~220 placed meshes took ~2 ms of Python to bound."""
+        cached = self._bounds_cache
+        if cached is not None and cached[0] == self.revision:
+            return cached[1].copy(), cached[2].copy()
         boxes = [self._item_bounds(d.mesh, d.world_from_object) for d in self.draw_items() if len(d.mesh.vertices)]
         boxes += [h.bounds for h in self.heightmaps.values()]
         if not boxes:
-            return np.zeros(3), np.zeros(3)
-        return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+            lo, hi = np.zeros(3), np.zeros(3)
+        else:
+            lo, hi = np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+        self._bounds_cache = (self.revision, lo, hi)
+        return lo.copy(), hi.copy()
 
     @property
     def triangle_count(self) -> int:
