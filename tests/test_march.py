@@ -337,6 +337,34 @@ def test_transmittance_matches_reference():
     np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
 
 
+def test_segment_transmittance_matches_reference_inside_across_the_box_and_from_solid_voxels():
+    """The sampler's short-segment walk equals the reference transmittance on segments that stay in the
+    cascade, leave its box (handed to the general walk), run along an axis, or start in an opaque voxel."""
+    from clipgi.trace.voxel_march import segment_transmittance
+
+    v, rng = random_volume(11, density=0.2)
+    _, alpha, org, cs, res = v.kernel_args()
+    o, d = random_rays(v, rng, 300)
+    d[:30, 1:] = 0.0  # along x
+    d[30:45, :2] = 0.0  # along z
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t_max = rng.choice([0.05, 0.4, 1.5, 6.0, 40.0], len(o))  # short segments up to ones that leave the box
+    q = np.mod(np.floor(o[:20] / cs[0]).astype(np.int64), res)
+    alpha[0, q[:, 0], q[:, 1], q[:, 2]] = 255  # the first 20 start in opaque voxels
+    w = np.floor(o / cs[0]).astype(np.int64)
+    got = np.array([segment_transmittance(*o[i], *w[i], *d[i], t_max[i], alpha, 0, org, cs, res, CUTOFF)
+                    for i in range(len(o))])
+    ref = np.array([transmittance_ray(o[i], d[i], t_max[i], alpha, org, cs, res, CUTOFF, 0) for i in range(len(o))])
+    np.testing.assert_allclose(got, ref, rtol=1e-9, atol=1e-12)
+    assert np.all(got[:20] == 0.0)
+    assert 0.1 < np.mean((ref > 0) & (ref < 1)) and np.mean(ref == 1.0) > 0.05  # partly and fully clear ones too
+    # a start cell outside the cascade (the caller's rounding at its border) falls back to the general walk
+    far = org[0] * cs[0] - 0.5 * cs[0]
+    assert segment_transmittance(*far, *np.floor(far / cs[0]).astype(np.int64), 1.0, 0.0, 0.0, 2.0, alpha, 0, org,
+                                 cs, res, CUTOFF) == pytest.approx(transmittance_ray(far, np.array([1.0, 0, 0]), 2.0,
+                                                                                     alpha, org, cs, res, CUTOFF, 0))
+
+
 def test_bad_input_is_rejected():
     v, _ = random_volume(10)
     with pytest.raises(ValueError, match="origins"):

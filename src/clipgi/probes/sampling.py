@@ -26,7 +26,7 @@ from .._jit import jit, pjit, prange
 from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
 from ..trace.sky import sky_irradiance
-from ..trace.voxel_march import transmittance_ray
+from ..trace.voxel_march import segment_transmittance
 from ..validation import check_points_directions
 from .nudge import NUDGE_DIRECTIONS, nudged_position
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
@@ -78,6 +78,11 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     wvis = 0.0
     # the visibility segments' start cascade: the same for every corner
     vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0) if use_vis else -1
+    # ... and their start cell in it (segment_transmittance)
+    vwx = vwy = vwz = 0
+    if vc >= 0:
+        hv = v_cell_sizes[vc]
+        vwx, vwy, vwz = math.floor(vx / hv), math.floor(vy / hv), math.floor(vz / hv)
     for corner in range(8):
         dx, dy, dz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
         w = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy) * (fz if dz else 1.0 - fz)
@@ -102,8 +107,8 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
                 if vc >= 0:  # the segment stops VISIBILITY_END_VOXELS short of the probe (module docstring)
                     t_end = dist - VISIBILITY_END_VOXELS * v_cell_sizes[vc]
                     if t_end > 0.0:
-                        vis = transmittance_ray(vx, vy, vz, qx / dist, qy / dist, qz / dist, t_end, alpha, v_origins,
-                                                v_cell_sizes, v_res, vis_cutoff, vc)
+                        vis = segment_transmittance(vx, vy, vz, vwx, vwy, vwz, qx / dist, qy / dist, qz / dist,
+                                                    t_end, alpha, vc, v_origins, v_cell_sizes, v_res, vis_cutoff)
             w *= max(vis, VISIBILITY_FLOOR)
         ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
         bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])

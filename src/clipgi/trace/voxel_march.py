@@ -32,6 +32,10 @@ finding the bounds costs ~0.2-0.4 ms a call, once per frame. Not used in a casca
 (below): the hop's switch point differs from the box exit. Shadow and visibility rays (transmittance_ray) do
 not use them.
 
+Short segments (the sampler's visibility, ``segment_transmittance``): a walk within one cascade from a start
+cell the caller found once for several segments, handing anything that leaves the box to the general walk.
+Same results; village low, 8,192 feedback samples: visibility 3.6 -> 2.6 ms.
+
 Level of detail (probe rays, config.probe_ray_hop_cells; notes: the original hops cascade 0 -> 1 -> 2 after
 ~3 m and ~15 m): with ``hop_cells`` finite, the walk leaves cascade c (not the coarsest) at the first cell whose
 entry distance is >= hop_cells * h_c and goes on in the next coarser cascade from there, as at a box exit.
@@ -249,6 +253,61 @@ def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes,
     """Shadow ray: transmittance through the voxels along o + t d, t < t_max (0 once below the cutoff)."""
     _, _, _, T, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, alpha, alpha, False, NO_OCCUPIED_BOUNDS, origins,
                               cell_sizes, res, transmittance_cutoff, start_cascade, False, INF)
+    return T
+
+
+@jit
+def _segment_axis(o, d, w, h):
+    """_axis_setup for world cell w: (cell step, distance of the next boundary, distance per cell)."""
+    if d > 0.0:
+        return 1, ((w + 1) * h - o) / d, h / d
+    if d < 0.0:
+        return -1, (w * h - o) / d, -h / d
+    return 0, INF, INF
+
+
+@jit
+def segment_transmittance(ox, oy, oz, wx, wy, wz, dx, dy, dz, t_max, alpha, c, origins, cell_sizes, res, cutoff):
+    """transmittance_ray(o, d, t_max, ..., start_cascade=c) for a segment from o, whose world cell in cascade c
+    is (wx, wy, wz) = floor(o / h_c): the sampler's visibility segments, 8 from each sample point, share that
+    cell (one floor division for all) and nearly always end inside cascade c, where this walk needs neither
+    the cascade loop nor the box and wrap counters of the general one. A segment that starts outside the box
+    or leaves it before t_max is handed to transmittance_ray whole: the result is the same either way."""
+    h = cell_sizes[c]
+    lx, ly, lz = origins[c, 0], origins[c, 1], origins[c, 2]
+    rx, ry, rz = res[0], res[1], res[2]
+    if not (lx <= wx < lx + rx and ly <= wy < ly + ry and lz <= wz < lz + rz):
+        return transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes, res, cutoff, c)
+    sx, tnx, tdx = _segment_axis(ox, dx, wx, h)
+    sy, tny, tdy = _segment_axis(oy, dy, wy, h)
+    sz, tnz, tdz = _segment_axis(oz, dz, wz, h)
+    T = 1.0
+    t = 0.0
+    while t < t_max:  # t: the entry distance of voxel w
+        a8 = alpha[c, wrap(wx, rx), wrap(wy, ry), wrap(wz, rz)]
+        if a8 != 0:
+            T *= 1.0 - a8 * (1.0 / 255.0)
+            if T < cutoff:
+                return 0.0
+        if tnx <= tny and tnx <= tnz:
+            t = tnx
+            tnx += tdx
+            wx += sx
+            inside = lx <= wx < lx + rx
+        elif tny <= tnz:
+            t = tny
+            tny += tdy
+            wy += sy
+            inside = ly <= wy < ly + ry
+        else:
+            t = tnz
+            tnz += tdz
+            wz += sz
+            inside = lz <= wz < lz + rz
+        if not inside:
+            if t >= t_max:
+                return T  # the general walk would end here too, before reading the next cascade
+            return transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes, res, cutoff, c)
     return T
 
 
