@@ -55,7 +55,9 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     idx = volume.storage_indices(slab)
     volume.alpha[c][idx] = a8
     volume.radiance[c][idx] = 0
-    em = np.argwhere(emission.max(axis=-1) > 0.0)
+    # the largest channel, as two elementwise maxima: numpy's reduction over a length-3 last axis took 0.6 ms
+    # of a 16 k-voxel slab (the background refresh at low), more than voxelizing it
+    em = np.argwhere(np.maximum(np.maximum(emission[..., 0], emission[..., 1]), emission[..., 2]) > 0.0)
     if len(em) and emissive:
         cells = np.concatenate([np.full((len(em), 1), c, np.int64), em + np.asarray(slab.lo, np.int64)], axis=1)
         volume.add_emissive(cells, emission[em[:, 0], em[:, 1], em[:, 2]])
