@@ -86,23 +86,43 @@ class ProbeSelection:
         return int(sum(len(q) * r for q, r in zip(self.queues, self.rays)))
 
 
+@jit
+def depth_max_pyramid_kernel(depth, texels, offsets, widths, heights):
+    """Fill ``texels`` level after level (see depth_max_pyramid): level 0 the depth with <= 0 and NaN as inf,
+    level l + 1 texel (r, c) the max of level l's texels (2r .. 2r + 1, 2c .. 2c + 1), clamped at the edge."""
+    h0, w0 = depth.shape
+    for r in range(h0):
+        for c in range(w0):
+            v = depth[r, c]
+            texels[r * w0 + c] = v if v > 0.0 else np.inf  # NaN fails v > 0 too
+    for lv in range(1, offsets.shape[0]):
+        pw, ph, pb = widths[lv - 1], heights[lv - 1], offsets[lv - 1]
+        w, b = widths[lv], offsets[lv]
+        for r in range(heights[lv]):
+            ra, rb = pb + 2 * r * pw, pb + min(2 * r + 1, ph - 1) * pw
+            for c in range(w):
+                ca, cb = 2 * c, min(2 * c + 1, pw - 1)
+                texels[b + r * w + c] = max(max(texels[ra + ca], texels[ra + cb]), max(texels[rb + ca], texels[rb + cb]))
+
+
 def depth_max_pyramid(depth) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Max-depth pyramid of a view-depth buffer (H, W) (invalid / non-positive depth counts as inf, seen past):
     level 0 is the buffer, level l + 1 the max over 2 x 2 texels of level l (edge texels repeated), down to
     1 x 1. Returns (texels (N,) float32 of every level row-major one after the other, offsets (L,), widths
-    (L,), heights (L,) int64)."""
-    d = np.asarray(depth, np.float32)
-    level = np.where(d > 0.0, d, np.float32(np.inf)).astype(np.float32)  # NaN and <= 0 -> inf
-    levels = [level]
-    while level.shape[0] > 1 or level.shape[1] > 1:
-        h, w = level.shape
-        p = np.pad(level, ((0, h % 2), (0, w % 2)), mode="edge")
-        level = np.maximum(np.maximum(p[0::2, 0::2], p[1::2, 0::2]), np.maximum(p[0::2, 1::2], p[1::2, 1::2]))
-        levels.append(level)
-    sizes = np.array([lv.size for lv in levels], np.int64)
+    (L,), heights (L,) int64). One numba pass (NumPy's pad-and-slice per level took ~0.6 ms at 320 x 180)."""
+    d = np.ascontiguousarray(depth, np.float32)
+    h, w = d.shape
+    widths, heights = [w], [h]
+    while h > 1 or w > 1:
+        h, w = (h + 1) // 2, (w + 1) // 2
+        widths.append(w)
+        heights.append(h)
+    widths, heights = np.array(widths, np.int64), np.array(heights, np.int64)
+    sizes = widths * heights
     offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
-    return (np.concatenate([lv.ravel() for lv in levels]), offsets,
-            np.array([lv.shape[1] for lv in levels], np.int64), np.array([lv.shape[0] for lv in levels], np.int64))
+    texels = np.empty(int(sizes.sum()), np.float32)
+    depth_max_pyramid_kernel(d, texels, offsets, widths, heights)
+    return texels, offsets, widths, heights
 
 
 @jit
