@@ -171,6 +171,39 @@ def test_pick_candidates_matches_reference_and_its_draws_are_uniform():
     assert abs(np.corrcoef(u, hash_uniform_ref(100, np.arange(len(u))))[0, 1]) < 4 / math.sqrt(len(u))  # next seed
 
 
+def test_the_prefiltered_classification_picks_exactly_what_the_full_one_would(monkeypatch):
+    """select_probes draws the pick inside the classification and skips the occlusion / intersection tests of
+    probes no queue they could land in would pick: over frames of adapting p (down to a few picks of
+    thousands), with and without a depth buffer, the queues equal those of the full classification."""
+    import clipgi.probes.selection as selection
+
+    cfg, irr, voxels = world(3)
+    depth = np.random.default_rng(4).uniform(0.5, 6.0, (36, 64)).astype(np.float32)
+    full = selection._classify
+
+    def no_prefilter(volume, voxels_, camera, depth_, config, cache, seed=0, p=None):
+        return full(volume, voxels_, camera, depth_, config, cache, seed, None)
+
+    for d in (None, depth):
+        runs = []
+        for patched in (False, True):
+            if patched:
+                monkeypatch.setattr(selection, "_classify", no_prefilter)
+            st, rng, picks = SelectionState(), np.random.default_rng(8), []
+            for _ in range(6):
+                sel = select_probes(irr, voxels, CAM, d, cfg, rng, st)
+                picks.append((sel.queues, sel.stats["picked"], sel.stats["in_view"]))
+            runs.append((picks, st.p.copy()))
+            monkeypatch.setattr(selection, "_classify", full)
+        (a, pa), (b, pb) = runs
+        np.testing.assert_array_equal(pa, pb)
+        for (qa, ka, va), (qb, kb, vb) in zip(a, b):
+            assert ka == kb and va == vb
+            for x, y in zip(qa, qb):
+                np.testing.assert_array_equal(x, y)
+        assert sum(len(x) for x in a[-1][0]) > 0 and min(pa) < 0.2  # it picked, with p well below 1
+
+
 def test_converged_probes_are_never_chosen():
     cfg, irr, voxels = world()
     irr.weight[...] = WEIGHT_CONVERGED

@@ -27,7 +27,9 @@ cascade of box size B (its largest extent), is picked when
 
     rand * (1 - (1 - w)^2) * saturate((1 + dist) / B) <= p[queue]
 
-so less converged and nearer probes are favoured (rand: ``hash_uniform`` of a per-frame seed drawn from the
+so less converged and nearer probes are favoured. select_probes makes this draw inside the classification and
+skips the occlusion and intersection tests of every probe that no queue it could land in would pick (the same
+picks; at low ~64 of ~66 k candidates are picked a frame: classification 2.9 -> 0.7 ms) (rand: ``hash_uniform`` of a per-frame seed drawn from the
 caller's rng and the probe's flat index, so one serial pass, ``pick_candidates``, picks without a random
 array the size of the volume: ~0.4 ms instead of ~2 ms of NumPy at 393 k probes). Of the picked, at most the queue's limit are kept (smallest
 left-hand side first, nearer first on ties); p[queue] then moves toward the value that would have picked
@@ -182,12 +184,31 @@ def frustum_z_range(x, y, view, tan_x, tan_y, inv_x, inv_y, near, reach):
     return lo, hi
 
 
+@jit
+def hash_uniform(seed, i):
+    """A pseudo-random number in (0, 1) from a 32-bit seed and an index (the "lowbias32" integer hash;
+    32-bit arithmetic, the same in plain Python)."""
+    x = (i * 0x9E3779B1 + seed) & 0xFFFFFFFF
+    x ^= x >> 16
+    x = (x * 0x7FEB352D) & 0xFFFFFFFF
+    x ^= x >> 15
+    x = (x * 0x846CA68B) & 0xFFFFFFFF
+    x ^= x >> 16
+    return (x + 0.5) * (1.0 / 4294967296.0)
+
+
 @pjit
 def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view, tan_x,
                     tan_y, near, cam, dh, dw, texels, offsets, widths, heights, occlusion_cells, margin, fade_xz,
-                    fade_y, bricks, known, flag, queue_out, score_out, dist_out):
+                    fade_y, bricks, known, flag, prefilter, seed, p, queue_out, score_out, dist_out, in_view_out):
     """Per probe: queue (QUEUE_* or -1 when not a candidate), score (1 - (1 - w)^2) saturate((1 + dist)/B)
-    and distance to the camera (see module docstring)."""
+    and distance to the camera (see module docstring); in_view_out[c * px + sx]: the probes of that storage
+    slab inside the grown frustum, not converged and not covered by the finer cascade.
+
+    ``prefilter`` (select_probes): the pick's draw (pick_candidates: hash_uniform(seed, flat index) x score
+    <= p[queue]) is made before the occlusion and intersection tests, and a probe that no queue it could
+    land in would pick is left out (-1) without them -- the same picks, for ~1/3 of the work: at low ~64 of
+    ~66 k candidates are picked a frame."""
     n_c = weight.shape[0]
     px, py, pz = weight.shape[1], weight.shape[2], weight.shape[3]
     inv_x = 1.0 / math.sqrt(1.0 + tan_x * tan_x)
@@ -195,6 +216,7 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
     for k in prange(n_c * px):
         c = k // px
         sx = k % px
+        in_view_out[k] = 0
         h = p_cell_sizes[c]
         reach = math.sqrt(3.0) * h
         box = max(p_res[0], max(p_res[1], p_res[2])) * h
@@ -230,6 +252,22 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                     continue
                 if (yc - tan_y * zd) * inv_y > reach or (-yc - tan_y * zd) * inv_y > reach:
                     continue
+                in_view_out[k] += 1
+                dx, dy, dz = x - cam[0], y - cam[1], z - cam[2]
+                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                w = 1.0 if w8 == WEIGHT_BURIED else w8 / 255.0
+                score = np.float32((1.0 - (1.0 - w) * (1.0 - w)) * min((1.0 + dist) / box, 1.0))
+                if prefilter:
+                    if w8 == WEIGHT_BURIED:  # the queues this probe can land in (below)
+                        p_max = p[QUEUE_INTERSECTING]
+                    elif w8 == WEIGHT_EMPTY:
+                        p_max = p[QUEUE_INITIAL]
+                    elif w8 == WEIGHT_COPIED:
+                        p_max = max(p[QUEUE_INITIAL], p[QUEUE_FREE])
+                    else:
+                        p_max = max(p[QUEUE_INTERSECTING], p[QUEUE_FREE])
+                    if hash_uniform(seed, ((c * px + sx) * py + sy) * pz + sz) * float(score) > p_max:
+                        continue
                 if dh > 0 and zd > near:
                     col = (xc / (zd * tan_x) + 1.0) * 0.5 * dw
                     row = (1.0 - yc / (zd * tan_y)) * 0.5 * dh
@@ -240,12 +278,8 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                             int(min(col + rad, dw - 1.0)), int(min(row + rad, dh - 1.0)))
                         if zd > far + occlusion_cells * h:
                             continue
-                dx, dy, dz = x - cam[0], y - cam[1], z - cam[2]
-                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-                w = w8 / 255.0
                 if w8 == WEIGHT_BURIED:
                     q = QUEUE_INTERSECTING
-                    w = 1.0
                 elif probe_intersects_cached(c, sx, sy, sz, wx, wy, wz, p_cell_sizes, alpha, v_origins, v_cell_sizes,
                                              v_res, margin, bricks, known, flag):
                     # notes: never computed, or only copied and intersecting geometry -> the initial queue
@@ -253,21 +287,8 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
                 else:
                     q = QUEUE_INITIAL if w8 == WEIGHT_EMPTY else QUEUE_FREE
                 queue_out[c, sx, sy, sz] = q
-                score_out[c, sx, sy, sz] = (1.0 - (1.0 - w) * (1.0 - w)) * min((1.0 + dist) / box, 1.0)
+                score_out[c, sx, sy, sz] = score
                 dist_out[c, sx, sy, sz] = dist
-
-
-@jit
-def hash_uniform(seed, i):
-    """A pseudo-random number in (0, 1) from a 32-bit seed and an index (the "lowbias32" integer hash;
-    32-bit arithmetic, the same in plain Python)."""
-    x = (i * 0x9E3779B1 + seed) & 0xFFFFFFFF
-    x ^= x >> 16
-    x = (x * 0x7FEB352D) & 0xFFFFFFFF
-    x ^= x >> 15
-    x = (x * 0x846CA68B) & 0xFFFFFFFF
-    x ^= x >> 16
-    return (x + 0.5) * (1.0 / 4294967296.0)
 
 
 @jit
@@ -307,6 +328,14 @@ def _camera_args(camera):
 def candidate_map(volume, voxels, camera, depth=None, config=None, cache: IntersectCache | None = None):
     """(queue (C,px,py,pz) int8, score float32, dist float32) of every probe -- the classification pass.
     ``cache``: an IntersectCache kept across frames (needs a VoxelVolume); None asks every probe afresh."""
+    queue, score, dist, _ = _classify(volume, voxels, camera, depth, config, cache)
+    return queue, score, dist
+
+
+def _classify(volume, voxels, camera, depth, config, cache, seed: int = 0, p=None):
+    """candidate_map, plus the probes in view per storage slab (in_view, (C * px,) int64); with ``p`` (the
+    queues' thresholds) only the probes the pick's draw (``seed``) can take are classified (classify_probes'
+    prefilter)."""
     cfg = volume.config if config is None else config
     _, alpha, v_origins, v_cell_sizes, v_res = voxel_kernel_args(voxels)
     view, tan_x, tan_y, near, cam = _camera_args(camera)
@@ -324,6 +353,7 @@ def candidate_map(volume, voxels, camera, depth=None, config=None, cache: Inters
     queue = np.empty(shape, np.int8)
     score = np.empty(shape, np.float32)  # written where queue >= 0, read only there
     dist = np.empty(shape, np.float32)
+    in_view = np.empty(shape[0] * shape[1], np.int64)
     if cache is None:
         bricks = occupancy_bricks(alpha)
         known = np.zeros(shape[:3] + (-(-shape[3] // 8),), np.uint8)
@@ -331,11 +361,14 @@ def candidate_map(volume, voxels, camera, depth=None, config=None, cache: Inters
     else:
         cache.refresh(volume, voxels)
         bricks, known, flag = cache.bricks, cache.known, cache.flag
+    prefilter = p is not None
+    p = np.ones(3) if p is None else np.asarray(p, np.float64)
     classify_probes(volume.weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, view,
                     tan_x, tan_y, near, cam, dh, dw, *pyramid, float(cfg.probe_occlusion_cells),
                     float(cfg.probe_intersect_margin_cells), float(cfg.border_fade_cells_xz),
-                    float(cfg.border_fade_cells_y), bricks, known, flag, queue, score, dist)
-    return queue, score, dist
+                    float(cfg.border_fade_cells_y), bricks, known, flag, prefilter, int(seed), p, queue, score, dist,
+                    in_view)
+    return queue, score, dist, in_view
 
 
 def select_probes(volume, voxels, camera, depth, config, rng: np.random.Generator,
@@ -346,18 +379,20 @@ def select_probes(volume, voxels, camera, depth, config, rng: np.random.Generato
     if not isinstance(state, SelectionState):
         raise ValueError("state must be a SelectionState")  # noqa: TRY004
     cache = state.intersect if hasattr(voxels, "take_dirty") else None
-    queue, score, dist = candidate_map(volume, voxels, camera, depth, config, cache)
+    seed = int(rng.integers(0, 2 ** 32))  # the pick's draw, made in the classification already
+    queue, score, dist, in_view = _classify(volume, voxels, camera, depth, config, cache, seed, state.p)
     flat_q = queue.reshape(-1)
     limits = (config.queue_initial, config.queue_intersecting, config.queue_free)
     rays = (int(config.rays_initial), int(config.rays_intersecting), int(config.rays_free))
     counts = np.zeros((2, 3), np.int64)
     picked_idx = np.empty(flat_q.size, np.int64)  # np.empty: only the n picked are ever touched
     picked_key = np.empty(flat_q.size, np.float64)
-    n = pick_candidates(flat_q, score.reshape(-1), np.asarray(state.p, np.float64), int(rng.integers(0, 2 ** 32)),
-                        counts, picked_idx, picked_key)
+    n = pick_candidates(flat_q, score.reshape(-1), np.asarray(state.p, np.float64), seed, counts, picked_idx,
+                        picked_key)
     picked_idx, picked_key = picked_idx[:n], picked_key[:n]
     picked_q = flat_q[picked_idx]
-    chosen, stats = [], {"candidates": [], "picked": [], "selected": [], "p": []}
+    # candidates: the classified ones (those the draw could pick); in_view: every probe the frustum test passed
+    chosen, stats = [], {"in_view": int(in_view.sum()), "candidates": [], "picked": [], "selected": [], "p": []}
     for q in range(3):
         m = picked_q == q
         idx, keys = picked_idx[m], picked_key[m]
