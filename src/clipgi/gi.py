@@ -447,8 +447,8 @@ class GI:
         # in scanline order: neighbouring samples then read neighbouring probes and voxels (the draws stay random)
         pick = np.sort(idx[self.rng.integers(0, len(idx), n)])
 
-        def rows(a):
-            return a.reshape(-1, a.shape[-1])[pick]
+        def rows(a):  # np.take: a sixth of the time of a[pick] on (H * W, 3) rows (0.013 vs 0.075 ms)
+            return np.take(a.reshape(-1, a.shape[-1]), pick, axis=0)
 
         direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
         pos, nrm, alb = rows(gb.position), rows(gb.normal), rows(gb.albedo)

@@ -20,6 +20,6 @@ def check_points_directions(points, directions, names=("points", "normals")) -> 
         raise ValueError(f"{p_name} contain NaN or Inf")
     if not np.all(np.isfinite(d)):
         raise ValueError(f"{d_name} contain NaN or Inf")
-    if np.any(np.linalg.norm(d, axis=1) < 1e-12):
+    if np.any(np.einsum("ij,ij->i", d, d) < 1e-24):  # |d| < 1e-12, without norm's slower reduction
         raise ValueError(f"{d_name} contain a zero vector")
     return np.ascontiguousarray(p), np.ascontiguousarray(d)

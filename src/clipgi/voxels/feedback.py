@@ -163,7 +163,7 @@ def feedback(volume, positions, normals, radiance, rng) -> np.ndarray:
     r = _rows("radiance", radiance, len(p))
     if np.any(r < 0):
         raise ValueError("radiance must be >= 0")
-    ln = np.linalg.norm(n, axis=1)
+    ln = np.sqrt(np.einsum("ij,ij->i", n, n))  # np.linalg.norm(axis=1), a third of the time
     if np.any(ln < 1e-12):
         raise ValueError("normals contain a zero vector")
     n = n / ln[:, None]
