@@ -289,3 +289,28 @@ def test_feedback_goes_to_the_voxel_holding_the_surface():
     behind = (ceiling[0], ceiling[1] + 1, ceiling[2])
     in_front = (floor[0], floor[1] + 1, floor[2])
     assert v.alpha[voxel(v, 0, behind)] == 0 and v.alpha[voxel(v, 0, in_front)] == 0
+
+
+def store_slab(coverage, lo, c, alpha, radiance, res):
+    """NumPy reference of fill.store_slab_kernel: uint8 coverage (>= 1 where any), radiance 0, wrapped storage."""
+    idx = np.ix_(*[np.mod(lo[a] + np.arange(coverage.shape[a]), res[a]) for a in range(3)])
+    alpha[c][idx] = np.where(coverage > 0.0, np.maximum(np.rint(coverage * 255.0), 1.0), 0.0).astype(np.uint8)
+    radiance[c][idx] = 0
+
+
+def test_store_slab_kernel_matches_reference_on_wrapped_slabs():
+    from clipgi.voxels.fill import store_slab_kernel
+
+    rng = np.random.default_rng(5)
+    res = np.array([16, 8, 16])
+    for lo, shape in (((-20, -3, 7), (3, 8, 16)), ((14, 0, -1), (4, 2, 5)), ((0, 0, 0), (16, 8, 16))):
+        cov = rng.random(shape).astype(np.float32)
+        cov[rng.random(shape) < 0.4] = 0.0
+        cov[0, 0, 0] = 1e-4  # a sliver still counts as a voxel
+        cov[-1, -1, -1] = 1.0
+        got_a, got_r = rng.integers(0, 256, (2, *res)).astype(np.uint8), rng.integers(1, 9, (2, *res)).astype(np.uint32)
+        ref_a, ref_r = got_a.copy(), got_r.copy()
+        store_slab_kernel(cov, np.array(lo, np.int64), 1, got_a, got_r, res)
+        store_slab(cov, np.array(lo), 1, ref_a, ref_r, res)
+        np.testing.assert_array_equal(got_a, ref_a)
+        np.testing.assert_array_equal(got_r, ref_r)

@@ -18,7 +18,8 @@ import weakref
 
 import numpy as np
 
-from ..clipmap import Slab
+from .._jit import jit
+from ..clipmap import Slab, wrap
 from .geometry import SceneGeometry
 from .heightmap_fill import fill_heightmap
 from .lighting import LightingArgs, add_emission, light_box  # noqa: F401  (re-exported)
@@ -37,11 +38,27 @@ def scene_geometry(scene, config) -> SceneGeometry:
     return g
 
 
+@jit
+def store_slab_kernel(coverage, lo, c, alpha, radiance, res):
+    """Write a voxelized slab into cascade c's storage: alpha = coverage as uint8 (any coverage > 0 at least
+    1), radiance 0 (lit afterwards), world cell lo + (i, j, k) at storage (lo + (i, j, k)) mod res. One pass
+    instead of NumPy's clear, rint / where and two np.ix_ writes (~0.5 ms of a 16 k-voxel slab)."""
+    for i in range(coverage.shape[0]):
+        qx = wrap(lo[0] + i, res[0])
+        for j in range(coverage.shape[1]):
+            qy = wrap(lo[1] + j, res[1])
+            for k in range(coverage.shape[2]):
+                qz = wrap(lo[2] + k, res[2])
+                a = coverage[i, j, k]
+                alpha[c, qx, qy, qz] = 0 if not a > 0.0 else max(min(round(a * 255.0), 255), 1)
+                radiance[c, qx, qy, qz] = 0
+
+
 def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: bool = True):
     """Clear a slab and write its voxels' alpha (radiance 0) and, when ``emissive``, its emissive voxels to
     the table (False: the scene's emitters are area lights, lit analytically instead).
     Returns the per-voxel (albedo, normals), float32 (sx, sy, sz, 3) each, for lighting."""
-    volume.clear(slab)
+    volume.clear(slab, zero=False)  # store_slab_kernel below writes every voxel of it
     c = slab.cascade
     h = float(volume.clipmap.cell_sizes[c])
     lo, hi = volume.world_box(slab)
@@ -51,10 +68,10 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     for hm in scene.heightmaps.values():
         fill_heightmap(hm, buffers)
     alpha, albedo, emission, normal = finalize(buffers)
-    a8 = np.where(alpha > 0.0, np.maximum(np.rint(alpha * 255.0), 1.0), 0.0).astype(np.uint8)
-    idx = volume.storage_indices(slab)
-    volume.alpha[c][idx] = a8
-    volume.radiance[c][idx] = 0
+    res = volume.clipmap.resolution
+    if any(b - a > r for a, b, r in zip(slab.lo, slab.hi, res)):
+        raise ValueError(f"slab {slab} is larger than the cascade resolution {res.tolist()}")
+    store_slab_kernel(alpha, np.asarray(slab.lo, np.int64), c, volume.alpha, volume.radiance, res)
     # the largest channel, as two elementwise maxima: numpy's reduction over a length-3 last axis took 0.6 ms
     # of a 16 k-voxel slab (the background refresh at low), more than voxelizing it
     em = np.argwhere(np.maximum(np.maximum(emission[..., 0], emission[..., 1]), emission[..., 2]) > 0.0)

@@ -94,14 +94,16 @@ class VoxelVolume:
             raise ValueError(f"slab {slab} is larger than the cascade resolution {res.tolist()}")
         return np.ix_(*[np.mod(np.arange(slab.lo[a], slab.hi[a]), res[a]) for a in range(3)])
 
-    def clear(self, slab: Slab) -> None:
-        """Empty every voxel of the slab (and forget its emissive voxels)."""
+    def clear(self, slab: Slab, zero: bool = True) -> None:
+        """Empty every voxel of the slab (and forget its emissive voxels). ``zero=False``: only that
+        bookkeeping (dirty box, emissive table), for a caller that overwrites every voxel of the slab."""
         if not 0 <= slab.cascade < self.cascades:
             raise ValueError(f"slab cascade {slab.cascade} out of range 0..{self.cascades - 1}")
-        idx = self.storage_indices(slab)
-        c = slab.cascade
-        self.radiance[c][idx] = 0
-        self.alpha[c][idx] = 0
+        if zero:
+            idx = self.storage_indices(slab)
+            c = slab.cascade
+            self.radiance[c][idx] = 0
+            self.alpha[c][idx] = 0
         self.mark_dirty(*self.world_box(slab))
         if len(self.emissive_cells):
             self.emissive_cells, self.emissive_radiance = _drop_inside(
