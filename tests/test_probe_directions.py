@@ -99,3 +99,19 @@ def test_random_rotation_is_a_rotation():
 def test_bad_counts(bad):
     with pytest.raises(ValueError, match="count"):
         ray_directions(bad)
+
+
+def test_probe_ray_set_is_the_rotated_directions_and_their_face_weights_cached_read_only():
+    from clipgi.trace.directions import face_weights, probe_ray_set, random_rotation, ray_directions
+
+    rot = random_rotation(np.random.default_rng(2))
+    dirs, fw = probe_ray_set(256, 64, rot)
+    want = ray_directions(256, 64) @ rot.T
+    np.testing.assert_allclose(dirs, want, atol=1e-15)
+    np.testing.assert_allclose(fw, face_weights(want), atol=1e-15)
+    again = probe_ray_set(256, 64, rot.copy())
+    assert again[0] is dirs and again[1] is fw  # the frame's other queues reuse them
+    assert not dirs.flags.writeable and not fw.flags.writeable
+    np.testing.assert_array_equal(probe_ray_set(256, 64)[0], ray_directions(256, 64))
+    with pytest.raises(ValueError, match="rotation"):
+        probe_ray_set(256, 64, 2.0 * rot)

@@ -32,7 +32,7 @@ import numpy as np
 
 from .._jit import jit, pjit, prange
 from ..packing import decode_rgb9e5, encode_rgb9e5
-from ..trace.directions import face_weights, ray_directions
+from ..trace.directions import probe_ray_set
 from ..trace.sky import sky_radiance
 from ..trace.voxel_march import march_ray_sky_given, occupied_bounds
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
@@ -143,13 +143,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     sky = np.ascontiguousarray(sky_map, dtype=np.float32)
     if sky.ndim != 3 or sky.shape[2] != 3:
         raise ValueError(f"sky_map must be (h, w, 3), got {sky.shape}")
-    dirs = np.array(ray_directions(n, cfg.ray_group_size))
-    if rotation is not None:
-        rot = np.asarray(rotation, np.float64)
-        if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
-            raise ValueError("rotation must be a 3x3 orthonormal matrix")
-        dirs = np.ascontiguousarray(dirs @ rot.T)
-    fw = face_weights(dirs)
+    dirs, fw = probe_ray_set(n, cfg.ray_group_size, rotation)
     fixed = -1 if fixed_weight is None else int(fixed_weight)
     if fixed_weight is not None and not (0 <= fixed <= WEIGHT_CONVERGED):
         raise ValueError(f"fixed_weight must be a weight state 0..255, got {fixed_weight}")

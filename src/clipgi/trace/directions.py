@@ -101,6 +101,30 @@ def face_weights(dirs: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(cos * (math.pi / total))
 
 
+@lru_cache(maxsize=8)
+def _rotated_cached(count: int, group_size: int, rotation: bytes | None) -> tuple[np.ndarray, np.ndarray]:
+    dirs = _ray_directions_cached(count, group_size)
+    if rotation is not None:
+        dirs = np.ascontiguousarray(dirs @ np.frombuffer(rotation, np.float64).reshape(3, 3).T)
+    fw = face_weights(dirs)
+    dirs.flags.writeable = False
+    fw.flags.writeable = False
+    return dirs, fw
+
+
+def probe_ray_set(count: int, group_size: int = 64, rotation=None) -> tuple[np.ndarray, np.ndarray]:
+    """(dirs (count, 3), face weights (count, 6)) of a probe trace: ray_directions rotated by ``rotation`` (a
+    3x3 orthonormal matrix, or None) and their face_weights; read-only, cached for the last few rotations
+    (a frame's queues share one: three ~0.1 ms recomputations a frame otherwise)."""
+    key = None
+    if rotation is not None:
+        rot = np.ascontiguousarray(rotation, np.float64)
+        if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
+            raise ValueError("rotation must be a 3x3 orthonormal matrix")
+        key = rot.tobytes()
+    return _rotated_cached(_check_count(count, "count"), _check_count(group_size, "group_size"), key)
+
+
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
     """A uniformly random 3x3 rotation matrix (QR of a Gaussian matrix with the sign fix, det = +1)."""
     q, r = np.linalg.qr(rng.standard_normal((3, 3)))
