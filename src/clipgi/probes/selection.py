@@ -321,7 +321,7 @@ def _camera_args(camera):
         raise ValueError("camera must be a clipgi Camera (camera_from_world, clip_from_camera, near)") from None
     if view.shape != (4, 4) or proj.shape != (4, 4) or proj[0, 0] <= 0 or proj[1, 1] <= 0:
         raise ValueError("camera matrices must be 4x4 with a perspective projection")
-    cam = np.linalg.inv(view)[:3, 3].copy()
+    cam = -view[:3, :3].T @ view[:3, 3]  # the eye: a view matrix is a rotation R and a shift t = -R eye
     return view, 1.0 / proj[0, 0], 1.0 / proj[1, 1], near, cam
 
 

@@ -14,6 +14,16 @@ def _vec3(v, name):
     return a
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for 3-vectors (np.cross costs ~30 us a call in its axis handling; the renderer asks for the
+    camera frame dozens of times a frame)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / math.sqrt(float(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]))
+
+
 class Camera:
     """Camera(position, target, up=(0,1,0), fov_deg=60, width=640, height=360).
 
@@ -44,17 +54,15 @@ class Camera:
     # -- frame ----------------------------------------------------------------------------------
     @property
     def forward(self) -> np.ndarray:
-        f = self.target - self.position
-        return f / np.linalg.norm(f)
+        return _unit(self.target - self.position)
 
     @property
     def right(self) -> np.ndarray:
-        r = np.cross(self.forward, self.up)
-        return r / np.linalg.norm(r)
+        return _unit(_cross(self.forward, self.up))
 
     @property
     def true_up(self) -> np.ndarray:
-        return np.cross(self.right, self.forward)
+        return _cross(self.right, self.forward)
 
     @property
     def aspect(self) -> float:
@@ -63,7 +71,9 @@ class Camera:
     @property
     def camera_from_world(self) -> np.ndarray:
         """The view matrix."""
-        r, u, f = self.right, self.true_up, self.forward
+        f = self.forward
+        r = _unit(_cross(f, self.up))
+        u = _cross(r, f)
         m = np.eye(4)
         m[0, :3], m[1, :3], m[2, :3] = r, u, -f
         m[:3, 3] = -m[:3, :3] @ self.position
