@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ._jit import jit, pjit, prange
+from ._jit import balanced_index, jit, pjit, prange
 from .clipmap import finest_cascade
 from .probes.nudge import NUDGE_DIRECTIONS
 from .probes.sampling import sample_irradiance, visibility_start
@@ -75,7 +75,8 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
                            spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                            sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n,
                            area_l, area_rays, area_backoff, out):
-    for i in prange(pos.shape[0]):
+    for j in prange(pos.shape[0]):
+        i = balanced_index(j, pos.shape[0])  # scanline-ordered samples cost unevenly along the image
         r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
                                  alb[i, 1], alb[i, 2], direct[i, 0], direct[i, 1], direct[i, 2], have_direct, alpha,
                                  origins, cell_sizes, res, sun_dir, sun_e, light_pos, light_intensity, light_range,

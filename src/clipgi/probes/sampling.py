@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from .._jit import jit, pjit, prange
+from .._jit import balanced_index, jit, pjit, prange
 from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
 from ..trace.sky import sky_irradiance
@@ -207,7 +207,8 @@ def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_s
 def sample_irradiance_many(points, normals, faces, weight, nudge, origins, cell_sizes, res, sky_cube, normal_bias,
                            fade_xz, fade_y, use_vis, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
                            nudge_dirs, out):
-    for i in prange(points.shape[0]):
+    for j in prange(points.shape[0]):
+        i = balanced_index(j, points.shape[0])  # points in image order cost unevenly along the image
         nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
         ln = math.sqrt(nx * nx + ny * ny + nz * nz)
         if ln > 0.0:
