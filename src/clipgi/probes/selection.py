@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._jit import jit, pjit, prange
+from .._jit import balanced_index, jit, pjit, prange
 from ..clipmap import wrap
 from .addressing import probe_world_cell, voxel_kernel_args
 from .intersect import IntersectCache, occupancy_bricks, probe_intersects_cached
@@ -213,7 +213,8 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
     px, py, pz = weight.shape[1], weight.shape[2], weight.shape[3]
     inv_x = 1.0 / math.sqrt(1.0 + tan_x * tan_x)
     inv_y = 1.0 / math.sqrt(1.0 + tan_y * tan_y)
-    for k in prange(n_c * px):
+    for kk in prange(n_c * px):
+        k = balanced_index(kk, n_c * px)  # the cascades' rows cost unevenly: spread each over both threads
         c = k // px
         sx = k % px
         in_view_out[k] = 0
