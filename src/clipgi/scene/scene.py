@@ -79,6 +79,8 @@ class Scene:
 
     def changes_since(self, revision: int) -> list[Change]:
         """Edits made after ``revision`` (as read from ``scene.revision`` earlier), oldest first."""
+        if revision >= self.revision:  # nothing new: the usual case, asked every frame
+            return []
         return [c for c in self._log if c.revision > revision]
 
     # -- geometry -------------------------------------------------------------------------------
