@@ -185,14 +185,21 @@ def frustum_z_range(x, y, view, tan_x, tan_y, inv_x, inv_y, near, reach):
 
 
 @jit
+def _mul32(x, c):
+    """x c mod 2^32 for 0 <= x, c < 2^32 without a 64-bit product: (x (c >> 16) mod 2^16) 2^16 + x (c & 0xFFFF),
+    whose terms stay below 2^48 (a plain product of two such numbers overflows int64)."""
+    return ((((x * (c >> 16)) & 0xFFFF) << 16) + x * (c & 0xFFFF)) & 0xFFFFFFFF
+
+
+@jit
 def hash_uniform(seed, i):
     """A pseudo-random number in (0, 1) from a 32-bit seed and an index (the "lowbias32" integer hash;
     32-bit arithmetic, the same in plain Python)."""
-    x = (i * 0x9E3779B1 + seed) & 0xFFFFFFFF
+    x = (_mul32(i & 0xFFFFFFFF, 0x9E3779B1) + seed) & 0xFFFFFFFF
     x ^= x >> 16
-    x = (x * 0x7FEB352D) & 0xFFFFFFFF
+    x = _mul32(x, 0x7FEB352D)
     x ^= x >> 15
-    x = (x * 0x846CA68B) & 0xFFFFFFFF
+    x = _mul32(x, 0x846CA68B)
     x ^= x >> 16
     return (x + 0.5) * (1.0 / 4294967296.0)
 
