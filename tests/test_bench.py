@@ -55,6 +55,9 @@ def test_mitsuba_and_summary(report, tmp_path):
     if "skipped" not in m:
         assert m["clipgi_rel_mse"] >= 0 and _positive(m["clipgi_frame_s"])
         assert m["mitsuba"] and all(_positive(x["s"]) for x in m["mitsuba"])
+    g = report["host_gauge_ms"]  # before, after the one scene / quality, after the rest
+    assert len(g) == 3 and all(_positive(x) for x in g)
+    assert "Host gauge" in markdown(report)
     names = [row["target"] for row in report["summary"]]
     assert report["errors"] == []
     assert len(names) == 6 and all({"measured", "goal", "met", "limit"} <= set(row) for row in report["summary"])

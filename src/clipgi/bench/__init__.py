@@ -14,6 +14,9 @@ Sections (``--only`` picks some):
 - ``first_frame``: process start to the first rendered frame with a cold and a warm numba cache;
 - ``mitsuba``: a converged clipgi frame vs the time Mitsuba 3 needs to reach the same image error.
 
+Before, between and after the sections the bench reads a host gauge (clipgi.bench.gauge: a fixed workload
+no clipgi change touches), so a report says how busy the shared machine was while it ran.
+
 Benchmarks are not tests: nothing here asserts a time. ``--quick`` (tests) runs a few tiny frames, skips the
 cold-cache compile and shrinks the Mitsuba comparison.
 """
@@ -26,6 +29,7 @@ import time
 from pathlib import Path
 
 from . import measure, report
+from .gauge import GAUGE_STEPS, host_gauge_ms
 from .scenes import SCENES, available
 
 SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba")
@@ -48,7 +52,13 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
                        "cpus": _cpus()},
            "settings": {"qualities": list(qualities), "scenes": list(scenes), "frames": frames, "size": list(size),
                         "threads": threads, "quick": quick},
-           "targets": TARGETS, "breakdown": [], "rays": [], "memory": {}, "skipped": [], "errors": []}
+           "targets": TARGETS, "breakdown": [], "rays": [], "memory": {}, "skipped": [], "errors": [],
+           "host_gauge_ms": []}
+    gauge_steps = 2_000 if quick else GAUGE_STEPS
+
+    def gauge():
+        """The fixed workload's time now (clipgi.bench.gauge), before, between and after the sections."""
+        out["host_gauge_ms"].append(host_gauge_ms(steps=gauge_steps))
 
     def guarded(what, fn, *a, **kw):
         """A failing section is reported in "errors" and the bench goes on (one failure must not cost the
@@ -64,6 +74,7 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
             return None
 
     t0 = time.perf_counter()
+    gauge()
     needs_gi = any(s in only for s in ("breakdown", "rays", "memory"))
     for name in scenes if needs_gi else ():
         ok, why = available(name)
@@ -90,6 +101,7 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
                 if r is not None:
                     out["rays"].append({"scene": name, "quality": q} | r)
             _close(gi)
+            gauge()
     if "first_frame" in only:
         q = "low" if quick else ("medium" if "medium" in qualities else qualities[0])
         log(f"bench: first frame ({'warm only' if quick else 'cold + warm'} numba cache, village, {q})")
@@ -101,6 +113,7 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
         kw = {"size": (32, 32), "frames": 3, "reference_spp": 16, "max_spp": 4, "timed_frames": 2,
               "overrides": QUICK_OVERRIDES} if quick else {}
         out["mitsuba"] = guarded("mitsuba", measure.mitsuba_ratio, q, **kw)
+    gauge()
     out["wall_s"] = time.perf_counter() - t0
     out["summary"] = report.summary(out)
     return out

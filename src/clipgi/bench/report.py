@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
+
 README_BEGIN, README_END = "<!-- performance:begin -->", "<!-- performance:end -->"
 README_PLOT = "docs/images/perf_frame_time.png"
 LABELS = {"movement": "movement amortized", "feedback": "scene feedback", "irradiance_update": "irradiance update",
@@ -142,6 +144,12 @@ def markdown(res) -> str:
                      f"{m['frames']} frames {m['clipgi_rel_mse']:.4f} at {m['clipgi_frame_s'] * 1e3:.0f} ms per frame "
                      f"({m['clipgi_from_scratch_s']:.1f} s from scratch); Mitsuba "
                      + ", ".join(f"{x['spp']} spp {x['rel_mse']:.4f} in {x['s']:.2f} s" for x in m["mitsuba"]) + ".")
+    g = res.get("host_gauge_ms") or []
+    if g:
+        lines.append("")
+        lines.append(f"Host gauge (clipgi.bench.gauge: a fixed 2-thread workload no clipgi change touches, best of 3; "
+                     f"higher = busier host), {len(g)} readings before, between and after the sections: min "
+                     f"{min(g):.1f}, median {float(np.median(g)):.1f}, max {max(g):.1f} ms.")
     for e in res.get("errors", []):
         lines.append("")
         lines.append(f"(bench section {e['section']} failed: {e['error']})")
