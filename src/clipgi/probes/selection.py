@@ -27,11 +27,12 @@ cascade of box size B (its largest extent), is picked when
 
     rand * (1 - (1 - w)^2) * saturate((1 + dist) / B) <= p[queue]
 
-so less converged and nearer probes are favoured. select_probes makes this draw inside the classification and
-skips the occlusion and intersection tests of every probe that no queue it could land in would pick (the same
-picks; at low ~64 of ~66 k candidates are picked a frame: classification 2.9 -> 0.7 ms) (rand: ``hash_uniform`` of a per-frame seed drawn from the
-caller's rng and the probe's flat index, so one serial pass, ``pick_candidates``, picks without a random
-array the size of the volume: ~0.4 ms instead of ~2 ms of NumPy at 393 k probes). Of the picked, at most the queue's limit are kept (smallest
+so less converged and nearer probes are favoured. rand is ``hash_uniform`` of a per-frame seed drawn from the
+caller's rng and the probe's flat index, so one serial pass (``pick_candidates``) picks without a random array
+the size of the volume (~0.4 ms instead of ~2 ms of NumPy at 393 k probes). select_probes makes this draw
+inside the classification already and skips the occlusion and intersection tests of every probe that no queue
+it could land in would pick: the same picks, for less work (at low ~64 of ~66 k candidates are picked a
+frame; classification 2.9 -> 0.7 ms). Of the picked, at most the queue's limit are kept (smallest
 left-hand side first, nearer first on ties); p[queue] then moves toward the value that would have picked
 the limit: p *= clamp(limit / picked, 1/4, 4), within [P_MIN, 1]. Finally the frame's ray budget
 (config.ray_budget) is shared: each queue is guaranteed BUDGET_SHARES of it, and what a queue leaves unused goes
