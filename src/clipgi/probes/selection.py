@@ -215,8 +215,8 @@ def classify_probes(weight, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_
 
     ``prefilter`` (select_probes): the pick's draw (pick_candidates: hash_uniform(seed, flat index) x score
     <= p[queue]) is made before the occlusion and intersection tests, and a probe that no queue it could
-    land in would pick is left out (-1) without them -- the same picks, for ~1/3 of the work: at low ~64 of
-    ~66 k candidates are picked a frame."""
+    land in would pick is left out (-1) without them -- the same picks for a quarter of the time (village
+    low 2.9 -> 0.7 ms: ~64 of ~66 k candidates are picked a frame)."""
     n_c = weight.shape[0]
     px, py, pz = weight.shape[1], weight.shape[2], weight.shape[3]
     inv_x = 1.0 / math.sqrt(1.0 + tan_x * tan_x)

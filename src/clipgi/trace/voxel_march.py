@@ -257,16 +257,6 @@ def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes,
 
 
 @jit
-def _segment_axis(o, d, w, h):
-    """_axis_setup for world cell w: (cell step, distance of the next boundary, distance per cell)."""
-    if d > 0.0:
-        return 1, ((w + 1) * h - o) / d, h / d
-    if d < 0.0:
-        return -1, (w * h - o) / d, -h / d
-    return 0, INF, INF
-
-
-@jit
 def segment_transmittance(ox, oy, oz, wx, wy, wz, dx, dy, dz, t_max, alpha, c, origins, cell_sizes, res, cutoff):
     """transmittance_ray(o, d, t_max, ..., start_cascade=c) for a segment from o, whose world cell in cascade c
     is (wx, wy, wz) = floor(o / h_c): the sampler's visibility segments, 8 from each sample point, share that
@@ -278,9 +268,9 @@ def segment_transmittance(ox, oy, oz, wx, wy, wz, dx, dy, dz, t_max, alpha, c, o
     rx, ry, rz = res[0], res[1], res[2]
     if not (lx <= wx < lx + rx and ly <= wy < ly + ry and lz <= wz < lz + rz):
         return transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes, res, cutoff, c)
-    sx, tnx, tdx = _segment_axis(ox, dx, wx, h)
-    sy, tny, tdy = _segment_axis(oy, dy, wy, h)
-    sz, tnz, tdz = _segment_axis(oz, dz, wz, h)
+    sx, tnx, tdx = _axis_setup(ox, dx, wx, 0, h)  # world cells: origin 0
+    sy, tny, tdy = _axis_setup(oy, dy, wy, 0, h)
+    sz, tnz, tdz = _axis_setup(oz, dz, wz, 0, h)
     T = 1.0
     t = 0.0
     while t < t_max:  # t: the entry distance of voxel w
@@ -370,8 +360,8 @@ def occupied_bounds(alpha, origins, res) -> np.ndarray:
     rows = np.empty((a.shape[0], a.shape[1], 4), np.int64)
     occupied_bounds_kernel(a, words, org, r, rows)
     out = np.zeros((a.shape[0], 6), np.int64)
+    rx = int(r[0])
     for c in range(a.shape[0]):
-        rx = int(r[0])
         kx = np.flatnonzero(rows[c, :, 1] >= 0)  # storage x slabs holding alpha
         if len(kx) == 0:
             out[c, :3], out[c, 3:] = org[c] + r, org[c] - 1  # empty cascade: lo > hi on every axis

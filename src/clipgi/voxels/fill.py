@@ -68,10 +68,9 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     for hm in scene.heightmaps.values():
         fill_heightmap(hm, buffers)
     alpha, albedo, emission, normal = finalize(buffers)
-    res = volume.clipmap.resolution
-    if any(b - a > r for a, b, r in zip(slab.lo, slab.hi, res)):
-        raise ValueError(f"slab {slab} is larger than the cascade resolution {res.tolist()}")
-    store_slab_kernel(alpha, np.asarray(slab.lo, np.int64), c, volume.alpha, volume.radiance, res)
+    volume.check_slab_size(slab)
+    store_slab_kernel(alpha, np.asarray(slab.lo, np.int64), c, volume.alpha, volume.radiance,
+                      volume.clipmap.resolution)
     # the largest channel, as two elementwise maxima: numpy's reduction over a length-3 last axis took 0.6 ms
     # of a 16 k-voxel slab (the background refresh at low), more than voxelizing it
     em = np.argwhere(np.maximum(np.maximum(emission[..., 0], emission[..., 1]), emission[..., 2]) > 0.0)

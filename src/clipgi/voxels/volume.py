@@ -87,11 +87,17 @@ class VoxelVolume:
         return everything, (np.concatenate(boxes) if boxes and not everything else np.zeros((0, 6)))
 
     # -- slabs ----------------------------------------------------------------------------------
-    def storage_indices(self, slab: Slab):
-        """np.ix_ index tuple (storage x, y, z) of a slab's world cells (a slab spans <= res per axis)."""
+    def check_slab_size(self, slab: Slab) -> None:
+        """ValueError unless the slab spans at most the cascade resolution along every axis (its world cells
+        then map to distinct storage cells)."""
         res = self.clipmap.resolution
         if any(h - l > r for l, h, r in zip(slab.lo, slab.hi, res)):
             raise ValueError(f"slab {slab} is larger than the cascade resolution {res.tolist()}")
+
+    def storage_indices(self, slab: Slab):
+        """np.ix_ index tuple (storage x, y, z) of a slab's world cells (a slab spans <= res per axis)."""
+        self.check_slab_size(slab)
+        res = self.clipmap.resolution
         return np.ix_(*[np.mod(np.arange(slab.lo[a], slab.hi[a]), res[a]) for a in range(3)])
 
     def clear(self, slab: Slab, zero: bool = True) -> None:
