@@ -184,6 +184,8 @@ def test_unknown_quality_lists_presets():
         clipgi.GI(open_ground(), "ultra")
     with pytest.raises(ValueError, match="unknown GI setting"):
         clipgi.GI(open_ground(), "low", voxel_size=1.0)
+    with pytest.raises(ValueError, match="feedback_visibility must be one of"):
+        clipgi.GI(open_ground(), "low", feedback_visibility=False)
     with pytest.raises(ValueError, match="camera"):
         clipgi.GI(open_ground(), "low", **SMALL).update("not a camera")
 

@@ -63,7 +63,7 @@ def nudged_position(q, code, c, vox, nudge_min):
     return q + NUDGE_DIRECTIONS[j] * (nudge_min + k * NUDGE_STEP_VOXELS) * h[vc]
 
 
-def sample_cascade(p, n, c, irr, vox, start):
+def sample_cascade(p, n, c, irr, vox, start, visibility="voxels"):
     faces = decode_rgb9e5_array(irr.faces).astype(float)
     o, h, r = irr.clipmap.kernel_args()
     g = np.clip((p + n * CFG.normal_bias_cells * h[c]) / h[c] - o[c] - 0.5, 0, r - 1.0)
@@ -83,7 +83,9 @@ def sample_cascade(p, n, c, irr, vox, start):
         vis = 1.0
         vc = finest(start, *vox.kernel_args()[2:])
         t_end = dist - VISIBILITY_END_VOXELS * vox.clipmap.cell_sizes[max(vc, 0)]
-        if dist > 0 and vc >= 0 and t_end > 0:
+        if visibility == "plane":  # behind the tangent plane through p: hidden
+            vis = 0.0 if np.dot(q - p, n) < 0 else 1.0
+        elif dist > 0 and vc >= 0 and t_end > 0:
             vis = float(trace_transmittance(vox, start[None], ((q - start) / dist)[None], t_max=t_end)[0])
         w *= max(vis, VISIBILITY_FLOOR)
         acc += w * sum(n[a] ** 2 * faces[c][s][sel[a]] for a in range(3))
@@ -91,10 +93,10 @@ def sample_cascade(p, n, c, irr, vox, start):
     return (acc / wvis if wvis > 0 else acc), wsum
 
 
-def sample_irradiance(p, n, irr, vox, sky_cube):
+def sample_irradiance(p, n, irr, vox, sky_cube, visibility="voxels"):
     o, h, r = irr.clipmap.kernel_args()
-    start = visibility_start(p, n, vox)
-    return blend_cascades(p, n, lambda c: sample_cascade(p, n, c, irr, vox, start), o, h, r, sky_cube,
+    start = visibility_start(p, n, vox) if visibility == "voxels" else p
+    return blend_cascades(p, n, lambda c: sample_cascade(p, n, c, irr, vox, start, visibility), o, h, r, sky_cube,
                           CFG.border_fade_cells_xz, CFG.border_fade_cells_y)
 
 
@@ -119,8 +121,9 @@ def world_with_wall(seed=0):
     return irr, vox, rng
 
 
+@pytest.mark.parametrize("visibility", ["voxels", "plane"])
 @pytest.mark.parametrize("seed", range(3))
-def test_visibility_sampler_matches_numpy_reference(seed):
+def test_visibility_sampler_matches_numpy_reference(seed, visibility):
     irr, vox, rng = world_with_wall(seed)
     lo, hi = irr.clipmap.bounds(1)
     pts = rng.uniform(lo - 0.5, hi + 0.5, (150, 3))
@@ -129,8 +132,8 @@ def test_visibility_sampler_matches_numpy_reference(seed):
     nrm[:6] = np.eye(3).repeat(2, axis=0) * np.array([[1.0], [-1.0]] * 3)  # the six axes
     nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
     _, cube = sky_arrays(clipgi.UniformSky((0.3, 0.2, 0.1)))
-    got = irradiance_at(irr, pts, nrm, cube, vox)
-    want = np.array([sample_irradiance(p, n, irr, vox, cube) for p, n in zip(pts, nrm)])
+    got = irradiance_at(irr, pts, nrm, cube, vox, visibility=visibility)
+    want = np.array([sample_irradiance(p, n, irr, vox, cube, visibility) for p, n in zip(pts, nrm)])
     # 149 of 150 points agree to 1e-6; a point at the coarsest voxel cascade's outer border (x = -6 m) differs
     # by 0.3 %: a visibility segment leaving the clipmap there, where the kernel and this reference enter
     # their last voxel in a different float order.
@@ -157,7 +160,8 @@ def test_probes_behind_a_wall_have_no_say():
 
 
 # ---- relighting g-buffer samples (clipgi.relight) --------------------------------------------------
-def test_relight_samples_with_given_direct_light():
+@pytest.mark.parametrize("visibility", ["voxels", "plane"])
+def test_relight_samples_with_given_direct_light(visibility):
     irr, vox, rng = world_with_wall(1)
     from clipgi.relight import relight_samples
     from clipgi.voxels.lighting import lighting_args
@@ -172,10 +176,14 @@ def test_relight_samples_with_given_direct_light():
     alb = rng.uniform(0, 1, (n, 3))
     emi = rng.uniform(0, 2, (n, 3))
     direct = rng.uniform(0, 5, (n, 3))
-    got = relight_samples(vox, args, pos, nrm, alb, emi, direct)
-    e_ind = irradiance_at(irr, pos, nrm, args.sky_cube, vox)
+    got = relight_samples(vox, args, pos, nrm, alb, emi, direct, visibility=visibility)
+    e_ind = irradiance_at(irr, pos, nrm, args.sky_cube, vox, visibility=visibility)
     want = alb / math.pi * (direct + e_ind) + emi
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="visibility must be one of"):
+        relight_samples(vox, args, pos, nrm, alb, emi, direct, visibility="none")
+    with pytest.raises(ValueError, match="visibility must be one of"):
+        irradiance_at(irr, pos, nrm, args.sky_cube, vox, visibility=True)
 
 
 def test_relight_samples_computes_the_sun_when_no_direct_light_is_given():

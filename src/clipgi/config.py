@@ -14,6 +14,7 @@ from dataclasses import asdict, dataclass, fields, replace
 
 PRESETS = ("low", "medium", "high")
 AREA_LIGHT_SHADOWS = ("triangles", "voxels")
+FEEDBACK_VISIBILITY = ("voxels", "plane")  # clipgi.probes.sampling.VISIBILITY_MODES
 
 
 @dataclass(frozen=True)
@@ -63,6 +64,14 @@ class GIConfig:
     feedback_alpha_blend: float = 0.125  # notes
     feedback_color_blend: float = 0.075  # notes: 0.075 + 0.02 x brightness-difference term
     feedback_color_blend_extra: float = 0.02
+    # how the relight of a feedback pixel weights the irradiance volume's probes by visibility
+    # (clipgi.probes.sampling): "voxels" -- each probe's trilinear weight times the voxel transmittance from the
+    # pixel to it, which keeps light from leaking through walls thinner than a probe cell, but only where walls
+    # are at least a voxel thick; "plane" -- no voxel walk, only probes whose rays start behind the pixel's
+    # tangent plane are left out (those inside the floor or wall under it). At low's 50 cm voxels a 10-20 cm
+    # wall is a voxel of 20-40 % coverage that hides little either way: village low, relight of the 8,192
+    # pixels 6.0 -> 2.7 ms; `clipgi compare --all --methods low` in the closing note of issue 5.
+    feedback_visibility: str = "voxels"
     alpha_transparent_cap: float = 0.992  # notes: transparent alpha capped; opaque stays opaque
     # --- lighting of new voxels
     fill_point_lights: int = 8  # "the most important lights in the area"
@@ -129,6 +138,8 @@ class GIConfig:
         for name in ("voxel_cell_size", "probe_cell_size", "max_distance", "probe_ray_hop_cells"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.feedback_visibility not in FEEDBACK_VISIBILITY:
+            raise ValueError(f"feedback_visibility must be one of {FEEDBACK_VISIBILITY}, got {self.feedback_visibility!r}")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
         for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size"):
@@ -150,7 +161,7 @@ _PRESET_OVERRIDES: dict[str, dict] = {
     # low-end: double cell sizes (the seed's numbers), fewer rays and pixels.
     "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=256, queue_intersecting=48,
                 queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=8192, ray_budget=60_000,
-                background_probes_per_frame=32, background_voxel_slabs=64),
+                background_probes_per_frame=32, background_voxel_slabs=64, feedback_visibility="plane"),
     "medium": dict(),
     # high: 2048 rays per probe (the seed: "1024-2048 rays depending on settings"), more feedback.
     "high": dict(rays_intersecting=2048, rays_free=2048, queue_intersecting=768, feedback_pixels=65536,

@@ -458,7 +458,8 @@ class GI:
         exact = self.area_lights.count and self.config.area_light_shadows == "triangles"
         if exact:  # the kernel lights everything else; the area lights come with exact shadows, added here
             args = replace(args, area_v=np.zeros((0, 3, 3)), area_n=np.zeros((0, 3)), area_l=np.zeros((0, 3)))
-        radiance = relight_samples(self.voxels, args, pos, nrm, alb, emission, direct)
+        radiance = relight_samples(self.voxels, args, pos, nrm, alb, emission, direct,
+                                   visibility=self.config.feedback_visibility)
         if exact:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
             radiance = radiance + (np.clip(alb, 0.0, None) / np.pi * self._area_direct(pos, unit)).astype(np.float32)

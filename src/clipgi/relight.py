@@ -21,7 +21,7 @@ import numpy as np
 from ._jit import balanced_index, jit, pjit, prange
 from .clipmap import finest_cascade
 from .probes.nudge import NUDGE_DIRECTIONS
-from .probes.sampling import sample_irradiance, visibility_start
+from .probes.sampling import sample_irradiance, visibility_mode, visibility_start
 from .trace.area_light import area_light_irradiance, receiver_shift
 from .voxels.lighting import LightingArgs, select_lights, surface_irradiance
 
@@ -45,11 +45,12 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                    res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                    spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
                    probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v,
-                   area_n, area_l, area_rays, area_backoff):
-    """Outgoing Lambertian radiance (without emission) of one surface sample."""
+                   area_n, area_l, area_rays, area_backoff, vis_mode):
+    """Outgoing Lambertian radiance (without emission) of one surface sample; ``vis_mode``: the irradiance
+    sampler's visibility mode (clipgi.probes.sampling VIS_*)."""
     if have_direct:
         ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
-                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y, True, alpha, origins,
+                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y, vis_mode, alpha, origins,
                                        cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
         er, eg, eb = er_d + ir, eg_d + ig, eb_d + ib
         if area_v.shape[0] > 0:
@@ -65,7 +66,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                                         spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                         probe_origins, probe_cell_sizes, probe_res, sky_cube, True, normal_bias,
                                         fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l,
-                                        area_rays, area_backoff, False)
+                                        area_rays, area_backoff, False, vis_mode)
     return ar * INV_PI * er, ag * INV_PI * eg, ab * INV_PI * eb
 
 
@@ -74,7 +75,7 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
                            light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                            spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                            sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n,
-                           area_l, area_rays, area_backoff, out):
+                           area_l, area_rays, area_backoff, vis_mode, out):
     for j in prange(pos.shape[0]):
         i = balanced_index(j, pos.shape[0])  # scanline-ordered samples cost unevenly along the image
         r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
@@ -82,15 +83,20 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
                                  origins, cell_sizes, res, sun_dir, sun_e, light_pos, light_intensity, light_range,
                                  light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                  probe_origins, probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
-                                 cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff)
+                                 cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff,
+                                 vis_mode)
         out[i, 0] = r + emi[i, 0]
         out[i, 1] = g + emi[i, 1]
         out[i, 2] = b + emi[i, 2]
 
 
-def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emission, direct=None) -> np.ndarray:
+def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emission, direct=None,
+                    visibility: str = "voxels") -> np.ndarray:
     """Relit radiance (N, 3) of g-buffer samples; ``direct`` (N, 3) W/m^2 or None (computed with voxel
-    shadow rays). ``args`` must carry the irradiance volume (lighting_args(..., irradiance=volume, sky_cube))."""
+    shadow rays). ``args`` must carry the irradiance volume (lighting_args(..., irradiance=volume, sky_cube)).
+    ``visibility``: how the irradiance volume's sampler weights probes by visibility, "voxels" (transmittance
+    segments) or "plane" (the tangent-plane test only): clipgi.probes.sampling, config.feedback_visibility."""
+    mode = visibility_mode(visibility)
     p = np.ascontiguousarray(positions, np.float64)
     n = np.ascontiguousarray(normals, np.float64)
     a = np.ascontiguousarray(albedo, np.float64)
@@ -111,7 +117,7 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
                                args.faces, args.weight, args.nudge, args.probe_origins, args.probe_cell_sizes, args.probe_res,
                                args.sky_cube, args.normal_bias, args.fade_xz, args.fade_y,
                                args.transmittance_cutoff, args.shadow_bias, args.nudge_min, args.area_v,
-                               args.area_n, args.area_l, args.area_rays, args.area_backoff, out)
+                               args.area_n, args.area_l, args.area_rays, args.area_backoff, mode, out)
     return out.astype(np.float32)
 
 

@@ -11,7 +11,11 @@ One implementation serves shading, g-buffer feedback, voxel lighting and ``GI.ir
    voxel segment from the sample point (moved just outside its own voxel along the normal) to the probe,
    floored at VISIBILITY_FLOOR (the segment ends VISIBILITY_END_VOXELS short of the probe). A probe on the other side of a wall then has (almost) no say, so light
    does not leak through walls thinner than a probe cell (the seed's "Interiors and outdoors: trilinear
-   filtering" problem) -- and where every probe is hidden the floor makes it plain trilinear again;
+   filtering" problem) -- and where every probe is hidden the floor makes it plain trilinear again.
+   The cheap alternative (VIS_PLANE, config.feedback_visibility "plane") walks no voxels: only a probe whose
+   ray origin lies behind the sample's tangent plane, (o - x) . n < 0, is floored -- the probes inside a thick
+   floor or wall under the surface, which see its inside (a probe nudged into a hollow 2 m ground box read
+   81 % of the sky's irradiance);
 3. near the cascade's border (``fade_xz`` / ``fade_y`` cells) blend with the next coarser cascade;
    outside every cascade use the open-sky irradiance ``sky_cube`` (clipgi.trace.sky).
 """
@@ -40,6 +44,10 @@ VISIBILITY_BIAS_VOXELS = 0.05  # the visibility segment starts this far (in voxe
 VISIBILITY_END_VOXELS = 0.05
 VISIBILITY_ESCAPE_VOXELS = 3  # solid voxels a sample's visibility start may step through along its normal
 SOLID_ALPHA8 = 128  # a sample point in a voxel at least this opaque starts its visibility segments outside it
+# visibility modes of the sampler (``vis_mode``): plain trilinear; voxel segments; the tangent-plane test only
+VIS_NONE = 0
+VIS_VOXELS = 1
+VIS_PLANE = 2
 
 
 @jit
@@ -48,17 +56,19 @@ def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, r
     visibility (probe-to-probe copies). Returns (r, g, b, w_sum); w_sum is the trilinear weight of the
     non-empty probes (0: nothing there)."""
     return sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, weight, origins, cell_sizes, res,
-                                  normal_bias, False, 0.0, 0.0, 0.0, weight, origins, cell_sizes, res, 0.0, 0.0,
+                                  normal_bias, VIS_NONE, 0.0, 0.0, 0.0, weight, origins, cell_sizes, res, 0.0, 0.0,
                                   NUDGE_DIRECTIONS)
 
 
 @jit
 def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes, res, normal_bias,
-                           use_vis, vx, vy, vz, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
+                           vis_mode, vx, vy, vz, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
                            nudge_dirs):
-    """As sample_cascade; with ``use_vis`` each probe's weight is scaled by the voxel transmittance from
-    (vx, vy, vz) (the sample point just outside its voxel) to where the probe's rays start (its centre, or
-    where it was nudged out of a wall: ``nudge`` codes, clipgi.probes.nudge), floored at VISIBILITY_FLOOR.
+    """As sample_cascade; with ``vis_mode`` VIS_VOXELS each probe's weight is scaled by the voxel
+    transmittance from (vx, vy, vz) (the sample point just outside its voxel) to where the probe's rays start
+    (its centre, or where it was nudged out of a wall: ``nudge`` codes, clipgi.probes.nudge), floored at
+    VISIBILITY_FLOOR; with VIS_PLANE only a probe whose rays start behind the plane through (x, y, z) normal
+    to n is floored.
     w_sum stays the plain trilinear weight of the non-empty probes (it says whether there is data)."""
     h = cell_sizes[c]
     gx = (x + nx * normal_bias * h) / h - origins[c, 0] - 0.5
@@ -77,7 +87,8 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     wsum = 0.0
     wvis = 0.0
     # the visibility segments' start cascade: the same for every corner
-    vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0) if use_vis else -1
+    use_vis = vis_mode != VIS_NONE
+    vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0) if vis_mode == VIS_VOXELS else -1
     # ... and their start cell in it (segment_transmittance)
     vwx = vwy = vwz = 0
     if vc >= 0:
@@ -100,11 +111,14 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
             ox, oy, oz = nudged_position((origins[c, 0] + ix + dx + 0.5) * h, (origins[c, 1] + iy + dy + 0.5) * h,
                                          (origins[c, 2] + iz + dz + 0.5) * h, nudge[c, sx, sy, sz], start,
                                          v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
-            qx, qy, qz = ox - vx, oy - vy, oz - vz
-            dist = math.sqrt(qx * qx + qy * qy + qz * qz)
             vis = 1.0
-            if dist > 0.0:
-                if vc >= 0:  # the segment stops VISIBILITY_END_VOXELS short of the probe (module docstring)
+            if vis_mode == VIS_PLANE:  # hidden when its rays start behind the sample's tangent plane
+                if (ox - x) * nx + (oy - y) * ny + (oz - z) * nz < 0.0:
+                    vis = 0.0
+            else:
+                qx, qy, qz = ox - vx, oy - vy, oz - vz
+                dist = math.sqrt(qx * qx + qy * qy + qz * qz)
+                if dist > 0.0 and vc >= 0:  # the segment stops VISIBILITY_END_VOXELS short of the probe
                     t_end = dist - VISIBILITY_END_VOXELS * v_cell_sizes[vc]
                     if t_end > 0.0:
                         vis = segment_transmittance(vx, vy, vz, vwx, vwy, vwz, qx / dist, qy / dist, qz / dist,
@@ -173,13 +187,14 @@ def visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res)
 
 @jit
 def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
-                      normal_bias, fade_xz, fade_y, use_vis, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff,
+                      normal_bias, fade_xz, fade_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff,
                       nudge_min, nudge_dirs):
     """Irradiance (W/m^2, RGB) at world point (x, y, z) on a surface with unit normal n: finest cascade,
-    blended toward coarser ones near borders, sky outside all cascades. With ``use_vis`` the voxel scene
-    (alpha, v_origins, v_cell_sizes, v_res) weights each probe by its visibility (module docstring)."""
+    blended toward coarser ones near borders, sky outside all cascades. ``vis_mode`` (VIS_NONE, VIS_VOXELS,
+    VIS_PLANE): how the voxel scene (alpha, v_origins, v_cell_sizes, v_res) weights each probe by its
+    visibility (module docstring)."""
     vx, vy, vz = x, y, z
-    if use_vis:
+    if vis_mode == VIS_VOXELS:
         vx, vy, vz = visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res)
     r = g = b = 0.0
     remaining = 1.0  # weight still to distribute to coarser cascades / the sky
@@ -188,7 +203,7 @@ def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_s
         if f <= 0.0:
             continue
         cr, cg, cb, ws = sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes,
-                                                res, normal_bias, use_vis, vx, vy, vz, alpha, v_origins,
+                                                res, normal_bias, vis_mode, vx, vy, vz, alpha, v_origins,
                                                 v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs)
         if ws <= 0.0:
             continue
@@ -205,7 +220,7 @@ def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_s
 
 @pjit
 def sample_irradiance_many(points, normals, faces, weight, nudge, origins, cell_sizes, res, sky_cube, normal_bias,
-                           fade_xz, fade_y, use_vis, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
+                           fade_xz, fade_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
                            nudge_dirs, out):
     for j in prange(points.shape[0]):
         i = balanced_index(j, points.shape[0])  # points in image order cost unevenly along the image
@@ -214,7 +229,7 @@ def sample_irradiance_many(points, normals, faces, weight, nudge, origins, cell_
         if ln > 0.0:
             nx, ny, nz = nx / ln, ny / ln, nz / ln
         r, g, b = sample_irradiance(points[i, 0], points[i, 1], points[i, 2], nx, ny, nz, faces, weight, nudge,
-                                    origins, cell_sizes, res, sky_cube, normal_bias, fade_xz, fade_y, use_vis,
+                                    origins, cell_sizes, res, sky_cube, normal_bias, fade_xz, fade_y, vis_mode,
                                     alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs)
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
 
@@ -224,21 +239,33 @@ def check_points_normals(points, normals) -> tuple[np.ndarray, np.ndarray]:
     return check_points_directions(points, normals, ("points", "normals"))
 
 
-def irradiance_at(volume, points, normals, sky_cube, voxels=None) -> np.ndarray:
+VISIBILITY_MODES = {"voxels": VIS_VOXELS, "plane": VIS_PLANE}  # by name (config.feedback_visibility)
+
+
+def visibility_mode(name: str) -> int:
+    """The sampler's vis_mode for a visibility name ("voxels" or "plane"); ValueError otherwise."""
+    if name not in VISIBILITY_MODES:
+        raise ValueError(f"visibility must be one of {sorted(VISIBILITY_MODES)}, got {name!r}")
+    return VISIBILITY_MODES[name]
+
+
+def irradiance_at(volume, points, normals, sky_cube, voxels=None, visibility: str = "voxels") -> np.ndarray:
     """Public sampler: (N,3) points and normals -> (N,3) float32 irradiance from the volume. ``voxels``: the
-    VoxelVolume for visibility-weighted filtering (None: plain trilinear)."""
+    VoxelVolume for visibility-weighted filtering (None: plain trilinear); ``visibility`` with voxels: "voxels"
+    (transmittance segments) or "plane" (the tangent-plane test only, see the module docstring)."""
+    mode = visibility_mode(visibility)
     p, n = check_points_normals(points, normals)
     cfg = volume.config
     faces, weight, origins, cell_sizes, res = volume.kernel_args()
     if voxels is None:
-        use_vis, alpha, v_origins, v_cell_sizes, v_res = False, weight, origins, cell_sizes, res
+        vis_mode, alpha, v_origins, v_cell_sizes, v_res = VIS_NONE, weight, origins, cell_sizes, res
     else:
-        use_vis = True
+        vis_mode = mode
         _, alpha, v_origins, v_cell_sizes, v_res = voxels.kernel_args()
     out = np.zeros((len(p), 3), np.float64)
     if len(p):
         sample_irradiance_many(p, n, faces, weight, volume.nudge, origins, cell_sizes, res,
                                np.asarray(sky_cube, np.float64), cfg.normal_bias_cells, cfg.border_fade_cells_xz,
-                               cfg.border_fade_cells_y, use_vis, alpha, v_origins, v_cell_sizes, v_res,
+                               cfg.border_fade_cells_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res,
                                cfg.transmittance_cutoff, float(cfg.probe_nudge_min_voxels), NUDGE_DIRECTIONS, out)
     return out.astype(np.float32)

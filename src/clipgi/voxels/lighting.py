@@ -50,7 +50,7 @@ from .._jit import jit, pjit, prange
 from ..clipmap import wrap
 from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..probes.nudge import NUDGE_DIRECTIONS
-from ..probes.sampling import sample_irradiance
+from ..probes.sampling import VIS_VOXELS, sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
 from ..trace.area_light import area_light_irradiance, receiver_shift
 from ..trace.voxel_march import transmittance_ray
@@ -226,12 +226,13 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
                        light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
                        light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
                        normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, indirect_at_face):
+                       area_backoff, indirect_at_face, vis_mode):
     """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side). ``indirect_at_face``
     (a voxel centre): the indirect light is sampled where the voxel's cube ends along n, p + n h / (2 max|n_i|),
     not at the centre: a coarse voxel's centre lies up to half its size inside the solid under its surface,
     where the probes around it are buried or see the inside (a 1.5 m voxel of ground read 0-40 % of the
-    irradiance above it)."""
+    irradiance above it). ``vis_mode``: how the irradiance volume's sampler weights probes by visibility
+    (clipgi.probes.sampling VIS_*: voxel centres always VIS_VOXELS; surface samples config.feedback_visibility)."""
     m = max(abs(nx), max(abs(ny), abs(nz)))
     off = h * (0.5 / m + shadow_bias)
     sx, sy, sz = px + nx * off, py + ny * off, pz + nz * off  # shadow rays start here
@@ -285,7 +286,7 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
             f = h * 0.5 / m
             qx, qy, qz = px + nx * f, py + ny * f, pz + nz * f
         ir, ig, ib = sample_irradiance(qx, qy, qz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
-                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y, True, alpha, origins,
+                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y, vis_mode, alpha, origins,
                                        cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
         er += ir
         eg += ig
@@ -305,7 +306,8 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                                   spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
-                                  shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True)
+                                  shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True,
+                                  VIS_VOXELS)
     if kind == NORMAL_SHEET:
         # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance: keep the
         # darker face. Averaging would let the sunlit outside shine into a closed room (the "thin walls bleed
@@ -316,13 +318,13 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                         spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True)
+                                  area_backoff, True, VIS_VOXELS)
         r2, g2, b2 = surface_irradiance(px, py, pz, -nx, -ny, -nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                                         spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True)
+                                  area_backoff, True, VIS_VOXELS)
         if 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2:
             return r1, g1, b1
         return r2, g2, b2
@@ -341,7 +343,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                      spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
                                      probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                      fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True)
+                                  area_backoff, True, VIS_VOXELS)
         er += r
         eg += g
         eb += b
