@@ -69,8 +69,10 @@ class GIConfig:
     # pixel to it, which keeps light from leaking through walls thinner than a probe cell, but only where walls
     # are at least a voxel thick; "plane" -- no voxel walk, only probes whose rays start behind the pixel's
     # tangent plane are left out (those inside the floor or wall under it). At low's 50 cm voxels a 10-20 cm
-    # wall is a voxel of 20-40 % coverage that hides little either way: village low, relight of the 8,192
-    # pixels 6.0 -> 2.7 ms; `clipgi compare --all --methods low` in the closing note of issue 5.
+    # wall is a voxel of 20-40 % coverage that hides little either way. Measured at low: relight of the same
+    # 8,192 village pixels 4.0 -> 2.2 ms; `clipgi compare --all --methods low`, voxels -> plane: irradiance
+    # error Cornell 12.0 -> 11.9 %, thin-wall 98.1 -> 98.1, village 6.1 -> 6.1, living room 31.3 -> 31.4, zdm2
+    # 72.3 -> 72.3, Veach 72.1 -> 72.1, breakfast 127.0 -> 126.7, leak 756 -> 757 %.
     feedback_visibility: str = "voxels"
     alpha_transparent_cap: float = 0.992  # notes: transparent alpha capped; opaque stays opaque
     # --- lighting of new voxels
@@ -158,9 +160,14 @@ class GIConfig:
 
 
 _PRESET_OVERRIDES: dict[str, dict] = {
-    # low-end: double cell sizes (the seed's numbers), fewer rays and pixels.
+    # low-end: double cell sizes (the seed's numbers), fewer rays and pixels. Feedback: 4,096 pixels (the
+    # shipped engine's speed x 256 x 64 at speed 0.25; medium 32k, the talk's), and the plane visibility test
+    # (feedback_visibility says why). Paired in one process, village fly-through: 8,192 -> 4,096 pixels 0.87x
+    # GI update; `clipgi compare --all --methods low` with plane visibility, 8,192 -> 4,096: irradiance error
+    # Cornell 11.9 -> 12.2 %, thin-wall 98.1 -> 98.2, village 6.1 -> 6.2, living room 31.4 -> 31.7, zdm2 72.3 ->
+    # 72.6, Veach 72.1 -> 72.0, breakfast 126.7 -> 127.1 (each below its reference's noise, 0.4-9 %).
     "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=256, queue_intersecting=48,
-                queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=8192, ray_budget=60_000,
+                queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=4096, ray_budget=60_000,
                 background_probes_per_frame=32, background_voxel_slabs=64, feedback_visibility="plane"),
     "medium": dict(),
     # high: 2048 rays per probe (the seed: "1024-2048 rays depending on settings"), more feedback.

@@ -271,9 +271,9 @@ class GI:
                 st.voxels_refilled = sum(x.cell_count for x in todo)
         if not self._refill and self.config.background_voxel_slabs > 0:
             # background refresh of cascade 0 (config.py says why), one slab after another
-            slabs = self._voxel_chunks(0, int(self.config.background_voxel_slabs))
-            slab = slabs[self._bg_chunk % len(slabs)]
-            self._bg_chunk = (self._bg_chunk + 1) % len(slabs)
+            cuts = self._chunk_cuts(0, int(self.config.background_voxel_slabs))
+            slab = self._voxel_chunk(0, cuts, self._bg_chunk % (len(cuts) - 1))
+            self._bg_chunk = (self._bg_chunk + 1) % (len(cuts) - 1)
             fill_slabs(self.voxels, self.scene, [slab], args)
             st.voxels_refreshed = slab.cell_count
         self._revision = self.scene.revision
@@ -355,14 +355,23 @@ class GI:
         return [s for c in range(self.voxels.clipmap.cascades) for s in self._voxel_chunks(c, k)]
 
     def _voxel_chunks(self, cascade: int, k: int) -> list:
-        """Voxel cascade ``cascade``'s current box cut into k slabs along x."""
+        """Voxel cascade ``cascade``'s current box cut into k slabs along x (fewer when k > its width)."""
+        cuts = self._chunk_cuts(cascade, k)
+        return [self._voxel_chunk(cascade, cuts, i) for i in range(len(cuts) - 1)]
+
+    def _chunk_cuts(self, cascade: int, k: int) -> np.ndarray:
+        """The x cuts of _voxel_chunks: distinct world cells, box start to box end."""
+        cm = self.voxels.clipmap
+        lo = cm.origins[cascade][0]
+        return np.unique(np.linspace(lo, lo + cm.resolution[0], max(k, 1) + 1).round().astype(np.int64))
+
+    def _voxel_chunk(self, cascade: int, cuts, i: int):
+        """Slab i of _voxel_chunks (the background refresh takes one a frame: building all 64 took 0.3 ms)."""
         from .clipmap import Slab
 
         cm = self.voxels.clipmap
         lo, hi = cm.origins[cascade], cm.origins[cascade] + cm.resolution
-        cuts = np.linspace(lo[0], hi[0], max(k, 1) + 1).round().astype(np.int64)
-        return [Slab(cascade, (int(a), int(lo[1]), int(lo[2])), (int(b), int(hi[1]), int(hi[2])))
-                for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        return Slab(cascade, (int(cuts[i]), int(lo[1]), int(lo[2])), (int(cuts[i + 1]), int(hi[1]), int(hi[2])))
 
     def _clip_to_cascade(self, slab):
         """A queued slab cut to its cascade's current box (it may have scrolled since); None if nothing is left."""
