@@ -175,14 +175,14 @@ note, with the presets' rays, queues and feedback.
 
 Where clipgi medium does not beat both baselines (the verdict lines above) and why:
 
-- **Veach, Ajar**: medium beats both baselines, but only just (93.5 % against 94.3 % and 100 %), so noise may
+- **Veach, Ajar**: medium beats both baselines, but only just (93.2 % against 94.1 % and 100 %), so noise may
   flip it. The room is lit only by light that got through the gap of the ajar door after bouncing off the
   walls behind it, and clipgi gets little of it into the room (E / E_ref 0.15). The emitter and the walls it
   lights are behind the door, out of the camera's view. The g-buffer feedback never refreshes their voxels,
   and the view-driven queues never choose the probes there. Only the background refresh (a few probes and
   one voxel slab per frame) lifts them above the teleport's two bounces. Exact lamp shadows changed nothing
   here (92.3 % -> 93.5 %, within the 6.7 % reference noise). clipgi low, with 20 cm voxels, gets more through
-  the gap and reads 71.3 %.
+  the gap and reads 72.0 %.
 - **Sauerbraten zdm2**: here the constant ambient wins. The map is one grey surface of albedo 0.8 (the file
   has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect light nearly
   uniform, so pi x mean sky radiance is a good guess, while clipgi is far too dark (E / E_ref) and still
