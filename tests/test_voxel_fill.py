@@ -291,6 +291,120 @@ def test_feedback_goes_to_the_voxel_holding_the_surface():
     assert v.alpha[voxel(v, 0, behind)] == 0 and v.alpha[voxel(v, 0, in_front)] == 0
 
 
+def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
+                    color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, origins, cell_sizes, res,
+                    out_cascade, created):
+    """NumPy reference of clipgi.voxels.feedback.feedback_kernel: samples blended one after the other, in order
+    (the module docstring's moving averages, RGB9E5 with the given dither)."""
+    from clipgi.packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX
+    from clipgi.voxels.feedback import LUMA, MIN_LUMA, SURFACE_HAIR_CELLS
+
+    def finest(q):
+        for c in range(len(origins)):
+            g = q / cell_sizes[c] - origins[c]
+            if np.all(g >= 0) and np.all(g < res):
+                return c
+        return -1
+
+    def cell_in(q, c):
+        w = np.floor(q / cell_sizes[c]).astype(np.int64)
+        return w, bool(np.all((w - origins[c] >= 0) & (w - origins[c] < res)))
+
+    def encode(rgb, u):
+        rgb = np.clip(rgb, 0.0, RGB9E5_MAX)
+        m = rgb.max()
+        if m < 2.0 ** -24:
+            return 0
+        e = math.frexp(m)[1]
+        exp = max(-RGB9E5_EXP_BIAS - 1, e - 1) + 1 + RGB9E5_EXP_BIAS
+        scale = 2.0 ** (RGB9E5_EXP_BIAS + RGB9E5_MANTISSA_BITS - exp)
+        if math.floor(m * scale + u) >= 512:
+            exp, scale = exp + 1, scale / 2
+        q = [int(min(math.floor(x * scale + u), 511)) for x in rgb]
+        return q[0] | (q[1] << 9) | (q[2] << 18) | (exp << 27)
+
+    cap8 = min(int(alpha_cap * 255 + 0.5), 254)
+    for i in range(len(positions)):
+        p, n = positions[i], normals[i]
+        out_cascade[i] = -1
+        c = finest(p)
+        if c < 0:
+            continue
+        if draws[i] < coarse_fraction and c + 1 < len(origins):
+            c += 1
+        w = None
+        while c < len(origins):
+            wh, inside = cell_in(p - n * SURFACE_HAIR_CELLS * cell_sizes[c], c)
+            if inside and vox_alpha[(c, *np.mod(wh, res))] > 0:
+                w = wh
+                break
+            wp, inside = cell_in(p - n * push_cells * cell_sizes[c], c)
+            if inside:
+                w = wp
+                break
+            c += 1
+        if w is None:
+            continue
+        out_cascade[i] = c
+        q = (c, *np.mod(w, res))
+        a8 = int(vox_alpha[q])
+        s = radiance_in[i].astype(np.float64)
+        if a8 == 0:
+            created[i] = 1
+            a_new, L = alpha_blend, s.copy()
+        else:
+            a_old = a8 / 255
+            L = decode_rgb9e5_array(vox_radiance[q]).reshape(3).astype(np.float64) / a_old
+            y_s, y_v = float(np.dot(LUMA, s)), float(np.dot(LUMA, L))
+            wb = color_blend + color_extra * min(abs(y_s - y_v) / max(y_s, y_v, MIN_LUMA), 1.0)
+            L = L + wb * (s - L)
+            a_new = a_old + alpha_blend * (1 - a_old)
+        n8 = 255 if a8 == 255 else max(min(int(a_new * 255 + 0.5), cap8), a8, 1)
+        vox_alpha[q] = n8
+        vox_radiance[q] = encode(L * (n8 / 255), dither[i])
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_feedback_kernel_matches_reference_in_order(seed):
+    """Random samples crowded into a few voxels (so one voxel takes several samples a call, in order), over
+    empty, partial and opaque voxels of both cascades, at and outside the box: the kernel against its NumPy
+    twin, state and all. Float rounding may move a stored value by one RGB9E5 step (later samples then blend
+    from it), nothing more."""
+    from clipgi.voxels.feedback import feedback_kernel as kernel
+
+    rng = np.random.default_rng(seed)
+    cfg = CFG
+    v = VoxelVolume(cfg)
+    v.clipmap.recenter(rng.uniform(-1, 1, 3))
+    v.alpha[:] = rng.choice([0, 0, 0, 40, 200, 255], v.alpha.shape).astype(np.uint8)
+    v.radiance[:] = encode_rgb9e5_array(rng.uniform(0, 3, v.radiance.shape + (3,)))
+    lo, hi = v.clipmap.bounds(1)
+    n = 300
+    centres = np.concatenate([rng.uniform(*v.clipmap.bounds(0), (6, 3)), rng.uniform(lo, hi, (6, 3))])
+    pos = centres[rng.integers(0, 12, n)] + rng.normal(0, 0.05, (n, 3))
+    pos[:10] = rng.uniform(lo - 2, hi + 2, (10, 3))  # some outside every cascade or at its border
+    nrm = rng.normal(size=(n, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm[10:16] = np.repeat(np.eye(3), 2, axis=0) * np.array([[1.0], [-1.0]] * 3)  # axis-aligned
+    rad = rng.uniform(0, 4, (n, 3))
+    rad[16:20] = 0.0
+    draws, dither = rng.random(n), rng.random(n)
+    o, h, r = v.clipmap.kernel_args()
+    args = (float(cfg.feedback_coarse_fraction), float(cfg.feedback_push_cells), float(cfg.feedback_alpha_blend),
+            float(cfg.feedback_color_blend), float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap))
+    got_r, got_a = v.radiance.copy(), v.alpha.copy()
+    want_r, want_a = v.radiance.copy(), v.alpha.copy()
+    got_c, want_c = np.full(n, -1, np.int32), np.full(n, -1, np.int32)
+    got_new, want_new = np.zeros(n, np.uint8), np.zeros(n, np.uint8)
+    kernel(pos, nrm, rad, draws, dither, *args, got_r, got_a, o, h, r, got_c, got_new)
+    feedback_kernel(pos, nrm, rad, draws, dither, *args, want_r, want_a, o, h, r, want_c, want_new)
+    np.testing.assert_array_equal(got_c, want_c)
+    np.testing.assert_array_equal(got_new, want_new)
+    assert (got_c >= 0).sum() > 250 and got_new.sum() > 0 and len(np.unique(got_c[got_c >= 0])) == 2
+    assert np.abs(got_a.astype(int) - want_a).max() <= 1
+    np.testing.assert_allclose(decode_rgb9e5_array(got_r), decode_rgb9e5_array(want_r), rtol=1e-2, atol=1e-3)
+
+
 def store_slab(coverage, lo, c, alpha, radiance, res):
     """NumPy reference of fill.store_slab_kernel: uint8 coverage (>= 1 where any), radiance 0, wrapped storage."""
     idx = np.ix_(*[np.mod(lo[a] + np.arange(coverage.shape[a]), res[a]) for a in range(3)])
