@@ -184,6 +184,10 @@ def test_relight_samples_with_given_direct_light(visibility):
         relight_samples(vox, args, pos, nrm, alb, emi, direct, visibility="none")
     with pytest.raises(ValueError, match="visibility must be one of"):
         irradiance_at(irr, pos, nrm, args.sky_cube, vox, visibility=True)
+    from clipgi.config import FEEDBACK_VISIBILITY
+    from clipgi.probes.sampling import VISIBILITY_MODES
+
+    assert set(FEEDBACK_VISIBILITY) == set(VISIBILITY_MODES)  # the config's names are the sampler's
 
 
 def test_relight_samples_computes_the_sun_when_no_direct_light_is_given():
