@@ -141,7 +141,8 @@ class GIConfig:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.feedback_visibility not in FEEDBACK_VISIBILITY:
-            raise ValueError(f"feedback_visibility must be one of {FEEDBACK_VISIBILITY}, got {self.feedback_visibility!r}")
+            raise ValueError(f"feedback_visibility must be one of {FEEDBACK_VISIBILITY}, "
+                             f"got {self.feedback_visibility!r}")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
         for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size"):

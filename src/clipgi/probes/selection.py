@@ -305,7 +305,8 @@ def pick_candidates(queue, score, p, seed, counts, out_idx, out_key):
     """The stochastic pick over the flat classification (module docstring): of every candidate i (queue[i]
     >= 0), key = u_i score[i] with u_i = hash_uniform(seed, i), picked when key <= p[queue[i]].
     out_idx / out_key[:n] = the picked, in index order; counts[0, q] = candidates, counts[1, q] = picked.
-    Returns n. One serial pass: no temporary array the size of the probe volume."""
+    Returns n. One serial pass, no random array: the caller's out_idx / out_key are np.empty buffers of the
+    volume's size, touched only where picked."""
     n = 0
     for i in range(queue.shape[0]):
         q = queue[i]

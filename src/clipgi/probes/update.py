@@ -132,8 +132,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     rotation of the whole direction set (config.probe_ray_rotation); fixed_weight: store this weight state
     instead of the blend rule's (e.g. WEIGHT_FIRST_RAYCAST); occupied: the voxels' current
     clipgi.trace.voxel_march.occupied_bounds, when the caller has them (computed here otherwise).
-    Returns {"traced": (N, 6, 3) float64 face irradiances of this trace, "origins": (N, 3) nudged ray origins, "status": (N,) int8 STATUS_*,
-    "rays": N * ray_count}."""
+    Returns {"traced": (N, 6, 3) float64 face irradiances of this trace, "origins": (N, 3) nudged ray origins,
+    "status": (N,) int8 STATUS_*, "rays": N * ray_count}."""
     cfg = volume.config if config is None else config
     ids = check_probe_ids(ids, volume)
     n = int(ray_count)
