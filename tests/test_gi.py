@@ -192,27 +192,38 @@ def test_unknown_quality_lists_presets():
 
 def test_time_of_day_change_relights_over_a_few_frames():
     """A new sun re-voxelizes the clipmaps spread over frames (bounded cost per frame), after which the ground
-    voxels carry the new sun: L = rho / pi (E sin(theta_new) + pi L_sky), exact up to RGB9E5 rounding."""
-    from clipgi.packing import decode_rgb9e5_array
+    voxels carry the new sun. The voxels keep direct light and albedo apart (config.bounce_at_hit): their
+    radiance is rho / pi E sin(theta_new), exact up to RGB9E5 rounding, and rho their albedo (one RGB565 code);
+    the sky comes with the bounce at each probe ray's hit. Without bounce_at_hit the voxel radiance is the whole
+    lit colour, rho / pi (E sin(theta_new) + pi L_sky)."""
+    from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array
 
     rho, L, E = 0.4, 0.8, 3.0
     s = open_ground(rho, L, 60.0, E)
-    gi = converge(clipgi.GI(s, "low", **SMALL), GROUND_CAM, 4)
+    gis = [converge(clipgi.GI(s, "low", **SMALL, bounce_at_hit=b), GROUND_CAM, 4) for b in (True, False)]
 
-    def ground_radiance():
+    def check(gi, elevation):
         o, h, r = gi.voxels.clipmap.kernel_args()
         w = np.floor(np.array([2.0, -0.1, 3.0]) / h[0]).astype(int)  # the ground's surface voxel
-        return decode_rgb9e5_array(gi.voxels.radiance[0, *np.mod(w, r)]).ravel()
+        q = (0, *np.mod(w, r))
+        got = decode_rgb9e5_array(gi.voxels.radiance[q]).ravel()
+        direct = E * math.sin(math.radians(elevation))
+        if gi.voxels.has_albedo:
+            np.testing.assert_allclose(got, rho / math.pi * direct, rtol=5e-3)
+            np.testing.assert_allclose(np.sqrt(decode_albedo565_array(gi.voxels.albedo[q])), math.sqrt(rho),
+                                       atol=1.01 / 31)
+        else:
+            np.testing.assert_allclose(got, rho / math.pi * (direct + math.pi * L), rtol=5e-3)
 
-    np.testing.assert_allclose(ground_radiance(), rho / math.pi * (E * math.sin(math.radians(60)) + math.pi * L),
-                               rtol=5e-3)
+    for gi in gis:
+        check(gi, 60.0)
     s.sun = clipgi.Sun.from_angles(20.0, 30.0, E)
-    refilled = [gi.update(GROUND_CAM).voxels_refilled for _ in range(10)]
-    cfg = gi.config
-    total = cfg.voxel_cascades * int(np.prod(cfg.voxel_resolution))
-    frames = -(-cfg.voxel_cascades * cfg.refill_chunks_per_cascade // cfg.refill_chunks_per_frame)
-    print("voxels re-voxelized per frame after the sun moved:", refilled)
-    assert sum(refilled) == total and all(r > 0 for r in refilled[:frames]) and not any(refilled[frames:])
-    assert max(refilled) < total  # spread over frames, not all at once
-    np.testing.assert_allclose(ground_radiance(), rho / math.pi * (E * math.sin(math.radians(20)) + math.pi * L),
-                               rtol=5e-3)
+    for gi in gis:
+        refilled = [gi.update(GROUND_CAM).voxels_refilled for _ in range(10)]
+        cfg = gi.config
+        total = cfg.voxel_cascades * int(np.prod(cfg.voxel_resolution))
+        frames = -(-cfg.voxel_cascades * cfg.refill_chunks_per_cascade // cfg.refill_chunks_per_frame)
+        print("voxels re-voxelized per frame after the sun moved:", refilled)
+        assert sum(refilled) == total and all(r > 0 for r in refilled[:frames]) and not any(refilled[frames:])
+        assert max(refilled) < total  # spread over frames, not all at once
+        check(gi, 20.0)

@@ -30,6 +30,8 @@ from clipgi.trace.sky import sky_arrays
 
 CAM = Camera((0.1, 0.3, 0.2), (0.1, 0.3, -5.0), fov_deg=60, width=64, height=36)
 
+FEEDBACK_ALBEDO = (0.5, 0.5, 0.5)  # the feedback samples' albedo (the voxels keep it: config.bounce_at_hit)
+
 
 def classify_probes(irr, voxels, camera, depth, occlusion_cells):
     """NumPy reference of the classification pass (no depth footprint: depth=None only)."""
@@ -341,7 +343,7 @@ def test_intersect_cache_matches_a_fresh_classification_through_edits_scrolls_an
         elif kind == 1:  # feedback samples in empty space create voxels
             p = pos + rng.normal(0, 1.0, (200, 3))
             n = rng.normal(size=(200, 3))
-            feedback(vox, p, n, np.ones((200, 3)), rng)
+            feedback(vox, p, n, np.ones((200, 3)), rng, albedo=FEEDBACK_ALBEDO)
         elif kind == 2:  # the voxels scroll (left unfilled: storage now means other world cells), then the probes
             pos = pos + rng.choice([-1, 1], 3) * rng.integers(2, 4, 3) * cfg.voxel_cell_size * cfg.voxel_scroll_cells
             assert vox.clipmap.recenter(pos)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from clipgi.config import preset
-from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
+from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_albedo565_array, encode_rgb9e5_array
 from clipgi.probes.volume import WEIGHT_VALID, IrradianceVolume
 from clipgi.scene import Heightmap, Scene, Sun
 from clipgi.scene.lights import UniformSky
@@ -28,6 +28,8 @@ from clipgi.voxels.voxelize import SlabBuffers, finalize
 
 CFG = preset("medium", voxel_resolution=(16, 8, 16), voxel_cascades=2, probe_resolution=(8, 4, 8),
              probe_cascades=2)
+
+FEEDBACK_ALBEDO = (0.5, 0.5, 0.5)  # the feedback samples' albedo (the voxels keep it: config.bounce_at_hit)
 
 
 # -- NumPy references -----------------------------------------------------------------------------
@@ -216,17 +218,17 @@ def test_feedback_empty_takes_sample_converges_and_opaque_stays():
     rng = np.random.default_rng(0)
     p = np.array([[0.3, 0.1, 0.3]])
     n = np.array([[0.0, 1.0, 0.0]])
-    out = feedback(v, p, n, [[2.0, 1.0, 0.5]], rng)
+    out = feedback(v, p, n, [[2.0, 1.0, 0.5]], rng, albedo=FEEDBACK_ALBEDO)
     q = voxel(v, 0, np.floor((p[0] - n[0] * 0.25 * 0.25) / 0.25).astype(int))
     assert out[0] == 0
     a = v.alpha[q] / 255
     np.testing.assert_allclose(decode_rgb9e5_array(v.radiance[q]).reshape(3) / a, [2.0, 1.0, 0.5], rtol=5e-3)
     for _ in range(150):
-        feedback(v, p, n, [[0.4, 0.8, 1.2]], rng)
+        feedback(v, p, n, [[0.4, 0.8, 1.2]], rng, albedo=FEEDBACK_ALBEDO)
     # stochastic rounding: the voxel wanders around the target; average its value over further updates
     Ls = []
     for _ in range(400):
-        feedback(v, p, n, [[0.4, 0.8, 1.2]], rng)
+        feedback(v, p, n, [[0.4, 0.8, 1.2]], rng, albedo=FEEDBACK_ALBEDO)
         Ls.append(decode_rgb9e5_array(v.radiance[q]).reshape(3) / (v.alpha[q] / 255))
     a = v.alpha[q] / 255
     L_mean = np.mean(Ls, axis=0)
@@ -235,7 +237,7 @@ def test_feedback_empty_takes_sample_converges_and_opaque_stays():
     assert 0.95 < a < 1.0  # transparent voxels approach the cap, never opaque
     # opaque stays opaque
     v.alpha[q] = 255
-    feedback(v, p, n, [[0.4, 0.8, 1.2]], rng)
+    feedback(v, p, n, [[0.4, 0.8, 1.2]], rng, albedo=FEEDBACK_ALBEDO)
     assert v.alpha[q] == 255
 
 
@@ -246,7 +248,7 @@ def test_feedback_coarse_fraction():
     N = 4000
     p = rng.uniform(-1.5, 1.5, (N, 3)) * [1, 0.3, 1]
     n = np.tile([0.0, 1.0, 0.0], (N, 1))
-    out = feedback(v, p, n, np.ones((N, 3)), rng)
+    out = feedback(v, p, n, np.ones((N, 3)), rng, albedo=FEEDBACK_ALBEDO)
     frac = (out == 1).mean()
     sigma = math.sqrt(0.25 * 0.75 / N)
     print(f"coarse fraction {frac:.4f} (expected 0.25 +- {3 * sigma:.4f})")
@@ -257,11 +259,11 @@ def test_feedback_bad_input():
     v = VoxelVolume(CFG)
     rng = np.random.default_rng(0)
     with pytest.raises(ValueError, match="normals"):
-        feedback(v, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), rng)
+        feedback(v, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), rng, albedo=FEEDBACK_ALBEDO)
     with pytest.raises(ValueError, match="radiance"):
-        feedback(v, np.zeros((1, 3)), np.ones((1, 3)), -np.ones((1, 3)), rng)
+        feedback(v, np.zeros((1, 3)), np.ones((1, 3)), -np.ones((1, 3)), rng, albedo=FEEDBACK_ALBEDO)
     with pytest.raises(ValueError, match="positions"):
-        feedback(v, np.zeros((1, 2)), np.ones((1, 3)), np.ones((1, 3)), rng)
+        feedback(v, np.zeros((1, 2)), np.ones((1, 3)), np.ones((1, 3)), rng, albedo=FEEDBACK_ALBEDO)
 
 
 def test_feedback_goes_to_the_voxel_holding_the_surface():
@@ -281,7 +283,7 @@ def test_feedback_goes_to_the_voxel_holding_the_surface():
     p = np.array([[(ceiling[0] + 0.5) * h, (ceiling[1] + 0.95) * h, (ceiling[2] + 0.5) * h],
                   [(floor[0] + 0.5) * h, (floor[1] + 1) * h + 2e-3 * h, (floor[2] + 0.5) * h]])
     n = np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]])
-    feedback(v, p, n, [[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]], rng)
+    feedback(v, p, n, [[1.0, 1.0, 1.0], [2.0, 2.0, 2.0]], rng, albedo=FEEDBACK_ALBEDO)
     for w, L in ((ceiling, 1.0), (floor, 2.0)):
         got = decode_rgb9e5_array(v.radiance[voxel(v, 0, w)]).reshape(3)
         # one blend step from 0 toward L: w = c_b + c_x * 1 (relative luminance difference 1), alpha stays 1
@@ -293,9 +295,9 @@ def test_feedback_goes_to_the_voxel_holding_the_surface():
 
 def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
                     color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, origins, cell_sizes, res,
-                    out_cascade, created):
+                    out_cascade, created, albedo_in, vox_albedo, with_albedo):
     """NumPy reference of clipgi.voxels.feedback.feedback_kernel: samples blended one after the other, in order
-    (the module docstring's moving averages, RGB9E5 with the given dither)."""
+    (the module docstring's moving averages, RGB9E5 and the albedo's sqrt-curve RGB565 with the given dither)."""
     from clipgi.packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX
     from clipgi.voxels.feedback import LUMA, MIN_LUMA, SURFACE_HAIR_CELLS
 
@@ -349,6 +351,7 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         q = (c, *np.mod(w, res))
         a8 = int(vox_alpha[q])
         s = radiance_in[i].astype(np.float64)
+        wb = 1.0
         if a8 == 0:
             created[i] = 1
             a_new, L = alpha_blend, s.copy()
@@ -362,6 +365,11 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         n8 = 255 if a8 == 255 else max(min(int(a_new * 255 + 0.5), cap8), a8, 1)
         vox_alpha[q] = n8
         vox_radiance[q] = encode(L * (n8 / 255), dither[i])
+        if with_albedo:
+            A = decode_albedo565_array(vox_albedo[q]).reshape(3).astype(np.float64)
+            A = albedo_in[i].copy() if a8 == 0 else A + wb * (albedo_in[i] - A)
+            qa = [min(int(math.sqrt(min(max(x, 0.0), 1.0)) * m + dither[i]), m) for x, m in zip(A, (31, 63, 31))]
+            vox_albedo[q] = (qa[0] << 11) | (qa[1] << 5) | qa[2]
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -392,17 +400,23 @@ def test_feedback_kernel_matches_reference_in_order(seed):
     o, h, r = v.clipmap.kernel_args()
     args = (float(cfg.feedback_coarse_fraction), float(cfg.feedback_push_cells), float(cfg.feedback_alpha_blend),
             float(cfg.feedback_color_blend), float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap))
-    got_r, got_a = v.radiance.copy(), v.alpha.copy()
-    want_r, want_a = v.radiance.copy(), v.alpha.copy()
+    v.albedo[:] = encode_albedo565_array(rng.uniform(0, 1, v.albedo.shape + (3,)))
+    alb = rng.uniform(0, 1, (n, 3))
+    got_r, got_a, got_alb = v.radiance.copy(), v.alpha.copy(), v.albedo.copy()
+    want_r, want_a, want_alb = v.radiance.copy(), v.alpha.copy(), v.albedo.copy()
     got_c, want_c = np.full(n, -1, np.int32), np.full(n, -1, np.int32)
     got_new, want_new = np.zeros(n, np.uint8), np.zeros(n, np.uint8)
-    kernel(pos, nrm, rad, draws, dither, *args, got_r, got_a, o, h, r, got_c, got_new)
-    feedback_kernel(pos, nrm, rad, draws, dither, *args, want_r, want_a, o, h, r, want_c, want_new)
+    kernel(pos, nrm, rad, draws, dither, *args, got_r, got_a, o, h, r, got_c, got_new, alb, got_alb, True)
+    feedback_kernel(pos, nrm, rad, draws, dither, *args, want_r, want_a, o, h, r, want_c, want_new, alb, want_alb,
+                    True)
     np.testing.assert_array_equal(got_c, want_c)
     np.testing.assert_array_equal(got_new, want_new)
     assert (got_c >= 0).sum() > 250 and got_new.sum() > 0 and len(np.unique(got_c[got_c >= 0])) == 2
     assert np.abs(got_a.astype(int) - want_a).max() <= 1
     np.testing.assert_allclose(decode_rgb9e5_array(got_r), decode_rgb9e5_array(want_r), rtol=1e-2, atol=1e-3)
+    # albedo: one sqrt-curve code (<= 2 / 31 of sqrt(albedo)) where float rounding moved an earlier blend
+    np.testing.assert_allclose(np.sqrt(decode_albedo565_array(got_alb)), np.sqrt(decode_albedo565_array(want_alb)),
+                               atol=1.01 / 31)
 
 
 def store_slab(coverage, lo, c, alpha, radiance, res):

@@ -57,6 +57,13 @@ class GIConfig:
     probe_ray_hop_cells: float = math.inf
     probe_blend_min: float = 0.24  # notes: new = lerp(old, traced, 0.24 + 0.25 / (1 + tag))
     probe_blend_extra: float = 0.25
+    # --- bounces (issue 14): True -- the voxels keep direct light (+ emission) and albedo apart, and every probe
+    # ray's hit returns direct + albedo / pi x the irradiance volume's current value there, for the face the
+    # ray entered (the DDGI recurrence): each probe trace adds a bounce wherever probes are traced, in view or
+    # not. False -- the seed's layout: the voxels keep lit colour (direct + the irradiance at fill time), and
+    # further bounces come only through the g-buffer feedback of pixels the camera sees. Costs 2 B a voxel
+    # (clipgi.voxels.volume: RGB565 albedo, 6.3 MB at medium).
+    bounce_at_hit: bool = True
     # --- g-buffer feedback (seed: "constantly updated with stochastically chosen 32k g-buffer pixels")
     feedback: bool = True  # False = single bounce (the voxels keep their fill-time light)
     feedback_pixels: int = 32768

@@ -167,9 +167,11 @@ class GI:
         return surface_area_irradiance(self.voxels, self._lighting(indirect=False), points, normals)
 
     def _lighting(self, indirect: bool = True):
+        """The voxel lighting's inputs; ``indirect``: with the irradiance volume's bounce -- never when the voxels
+        keep direct light only and probe rays add the bounce at their hit (config.bounce_at_hit)."""
         from .voxels.lighting import lighting_args
 
-        if indirect:
+        if indirect and not self.config.bounce_at_hit:
             return lighting_args(self.scene, self.config, self.probes, self._sky_cube, area=self.area_lights)
         return lighting_args(self.scene, self.config, area=self.area_lights)
 
@@ -315,7 +317,7 @@ class GI:
         self._bg_probe += k
         if len(ids):
             trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
-                         occupied=occupied)
+                         occupied=occupied, sky_cube=self._sky_cube)
         return int(len(ids))
 
     def _unsettle_probes(self, box):
@@ -412,23 +414,30 @@ class GI:
             return np.where(probes_intersect(self.probes, self.voxels, ids, bricks), full_rays, free_rays)
 
         st.rays += self._trace_all_probes(lambda ids: rays_of(ids, first, 0))  # (2)
-        light_slabs(self.voxels, v_slabs, self._lighting(), surfaces)  # (3) the same voxels, albedo, normals
+        if not self.config.bounce_at_hit:  # (3) the same voxels, albedo, normals (with bounce_at_hit the voxels
+            light_slabs(self.voxels, v_slabs, self._lighting(), surfaces)  # keep direct light: (4) adds the bounce)
         del surfaces
-        st.rays += self._trace_all_probes(lambda ids: rays_of(ids, int(self.config.rays_new_probe), first))  # (4)
+        st.rays += self._trace_all_probes(lambda ids: rays_of(ids, int(self.config.rays_new_probe), first),
+                                          keep=True)  # (4)
         st.teleported = True
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(x.cell_count for x in v_slabs)
         st.probes_initialized = int(self.probes.weight.size)
 
-    def _trace_all_probes(self, rays_of) -> int:
+    def _trace_all_probes(self, rays_of, keep: bool = False) -> int:
         """Trace every probe, taking the result at once (first raycast), coarse cascades first; ``rays_of(ids)``
-        gives the rays of each probe of a chunk (0: left empty). Returns the rays traced."""
-        from .probes import WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST
+        gives the rays of each probe of a chunk (0: left empty). ``keep``: the probes' values of the pass before
+        stay readable until each is traced again (WEIGHT_COPIED: the bounce at the hit reads them,
+        config.bounce_at_hit), else every probe starts empty. Returns the rays traced."""
+        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST
         from .probes.update import trace_probes
         from .trace.voxel_march import occupied_bounds
 
         w = self.probes.weight
-        w[:] = WEIGHT_EMPTY
+        if keep:
+            w[(w != WEIGHT_EMPTY) & (w != WEIGHT_BURIED)] = WEIGHT_COPIED
+        else:
+            w[:] = WEIGHT_EMPTY
         total = 0
         _, alpha, v_origins, _, v_res = self.voxels.kernel_args()
         occupied = occupied_bounds(alpha, v_origins, v_res)
@@ -441,7 +450,8 @@ class GI:
                 rays = rays_of(part)
                 for n in np.unique(rays[rays > 0]):
                     out = trace_probes(self.probes, self.voxels, part[rays == n], int(n), self._sky_map,
-                                       self.config, fixed_weight=WEIGHT_FIRST_RAYCAST, occupied=occupied)
+                                       self.config, fixed_weight=WEIGHT_FIRST_RAYCAST, occupied=occupied,
+                                       sky_cube=self._sky_cube)
                     total += out["rays"]
         return total
 
@@ -472,7 +482,7 @@ class GI:
         if exact:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
             radiance = radiance + (np.clip(alb, 0.0, None) / np.pi * self._area_direct(pos, unit)).astype(np.float32)
-        feedback(self.voxels, pos, nrm, radiance, self.rng)
+        feedback(self.voxels, pos, nrm, radiance, self.rng, albedo=alb)
         return n
 
     # -- queries --------------------------------------------------------------------------------------

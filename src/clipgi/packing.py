@@ -3,6 +3,7 @@
 - RGB9E5 (shared exponent, as GL's EXT_texture_shared_exponent): three non-negative floats in one uint32,
   9-bit mantissas with a common 5-bit exponent; relative precision 2^-9 of the largest channel, range up to
   65408. Used for lit voxel radiance and ambient-cube faces.
+- Albedo RGB565 on a square-root curve (uint16): the voxels' diffuse albedo (config.bounce_at_hit).
 - Alpha / weights in uint8 (value / 255).
 
 ``encode_*`` / ``decode_*`` are scalar kernels (for use inside other kernels); the ``*_array`` functions
@@ -98,4 +99,77 @@ def decode_rgb9e5_array(v) -> np.ndarray:
     flat = a.reshape(-1)
     out = np.empty((flat.shape[0], 3), np.float64)
     _decode_rgb9e5_flat(flat, out)
+    return out.reshape(a.shape + (3,)).astype(np.float32)
+
+
+# -- albedo: RGB565 on a square-root curve -------------------------------------------------------------
+# The voxels' diffuse albedo (config.bounce_at_hit) in 16 bits: 5-6-5 bits of sqrt(albedo), the gamma-2 curve
+# that spends the codes where albedo is small (linear 565 steps 1/31 = 0.032, a 60 % error at albedo 0.05;
+# on the curve 0.05 -> 0.051 and 0.8 -> 0.816). Decoding is a table read per channel.
+ALBEDO_BITS = (5, 6, 5)
+ALBEDO_TABLE5 = np.array([(q / 31.0) ** 2 for q in range(32)])
+ALBEDO_TABLE6 = np.array([(q / 63.0) ** 2 for q in range(64)])
+
+
+@jit
+def encode_albedo565(r, g, b):
+    """Pack albedo (r, g, b) in [0, 1] (clamped; NaN -> 0) into a uint16: sqrt-curve 5-6-5 bits."""
+    r = min(max(r, 0.0), 1.0) if r == r else 0.0
+    g = min(max(g, 0.0), 1.0) if g == g else 0.0
+    b = min(max(b, 0.0), 1.0) if b == b else 0.0
+    qr = int(math.sqrt(r) * 31.0 + 0.5)
+    qg = int(math.sqrt(g) * 63.0 + 0.5)
+    qb = int(math.sqrt(b) * 31.0 + 0.5)
+    return np.uint16((qr << 11) | (qg << 5) | qb)
+
+
+@jit
+def encode_albedo565_dither(r, g, b, u):
+    """encode_albedo565 rounding floor(q + u) instead of floor(q + 0.5) (stochastic for u ~ U[0, 1)): the
+    feedback's moving averages, whose small steps would otherwise round away (clipgi.voxels.feedback)."""
+    r = min(max(r, 0.0), 1.0) if r == r else 0.0
+    g = min(max(g, 0.0), 1.0) if g == g else 0.0
+    b = min(max(b, 0.0), 1.0) if b == b else 0.0
+    qr = min(int(math.sqrt(r) * 31.0 + u), 31)
+    qg = min(int(math.sqrt(g) * 63.0 + u), 63)
+    qb = min(int(math.sqrt(b) * 31.0 + u), 31)
+    return np.uint16((qr << 11) | (qg << 5) | qb)
+
+
+@jit
+def decode_albedo565(v):
+    """Unpack a uint16 written by encode_albedo565 -> (r, g, b) float64."""
+    v = int(v)
+    return ALBEDO_TABLE5[(v >> 11) & 31], ALBEDO_TABLE6[(v >> 5) & 63], ALBEDO_TABLE5[v & 31]
+
+
+@jit
+def _encode_albedo_flat(rgb, out):
+    for i in range(out.shape[0]):
+        out[i] = encode_albedo565(rgb[i, 0], rgb[i, 1], rgb[i, 2])
+
+
+@jit
+def _decode_albedo_flat(v, out):
+    for i in range(v.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = decode_albedo565(v[i])
+
+
+def encode_albedo565_array(rgb) -> np.ndarray:
+    """(..., 3) float albedo -> (...) uint16."""
+    a = np.ascontiguousarray(np.asarray(rgb, dtype=np.float64))
+    if a.shape[-1] != 3:
+        raise ValueError(f"rgb must have a last axis of 3, got {a.shape}")
+    flat = a.reshape(-1, 3)
+    out = np.empty(flat.shape[0], np.uint16)
+    _encode_albedo_flat(flat, out)
+    return out.reshape(a.shape[:-1])
+
+
+def decode_albedo565_array(v) -> np.ndarray:
+    """(...) uint16 -> (..., 3) float32 albedo."""
+    a = np.ascontiguousarray(np.asarray(v, dtype=np.uint16))
+    flat = a.reshape(-1)
+    out = np.empty((flat.shape[0], 3), np.float64)
+    _decode_albedo_flat(flat, out)
     return out.reshape(a.shape + (3,)).astype(np.float32)

@@ -3,7 +3,8 @@ pixel, we lit it, using its albedo, normal and position with both direct light a
 
     L_o = albedo / pi * (E_direct + E_indirect) + emission
 
-E_indirect always comes from the irradiance volume's one sampler. E_direct comes from the g-buffer when the
+(E_indirect left out when the lighting carries no irradiance volume: with config.bounce_at_hit the voxels keep
+direct light only and probe rays add the bounce at their hit.) E_indirect always comes from the irradiance volume's one sampler. E_direct comes from the g-buffer when the
 renderer measured it (shadow-mapped sun + punctual lights, exactly what the user sees); otherwise it is
 computed here with shadow rays through the voxels (clipgi.voxels.lighting.surface_irradiance). Area lights
 (clipgi.trace.area_light) are never in the renderer's direct light: with ``args.area_v`` set they are
@@ -45,14 +46,18 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                    res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                    spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
                    probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v,
-                   area_n, area_l, area_rays, area_backoff, vis_mode):
+                   area_n, area_l, area_rays, area_backoff, vis_mode, use_indirect):
     """Outgoing Lambertian radiance (without emission) of one surface sample; ``vis_mode``: the irradiance
-    sampler's visibility mode (clipgi.probes.sampling VIS_*)."""
+    sampler's visibility mode (clipgi.probes.sampling VIS_*); ``use_indirect`` False: direct light only (the
+    voxels' part when probe rays add the bounce at their hit, config.bounce_at_hit)."""
     if have_direct:
-        ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
-                                       probe_res, sky_cube, normal_bias, fade_xz, fade_y, vis_mode, alpha, origins,
-                                       cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
-        er, eg, eb = er_d + ir, eg_d + ig, eb_d + ib
+        er, eg, eb = er_d, eg_d, eb_d
+        if use_indirect:
+            ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins,
+                                           probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
+                                           vis_mode, alpha, origins, cell_sizes, res, cutoff, nudge_min,
+                                           NUDGE_DIRECTIONS)
+            er, eg, eb = er + ir, eg + ig, eb + ib
         if area_v.shape[0] > 0:
             lr, lg, lb = surface_area_light(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res, cutoff, area_v,
                                             area_n, area_l, area_rays, area_backoff)
@@ -64,7 +69,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
         er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, cell_sizes[c], alpha, origins, cell_sizes, res,
                                         sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
                                         spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
-                                        probe_origins, probe_cell_sizes, probe_res, sky_cube, True, normal_bias,
+                                        probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias,
                                         fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l,
                                         area_rays, area_backoff, False, vis_mode)
     return ar * INV_PI * er, ag * INV_PI * eg, ab * INV_PI * eb
@@ -75,7 +80,7 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
                            light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                            spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                            sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n,
-                           area_l, area_rays, area_backoff, vis_mode, out):
+                           area_l, area_rays, area_backoff, vis_mode, use_indirect, out):
     for j in prange(pos.shape[0]):
         i = balanced_index(j, pos.shape[0])  # scanline-ordered samples cost unevenly along the image
         r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
@@ -84,7 +89,7 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
                                  light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
                                  probe_origins, probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
                                  cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff,
-                                 vis_mode)
+                                 vis_mode, use_indirect)
         out[i, 0] = r + emi[i, 0]
         out[i, 1] = g + emi[i, 1]
         out[i, 2] = b + emi[i, 2]
@@ -93,7 +98,9 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
 def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emission, direct=None,
                     visibility: str = "voxels") -> np.ndarray:
     """Relit radiance (N, 3) of g-buffer samples; ``direct`` (N, 3) W/m^2 or None (computed with voxel
-    shadow rays). ``args`` must carry the irradiance volume (lighting_args(..., irradiance=volume, sky_cube)).
+    shadow rays). ``args`` carries the irradiance volume (lighting_args(..., irradiance=volume, sky_cube)) for
+    albedo / pi (E_direct + E_indirect); without one (args.use_indirect False) the result is albedo / pi E_direct,
+    the voxels' part when probe rays add the bounce at their hit (config.bounce_at_hit).
     ``visibility``: how the irradiance volume's sampler weights probes by visibility, "voxels" (transmittance
     segments) or "plane" (the tangent-plane test only): clipgi.probes.sampling, config.feedback_visibility."""
     mode = visibility_mode(visibility)
@@ -117,7 +124,8 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
                                args.faces, args.weight, args.nudge, args.probe_origins, args.probe_cell_sizes, args.probe_res,
                                args.sky_cube, args.normal_bias, args.fade_xz, args.fade_y,
                                args.transmittance_cutoff, args.shadow_bias, args.nudge_min, args.area_v,
-                               args.area_n, args.area_l, args.area_rays, args.area_backoff, mode, out)
+                               args.area_n, args.area_l, args.area_rays, args.area_backoff, mode,
+                               bool(args.use_indirect), out)
     return out.astype(np.float32)
 
 

@@ -41,7 +41,8 @@ def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, 
         t = time.perf_counter()
         probes[name] = len(ids)
         if len(ids):
-            out = trace_probes(irr_volume, voxels, ids, n_rays, sky_map, config, rotation, occupied=occupied)
+            out = trace_probes(irr_volume, voxels, ids, n_rays, sky_map, config, rotation, occupied=occupied,
+                               sky_cube=sky_cube)
             rays += out["rays"]
             buried += int(np.count_nonzero(out["status"] == STATUS_BURIED))
         ms["trace_" + name] = (time.perf_counter() - t) * 1e3

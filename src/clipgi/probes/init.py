@@ -120,7 +120,7 @@ def init_new_probes(volume, slabs, voxels, sky_map, sky_cube, config=None) -> di
             trace = ids[probes_intersect(volume, voxels, ids, bricks)]
         if len(trace):
             out = trace_probes(volume, voxels, trace, cfg.rays_new_probe, sky_map, cfg,
-                               fixed_weight=WEIGHT_FIRST_RAYCAST)
+                               fixed_weight=WEIGHT_FIRST_RAYCAST, sky_cube=cube)
             stats["traced"] += len(trace)
             stats["buried"] += int(np.count_nonzero(out["status"] == STATUS_BURIED))
             stats["rays"] += out["rays"]

@@ -5,8 +5,11 @@ Per probe (c, sx, sy, sz) at its cell centre p:
 
 1. ray origin: p, nudged out of solid voxels (probes.nudge); no way out -> *buried*;
 2. N rays along the fixed clustered directions d_i (trace.directions) marched through the voxel clipmap with
-   ``march_ray_sky_given`` (start cascade = the probe's cascade, t_max = config.max_distance; the leftover
-   transmittance takes the sky, looked up once per direction of the set) giving radiance L_i; the six faces are
+   ``march_ray_bounce`` (start cascade = the probe's cascade, t_max = config.max_distance; the leftover
+   transmittance takes the sky, looked up once per direction of the set) giving radiance L_i -- plus, when the
+   voxels keep albedo (config.bounce_at_hit), the bounce at the hit, A / pi x E(hit) (probes.bounce), read from
+   the volume before any probe of the batch is blended (so the batch's result does not depend on its order or
+   its threads); the six faces are
        E_f = sum_i W[i, f] L_i,   W[i, f] = k_f max(0, a_f . d_i),  k_f = pi / sum_i max(0, a_f . d_i)
    (the uniform-sphere estimator (4 pi / N) sum_i L_i max(0, a_f . d_i) with its quadrature normalised);
    a probe with >= probe_buried_fraction of its rays stopped within probe_buried_voxels voxels is buried too;
@@ -34,7 +37,8 @@ from .._jit import jit, pjit, prange
 from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..trace.directions import probe_ray_set
 from ..trace.sky import sky_radiance
-from ..trace.voxel_march import march_ray_sky_given, occupied_bounds
+from ..trace.voxel_march import march_ray_bounce, occupied_bounds
+from .bounce import bounce_radiance
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
 from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
@@ -74,12 +78,14 @@ def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_fl
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
                         occupied, v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, hop_cells, nudge_alpha8,
                         nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
-                        brightness_floor, fixed_weight, nudge, traced, origins_out, status):
+                        brightness_floor, fixed_weight, albedo, with_bounce, sky_cube, normal_bias, nudge, traced,
+                        origins_out, status):
     n_rays = dirs.shape[0]
     n_vc = v_origins.shape[0]
     sky = np.empty((n_rays, 3))  # every probe traces the same directions: the sky along each, looked up once
     for r in range(n_rays):
         sky[r, 0], sky[r, 1], sky[r, 2] = sky_radiance(dirs[r, 0], dirs[r, 1], dirs[r, 2], sky_map)
+    # 1. trace every probe (the bounce reads the faces of the irradiance volume: all of them before any blends)
     for i in prange(ids.shape[0]):
         c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
         px, py, pz = probe_position(c, sx, sy, sz, p_origins, p_cell_sizes, p_res)
@@ -98,11 +104,15 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
             near = buried_voxels * v_cell_sizes[vc] if vc >= 0 else 0.0
             blocked = 0
             for r in range(n_rays):
-                lr, lg, lb, _t, t_hit = march_ray_sky_given(ox, oy, oz, dirs[r, 0], dirs[r, 1], dirs[r, 2], t_max,
-                                                            radiance, alpha, occupied, v_origins, v_cell_sizes,
-                                                            v_res,
-                                                            sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start,
-                                                            hop_cells)
+                dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+                lr, lg, lb, _t, t_hit, _a, ar, ag, ab, t_face, face = march_ray_bounce(
+                    ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, v_origins, v_cell_sizes, v_res,
+                    sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start, hop_cells, albedo, with_bounce)
+                if with_bounce and face >= 0:
+                    br, bg, bb = bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, faces, weight,
+                                                 p_origins, p_cell_sizes, p_res, sky_cube, normal_bias, alpha,
+                                                 v_origins, v_cell_sizes, v_res)
+                    lr, lg, lb = lr + br, lg + bg, lb + bb
                 if t_hit <= near:
                     blocked += 1
                 for f in range(FACE_COUNT):
@@ -112,9 +122,12 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                         traced[i, f, 1] += wf * lg
                         traced[i, f, 2] += wf * lb
             buried = blocked >= buried_fraction * n_rays
-        if buried:
+        status[i] = STATUS_BURIED if buried else STATUS_BLENDED
+    # 2. blend (each iteration owns its probe)
+    for i in prange(ids.shape[0]):
+        c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
+        if status[i] == STATUS_BURIED:
             weight[c, sx, sy, sz] = WEIGHT_BURIED
-            status[i] = STATUS_BURIED
             continue
         tag = int(weight[c, sx, sy, sz])
         w_new = blend_probe(faces[c, sx, sy, sz], traced[i], tag, blend_min, blend_extra, brightness_floor)
@@ -124,14 +137,17 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
 
 
 def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rotation=None,
-                 fixed_weight: int | None = None, occupied=None) -> dict:
+                 fixed_weight: int | None = None, occupied=None, sky_cube=None) -> dict:
     """Trace probes ``ids`` ((N, 4) storage indices of IrradianceVolume ``volume``) with ``ray_count`` rays
     through ``voxels`` (VoxelVolume or its 5 arrays) and blend into ``volume`` in place.
 
     sky_map: the world-frame lat-long radiance map (clipgi.trace.sky.sky_arrays); rotation: optional 3x3
     rotation of the whole direction set (config.probe_ray_rotation); fixed_weight: store this weight state
     instead of the blend rule's (e.g. WEIGHT_FIRST_RAYCAST); occupied: the voxels' current
-    clipgi.trace.voxel_march.occupied_bounds, when the caller has them (computed here otherwise).
+    clipgi.trace.voxel_march.occupied_bounds, when the caller has them (computed here otherwise); sky_cube:
+    the open sky's ambient cube (6, 3), for bounce points outside every probe cascade (zeros if None).
+    When ``voxels`` is a VoxelVolume that keeps albedo (config.bounce_at_hit), each ray's hit adds the bounce
+    A / pi x E read from ``volume`` as it was before this call (clipgi.probes.bounce).
     Returns {"traced": (N, 6, 3) float64 face irradiances of this trace, "origins": (N, 3) nudged ray origins,
     "status": (N,) int8 STATUS_*, "rays": N * ray_count}."""
     cfg = volume.config if config is None else config
@@ -140,6 +156,10 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     if n != ray_count or n < 1:
         raise ValueError(f"ray_count must be a positive integer, got {ray_count!r}")
     radiance, alpha, v_origins, v_cell_sizes, v_res = voxel_kernel_args(voxels)
+    # the bounce at the hit (clipgi.probes.bounce) needs the voxels' albedo: a VoxelVolume that keeps it
+    with_bounce = bool(getattr(voxels, "has_albedo", False))
+    albedo = voxels.albedo if with_bounce else alpha
+    sky_cube = np.zeros((FACE_COUNT, 3)) if sky_cube is None else np.asarray(sky_cube, np.float64).reshape(6, 3)
     sky = np.ascontiguousarray(sky_map, dtype=np.float32)
     if sky.ndim != 3 or sky.shape[2] != 3:
         raise ValueError(f"sky_map must be (h, w, 3), got {sky.shape}")
@@ -165,7 +185,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                             float(cfg.probe_nudge_min_voxels), float(cfg.probe_nudge_max_voxels),
                             NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels),
                             float(cfg.probe_blend_min), float(cfg.probe_blend_extra),
-                            float(cfg.probe_brightness_floor), fixed, volume.nudge, traced, origins_out, status)
+                            float(cfg.probe_brightness_floor), fixed, albedo, with_bounce, sky_cube,
+                            float(cfg.normal_bias_cells), volume.nudge, traced, origins_out, status)
     return {"traced": traced, "origins": origins_out, "status": status, "rays": len(ids) * n}
 
 

@@ -52,7 +52,7 @@ import numpy as np
 
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
-from ..packing import decode_rgb9e5
+from ..packing import decode_albedo565, decode_rgb9e5
 from ..validation import check_points_directions
 from .sky import sky_radiance
 
@@ -99,14 +99,23 @@ def _box_exit(ox, oy, oz, dx, dy, dz, t, c, origins, h, res):
 
 @jit
 def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupied, origins, cell_sizes, res,
-           cutoff, start_cascade, with_radiance, hop_cells):
-    """The walk shared by march_ray and transmittance_ray, over flat views of the (C, rx, ry, rz) arrays.
-    Returns (r, g, b, T, t_hit, absorbed)."""
+           cutoff, start_cascade, with_radiance, hop_cells, albedo, with_albedo):
+    """The walk shared by march_ray, march_ray_bounce and transmittance_ray, over flat views of the
+    (C, rx, ry, rz) arrays. Returns (r, g, b, T, t_hit, absorbed, ar, ag, ab, t_face, face): with ``with_albedo``
+    also the composited albedo A = sum T_i alpha_i albedo_i of the voxels it crossed (``albedo``: RGB565, as
+    the radiance's storage) and where its bounce is lit (march_ray_bounce); else zeros and face -1."""
     n_casc = origins.shape[0]
     rx, ry, rz = res[0], res[1], res[2]
     stride_x, stride_y = ry * rz, rz  # C order: storage (c, qx, qy, qz) is c * cascade_size + qx * stride_x + ...
     cascade_size = rx * ry * rz
     alpha_flat, radiance_flat = alpha.flat, radiance.flat  # flat views (the arrays are C-contiguous)
+    albedo_flat = albedo.flat
+    ar = 0.0
+    ag = 0.0
+    ab = 0.0
+    t_face = INF
+    face = -1  # the bounce face (FACE_* order +x, -x, +y, -y, +z, -z): see march_ray_bounce
+    last_face = -1  # the face through which the walk entered the current voxel (-1: it started in it)
     r = 0.0
     g = 0.0
     b = 0.0
@@ -143,6 +152,8 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupie
         wrap_y = ry - 1 - qy if sy > 0 else qy
         wrap_z = rz - 1 - qz if sz > 0 else qz
         step_x, step_y, step_z = sx * stride_x, sy * stride_y, sz
+        # stepping +x enters the next voxel through its -x face (outward normal -x: face 1), -x through +x (0)
+        entry_x, entry_y, entry_z = (1 if sx > 0 else 0), (3 if sy > 0 else 2), (5 if sz > 0 else 4)
         # occupied bounds: once past them along an axis, the rest of this cascade is empty (no hop only)
         cut_x = cut_y = cut_z = False
         if use_occupied and t_hop == INF:
@@ -159,7 +170,7 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupie
         while True:
             if t >= t_stop:
                 if t >= t_max:
-                    return r, g, b, T, t_hit, False
+                    return r, g, b, T, t_hit, False, ar, ag, ab, t_face, face
                 break  # hop: the coarser cascade goes on from the cell that holds o + t d
             a8 = alpha_flat[idx]
             if a8 != 0:
@@ -168,15 +179,25 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupie
                     r += T * lr
                     g += T * lg
                     b += T * lb
+                if with_albedo:
+                    pr, pg, pb = decode_albedo565(albedo_flat[idx])
+                    wa = T * a8 * (1.0 / 255.0)
+                    ar += wa * pr
+                    ag += wa * pg
+                    ab += wa * pb
+                    if t_face == INF:  # the first voxel with alpha, until T drops below HIT_TRANSMITTANCE
+                        t_face, face = t, last_face
                 T *= 1.0 - a8 * (1.0 / 255.0)
                 if T < HIT_TRANSMITTANCE and t_hit == INF:
                     t_hit = t
+                    t_face, face = t, last_face
                 if T < cutoff:
-                    return r, g, b, 0.0, t_hit, True
+                    return r, g, b, 0.0, t_hit, True, ar, ag, ab, t_face, face
             # step into the neighbour across the nearest boundary
             if tnx <= tny and tnx <= tnz:
                 t = tnx
                 tnx += tdx
+                last_face = entry_x
                 left_x -= 1
                 if left_x < 0:
                     if cut_x:
@@ -190,6 +211,7 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupie
             elif tny <= tnz:
                 t = tny
                 tny += tdy
+                last_face = entry_y
                 left_y -= 1
                 if left_y < 0:
                     if cut_y:
@@ -203,6 +225,7 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupie
             else:
                 t = tnz
                 tnz += tdz
+                last_face = entry_z
                 left_z -= 1
                 if left_z < 0:
                     if cut_z:
@@ -214,7 +237,7 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupie
                     idx -= sz * rz
                     wrap_z = rz - 1
         c += 1
-    return r, g, b, T, t_hit, False
+    return r, g, b, T, t_hit, False, ar, ag, ab, t_face, face
 
 
 @jit
@@ -222,8 +245,9 @@ def march_ray(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, origins,
               transmittance_cutoff, start_cascade, hop_cells):
     """Radiance gathered along a ray through the voxels (+ sky for the leftover transmittance).
     Returns (r, g, b, T_before_sky, t_hit). ``hop_cells``: see the module docstring (inf: no hop)."""
-    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, True, occupied, origins,
-                                         cell_sizes, res, transmittance_cutoff, start_cascade, True, hop_cells)
+    r, g, b, T, t_hit, absorbed, _, _, _, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, True,
+                                                        occupied, origins, cell_sizes, res, transmittance_cutoff,
+                                                        start_cascade, True, hop_cells, alpha, False)
     if not absorbed and T > 0.0:
         sr, sg, sb = sky_radiance(dx, dy, dz, sky_map)
         r += T * sr
@@ -238,21 +262,39 @@ def march_ray_sky_given(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied
     """march_ray with the sky radiance along d handed in (sky_r, sky_g, sky_b): for callers that trace many
     rays along one direction set and look the sky up once per direction (atan2 + acos per ray otherwise).
     ``hop_cells`` as march_ray."""
-    r, g, b, T, t_hit, absorbed = _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, True, occupied, origins,
-                                         cell_sizes, res, transmittance_cutoff, start_cascade, True, hop_cells)
+    r, g, b, T, t_hit, _, _, _, _, _, _ = march_ray_bounce(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied,
+                                                           origins, cell_sizes, res, sky_r, sky_g, sky_b,
+                                                           transmittance_cutoff, start_cascade, hop_cells, alpha,
+                                                           False)
+    return r, g, b, T, t_hit
+
+
+@jit
+def march_ray_bounce(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, origins, cell_sizes, res, sky_r,
+                     sky_g, sky_b, transmittance_cutoff, start_cascade, hop_cells, albedo, with_albedo):
+    """march_ray_sky_given, plus what the caller needs to add the bounce at the hit (config.bounce_at_hit):
+    returns (r, g, b, T_before_sky, t_hit, absorbed, ar, ag, ab, t_face, face) with A = (ar, ag, ab) the
+    composited albedo sum_i T_i alpha_i albedo_i, and the bounce point o + t_face d on voxel face ``face``
+    (0..5: +x, -x, +y, -y, +z, -z, the outward normal of the face the walk entered that voxel through) -- the
+    voxel where T first dropped below HIT_TRANSMITTANCE, else the first voxel with alpha; face -1 when the
+    ray started inside that voxel or crossed none. The bounce is then A / pi x E(bounce point, face normal)."""
+    r, g, b, T, t_hit, absorbed, ar, ag, ab, t_face, face = _march(
+        ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, True, occupied, origins, cell_sizes, res,
+        transmittance_cutoff, start_cascade, True, hop_cells, albedo, with_albedo)
     if not absorbed and T > 0.0:
         r += T * sky_r
         g += T * sky_g
         b += T * sky_b
-    return r, g, b, T, t_hit
+    return r, g, b, T, t_hit, absorbed, ar, ag, ab, t_face, face
 
 
 @jit
 def transmittance_ray(ox, oy, oz, dx, dy, dz, t_max, alpha, origins, cell_sizes, res, transmittance_cutoff,
                       start_cascade):
     """Shadow ray: transmittance through the voxels along o + t d, t < t_max (0 once below the cutoff)."""
-    _, _, _, T, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, alpha, alpha, False, NO_OCCUPIED_BOUNDS, origins,
-                              cell_sizes, res, transmittance_cutoff, start_cascade, False, INF)
+    _, _, _, T, _, _, _, _, _, _, _ = _march(ox, oy, oz, dx, dy, dz, t_max, alpha, alpha, False, NO_OCCUPIED_BOUNDS,
+                                             origins, cell_sizes, res, transmittance_cutoff, start_cascade, False,
+                                             INF, alpha, False)
     return T
 
 

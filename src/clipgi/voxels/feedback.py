@@ -18,8 +18,9 @@ containing the pixel, but with probability
 
 with a_b = 0.125, c_b = 0.075, c_x = 0.02 (config). The brightness-difference term (our choice of the notes'
 "0.02 x a brightness-difference term") is the relative luminance change in [0, 1]: a voxel far from the
-sample moves a little faster. An empty voxel takes the sample's colour at once (alpha a_b). The voxels keep
-no albedo (clipgi.voxels.volume): the feedback blends lit radiance only.
+sample moves a little faster. An empty voxel takes the sample's colour at once (alpha a_b). When the voxels keep albedo (config.bounce_at_hit) it is blended
+with the same weight w (not premultiplied), and the sample's radiance is its direct light only: probe rays add the
+bounce at their hit (clipgi.probes.bounce). Otherwise the feedback blends lit radiance only.
 
 Quantisation: a moving average with a 7.5 % step stalls in 9-bit RGB9E5 storage about
 0.5 quantum / w (~7 quanta) away from the target (the step rounds away). The blended values are therefore
@@ -38,7 +39,14 @@ import numpy as np
 
 from .._jit import jit
 from ..clipmap import finest_cascade, wrap
-from ..packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX, decode_rgb9e5
+from ..packing import (
+    RGB9E5_EXP_BIAS,
+    RGB9E5_MANTISSA_BITS,
+    RGB9E5_MAX,
+    decode_albedo565,
+    decode_rgb9e5,
+    encode_albedo565_dither,
+)
 
 LUMA = (0.2126, 0.7152, 0.0722)
 OPAQUE = 255
@@ -84,7 +92,7 @@ def _cell_in(x, y, z, c, origins, cell_sizes, res):
 @jit
 def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
                     color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, origins, cell_sizes, res, out_cascade,
-                    created):
+                    created, albedo_in, vox_albedo, with_albedo):
     n_casc = origins.shape[0]
     cap8 = min(int(alpha_cap * 255.0 + 0.5), OPAQUE - 1)
     for i in range(positions.shape[0]):
@@ -119,6 +127,7 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         qx, qy, qz = wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])
         a8 = vox_alpha[c, qx, qy, qz]
         sr, sg, sb = radiance_in[i, 0], radiance_in[i, 1], radiance_in[i, 2]
+        w = 1.0  # an empty voxel takes the sample at once
         if a8 == 0:
             created[i] = 1  # a voxel the voxelizer left empty now holds alpha (occupancy changed here)
             a_new = alpha_blend
@@ -142,6 +151,15 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         a_stored = n8 / 255.0
         vox_alpha[c, qx, qy, qz] = np.uint8(n8)
         vox_radiance[c, qx, qy, qz] = encode_rgb9e5_dither(lr * a_stored, lg * a_stored, lb * a_stored, dither[i])
+        if with_albedo:  # the same moving average, not premultiplied (clipgi.voxels.volume)
+            pr, pg, pb = decode_albedo565(vox_albedo[c, qx, qy, qz])
+            if a8 == 0:
+                pr, pg, pb = albedo_in[i, 0], albedo_in[i, 1], albedo_in[i, 2]
+            else:
+                pr += w * (albedo_in[i, 0] - pr)
+                pg += w * (albedo_in[i, 1] - pg)
+                pb += w * (albedo_in[i, 2] - pb)
+            vox_albedo[c, qx, qy, qz] = encode_albedo565_dither(pr, pg, pb, dither[i])
 
 
 def _rows(name, a, n=None):
@@ -154,13 +172,21 @@ def _rows(name, a, n=None):
     return np.ascontiguousarray(x)
 
 
-def feedback(volume, positions, normals, radiance, rng) -> np.ndarray:
+def feedback(volume, positions, normals, radiance, rng, albedo=None) -> np.ndarray:
     """Blend relit g-buffer samples into the voxels (see the module docstring).
-    positions, normals (unit), radiance: (N, 3); rng: numpy Generator (cascade choice).
+    positions, normals (unit), radiance: (N, 3); rng: numpy Generator (cascade choice); albedo: (N, 3) the
+    samples' diffuse albedo (or one (3,) for all), required when the volume keeps albedo (config.bounce_at_hit), ignored otherwise.
     Returns the cascade each sample went to, (N,) int32 (-1: outside every cascade)."""
     p = _rows("positions", positions)
     n = _rows("normals", normals, len(p))
     r = _rows("radiance", radiance, len(p))
+    if volume.has_albedo:
+        if albedo is None:
+            raise ValueError("albedo is required: this voxel volume keeps albedo (config.bounce_at_hit)")
+        a = np.asarray(albedo, np.float64)
+        alb = _rows("albedo", np.broadcast_to(a, (len(p), 3)) if a.shape == (3,) else a, len(p))
+    else:
+        alb = np.zeros((0, 3))
     if np.any(r < 0):
         raise ValueError("radiance must be >= 0")
     ln = np.sqrt(np.einsum("ij,ij->i", n, n))  # np.linalg.norm(axis=1), a third of the time
@@ -179,7 +205,7 @@ def feedback(volume, positions, normals, radiance, rng) -> np.ndarray:
         feedback_kernel(p, n, r, draws, dither, float(cfg.feedback_coarse_fraction), float(cfg.feedback_push_cells),
                         float(cfg.feedback_alpha_blend), float(cfg.feedback_color_blend),
                         float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap), rad, alpha, origins,
-                        cell_sizes, res, out, created)
+                        cell_sizes, res, out, created, alb, volume.albedo, volume.has_albedo)
     new = np.flatnonzero(created)
     if len(new):  # the voxel lies within push_cells (< 1) voxels of the pixel: a 2-voxel box holds it
         reach = (CREATED_REACH_CELLS * cell_sizes[out[new]])[:, None]

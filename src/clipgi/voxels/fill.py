@@ -20,6 +20,7 @@ import numpy as np
 
 from .._jit import jit
 from ..clipmap import Slab, wrap
+from ..packing import encode_albedo565_dither
 from .geometry import SceneGeometry
 from .heightmap_fill import fill_heightmap
 from .lighting import LightingArgs, add_emission, light_box  # noqa: F401  (re-exported)
@@ -54,6 +55,40 @@ def store_slab_kernel(coverage, lo, c, alpha, radiance, res):
                 radiance[c, qx, qy, qz] = 0
 
 
+@jit
+def cell_dither(c, wx, wy, wz):
+    """A fixed pseudo-random number in [0, 1) for world cell (wx, wy, wz) of cascade c (a 64-bit mix of its
+    coordinates, splitmix64's finaliser): the same cell always gets the same value."""
+    h = np.uint64((c * 0x9E3779B1 + wx * 0x85EBCA77 + wy * 0xC2B2AE3D + wz * 0x27D4EB2F) & 0xFFFFFFFFFFFF)
+    h ^= h >> np.uint64(30)
+    h *= np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(27)
+    h *= np.uint64(0x94D049BB133111EB)
+    h ^= h >> np.uint64(31)
+    return float(h >> np.uint64(40)) * (1.0 / 16777216.0)
+
+
+@jit
+def store_albedo_kernel(albedo, coverage, lo, c, albedo_out, res):
+    """Write a voxelized slab's albedo (sx, sy, sz, 3) into cascade c's RGB565 storage (0 where no coverage),
+    world cell lo + (i, j, k) at storage (lo + (i, j, k)) mod res (config.bounce_at_hit). Rounded with a fixed
+    dither per cell (cell_dither): a wall of one albedo then stores it unbiased on average over its voxels.
+    Rounded to nearest, the Cornell box's white 0.735 stored 0.759 in red and blue everywhere (+3 %), which
+    its many bounces multiply (mean irradiance ratio to Mitsuba 1.04)."""
+    for i in range(albedo.shape[0]):
+        qx = wrap(lo[0] + i, res[0])
+        for j in range(albedo.shape[1]):
+            qy = wrap(lo[1] + j, res[1])
+            for k in range(albedo.shape[2]):
+                qz = wrap(lo[2] + k, res[2])
+                if coverage[i, j, k] > 0.0:
+                    u = cell_dither(c, lo[0] + i, lo[1] + j, lo[2] + k)
+                    albedo_out[c, qx, qy, qz] = encode_albedo565_dither(albedo[i, j, k, 0], albedo[i, j, k, 1],
+                                                                        albedo[i, j, k, 2], u)
+                else:
+                    albedo_out[c, qx, qy, qz] = 0
+
+
 def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: bool = True):
     """Clear a slab and write its voxels' alpha (radiance 0) and, when ``emissive``, its emissive voxels to
     the table (False: the scene's emitters are area lights, lit analytically instead).
@@ -71,6 +106,8 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     volume.check_slab_size(slab)
     store_slab_kernel(alpha, np.asarray(slab.lo, np.int64), c, volume.alpha, volume.radiance,
                       volume.clipmap.resolution)
+    if volume.has_albedo:
+        store_albedo_kernel(albedo, alpha, np.asarray(slab.lo, np.int64), c, volume.albedo, volume.clipmap.resolution)
     # the largest channel, as two elementwise maxima: numpy's reduction over a length-3 last axis took 0.6 ms
     # of a 16 k-voxel slab (the background refresh at low), more than voxelizing it
     em = np.argwhere(np.maximum(np.maximum(emission[..., 0], emission[..., 1]), emission[..., 2]) > 0.0)

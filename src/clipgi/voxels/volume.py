@@ -1,13 +1,21 @@
 """The voxel scene: nested toroidal clipmaps of lit, coverage-premultiplied radiance (seed: "Basic scene
 parametrization": 128x64x128 per cascade, cell 0.25 m * 3^i; notes "Voxel scene").
 
-Per voxel (C, nx, ny, nz), 5 bytes -- the seed's "lit colour + alpha" (its 16 MB scene representation):
+Per voxel (C, nx, ny, nz), 7 bytes -- the seed's "lighting + albedo in two volume textures" (its "improved
+quality" layout), with config.bounce_at_hit (the default):
 
-- ``radiance`` uint32 RGB9E5: outgoing Lambertian radiance times coverage, R = L_o * alpha, W/(m^2 sr);
-- ``alpha``    uint8 coverage / opacity 0..255.
+- ``radiance`` uint32 RGB9E5: outgoing Lambertian radiance of the DIRECT light (sun, punctual and area lights)
+  plus emission, times coverage, R = L_direct * alpha, W/(m^2 sr);
+- ``alpha``    uint8 coverage / opacity 0..255;
+- ``albedo``   uint16 RGB565 diffuse albedo on a square-root curve (clipgi.packing), not premultiplied.
 
-No albedo is stored: a voxel is lit when it is voxelized (from the voxelizer's own albedo), and any later
-change of light re-voxelizes it (GI refill), as the seed does; the g-buffer feedback blends lit radiance.
+A probe ray that hits adds the bounce itself: albedo / pi x the irradiance volume's current value at the hit
+(clipgi.probes.bounce), so light keeps bouncing wherever probes are traced, seen or not.
+
+Without bounce_at_hit, 5 bytes -- the seed's "lit colour + alpha" (its 16 MB scene representation): ``radiance``
+is then the whole lit colour, direct + the irradiance at fill time, and ``albedo`` a one-voxel stand-in. A voxel
+is lit when it is voxelized (from the voxelizer's own albedo), and any later change of light re-voxelizes it
+(GI refill), as the seed does; the g-buffer feedback blends lit radiance.
 
 Normals are not stored either (the voxelizer hands them to the lighting at fill time).
 Emission must survive relighting, so the few emissive voxels are kept in a small side table
@@ -40,6 +48,9 @@ class VoxelVolume:
         shape = (config.voxel_cascades,) + tuple(config.voxel_resolution)
         self.radiance = np.zeros(shape, np.uint32)
         self.alpha = np.zeros(shape, np.uint8)
+        # diffuse albedo (RGB565, clipgi.packing) when probe rays add the bounce at their hit
+        # (config.bounce_at_hit); else a one-voxel stand-in no kernel reads
+        self.albedo = np.zeros(shape if config.bounce_at_hit else (1, 1, 1, 1), np.uint16)
         self.emissive_cells = np.zeros((0, 4), np.int64)
         self.emissive_radiance = np.zeros((0, 3), np.float32)
         self._dirty: list[np.ndarray] = []  # (K, 6) world boxes (lo xyz, hi xyz) whose occupancy changed
@@ -53,6 +64,12 @@ class VoxelVolume:
     def resolution(self) -> np.ndarray:
         return self.clipmap.resolution
 
+    @property
+    def has_albedo(self) -> bool:
+        """Does the volume keep per-voxel albedo (config.bounce_at_hit)? Then ``radiance`` is direct light and
+        emission only, and probe rays add the bounce at their hit."""
+        return self.albedo.shape == self.alpha.shape
+
     def kernel_args(self):
         """(radiance, alpha, origins (C,3) int64, cell_sizes (C,) float64, res (3,) int64) -- the 5-tuple the
         kernels and clipgi.probes.addressing.voxel_kernel_args take."""
@@ -60,7 +77,7 @@ class VoxelVolume:
         return self.radiance, self.alpha, o, h, r
 
     def memory_bytes(self) -> int:
-        return int(self.radiance.nbytes + self.alpha.nbytes
+        return int(self.radiance.nbytes + self.alpha.nbytes + (self.albedo.nbytes if self.has_albedo else 0)
                    + self.emissive_cells.nbytes + self.emissive_radiance.nbytes)
 
     # -- dirty regions ---------------------------------------------------------------------------
@@ -110,6 +127,8 @@ class VoxelVolume:
             c = slab.cascade
             self.radiance[c][idx] = 0
             self.alpha[c][idx] = 0
+            if self.has_albedo:
+                self.albedo[c][idx] = 0
         self.mark_dirty(*self.world_box(slab))
         if len(self.emissive_cells):
             self.emissive_cells, self.emissive_radiance = _drop_inside(
@@ -119,6 +138,7 @@ class VoxelVolume:
         self.mark_dirty()
         self.radiance[:] = 0
         self.alpha[:] = 0
+        self.albedo[:] = 0
         self.emissive_cells = np.zeros((0, 4), np.int64)
         self.emissive_radiance = np.zeros((0, 3), np.float32)
 
