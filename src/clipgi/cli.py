@@ -208,6 +208,8 @@ def cmd_info(args) -> int:
     print("lights     " + ", ".join(lights))
     lo, hi = s["bounds_min"], s["bounds_max"]
     print(f"bounds     min {tuple(round(v, 3) for v in lo)}  max {tuple(round(v, 3) for v in hi)} (metres)")
+    if s["window_volumes"] or s["indoor_volumes"]:
+        print(f"volumes    {s['window_volumes']} window, {s['indoor_volumes']} indoor")
     if scene.camera is not None:
         print(f"camera     {scene.camera}")
     return 0

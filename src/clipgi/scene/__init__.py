@@ -7,10 +7,12 @@ from .material import Material
 from .mesh import Instance, Mesh
 from .scene import Change, DrawItem, Scene
 from .texture import Texture, linear_to_srgb, srgb_to_linear
+from .volumes import ConvexVolume
 
 __all__ = [
            "Camera",
            "Change",
+           "ConvexVolume",
            "DrawItem",
            "EnvironmentSky",
            "Heightmap",

@@ -1,4 +1,4 @@
-"""The scene: meshes, instances, heightmaps, lights, sky and (optionally) a camera.
+"""The scene: meshes, instances, heightmaps, lights, sky, window / indoor volumes and (optionally) a camera.
 
 Pure data. Every object gets a stable integer id from one counter, and every edit is recorded in a
 change log (``scene.changes_since(revision)``) with the world box it touches, so the GI solver can
@@ -18,6 +18,7 @@ from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
 from .material import Material
 from .mesh import Instance, Mesh, transform_bounds
 from .texture import Texture
+from .volumes import ConvexVolume, convex_volume, volume_arrays
 
 Sky = UniformSky | EnvironmentSky
 
@@ -58,6 +59,10 @@ class Scene:
         self.heightmaps: dict[int, Heightmap] = {}
         self.point_lights: dict[int, PointLight] = {}
         self.spot_lights: dict[int, SpotLight] = {}
+        # convex volumes that are not geometry (clipgi.scene.volumes): windows are never voxelized, indoor
+        # volumes tell interiors from outdoors
+        self.window_volumes: dict[int, ConvexVolume] = {}
+        self.indoor_volumes: dict[int, ConvexVolume] = {}
         self._sun: Sun | None = None
         self._sky: Sky = UniformSky((0.0, 0.0, 0.0))
         self.camera = None  # a clipgi.Camera when the file defines one
@@ -66,6 +71,7 @@ class Scene:
         self.revision = 0
         self._log: list[Change] = []
         self._bounds_cache = None  # (revision, lo, hi): see bounds
+        self._volume_cache: dict[str, tuple] = {}  # kind -> (revision, planes, spans, boxes): see window_planes
 
     # -- ids and change log ---------------------------------------------------------------------
     def _new_id(self) -> int:
@@ -99,7 +105,7 @@ class Scene:
         return self.add(mesh)
 
     def add(self, obj) -> int:
-        """Add a prebuilt Mesh, Instance, Heightmap, PointLight or SpotLight; returns its id."""
+        """Add a prebuilt Mesh, Instance, Heightmap, PointLight, SpotLight or ConvexVolume; returns its id."""
         i = self._new_id()
         if isinstance(obj, Mesh):
             self.meshes[i] = obj
@@ -118,6 +124,10 @@ class Scene:
         elif isinstance(obj, SpotLight):
             self.spot_lights[i] = obj
             self._record(i, "lighting")
+        elif isinstance(obj, ConvexVolume):
+            # a window volume empties voxels, an indoor one changes how they are read: both re-voxelize
+            (self.window_volumes if obj.kind == "window" else self.indoor_volumes)[i] = obj
+            self._record(i, "geometry", obj.bounds)
         else:
             raise TypeError(f"cannot add {type(obj).__name__} to a Scene")
         return i
@@ -141,6 +151,55 @@ class Scene:
                        outer_angle_deg=45.0, radius: float = 0.0, range=None) -> int:
         return self.add(SpotLight(position, direction, intensity, inner_angle_deg, outer_angle_deg, radius, range))
 
+    def add_window_volume(self, lo=None, hi=None, *, center=None, half_extents=None, rotation=None, points=None,
+                          name: str = "window") -> int:
+        """A window / hole volume, never filled with voxels (seed: "Interiors: over-darkening"); returns its id.
+        Give an axis-aligned box ``lo``, ``hi`` (world metres), an oriented box ``center``, ``half_extents``,
+        ``rotation`` (3x3, columns = the box axes), or the convex hull of ``points`` (its vertices only).
+        Recorded as a geometry change over its box, so the GI re-voxelizes there; ``remove(id)`` undoes it."""
+        return self._add_volume("window", lo, hi, center, half_extents, rotation, points, name)
+
+    def add_indoor_volume(self, lo=None, hi=None, *, center=None, half_extents=None, rotation=None, points=None,
+                          name: str = "indoor") -> int:
+        """An indoor volume (seed: "Interiors and outdoors"), given as for add_window_volume; returns its id."""
+        return self._add_volume("indoor", lo, hi, center, half_extents, rotation, points, name)
+
+    def _add_volume(self, kind, lo, hi, center, half_extents, rotation, points, name) -> int:
+        try:
+            vol = convex_volume(kind, lo, hi, center=center, half_extents=half_extents, rotation=rotation,
+                                points=points, name=name)
+        except ValueError as e:
+            raise SceneError(f"{kind} volume {name!r}: {e}") from None
+        return self.add(vol)
+
+    def window_planes(self) -> tuple[np.ndarray, np.ndarray]:
+        """The window volumes as kernel arrays: planes (P, 4) float64 rows (nx, ny, nz, d), n . x <= d inside,
+        and spans (V, 2) int64 [first row, count] per volume (read-only; kept until the next edit)."""
+        return self._volume_arrays("window")[:2]
+
+    def window_boxes(self) -> np.ndarray:
+        """(V, 6) float64 world AABBs (lo xyz, hi xyz) of the window volumes, in window_planes' order."""
+        return self._volume_arrays("window")[2]
+
+    def indoor_planes(self) -> tuple[np.ndarray, np.ndarray]:
+        """As window_planes, for the indoor volumes."""
+        return self._volume_arrays("indoor")[:2]
+
+    def indoor_boxes(self) -> np.ndarray:
+        """As window_boxes, for the indoor volumes."""
+        return self._volume_arrays("indoor")[2]
+
+    def _volume_arrays(self, kind: str):
+        cached = self._volume_cache.get(kind)
+        if cached is None or cached[0] != self.revision:
+            vols = (self.window_volumes if kind == "window" else self.indoor_volumes).values()
+            arrays = volume_arrays(vols)
+            for a in arrays:
+                a.flags.writeable = False
+            cached = (self.revision, *arrays)
+            self._volume_cache[kind] = cached
+        return cached[1:]
+
     def remove(self, object_id: int) -> None:
         """Remove the object with this id (a mesh also takes its instances with it)."""
         if object_id in self.meshes:
@@ -161,6 +220,9 @@ class Scene:
         elif object_id in self.spot_lights:
             del self.spot_lights[object_id]
             self._record(object_id, "lighting")
+        elif object_id in self.window_volumes or object_id in self.indoor_volumes:
+            vol = (self.window_volumes if object_id in self.window_volumes else self.indoor_volumes).pop(object_id)
+            self._record(object_id, "geometry", vol.bounds)
         else:
             raise KeyError(f"no object with id {object_id} in the scene")
 
@@ -256,6 +318,8 @@ class Scene:
             "emissive_materials": sum(m.is_emissive for m in self.materials),
             "point_lights": len(self.point_lights),
             "spot_lights": len(self.spot_lights),
+            "window_volumes": len(self.window_volumes),
+            "indoor_volumes": len(self.indoor_volumes),
             "sun": self.sun is not None,
             "sky": type(self.sky).__name__,
             "bounds_min": lo.tolist(),
