@@ -24,6 +24,7 @@ from .geometry import SceneGeometry
 from .heightmap_fill import fill_heightmap
 from .lighting import LightingArgs, add_emission, light_box  # noqa: F401  (re-exported)
 from .voxelize import finalize, voxelize
+from .windows import clear_window_voxels
 
 _GEOMETRY: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 BOX_MARGIN_CELLS = 1  # revoxelize one more cell around an edited box (conservative voxels reach that far)
@@ -56,7 +57,8 @@ def store_slab_kernel(coverage, lo, c, alpha, radiance, res):
 
 def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: bool = True):
     """Clear a slab and write its voxels' alpha (radiance 0) and, when ``emissive``, its emissive voxels to
-    the table (False: the scene's emitters are area lights, lit analytically instead).
+    the table (False: the scene's emitters are area lights, lit analytically instead). Voxels whose centres
+    lie inside a window volume stay empty (clipgi.voxels.windows).
     Returns the per-voxel (albedo, normals), float32 (sx, sy, sz, 3) each, for lighting."""
     volume.clear(slab, zero=False)  # store_slab_kernel below writes every voxel of it
     c = slab.cascade
@@ -68,6 +70,9 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     for hm in scene.heightmaps.values():
         fill_heightmap(hm, buffers)
     alpha, albedo, emission, normal = finalize(buffers)
+    if scene.window_volumes:  # seed: windows "won't be filled with voxels ever"
+        planes, spans = scene.window_planes()
+        clear_window_voxels(alpha, emission, albedo, normal, slab.lo, h, planes, spans, scene.window_boxes())
     volume.check_slab_size(slab)
     store_slab_kernel(alpha, np.asarray(slab.lo, np.int64), c, volume.alpha, volume.radiance,
                       volume.clipmap.resolution)
