@@ -44,6 +44,7 @@ def thin_wall_room(
     *,
     window_size=(1.2, 1.2),
     window_sill: float = 0.9,
+    window_offset: float = 0.0,
     sun_irradiance=SUN_IRRADIANCE,
     sky_radiance=SKY_RADIANCE,
     resolution=(640, 360),
@@ -55,7 +56,7 @@ def thin_wall_room(
     wall_thickness : thickness t of all six slabs (m), >= 1 cm.
     size : (W, H, D) interior clear size in metres (x, y, z).
     window : cut a ``window_size`` (width, height) opening, ``window_sill`` m above the interior floor,
-        centred in the north (+z) wall.
+        in the north (+z) wall, its centre ``window_offset`` m along +x from the wall's middle.
     sun_elevation_deg, sun_azimuth_deg : the sun's direction (azimuth from +Z toward +X, so the default
         sun stands in the north-north-east and shines through the north window onto the floor).
     sun_irradiance : W/m^2 facing the sun (RGB); sky_radiance : uniform sky radiance W/(m^2 sr) (RGB).
@@ -71,7 +72,9 @@ def thin_wall_room(
         raise ValueError(f"thin_wall_room size must be (W, H, D) interior metres, each >= 1, got {size!r}")
     w, h, d = (float(x) for x in sz)
     ww, wh = (float(x) for x in np.asarray(window_size, np.float64).reshape(2))
-    if window and not (0 < ww < w - 0.2 and 0 < wh and 0 < window_sill and window_sill + wh < h - 0.05):
+    wo = float(window_offset)
+    if window and not (0 < ww < w - 0.2 and abs(wo) + 0.5 * ww < 0.5 * w - 0.1 and 0 < wh and 0 < window_sill
+                       and window_sill + wh < h - 0.05):
         raise ValueError(
             f"thin_wall_room window {window_size} at sill {window_sill} does not fit the {w} x {h} north wall"
         )
@@ -97,12 +100,12 @@ def thin_wall_room(
     if window:
         # North wall: along x from -hw - t to hw + t, centred on z = hd + t/2; the window centred in it.
         length = w + 2 * t
-        u0 = 0.5 * length - 0.5 * ww
+        u0 = 0.5 * length - 0.5 * ww + wo
         opening = (u0, window_sill, u0 + ww, window_sill + wh)
         north = shapes.wall_segment((-hw - t, hd + 0.5 * t), (hw + t, hd + 0.5 * t), y_floor, h, t, [opening])
         window_box = (
-            np.array([-0.5 * ww, y_floor + window_sill, hd]),
-            np.array([0.5 * ww, y_floor + window_sill + wh, hd + t]),
+            np.array([wo - 0.5 * ww, y_floor + window_sill, hd]),
+            np.array([wo + 0.5 * ww, y_floor + window_sill + wh, hd + t]),
         )
     else:
         north = shapes.box((-hw - t, y_floor, hd), (hw + t, y_ceil, hd + t))
