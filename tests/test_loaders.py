@@ -461,6 +461,89 @@ def test_gltf_accessor_outside_buffer(tmp_path):
         clipgi.load(p)
 
 
+def _volume_doc(extra_nodes=()):
+    """One unit cube [-0.5, 0.5]^3 (8 vertices, 12 triangles) placed by nodes named and tagged as volumes or not."""
+    pos = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], np.float32)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    idx = np.array([[q[0], q[1], q[2], q[0], q[2], q[3]] for q in quads], np.uint16).reshape(-1)
+    blob = pos.tobytes() + idx.tobytes()
+    s = math.sqrt(0.5)  # 90 deg about Y
+    nodes = [
+        {"mesh": 0, "name": "room", "scale": [4, 3, 4]},
+        {"mesh": 0, "name": "Window.001", "translation": [0, 1.25, 2], "scale": [0.3, 0.3, 0.45]},
+        {"mesh": 0, "name": "hall", "translation": [0, 1.5, 0], "scale": [4, 3, 4], "extras": {"clipgi": "indoor"}},
+        {"mesh": 0, "name": "frame", "translation": [3, 1, 0], "rotation": [0, s, 0, s], "scale": [1, 0.5, 0.2],
+         "extras": {"clipgi": "window"}},
+        {"mesh": 0, "name": "windowsill", "translation": [0, 1.0, 2]},
+        *extra_nodes,
+    ]
+    doc = {
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": list(range(len(nodes)))}],
+        "nodes": nodes,
+        "meshes": [{"name": "cube", "primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]},
+                   {"name": "quad", "primitives": [{"attributes": {"POSITION": 0}, "indices": 2}]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 8, "type": "VEC3",
+             "min": [-0.5] * 3, "max": [0.5] * 3},
+            {"bufferView": 1, "componentType": 5123, "count": 36, "type": "SCALAR"},
+            {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"},  # one face: flat
+        ],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 96},
+                        {"buffer": 0, "byteOffset": 96, "byteLength": 72}],
+        "buffers": [{"byteLength": len(blob)}],
+    }
+    return doc, blob
+
+
+@pytest.mark.parametrize("kind", ["glb", "gltf"])
+def test_gltf_window_and_indoor_volume_nodes(tmp_path, kind):
+    doc, blob = _volume_doc()
+    p = tmp_path / f"vol.{kind}"
+    (_write_glb if kind == "glb" else _write_gltf)(p, doc, blob)
+    s = clipgi.load(p)
+    # drawn: the room and the windowsill (an instance of the same cube); the volumes are not
+    assert len(s.meshes) == 1 and len(s.instances) == 1 and s.triangle_count == 24
+    assert next(iter(s.meshes.values())).name == "cube"
+    assert len(s.window_volumes) == 2 and len(s.indoor_volumes) == 1
+    by_name = {v.name: v for v in (*s.window_volumes.values(), *s.indoor_volumes.values())}
+    win, hall, frame = by_name["Window.001"], by_name["hall"], by_name["frame"]
+    np.testing.assert_allclose(win.lo, [-0.15, 1.1, 1.775], atol=1e-6)
+    np.testing.assert_allclose(win.hi, [0.15, 1.4, 2.225], atol=1e-6)
+    assert len(win.planes) == 6 and hall.kind == "indoor"
+    np.testing.assert_allclose(hall.lo, [-2, 0, -2], atol=1e-6)
+    # the rotated node: its hull is the turned box (x extent 0.2, z extent 1), not an axis-aligned 1 x 0.2
+    np.testing.assert_allclose(frame.lo, [2.9, 0.75, -0.5], atol=1e-6)
+    np.testing.assert_allclose(frame.hi, [3.1, 1.25, 0.5], atol=1e-6)
+    assert frame.contains([[3.0, 1.0, 0.45]])[0] and not frame.contains([[3.45, 1.0, 0.0]])[0]
+    # the window volume keeps the GI's voxels empty there: its box went into the change log as geometry
+    boxes = [c.bounds for c in s.changes_since(0) if c.object_id in s.window_volumes]
+    assert len(boxes) == 2
+
+
+@pytest.mark.parametrize("name,extras,want", [
+    ("window", None, "window"), ("WINDOW_2", None, "window"), ("Indoor.hall", None, "indoor"),
+    ("indoor", None, "indoor"), ("window7", None, "window"),
+    ("windowsill", None, None), ("windows", None, None), ("a window", None, None), ("room", None, None),
+    ("room", {"clipgi": "Window"}, "window"), ("room", {"clipgi": "indoor"}, "indoor"),
+    ("window", {"clipgi": "other"}, "window"), ("room", {"clipgi": 3}, None), ("room", ["clipgi"], None),
+])
+def test_gltf_volume_node_names(name, extras, want):
+    from clipgi.scene.loaders.gltf import volume_kind
+
+    node = {"name": name} if extras is None else {"name": name, "extras": extras}
+    assert volume_kind(node) == want
+
+
+def test_gltf_flat_window_volume_is_an_error(tmp_path):
+    doc, blob = _volume_doc([{"mesh": 1, "name": "window_flat"}])
+    p = tmp_path / "flat.gltf"
+    _write_gltf(p, doc, blob)
+    with pytest.raises(SceneError, match=r"flat\.gltf.*'window_flat' \(window volume\).*coplanar"):
+        clipgi.load(p)
+
+
 # ================================================================================================
 # OBJ + MTL
 def test_obj_with_mtl_texture_and_negative_indices(tmp_path):

@@ -23,6 +23,10 @@ Mapping to clipgi:
   PointLight, spot -> SpotLight (cone angles converted from radians to degrees).
 - The first perspective camera node -> scene.camera (yfov is vertical, as ours; height 720 and width
   from aspectRatio when given, else 1280x720).
+- Window and indoor volumes (clipgi.scene.volumes): a node whose ``extras`` hold ``{"clipgi": "window"}`` /
+  ``{"clipgi": "indoor"}``, or whose name starts with ``window`` / ``indoor`` (any case) not followed by a
+  letter ("Window", "window.001", "INDOOR_hall"; not "windowsill", "windows"), becomes the convex hull of its
+  mesh's world-space vertices (their bounding box beyond MAX_HULL_POINTS distinct vertices) and is not drawn.
 """
 
 from __future__ import annotations
@@ -41,6 +45,7 @@ from ..lights import PointLight, SpotLight, Sun
 from ..material import Material
 from ..mesh import Mesh
 from ..scene import Scene
+from ..volumes import MAX_HULL_POINTS, VOLUME_KINDS, box_volume, hull_volume
 from .common import fail, is_mirror, luminance, read_texture, texture_from_bytes, unit, warn
 
 GLB_MAGIC = 0x46546C67  # b"glTF" little-endian
@@ -475,6 +480,39 @@ def _camera(d: _Doc, index, world: np.ndarray) -> Camera | None:
     return Camera(pos, pos + fwd, up, yfov, w, h, near, far)
 
 
+# -- window and indoor volumes ---------------------------------------------------------------------
+def volume_kind(node: dict) -> str | None:
+    """'window' / 'indoor' for a node marked as a volume (extras {"clipgi": kind}, or its name), else None."""
+    extras = node.get("extras")
+    if isinstance(extras, dict) and isinstance(extras.get("clipgi"), str):
+        kind = extras["clipgi"].strip().lower()
+        if kind in VOLUME_KINDS:
+            return kind
+    name = str(node.get("name", "")).lower()
+    for kind in VOLUME_KINDS:
+        if name.startswith(kind) and not name[len(kind):len(kind) + 1].isalpha():
+            return kind
+    return None
+
+
+def _volume(d: _Doc, node: dict, kind: str, world: np.ndarray, mat_cache: dict):
+    """The node's mesh as a volume: hull of its world-space vertices (their box when there are many)."""
+    name = str(node.get("name", kind))
+    v = [m.vertices[np.unique(m.faces)].astype(np.float64) for m in _primitive_meshes(d, node["mesh"], mat_cache)]
+    v = np.concatenate(v) if v else np.zeros((0, 3))
+    v = v @ world[:3, :3].T + world[:3, 3]
+    try:
+        if len(v) == 0:
+            raise ValueError("its mesh has no vertices")
+        extent = float(np.max(v.max(axis=0) - v.min(axis=0)))
+        distinct = len(np.unique(np.round(v / max(extent * 1e-6, 1e-12)), axis=0))
+        if distinct > MAX_HULL_POINTS:
+            return box_volume(kind, v.min(axis=0), v.max(axis=0), name)
+        return hull_volume(kind, v, name, strict=False)
+    except ValueError as e:
+        raise fail(d.path, f"node {name!r} ({kind} volume): {e}") from None
+
+
 # -- the loader ------------------------------------------------------------------------------------
 def load_gltf(path: Path) -> Scene:
     """Load a .gltf or .glb file (see the module docstring for the mapping)."""
@@ -508,7 +546,10 @@ def load_gltf(path: Path) -> Scene:
         world = parent @ node_local_matrix(path, node)
         if not np.all(np.isfinite(world)):
             raise fail(path, f"node {ni} has a non-finite transform")
-        if "mesh" in node:
+        kind = volume_kind(node)
+        if kind is not None and "mesh" in node:  # a volume, not drawn
+            scene.add(_volume(d, node, kind, world, mat_cache))
+        elif "mesh" in node:
             mi = node["mesh"]
             if mi in placed:
                 for mid in placed[mi]:
