@@ -79,7 +79,8 @@ def test_oriented_box_and_hull_contain_what_they_should():
     want = np.all(np.abs(local) <= e, axis=1)
     np.testing.assert_array_equal(vol.contains(p), want)
     corners = c + (np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * e) @ rot.T
-    np.testing.assert_allclose(vol.lo, corners.min(0)) and np.testing.assert_allclose(vol.hi, corners.max(0))
+    np.testing.assert_allclose(vol.lo, corners.min(0))
+    np.testing.assert_allclose(vol.hi, corners.max(0))
     # the hull of the same corners is the same box
     planes, verts = hull_planes(corners)
     assert len(planes) == 6 and len(verts) == 8

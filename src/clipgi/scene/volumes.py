@@ -157,9 +157,11 @@ def hull_planes(points, strict: bool = True) -> tuple[np.ndarray, np.ndarray]:
 
 
 def hull_volume(kind: str, points, name: str = "volume", strict: bool = True) -> ConvexVolume:
-    """The convex hull of ``points`` (see hull_planes); AABB = the points' box."""
-    planes, vertices = hull_planes(points, strict)
-    return _make(kind, planes, vertices.min(axis=0), vertices.max(axis=0), name)
+    """The convex hull of ``points`` (see hull_planes); AABB = the box of all the points (the vertices' box,
+    and never smaller when rounding left a corner out of the vertices)."""
+    planes, _ = hull_planes(points, strict)
+    p = np.asarray(points, np.float64)
+    return _make(kind, planes, p.min(axis=0), p.max(axis=0), name)
 
 
 def convex_volume(kind: str, lo=None, hi=None, *, center=None, half_extents=None, rotation=None, points=None,
