@@ -295,7 +295,7 @@ def test_feedback_goes_to_the_voxel_holding_the_surface():
 
 def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
                     color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, origins, cell_sizes, res,
-                    out_cascade, created, albedo_in, vox_albedo, with_albedo):
+                    out_cascade, created, albedo_in, vox_albedo, with_albedo, win_planes, win_spans, win_boxes):
     """NumPy reference of clipgi.voxels.feedback.feedback_kernel: samples blended one after the other, in order
     (the module docstring's moving averages, RGB9E5 and the albedo's sqrt-curve RGB565 with the given dither)."""
     from clipgi.packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX
@@ -347,6 +347,11 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
             c += 1
         if w is None:
             continue
+        centre = (w + 0.5) * cell_sizes[c]
+        if any(np.all(box[:3] <= centre) and np.all(centre <= box[3:])
+               and np.all(win_planes[s0:s0 + k, :3] @ centre <= win_planes[s0:s0 + k, 3])
+               for (s0, k), box in zip(win_spans, win_boxes)):
+            continue  # a window volume's voxel: never filled
         out_cascade[i] = c
         q = (c, *np.mod(w, res))
         a8 = int(vox_alpha[q])
@@ -406,11 +411,20 @@ def test_feedback_kernel_matches_reference_in_order(seed):
     want_r, want_a, want_alb = v.radiance.copy(), v.alpha.copy(), v.albedo.copy()
     got_c, want_c = np.full(n, -1, np.int32), np.full(n, -1, np.int32)
     got_new, want_new = np.zeros(n, np.uint8), np.zeros(n, np.uint8)
-    kernel(pos, nrm, rad, draws, dither, *args, got_r, got_a, o, h, r, got_c, got_new, alb, got_alb, True)
+    # one window volume (a box as 6 planes) over a corner of cascade 0's box: its voxels take no samples
+    wlo, whi = centres[0] - 0.3, centres[0] + 0.3
+    eye = np.eye(3)
+    win = (np.concatenate([np.c_[eye, whi], np.c_[-eye, -wlo]]), np.array([[0, 6]], np.int64),
+           np.concatenate([wlo, whi])[None])
+    kernel(pos, nrm, rad, draws, dither, *args, got_r, got_a, o, h, r, got_c, got_new, alb, got_alb, True, *win)
     feedback_kernel(pos, nrm, rad, draws, dither, *args, want_r, want_a, o, h, r, want_c, want_new, alb, want_alb,
-                    True)
+                    True, *win)
     np.testing.assert_array_equal(got_c, want_c)
     np.testing.assert_array_equal(got_new, want_new)
+    # well inside the window box: the cascade-0 voxel's centre is too, so none lands there (a coarser voxel's
+    # centre may lie outside the box)
+    in_window = np.all((pos > wlo + 0.1) & (pos < whi - 0.1), axis=1)
+    assert in_window.sum() >= 5 and not np.any(got_c[in_window] == 0) and np.any(got_c[in_window] == -1)
     assert (got_c >= 0).sum() > 250 and got_new.sum() > 0 and len(np.unique(got_c[got_c >= 0])) == 2
     assert np.abs(got_a.astype(int) - want_a).max() <= 1
     np.testing.assert_allclose(decode_rgb9e5_array(got_r), decode_rgb9e5_array(want_r), rtol=1e-2, atol=1e-3)

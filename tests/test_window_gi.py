@@ -8,9 +8,9 @@ the wall voxel that holds it is opaque: the voxelizer's coverage counts the wall
 0.16 / 0.25 of the cross-section each, two faces: alpha 1. The volume spans the hole and 15 cm either side
 of the wall, which takes in that voxel's centre (0.25, 1.25, 2.25).
 
-The camera stands inside looking away from the window: the g-buffer feedback would otherwise blend samples of
-the wall around the hole back into the emptied voxel (the feedback does not yet drop samples inside window
-volumes, clipgi.voxels.windows.inside_windows; the GI wires that separately).
+The camera stands inside looking away from the window; a second run looks at the window wall, whose pixels
+around the hole lie in the emptied voxel: the g-buffer feedback drops them (clipgi.voxels.feedback), so the
+voxel stays empty (before it did, it was back at alpha 251 within 20 frames).
 
 gi.irradiance excludes the direct sun: light inside is the sky through the opening and the sun patch's bounce.
 """
@@ -64,11 +64,14 @@ def sky_through_hole(scene, points, n=41):
     return float(np.mean(out))
 
 
-def run(with_volume: bool):
+LOOK_AWAY = clipgi.Camera((0.0, 1.6, 1.6), (0.0, 0.3, -1.5), fov_deg=70.0, width=160, height=90)
+LOOK_AT_WINDOW = clipgi.Camera((0.0, 1.6, -1.0), (0.2, 1.25, 2.0), fov_deg=70.0, width=160, height=90)
+
+
+def run(with_volume: bool, cam=LOOK_AWAY):
     s = window_room(with_volume)
     gi = clipgi.GI(s, "low")
     assert gi.config.voxel_cell_size == 0.5
-    cam = clipgi.Camera((0.0, 1.6, 1.6), (0.0, 0.3, -1.5), fov_deg=70.0, width=160, height=90)
     for _ in range(FRAMES):
         gi.update(cam)
     y_floor = s.metadata["interior_lo"][1]
@@ -103,6 +106,13 @@ def test_small_window_lets_light_in_only_with_a_window_volume(measured):
     assert on["floor"] >= 3.0 * off["floor"]
     # the outdoors is the same either way (the volume only touches the wall)
     assert on["exterior"] == pytest.approx(off["exterior"], rel=0.02)
+
+
+def test_the_feedback_never_fills_a_window_the_camera_looks_at():
+    on = run(True, LOOK_AT_WINDOW)
+    print(f"\nlooking at the window: {on}")
+    assert on["window_alpha"] == 0
+    assert on["patch"] >= 0.4 * on["patch_sky_estimate"]
 
 
 def test_window_offset_moves_the_hole_and_is_validated():

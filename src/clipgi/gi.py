@@ -482,7 +482,8 @@ class GI:
         if exact:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
             radiance = radiance + (np.clip(alb, 0.0, None) / np.pi * self._area_direct(pos, unit)).astype(np.float32)
-        feedback(self.voxels, pos, nrm, radiance, self.rng, albedo=alb)
+        windows = (*self.scene.window_planes(), self.scene.window_boxes()) if self.scene.window_volumes else None
+        feedback(self.voxels, pos, nrm, radiance, self.rng, albedo=alb, windows=windows)
         return n
 
     # -- queries --------------------------------------------------------------------------------------

@@ -30,7 +30,11 @@ also reaches across the OTHER wall (a bounce point on a wall 30 cm under a 10 cm
 the ceiling: 1.2 % of the sunlit exterior inside the closed test room, tests/test_gi.py). So a cross test
 follows: from the centre of the voxel in front of the face, along each axis, toward each of the two probe
 layers of the trilinear cell, the voxels between it and the layer's are read (a few per axis: a probe cell is ~2 voxels),
-and a probe with a solid voxel (alpha >= SOLID_ALPHA8) in the way on any axis is left out. Six short walks
+and a probe with a solid voxel (alpha >= SOLID_ALPHA8) in the way on any axis is left out. A probe whose centre
+lies in a wall (nudged, clipgi.probes.nudge) is tested, plane and cross, toward where its rays start instead:
+its centre's voxel is solid, and its rays may start on either side (counting it as hidden darkened the Cornell
+box's corners, mean error 9.9 -> 10.0 %; counting it as seen let a probe nudged out of a closed room's 15 cm
+wall light the room at low, 1.4 % of the exterior). Six short walks
 per bounce instead of eight voxel segments, one per probe (the sampler's VIS_VOXELS), each of which would cost
 about as much as the ray itself. No border blend between cascades either.
 """
@@ -42,6 +46,7 @@ import math
 from .._jit import jit
 from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
+from .nudge import nudged_position
 from .sampling import SOLID_ALPHA8
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 
@@ -51,16 +56,15 @@ BOUNCE_MARGIN_CELLS = 1.0  # a cascade holds a bounce point when its trilinear c
 @jit
 def _axis_blocked(sx, sy, sz, axis, target, vc, alpha, v_origins, v_cell_sizes, v_res):
     """Is a solid voxel (alpha >= SOLID_ALPHA8) of voxel cascade vc in the way from point s to coordinate
-    ``target`` along ``axis``? The voxels walked are those strictly between s's own and target's (a probe centre
-    may lie in a wall voxel it was nudged out of: counting that one too darkened the Cornell box's corners, mean
-    error 9.93 -> 10.01 %); a walk that leaves the cascade's box finds nothing more."""
+    ``target`` along ``axis``? The voxels walked are those after s's own, up to and including target's; a walk
+    that leaves the cascade's box finds nothing more."""
     h = v_cell_sizes[vc]
     wx, wy, wz = math.floor(sx / h), math.floor(sy / h), math.floor(sz / h)
     w0 = wx if axis == 0 else (wy if axis == 1 else wz)
     w1 = math.floor(target / h)
     step = 1 if w1 > w0 else -1
     w = w0
-    while w + step != w1 and w != w1:
+    while w != w1:
         w += step
         if axis == 0:
             wx = w
@@ -77,14 +81,15 @@ def _axis_blocked(sx, sy, sz, axis, target, vc, alpha, v_origins, v_cell_sizes, 
 
 
 @jit
-def face_irradiance(x, y, z, face, faces, weight, origins, cell_sizes, res, sky_cube, normal_bias, alpha,
-                    v_origins, v_cell_sizes, v_res):
+def face_irradiance(x, y, z, face, faces, weight, nudge, origins, cell_sizes, res, sky_cube, normal_bias, alpha,
+                    v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs):
     """Irradiance (RGB, W/m^2) of ambient-cube face ``face`` (0..5: +x, -x, +y, -y, +z, -z) at world point
     (x, y, z) on a voxel face with that outward normal, from the irradiance volume as it is now, weighting
     probes by the plane and cross tests of the module docstring (alpha, v_*: the voxel scene). Returns
     (r, g, b)."""
     axis = face >> 1
     sign = 1.0 if (face & 1) == 0 else -1.0
+    n_vc = v_origins.shape[0]
     # the cross test's start: the centre of the voxel in front of the face, along its normal
     vc = finest_cascade(x, y, z, v_origins, v_cell_sizes, v_res, 0.0)
     qx, qy, qz = x, y, z
@@ -138,17 +143,30 @@ def face_irradiance(x, y, z, face, faces, weight, origins, cell_sizes, res, sky_
             w = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy) * (fz if dz else 1.0 - fz)
             if w <= 0.0:
                 continue
-            k = (ix + dx) if axis == 0 else ((iy + dy) if axis == 1 else (iz + dz))
-            if (k - plane) * sign < 0.0:  # behind the face: inside or beyond the surface hit
-                continue
-            if blocked & ((1 << dx) | (1 << (2 + dy)) | (1 << (4 + dz))):  # a wall in the way on some axis
-                continue
             sx = wrap(origins[c, 0] + ix + dx, res[0])
             sy = wrap(origins[c, 1] + iy + dy, res[1])
             sz = wrap(origins[c, 2] + iz + dz, res[2])
             w8 = weight[c, sx, sy, sz]
             if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:
                 continue
+            code = nudge[c, sx, sy, sz]
+            if code == 0 or vc < 0:  # rays start at the centre: the layer tests
+                k = (ix + dx) if axis == 0 else ((iy + dy) if axis == 1 else (iz + dz))
+                if (k - plane) * sign < 0.0:  # behind the face: inside or beyond the surface hit
+                    continue
+                if blocked & ((1 << dx) | (1 << (2 + dy)) | (1 << (4 + dz))):  # a wall in the way on some axis
+                    continue
+            else:  # nudged out of a wall: the same tests toward where its rays start, on whichever side
+                ox, oy, oz = nudged_position((origins[c, 0] + ix + dx + 0.5) * h, (origins[c, 1] + iy + dy + 0.5) * h,
+                                             (origins[c, 2] + iz + dz + 0.5) * h, code, min(c, n_vc - 1), v_origins,
+                                             v_cell_sizes, v_res, nudge_min, nudge_dirs)
+                o_axis = ox if axis == 0 else (oy if axis == 1 else oz)
+                if (o_axis - (x if axis == 0 else (y if axis == 1 else z))) * sign < 0.0:
+                    continue
+                if (_axis_blocked(qx, qy, qz, 0, ox, vc, alpha, v_origins, v_cell_sizes, v_res)
+                        or _axis_blocked(qx, qy, qz, 1, oy, vc, alpha, v_origins, v_cell_sizes, v_res)
+                        or _axis_blocked(qx, qy, qz, 2, oz, vc, alpha, v_origins, v_cell_sizes, v_res)):
+                    continue
             fr, fg, fb = decode_rgb9e5(faces[c, sx, sy, sz, face])
             r += w * fr
             g += w * fg
@@ -161,13 +179,14 @@ def face_irradiance(x, y, z, face, faces, weight, origins, cell_sizes, res, sky_
 
 
 @jit
-def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, faces, weight, origins, cell_sizes, res,
-                    sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res):
+def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, faces, weight, nudge, origins, cell_sizes,
+                    res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs):
     """A / pi x E at a probe ray's bounce point o + t_face d on ``face`` (clipgi.trace.voxel_march.march_ray_bounce
     outputs); 0 when the ray has no bounce face."""
     if face < 0 or not (ar > 0.0 or ag > 0.0 or ab > 0.0):
         return 0.0, 0.0, 0.0
-    er, eg, eb = face_irradiance(ox + dx * t_face, oy + dy * t_face, oz + dz * t_face, face, faces, weight, origins,
-                                 cell_sizes, res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res)
+    er, eg, eb = face_irradiance(ox + dx * t_face, oy + dy * t_face, oz + dz * t_face, face, faces, weight, nudge,
+                                 origins, cell_sizes, res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes,
+                                 v_res, nudge_min, nudge_dirs)
     s = 1.0 / math.pi
     return ar * s * er, ag * s * eg, ab * s * eb

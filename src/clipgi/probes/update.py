@@ -85,6 +85,7 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
     sky = np.empty((n_rays, 3))  # every probe traces the same directions: the sky along each, looked up once
     for r in range(n_rays):
         sky[r, 0], sky[r, 1], sky[r, 2] = sky_radiance(dirs[r, 0], dirs[r, 1], dirs[r, 2], sky_map)
+    codes = np.empty(ids.shape[0], np.uint8)  # nudge codes, stored in 2. (the bounce reads the old ones)
     # 1. trace every probe (the bounce reads the faces of the irradiance volume: all of them before any blends)
     for i in prange(ids.shape[0]):
         c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
@@ -92,7 +93,7 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
         start = min(c, n_vc - 1)
         ok, ox, oy, oz, code = nudge_origin_code(px, py, pz, start, alpha, v_origins, v_cell_sizes, v_res,
                                                  nudge_alpha8, nudge_min, nudge_max, nudge_dirs)
-        nudge[c, sx, sy, sz] = code
+        codes[i] = code
         origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
         for f in range(FACE_COUNT):
             traced[i, f, 0] = 0.0
@@ -110,8 +111,8 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                     sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start, hop_cells, albedo, with_bounce)
                 if with_bounce and face >= 0:
                     br, bg, bb = bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, faces, weight,
-                                                 p_origins, p_cell_sizes, p_res, sky_cube, normal_bias, alpha,
-                                                 v_origins, v_cell_sizes, v_res)
+                                                 nudge, p_origins, p_cell_sizes, p_res, sky_cube, normal_bias,
+                                                 alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
                     lr, lg, lb = lr + br, lg + bg, lb + bb
                 if t_hit <= near:
                     blocked += 1
@@ -126,6 +127,7 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
     # 2. blend (each iteration owns its probe)
     for i in prange(ids.shape[0]):
         c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
+        nudge[c, sx, sy, sz] = codes[i]
         if status[i] == STATUS_BURIED:
             weight[c, sx, sy, sz] = WEIGHT_BURIED
             continue

@@ -27,6 +27,10 @@ Quantisation: a moving average with a 7.5 % step stalls in 9-bit RGB9E5 storage 
 stored with stochastic rounding (floor(x / q + u), u uniform per sample): unbiased, so repeated samples do
 converge to the sample value on average.
 
+A sample whose voxel's centre lies inside a window volume (scene.add_window_volume) is dropped: the seed's
+windows "won't be filled with voxels ever", by the feedback either (else a camera looking at a small window
+re-filled its emptied voxel within ~20 frames).
+
 Samples are applied by a serial kernel in input order, so several samples landing in one voxel blend one after
 the other (deterministic; 32k samples take a few milliseconds, no parallel race to resolve).
 """
@@ -39,6 +43,7 @@ import numpy as np
 
 from .._jit import jit
 from ..clipmap import finest_cascade, wrap
+from .windows import inside_any
 from ..packing import (
     RGB9E5_EXP_BIAS,
     RGB9E5_MANTISSA_BITS,
@@ -92,7 +97,7 @@ def _cell_in(x, y, z, c, origins, cell_sizes, res):
 @jit
 def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
                     color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, origins, cell_sizes, res, out_cascade,
-                    created, albedo_in, vox_albedo, with_albedo):
+                    created, albedo_in, vox_albedo, with_albedo, win_planes, win_spans, win_boxes):
     n_casc = origins.shape[0]
     cap8 = min(int(alpha_cap * 255.0 + 0.5), OPAQUE - 1)
     for i in range(positions.shape[0]):
@@ -123,6 +128,10 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
             c += 1
         if not found:
             continue
+        if win_spans.shape[0] > 0:  # a window volume's voxels are never filled (clipgi.voxels.windows)
+            h = cell_sizes[c]
+            if inside_any((wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h, win_planes, win_spans, win_boxes):
+                continue
         out_cascade[i] = c
         qx, qy, qz = wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])
         a8 = vox_alpha[c, qx, qy, qz]
@@ -172,10 +181,12 @@ def _rows(name, a, n=None):
     return np.ascontiguousarray(x)
 
 
-def feedback(volume, positions, normals, radiance, rng, albedo=None) -> np.ndarray:
+def feedback(volume, positions, normals, radiance, rng, albedo=None, windows=None) -> np.ndarray:
     """Blend relit g-buffer samples into the voxels (see the module docstring).
     positions, normals (unit), radiance: (N, 3); rng: numpy Generator (cascade choice); albedo: (N, 3) the
-    samples' diffuse albedo (or one (3,) for all), required when the volume keeps albedo (config.bounce_at_hit), ignored otherwise.
+    samples' diffuse albedo (or one (3,) for all), required when the volume keeps albedo (config.bounce_at_hit), ignored otherwise;
+    windows: the scene's window volumes as (planes, spans, boxes) (scene.window_planes(), scene.window_boxes()):
+    a sample whose voxel's centre lies inside one is dropped, so the feedback never fills a window either.
     Returns the cascade each sample went to, (N,) int32 (-1: outside every cascade)."""
     p = _rows("positions", positions)
     n = _rows("normals", normals, len(p))
@@ -196,6 +207,8 @@ def feedback(volume, positions, normals, radiance, rng, albedo=None) -> np.ndarr
     if not isinstance(rng, np.random.Generator):
         raise ValueError("rng must be a numpy.random.Generator")  # noqa: TRY004
     cfg = volume.config
+    win = (np.zeros((0, 4)), np.zeros((0, 2), np.int64), np.zeros((0, 6))) if windows is None else \
+        tuple(np.ascontiguousarray(a, t) for a, t in zip(windows, (np.float64, np.int64, np.float64)))
     draws = rng.random(len(p))
     dither = rng.random(len(p))
     out = np.full(len(p), -1, np.int32)
@@ -205,7 +218,7 @@ def feedback(volume, positions, normals, radiance, rng, albedo=None) -> np.ndarr
         feedback_kernel(p, n, r, draws, dither, float(cfg.feedback_coarse_fraction), float(cfg.feedback_push_cells),
                         float(cfg.feedback_alpha_blend), float(cfg.feedback_color_blend),
                         float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap), rad, alpha, origins,
-                        cell_sizes, res, out, created, alb, volume.albedo, volume.has_albedo)
+                        cell_sizes, res, out, created, alb, volume.albedo, volume.has_albedo, *win)
     new = np.flatnonzero(created)
     if len(new):  # the voxel lies within push_cells (< 1) voxels of the pixel: a 2-voxel box holds it
         reach = (CREATED_REACH_CELLS * cell_sizes[out[new]])[:, None]
