@@ -68,9 +68,9 @@ LOOK_AWAY = clipgi.Camera((0.0, 1.6, 1.6), (0.0, 0.3, -1.5), fov_deg=70.0, width
 LOOK_AT_WINDOW = clipgi.Camera((0.0, 1.6, -1.0), (0.2, 1.25, 2.0), fov_deg=70.0, width=160, height=90)
 
 
-def run(with_volume: bool, cam=LOOK_AWAY):
+def run(with_volume: bool, cam=LOOK_AWAY, **overrides):
     s = window_room(with_volume)
-    gi = clipgi.GI(s, "low")
+    gi = clipgi.GI(s, "low", **overrides)
     assert gi.config.voxel_cell_size == 0.5
     for _ in range(FRAMES):
         gi.update(cam)
@@ -113,6 +113,24 @@ def test_the_feedback_never_fills_a_window_the_camera_looks_at():
     print(f"\nlooking at the window: {on}")
     assert on["window_alpha"] == 0
     assert on["patch"] >= 0.4 * on["patch_sky_estimate"]
+
+
+def test_exact_hits_see_through_the_window_the_voxels_close():
+    """trace="triangles" (seed: "Using HW RT caps"): the probe rays hit the real wall, hole and all, so the sky
+    comes in through the 30 cm hole at low with no window volume, while the voxels keep it closed."""
+    exact = run(False, trace="triangles")
+    print(f"\nexact hits, no volume: {exact}")
+    assert exact["window_alpha"] == 255  # the voxels still close it
+    assert exact["patch"] >= 0.4 * exact["patch_sky_estimate"]
+    assert exact["floor"] < 0.01 * exact["exterior"]  # the room is still dark but for the hole's light
+
+
+def test_trace_mode_is_validated():
+    s = window_room(False)
+    with pytest.raises(ValueError, match="voxels.*triangles"):
+        clipgi.GI(s, "low", trace="embree")
+    with pytest.raises(ValueError, match="bounce_at_hit"):
+        clipgi.GI(s, "low", trace="triangles", bounce_at_hit=False)
 
 
 def test_window_offset_moves_the_hole_and_is_validated():

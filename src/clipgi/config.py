@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, fields, replace
 PRESETS = ("low", "medium", "high")
 AREA_LIGHT_SHADOWS = ("triangles", "voxels")
 FEEDBACK_VISIBILITY = ("voxels", "plane")  # clipgi.probes.sampling.VISIBILITY_MODES
+TRACE_MODES = ("voxels", "triangles")  # what probe rays hit (GIConfig.trace)
 
 
 @dataclass(frozen=True)
@@ -64,8 +65,13 @@ class GIConfig:
     # further bounces come only through the g-buffer feedback of pixels the camera sees. Costs 2 B a voxel
     # (clipgi.voxels.volume: RGB565 albedo, 6.3 MB at medium).
     bounce_at_hit: bool = True
+    # what probe rays hit (seed: "Using HW RT caps to improve quality"): "voxels" -- the DDA through the voxel
+    # clipmap (clipgi.trace.voxel_march); "triangles" -- the scene's real triangles through Embree
+    # (clipgi.probes.hits: exact hit points and normals, narrow gaps stay open), lit from the voxel under the hit
+    # plus the irradiance volume's bounce there. Needs bounce_at_hit.
+    trace: str = "voxels"
     # --- g-buffer feedback (seed: "constantly updated with stochastically chosen 32k g-buffer pixels")
-    feedback: bool = True  # False = single bounce (the voxels keep their fill-time light)
+    feedback: bool = True  # False (with bounce_at_hit False: single bounce): the voxels keep their fill-time light
     feedback_pixels: int = 32768
     feedback_coarse_fraction: float = 0.25  # notes: 25 % of samples go to a coarser cascade
     feedback_alpha_blend: float = 0.125  # notes
@@ -150,6 +156,11 @@ class GIConfig:
         if self.feedback_visibility not in FEEDBACK_VISIBILITY:
             raise ValueError(f"feedback_visibility must be one of {FEEDBACK_VISIBILITY}, "
                              f"got {self.feedback_visibility!r}")
+        if self.trace not in TRACE_MODES:
+            raise ValueError(f"trace must be one of {TRACE_MODES}, got {self.trace!r}")
+        if self.trace == "triangles" and not self.bounce_at_hit:
+            raise ValueError("trace='triangles' needs bounce_at_hit=True (the hits are lit from the voxels' "
+                             "direct light and albedo)")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
         for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size"):

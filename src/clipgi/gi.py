@@ -151,6 +151,11 @@ class GI:
             self._occluder, self._occluder_key = TriangleOccluder(tris), key
         return self._occluder
 
+    def _probe_triangles(self):
+        """What probe rays hit: the TriangleOccluder in exact-hit mode (config.trace "triangles"), else None
+        (the voxels)."""
+        return self._triangle_occluder() if self.config.trace == "triangles" else None
+
     def _area_direct(self, points, normals) -> np.ndarray:
         """Direct area-light irradiance (N, 3) float64 at surface points (unit normals), shadowed as
         config.area_light_shadows says."""
@@ -222,7 +227,7 @@ class GI:
         _, alpha, v_origins, _, v_res = self.voxels.kernel_args()
         occupied = occupied_bounds(alpha, v_origins, v_res)  # the voxels stay as they are until the next frame
         out = update_probes(self.probes, self.voxels, camera, gbuffer.depth, self._sky_map, self._sky_cube,
-                            self.config, self.rng, self._selection, occupied)
+                            self.config, self.rng, self._selection, occupied, triangles=self._probe_triangles())
         st.probes = out["probes"]
         st.rays += out["rays"]
         st.probes["background"] = self._background_probes(occupied)
@@ -280,7 +285,8 @@ class GI:
             st.voxels_refreshed = slab.cell_count
         self._revision = self.scene.revision
         if p_slabs:
-            s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config)
+            s = init_new_probes(self.probes, p_slabs, self.voxels, self._sky_map, self._sky_cube, self.config,
+                                triangles=self._probe_triangles())
             st.probes_initialized = s["copied"]
             st.rays += s["rays"]
         st.voxel_slabs = len(v_slabs)
@@ -317,7 +323,7 @@ class GI:
         self._bg_probe += k
         if len(ids):
             trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
-                         occupied=occupied, sky_cube=self._sky_cube)
+                         occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
         return int(len(ids))
 
     def _unsettle_probes(self, box):
@@ -451,7 +457,7 @@ class GI:
                 for n in np.unique(rays[rays > 0]):
                     out = trace_probes(self.probes, self.voxels, part[rays == n], int(n), self._sky_map,
                                        self.config, fixed_weight=WEIGHT_FIRST_RAYCAST, occupied=occupied,
-                                       sky_cube=self._sky_cube)
+                                       sky_cube=self._sky_cube, triangles=self._probe_triangles())
                     total += out["rays"]
         return total
 

@@ -4,8 +4,10 @@ Methods (the table's rows):
 
 - ``no_gi``: direct light + the constant ambient pi * mean sky radiance (``clipgi render --no-gi``); its
   irradiance at every point is that constant;
-- ``single_bounce``: ``GI(scene, "medium", feedback=False)`` -- voxels keep their fill-time light;
-- ``low`` / ``medium`` / ``high``: ``GI(scene, quality)`` with the scene's cell sizes (scenes.py).
+- ``single_bounce``: ``GI(scene, "medium", feedback=False, bounce_at_hit=False)`` -- voxels keep their
+  fill-time light and probe rays add no bounce at their hits;
+- ``low`` / ``medium`` / ``high``: ``GI(scene, quality)`` with the scene's cell sizes (scenes.py);
+- ``medium_exact``: ``GI(scene, "medium", trace="triangles")`` -- probe rays hit the real triangles.
 
 Irradiance is compared at ``points`` visible, non-emissive g-buffer pixels with ``reference_irradiance``
 (which, like ``gi.irradiance``, excludes the direct sun and punctual lights); images (``gi.render`` and the
@@ -23,10 +25,16 @@ import numpy as np
 from . import metrics
 from .scenes import FidelityScene, shared_scenes_dir
 
-METHODS = ("no_gi", "single_bounce", "low", "medium", "high")
-GI_METHODS = ("single_bounce", "low", "medium", "high")
-LABELS = {"no_gi": "no GI (constant ambient)", "single_bounce": "single bounce (medium, feedback off)",
-          "low": "clipgi low", "medium": "clipgi medium", "high": "clipgi high", "reference": "Mitsuba 3"}
+METHODS = ("no_gi", "single_bounce", "low", "medium", "high", "medium_exact")
+GI_METHODS = ("single_bounce", "low", "medium", "high", "medium_exact")
+LABELS = {"no_gi": "no GI (constant ambient)",
+          "single_bounce": "single bounce (medium, feedback and bounce at hits off)",
+          "low": "clipgi low", "medium": "clipgi medium", "high": "clipgi high",
+          "medium_exact": "clipgi medium, exact hits (trace=triangles)", "reference": "Mitsuba 3"}
+# each GI method: (preset, config overrides)
+METHOD_SETTINGS = {"single_bounce": ("medium", {"feedback": False, "bounce_at_hit": False}),
+                   "low": ("low", {}), "medium": ("medium", {}), "high": ("high", {}),
+                   "medium_exact": ("medium", {"trace": "triangles"})}
 AXES = np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
 
 
@@ -158,10 +166,8 @@ def gi_for(spec: FidelityScene, scene, method: str, renderer, seed: int = 0, **e
     """The clipgi.GI a table method runs (see the module docstring)."""
     from .. import GI
 
-    quality = "medium" if method == "single_bounce" else method
-    overrides = spec.cells(scene, quality)
-    if method == "single_bounce":
-        overrides["feedback"] = False
+    quality, settings = METHOD_SETTINGS[method]
+    overrides = spec.cells(scene, quality) | settings
     overrides.update(extra)
     return GI(scene, quality, seed=seed, renderer=renderer, **overrides)
 
@@ -302,11 +308,8 @@ def leak_test(methods=("no_gi", "single_bounce", "low", "medium"), frames: int =
             continue
         if method not in GI_METHODS:
             raise ValueError(f"unknown method {method!r}")
-        quality = "medium" if method == "single_bounce" else method
-        extra = dict(overrides)
-        if method == "single_bounce":
-            extra["feedback"] = False
-        gi = GI(scene, quality, seed=seed, renderer=renderer, **extra)
+        quality, settings = METHOD_SETTINGS[method]
+        gi = GI(scene, quality, seed=seed, renderer=renderer, **(settings | overrides))
         for _ in range(frames):
             gi.update(scene.camera)
         rows[method] = sample(gi.irradiance)

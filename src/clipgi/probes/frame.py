@@ -22,11 +22,12 @@ from .selection import QUEUE_NAMES, select_probes
 from .update import STATUS_BURIED, trace_probes
 
 
-def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, rng, state, occupied=None) -> dict:
+def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, rng, state, occupied=None,
+                  triangles=None) -> dict:
     """One frame of probe updates. Returns {"probes": {queue: n}, "rays": total rays traced,
     "buried": probes found buried, "ms": {"select": ., "trace_<queue>": .}, "selection": selection stats}.
     occupied: the voxels' clipgi.trace.voxel_march.occupied_bounds when the caller has them (found here
-    otherwise)."""
+    otherwise); triangles: a TriangleOccluder for exact hits (config.trace "triangles", probes.update.trace_probes)."""
     if state is None:
         raise ValueError("state must be a SelectionState kept across frames (probes.SelectionState())")
     t0 = time.perf_counter()
@@ -42,7 +43,7 @@ def update_probes(irr_volume, voxels, camera, depth, sky_map, sky_cube, config, 
         probes[name] = len(ids)
         if len(ids):
             out = trace_probes(irr_volume, voxels, ids, n_rays, sky_map, config, rotation, occupied=occupied,
-                               sky_cube=sky_cube)
+                               sky_cube=sky_cube, triangles=triangles)
             rays += out["rays"]
             buried += int(np.count_nonzero(out["status"] == STATUS_BURIED))
         ms["trace_" + name] = (time.perf_counter() - t) * 1e3

@@ -91,9 +91,10 @@ def copy_probes_from_coarser(volume, ids, sky_cube) -> None:
     copy_from_coarser(ids, faces, weight, origins, cell_sizes, res, cube, _FACE_AXES)
 
 
-def init_new_probes(volume, slabs, voxels, sky_map, sky_cube, config=None) -> dict:
+def init_new_probes(volume, slabs, voxels, sky_map, sky_cube, config=None, triangles=None) -> dict:
     """Initialise the probes of ``slabs`` (list of clipmap Slab of ``volume``): copy, then a first raycast
-    of config.rays_new_probe rays for scene-intersecting and coarsest-cascade probes. Returns stats:
+    of config.rays_new_probe rays for scene-intersecting and coarsest-cascade probes (``triangles``: exact hits,
+    probes.update.trace_probes). Returns stats:
     {"copied": n, "traced": n, "buried": n, "rays": n}."""
     cfg = volume.config if config is None else config
     voxel_kernel_args(voxels)  # validate early
@@ -120,7 +121,7 @@ def init_new_probes(volume, slabs, voxels, sky_map, sky_cube, config=None) -> di
             trace = ids[probes_intersect(volume, voxels, ids, bricks)]
         if len(trace):
             out = trace_probes(volume, voxels, trace, cfg.rays_new_probe, sky_map, cfg,
-                               fixed_weight=WEIGHT_FIRST_RAYCAST, sky_cube=cube)
+                               fixed_weight=WEIGHT_FIRST_RAYCAST, sky_cube=cube, triangles=triangles)
             stats["traced"] += len(trace)
             stats["buried"] += int(np.count_nonzero(out["status"] == STATUS_BURIED))
             stats["rays"] += out["rays"]

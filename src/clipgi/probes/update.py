@@ -39,6 +39,7 @@ from ..trace.directions import probe_ray_set
 from ..trace.sky import sky_radiance
 from ..trace.voxel_march import march_ray_bounce, occupied_bounds
 from .bounce import bounce_radiance
+from .hits import hit_radiance
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
 from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
@@ -74,35 +75,56 @@ def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_fl
     return stored
 
 
+@jit
+def sky_along_kernel(dirs, sky_map, out):
+    """out[r] = the sky's radiance along direction r."""
+    for r in range(dirs.shape[0]):
+        out[r, 0], out[r, 1], out[r, 2] = sky_radiance(dirs[r, 0], dirs[r, 1], dirs[r, 2], sky_map)
+
+
+@jit
+def probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, nudge_alpha8,
+                     nudge_min, nudge_max, nudge_dirs, buried_voxels):
+    """Where probe ids[i]'s rays start: (ok, ox, oy, oz, nudge code, start voxel cascade, ``near``: a hit closer
+    than this counts toward burying it); ok False: no free point near it (buried)."""
+    c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
+    px, py, pz = probe_position(c, sx, sy, sz, p_origins, p_cell_sizes, p_res)
+    start = min(c, v_origins.shape[0] - 1)
+    ok, ox, oy, oz, code = nudge_origin_code(px, py, pz, start, alpha, v_origins, v_cell_sizes, v_res,
+                                             nudge_alpha8, nudge_min, nudge_max, nudge_dirs)
+    vc = voxel_cascade_at(ox, oy, oz, start, v_origins, v_cell_sizes, v_res)
+    near = buried_voxels * v_cell_sizes[vc] if vc >= 0 else 0.0
+    return ok, ox, oy, oz, code, start, near
+
+
+@jit
+def accumulate_ray(traced, i, r, fweights, lr, lg, lb):
+    """traced[i, f] += W[r, f] L for the six faces (the module docstring's estimator)."""
+    for f in range(FACE_COUNT):
+        wf = fweights[r, f]
+        if wf > 0.0:
+            traced[i, f, 0] += wf * lr
+            traced[i, f, 1] += wf * lg
+            traced[i, f, 2] += wf * lb
+
+
 @pjit
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
-                        occupied, v_origins, v_cell_sizes, v_res, sky_map, t_max, cutoff, hop_cells, nudge_alpha8,
-                        nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, blend_min, blend_extra,
-                        brightness_floor, fixed_weight, albedo, with_bounce, sky_cube, normal_bias, nudge, traced,
-                        origins_out, status):
+                        occupied, v_origins, v_cell_sizes, v_res, sky, t_max, cutoff, hop_cells, nudge_alpha8,
+                        nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, albedo, with_bounce,
+                        sky_cube, normal_bias, nudge, traced, origins_out, codes, status):
+    """Trace every probe through the voxels (nothing is blended here: the bounce reads the faces of the
+    irradiance volume as they were before the batch; blend_probes_kernel stores the results)."""
     n_rays = dirs.shape[0]
-    n_vc = v_origins.shape[0]
-    sky = np.empty((n_rays, 3))  # every probe traces the same directions: the sky along each, looked up once
-    for r in range(n_rays):
-        sky[r, 0], sky[r, 1], sky[r, 2] = sky_radiance(dirs[r, 0], dirs[r, 1], dirs[r, 2], sky_map)
-    codes = np.empty(ids.shape[0], np.uint8)  # nudge codes, stored in 2. (the bounce reads the old ones)
-    # 1. trace every probe (the bounce reads the faces of the irradiance volume: all of them before any blends)
     for i in prange(ids.shape[0]):
-        c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
-        px, py, pz = probe_position(c, sx, sy, sz, p_origins, p_cell_sizes, p_res)
-        start = min(c, n_vc - 1)
-        ok, ox, oy, oz, code = nudge_origin_code(px, py, pz, start, alpha, v_origins, v_cell_sizes, v_res,
-                                                 nudge_alpha8, nudge_min, nudge_max, nudge_dirs)
+        ok, ox, oy, oz, code, start, near = probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha,
+                                                             v_origins, v_cell_sizes, v_res, nudge_alpha8,
+                                                             nudge_min, nudge_max, nudge_dirs, buried_voxels)
         codes[i] = code
         origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
-        for f in range(FACE_COUNT):
-            traced[i, f, 0] = 0.0
-            traced[i, f, 1] = 0.0
-            traced[i, f, 2] = 0.0
+        traced[i] = 0.0
         buried = not ok
         if ok:
-            vc = voxel_cascade_at(ox, oy, oz, start, v_origins, v_cell_sizes, v_res)
-            near = buried_voxels * v_cell_sizes[vc] if vc >= 0 else 0.0
             blocked = 0
             for r in range(n_rays):
                 dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
@@ -116,15 +138,62 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                     lr, lg, lb = lr + br, lg + bg, lb + bb
                 if t_hit <= near:
                     blocked += 1
-                for f in range(FACE_COUNT):
-                    wf = fweights[r, f]
-                    if wf > 0.0:
-                        traced[i, f, 0] += wf * lr
-                        traced[i, f, 1] += wf * lg
-                        traced[i, f, 2] += wf * lb
+                accumulate_ray(traced, i, r, fweights, lr, lg, lb)
             buried = blocked >= buried_fraction * n_rays
         status[i] = STATUS_BURIED if buried else STATUS_BLENDED
-    # 2. blend (each iteration owns its probe)
+
+
+@pjit
+def probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, nudge_alpha8,
+                         nudge_min, nudge_max, nudge_dirs, buried_voxels, origins_out, codes, near_out, status):
+    """Exact-hit mode, before the rays: each probe's ray origin, nudge code and burial distance."""
+    for i in prange(ids.shape[0]):
+        ok, ox, oy, oz, code, _s, near = probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha,
+                                                          v_origins, v_cell_sizes, v_res, nudge_alpha8, nudge_min,
+                                                          nudge_max, nudge_dirs, buried_voxels)
+        origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
+        codes[i] = code
+        near_out[i] = near
+        status[i] = STATUS_BLENDED if ok else STATUS_BURIED
+
+
+@pjit
+def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces, weight, nudge, p_origins,
+                      p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky, sky_cube,
+                      normal_bias, nudge_min, nudge_dirs, buried_fraction, traced, status):
+    """Exact-hit mode: every probe's rays, hit against the triangles (t_hit (N * R,) inf: none, ng their
+    geometric normals), shaded by hit_radiance; misses take the sky."""
+    n_rays = dirs.shape[0]
+    for i in prange(ids.shape[0]):
+        traced[i] = 0.0
+        if status[i] == STATUS_BURIED:
+            continue
+        ox, oy, oz = origins_in[i, 0], origins_in[i, 1], origins_in[i, 2]
+        start = min(ids[i, 0], v_origins.shape[0] - 1)
+        blocked = 0
+        for r in range(n_rays):
+            k = i * n_rays + r
+            t = t_hit[k]
+            if t == math.inf:
+                accumulate_ray(traced, i, r, fweights, sky[r, 0], sky[r, 1], sky[r, 2])
+                continue
+            if t <= near_in[i]:
+                blocked += 1
+            dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+            lr, lg, lb = hit_radiance(ox + dx * t, oy + dy * t, oz + dz * t, dx, dy, dz, ng[k, 0], ng[k, 1],
+                                      ng[k, 2], start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
+                                      radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube,
+                                      normal_bias, nudge_min, nudge_dirs)
+            accumulate_ray(traced, i, r, fweights, lr, lg, lb)
+        if blocked >= buried_fraction * n_rays:
+            status[i] = STATUS_BURIED
+
+
+@pjit
+def blend_probes_kernel(ids, codes, traced, status, faces, weight, nudge, blend_min, blend_extra, brightness_floor,
+                        fixed_weight):
+    """Store a traced batch: nudge codes, buried states, and the blend of the module docstring (each iteration
+    owns its probe)."""
     for i in prange(ids.shape[0]):
         c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
         nudge[c, sx, sy, sz] = codes[i]
@@ -139,7 +208,7 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
 
 
 def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rotation=None,
-                 fixed_weight: int | None = None, occupied=None, sky_cube=None) -> dict:
+                 fixed_weight: int | None = None, occupied=None, sky_cube=None, triangles=None) -> dict:
     """Trace probes ``ids`` ((N, 4) storage indices of IrradianceVolume ``volume``) with ``ray_count`` rays
     through ``voxels`` (VoxelVolume or its 5 arrays) and blend into ``volume`` in place.
 
@@ -150,6 +219,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     the open sky's ambient cube (6, 3), for bounce points outside every probe cascade (zeros if None).
     When ``voxels`` is a VoxelVolume that keeps albedo (config.bounce_at_hit), each ray's hit adds the bounce
     A / pi x E read from ``volume`` as it was before this call (clipgi.probes.bounce).
+    triangles: a clipgi.trace.embree.TriangleOccluder of the scene's triangles for exact hits (config.trace
+    "triangles", clipgi.probes.hits): the rays hit the real triangles instead of the voxels.
     Returns {"traced": (N, 6, 3) float64 face irradiances of this trace, "origins": (N, 3) nudged ray origins,
     "status": (N,) int8 STATUS_*, "rays": N * ray_count}."""
     cfg = volume.config if config is None else config
@@ -178,17 +249,36 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
             raise ValueError("probe ids must not repeat (each probe is blended once per call)")
     if len(ids):
         faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
-        if occupied is None:
-            occupied = occupied_bounds(alpha, v_origins, v_res)
-        trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha, occupied,
-                            v_origins, v_cell_sizes, v_res, sky, float(cfg.max_distance),
-                            float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells),
-                            alpha_threshold8(cfg.probe_nudge_alpha),
-                            float(cfg.probe_nudge_min_voxels), float(cfg.probe_nudge_max_voxels),
-                            NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels),
-                            float(cfg.probe_blend_min), float(cfg.probe_blend_extra),
-                            float(cfg.probe_brightness_floor), fixed, albedo, with_bounce, sky_cube,
-                            float(cfg.normal_bias_cells), volume.nudge, traced, origins_out, status)
+        sky_along = np.empty((n, 3))  # every probe traces the same directions: the sky along each, looked up once
+        sky_along_kernel(dirs, sky, sky_along)
+        codes = np.zeros(len(ids), np.uint8)
+        origin_args = (alpha_threshold8(cfg.probe_nudge_alpha), float(cfg.probe_nudge_min_voxels),
+                       float(cfg.probe_nudge_max_voxels), NUDGE_DIRECTIONS)
+        if triangles is None:
+            if occupied is None:
+                occupied = occupied_bounds(alpha, v_origins, v_res)
+            trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
+                                occupied, v_origins, v_cell_sizes, v_res, sky_along, float(cfg.max_distance),
+                                float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells), *origin_args,
+                                float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels), albedo, with_bounce,
+                                sky_cube, float(cfg.normal_bias_cells), volume.nudge, traced, origins_out, codes,
+                                status)
+        else:
+            if not with_bounce:
+                raise ValueError("exact hits (triangles) need voxels that keep albedo (config.bounce_at_hit)")
+            near = np.zeros(len(ids))
+            probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res,
+                                 *origin_args, float(cfg.probe_buried_voxels), origins_out, codes, near, status)
+            o = np.repeat(origins_out.astype(np.float32), n, axis=0)
+            d = np.tile(dirs.astype(np.float32), (len(ids), 1))
+            t_hit, ng = triangles.intersect(o, d, float(cfg.max_distance))
+            del o, d
+            shade_hits_kernel(ids, dirs, fw, t_hit, ng, origins_out, near, faces, weight, volume.nudge, p_origins,
+                              p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_along,
+                              sky_cube, float(cfg.normal_bias_cells), float(cfg.probe_nudge_min_voxels),
+                              NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), traced, status)
+        blend_probes_kernel(ids, codes, traced, status, faces, weight, volume.nudge, float(cfg.probe_blend_min),
+                            float(cfg.probe_blend_extra), float(cfg.probe_brightness_floor), fixed)
     return {"traced": traced, "origins": origins_out, "status": status, "rays": len(ids) * n}
 
 

@@ -84,6 +84,36 @@ class TriangleOccluder:
         out[live] = hit >= 0  # embreex: 0 = occluded, -1 = free
         return out
 
+    def intersect(self, origins, directions, t_max) -> tuple[np.ndarray, np.ndarray]:
+        """Closest hits along o + t d, 0 < t < t_max (unit directions; t_max a scalar or (N,)): (t (N,) float32,
+        inf where nothing is hit; Ng (N, 3) float32 the hit triangle's geometric normal, not normalised, either
+        side; zeros where nothing is hit). Probe rays of the exact-hit mode (config.trace "triangles")."""
+        o = np.ascontiguousarray(origins, np.float32)
+        d = np.ascontiguousarray(directions, np.float32)
+        n = len(o)
+        t = np.ascontiguousarray(np.broadcast_to(np.asarray(t_max, np.float32), (n,)))
+        if o.shape != (n, 3) or d.shape != (n, 3):
+            raise ValueError(f"origins, directions must be (N, 3), got {o.shape}, {d.shape}")
+        t_out = np.full(n, np.inf, np.float32)
+        ng = np.zeros((n, 3), np.float32)
+        if self._scene is None or n == 0:
+            return t_out, ng
+
+        def run(idx):
+            r = self._scene.run(o[idx], d[idx], dists=t[idx], output=1)
+            return idx, r["primID"], r["tfar"], r["Ng"]
+
+        if self._pool is None or n < 2 * MIN_CHUNK:
+            parts = [run(slice(None))]
+        else:
+            cuts = np.linspace(0, n, min(self.threads * CHUNKS_PER_THREAD, n // MIN_CHUNK) + 1).astype(int)
+            parts = list(self._pool.map(run, [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:])]))
+        for idx, prim, tfar, g in parts:
+            hit = prim >= 0
+            t_out[idx] = np.where(hit, tfar, np.inf)
+            ng[idx] = np.where(hit[:, None], g, 0.0)
+        return t_out, ng
+
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown(wait=False)

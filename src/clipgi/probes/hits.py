@@ -1,0 +1,91 @@
+"""Exact-hit mode (config.trace "triangles"; seed: "Using HW RT caps to improve quality": "Trace available
+(collision or LOD) data to get correct hit position ... calculate incoming ray light using actual hit normal and
+position").
+
+Probe rays hit the scene's real triangles through Embree (clipgi.trace.embree.TriangleOccluder.intersect), so a
+door ajar or a gap between blinds that the conservative voxels close stays open. What a hit returns:
+
+    L = L_direct(v) + rho(v) / pi * E(x, n),      E(x, n) = sum_a n_a^2 E_face(a, sign n_a)(x)
+
+- x: the hit point, n: the triangle's geometric normal turned toward the ray (the side the probe sees);
+- v: the voxel holding the surface there (x moved a hair against n, where the voxelizer binned the face, or
+  SURFACE_PUSH_CELLS deeper when that voxel is empty); L_direct(v) = R / alpha, the voxel's direct light
+  (sun, punctual and area lights with their shadows, computed at fill and refined by the g-buffer feedback);
+  rho(v) its albedo (clipgi.voxels.volume, config.bounce_at_hit);
+- E: the ambient cube of the irradiance volume at x for the hit's own normal, each of its three faces read as
+  the bounce reads one (clipgi.probes.bounce.face_irradiance: plane and cross tests keep probes across walls
+  out).
+
+A hit whose voxel is empty (inside a window volume, or a triangle the voxels miss) returns no light. Partial
+coverage (alpha-masked foliage, fences) is not seen by Embree's opaque hits: the voxel tracer remains the
+default.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .._jit import jit
+from ..clipmap import wrap
+from ..packing import decode_albedo565, decode_rgb9e5
+from .addressing import voxel_cascade_at
+from .bounce import face_irradiance
+
+SURFACE_HAIR_CELLS = 1e-3  # the voxel of a surface: the hit moved this far (voxels) against its normal
+SURFACE_PUSH_CELLS = 0.5  # ... or this far, when that voxel is empty (a face just in front of its voxel)
+INV_PI = 1.0 / math.pi
+
+
+@jit
+def _voxel_of_surface(x, y, z, nx, ny, nz, start, alpha, v_origins, v_cell_sizes, v_res):
+    """(cascade, flat storage index) of the voxel holding the surface at x with normal n; (-1, -1) if none."""
+    for push in (SURFACE_HAIR_CELLS, SURFACE_PUSH_CELLS):
+        vc = voxel_cascade_at(x, y, z, start, v_origins, v_cell_sizes, v_res)
+        if vc < 0:
+            return -1, -1
+        h = v_cell_sizes[vc] * push
+        px, py, pz = x - nx * h, y - ny * h, z - nz * h
+        vc = voxel_cascade_at(px, py, pz, vc, v_origins, v_cell_sizes, v_res)  # the pushed point's, at a border
+        if vc < 0:
+            return -1, -1
+        hv = v_cell_sizes[vc]
+        qx = wrap(math.floor(px / hv), v_res[0])
+        qy = wrap(math.floor(py / hv), v_res[1])
+        qz = wrap(math.floor(pz / hv), v_res[2])
+        if alpha[vc, qx, qy, qz] != 0:
+            return vc, ((vc * v_res[0] + qx) * v_res[1] + qy) * v_res[2] + qz
+    return -1, -1
+
+
+@jit
+def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
+                 radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
+                 nudge_dirs):
+    """Radiance (RGB) leaving the surface hit at x toward a ray along d, for the triangle's geometric normal g
+    (either side, any length): see the module docstring."""
+    ln = math.sqrt(gx * gx + gy * gy + gz * gz)
+    if ln <= 0.0:
+        return 0.0, 0.0, 0.0
+    nx, ny, nz = gx / ln, gy / ln, gz / ln
+    if nx * dx + ny * dy + nz * dz > 0.0:  # the side the ray came from
+        nx, ny, nz = -nx, -ny, -nz
+    vc, k = _voxel_of_surface(x, y, z, nx, ny, nz, start, alpha, v_origins, v_cell_sizes, v_res)
+    if vc < 0:
+        return 0.0, 0.0, 0.0
+    a = alpha.flat[k] * (1.0 / 255.0)
+    lr, lg, lb = decode_rgb9e5(radiance.flat[k])
+    lr, lg, lb = lr / a, lg / a, lb / a
+    rr, rg, rb = decode_albedo565(albedo.flat[k])
+    er = eg = eb = 0.0
+    for axis in range(3):
+        na = nx if axis == 0 else (ny if axis == 1 else nz)
+        w = na * na
+        if w < 1e-6:
+            continue
+        face = 2 * axis + (0 if na >= 0.0 else 1)
+        fr, fg, fb = face_irradiance(x, y, z, face, faces, weight, nudge, p_origins, p_cell_sizes, p_res, sky_cube,
+                                     normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
+        er += w * fr
+        eg += w * fg
+        eb += w * fb
+    return lr + rr * INV_PI * er, lg + rg * INV_PI * eg, lb + rb * INV_PI * eb
