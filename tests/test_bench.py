@@ -50,13 +50,24 @@ def test_rays_memory_first_frame(report):
 
 
 @pytest.mark.gl
+def test_paired_updates(report):
+    """The paired section: every variant on the same fly-through, ratios to the first (the seed's layout)."""
+    (p,) = report["paired"]
+    assert p["quality"] == "low" and p["frames"] == 4
+    v = p["variants"]
+    assert list(v)[0].startswith("seed layout") and v[list(v)[0]]["ratio_median"] == pytest.approx(1.0)
+    assert all(_positive(x["median_ms"]) and _positive(x["ratio_median"]) for x in v.values())
+    assert "paired in one process" in markdown(report)
+
+
+@pytest.mark.gl
 def test_mitsuba_and_summary(report, tmp_path):
     m = report["mitsuba"]
     if "skipped" not in m:
         assert m["clipgi_rel_mse"] >= 0 and _positive(m["clipgi_frame_s"])
         assert m["mitsuba"] and all(_positive(x["s"]) for x in m["mitsuba"])
-    g = report["host_gauge_ms"]  # before, after the one scene / quality, after the rest
-    assert len(g) == 3 and all(_positive(x) for x in g)
+    g = report["host_gauge_ms"]  # before, after the one scene / quality, after the paired section, after the rest
+    assert len(g) == 4 and all(_positive(x) for x in g)
     assert "Host gauge" in markdown(report)
     names = [row["target"] for row in report["summary"]]
     assert report["errors"] == []
@@ -69,7 +80,7 @@ def test_mitsuba_and_summary(report, tmp_path):
     update_readme(readme, report)
     s = readme.read_text()
     assert "old" not in s and s.count("<!-- performance:begin -->") == 1 and s.endswith("rest\n")
-    assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba"}
+    assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba", "paired"}
 
 
 def test_rel_mse():

@@ -12,7 +12,11 @@ Sections (``--only`` picks some):
 - ``rays``: rays per second of clipgi's voxel tracer and of Embree on the same probe rays and threads;
 - ``memory``: the seed's "Memory footprint" table;
 - ``first_frame``: process start to the first rendered frame with a cold and a warm numba cache;
-- ``mitsuba``: a converged clipgi frame vs the time Mitsuba 3 needs to reach the same image error.
+- ``mitsuba``: a converged clipgi frame vs the time Mitsuba 3 needs to reach the same image error;
+- ``paired``: on the village, each quality's GI update with the seed's voxel layout (no bounce at probe hits),
+  the default and exact hits, frame by frame in one process: median ms and the median per-frame ratio.
+
+Qualities are the presets, or ``medium_exact`` / ``low_exact`` (the preset with ``trace="triangles"``).
 
 Before, between and after the sections the bench reads a host gauge (clipgi.bench.gauge: a fixed workload
 no clipgi change touches), so a report says how busy the shared machine was while it ran.
@@ -32,7 +36,7 @@ from . import measure, report
 from .gauge import GAUGE_STEPS, host_gauge_ms
 from .scenes import SCENES, available
 
-SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba")
+SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired")
 # the issue's targets
 # --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
 QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
@@ -53,7 +57,7 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
            "settings": {"qualities": list(qualities), "scenes": list(scenes), "frames": frames, "size": list(size),
                         "threads": threads, "quick": quick},
            "targets": TARGETS, "breakdown": [], "rays": [], "memory": {}, "skipped": [], "errors": [],
-           "host_gauge_ms": []}
+           "host_gauge_ms": [], "paired": []}
     gauge_steps = 2_000 if quick else GAUGE_STEPS
 
     def gauge():
@@ -107,6 +111,14 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
         log(f"bench: first frame ({'warm only' if quick else 'cold + warm'} numba cache, village, {q})")
         out["first_frame"] = guarded("first_frame", measure.first_frame, "village", q, size, cold=not quick,
                                      overrides=QUICK_OVERRIDES if quick else None)
+    if "paired" in only and available("village")[0]:
+        for q in (qq for qq in qualities if qq in ("low", "medium", "high")):
+            log(f"bench: paired GI updates, village / {q}")
+            got = guarded(f"paired {q}", measure.paired_updates, "village", q, min(frames, 4) if quick else frames,
+                          size, overrides=dict(QUICK_OVERRIDES) if quick else None)
+            if got is not None:
+                out["paired"].append(got)
+        gauge()
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]
         log("bench: clipgi vs Mitsuba 3 time to the same image error (Cornell box)")

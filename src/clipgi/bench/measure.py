@@ -57,12 +57,21 @@ def _timed_render(gi, camera) -> tuple[float, float]:
     return total, (spent[0] * 1e3 if spent[1] else float("nan"))
 
 
+# bench "qualities" beyond the presets: (preset, config overrides)
+VARIANTS = {"medium_exact": ("medium", {"trace": "triangles"}), "low_exact": ("low", {"trace": "triangles"})}
+# the paired section: each quality's GI update against the seed's layout (voxels keep lit colour, no bounce at
+# probe hits: what clipgi ran before issue 14) and against exact hits, frame by frame in one process
+PAIRED_VARIANTS = {"seed layout (bounce_at_hit=False)": {"bounce_at_hit": False}, "default": {},
+                   "exact hits (trace=triangles)": {"trace": "triangles"}}
+
+
 def make_gi(scene, quality: str, async_update: bool = False, **overrides):
     import clipgi
 
     from ..cli import scale_to_scene
 
-    kw = dict(scale_to_scene(scene, quality))
+    quality, settings = VARIANTS.get(quality, (quality, {}))
+    kw = dict(scale_to_scene(scene, quality)) | settings
     kw.update(overrides)
     if async_update:
         kw["async_update"] = True
@@ -98,6 +107,30 @@ def frame_breakdown(scene_name: str, quality: str, frames: int, size: tuple[int,
     upd = np.array([r["irradiance_update"] for r in steady], float)
     out["probe_rays_per_second"] = float(rays.sum() / max(upd.sum() * 1e-3, 1e-9))
     return out, gi
+
+
+def paired_updates(scene_name: str, quality: str, frames: int, size: tuple[int, int], variants=None,
+                   overrides: dict | None = None) -> dict:
+    """GI updates of several config variants on one fly-through, in one process, frame by frame in turn (so
+    each frame of every variant meets the same host load): per variant the median update ms and the median of
+    the per-frame ratio to the first variant (frames after the first, the teleport)."""
+    variants = PAIRED_VARIANTS if variants is None else variants
+    scene = load_scene(scene_name)
+    gis = {name: make_gi(scene, quality, **(kw | (overrides or {}))) for name, kw in variants.items()}
+    cams = fly_through(scene, scene_name, frames, *size)
+    ms = {name: [] for name in gis}
+    try:
+        for cam in cams:
+            for name, gi in gis.items():
+                ms[name].append(float(gi.update(cam).update_ms))
+    finally:
+        for gi in gis.values():
+            gi.close()
+    base = np.array(ms[next(iter(ms))][1:])
+    return {"scene": scene_name, "quality": quality, "frames": len(cams),
+            "variants": {name: {"median_ms": float(np.median(v[1:])),
+                                "ratio_median": float(np.median(np.array(v[1:]) / np.maximum(base, 1e-9)))}
+                         for name, v in ms.items()}}
 
 
 def memory(gi) -> dict:

@@ -144,6 +144,17 @@ def markdown(res) -> str:
                      f"{m['frames']} frames {m['clipgi_rel_mse']:.4f} at {m['clipgi_frame_s'] * 1e3:.0f} ms per frame "
                      f"({m['clipgi_from_scratch_s']:.1f} s from scratch); Mitsuba "
                      + ", ".join(f"{x['spp']} spp {x['rel_mse']:.4f} in {x['s']:.2f} s" for x in m["mitsuba"]) + ".")
+    paired = res.get("paired") or []
+    if paired:
+        lines.append("")
+        names = list(paired[0]["variants"])
+        lines.append("| GI update, paired in one process (village), median ms / median ratio to the first | "
+                     + " | ".join(names) + " |")
+        lines.append("|---|" + "---|" * len(names))
+        for p in paired:
+            lines.append(f"| {p['quality']} ({p['frames']} frames) | " + " | ".join(
+                f"{p['variants'][n]['median_ms']:.1f} ms / {p['variants'][n]['ratio_median']:.2f}x" for n in names)
+                + " |")
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")
