@@ -119,13 +119,33 @@ def face_irradiance(x, y, z, face, faces, weight, nudge, origins, cell_sizes, re
     return np.asarray(sky_cube[face], np.float64)
 
 
-def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, *volume_args):
-    """NumPy reference of clipgi.probes.bounce.bounce_radiance: A / pi x E at o + t_face d."""
+def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, *volume_args):
+    """NumPy reference of clipgi.probes.bounce.bounce_radiance (without its cache): A / pi x E at the centre of
+    the voxel face the ray entered at o + t_face d (the voxel just behind the face, in the finest voxel cascade
+    >= start that holds the point)."""
     a = np.array([ar, ag, ab])
     if face < 0 or not np.any(a > 0):
         return np.zeros(3)
     p = np.array([ox, oy, oz]) + np.array([dx, dy, dz]) * t_face
-    return a / math.pi * face_irradiance(*p, face, *volume_args)
+    v_origins, v_cell_sizes, v_res = volume_args[9], volume_args[10], volume_args[11]
+    vc = next((c for c in range(max(start, 0), len(v_origins))
+               if np.all((p / v_cell_sizes[c] - v_origins[c] >= 0) & (p / v_cell_sizes[c] - v_origins[c] < v_res))),
+              -1)
+    if vc < 0:
+        return np.zeros(3)
+    h = v_cell_sizes[vc]
+    axis, sign = face >> 1, (1.0 if face % 2 == 0 else -1.0)
+    q = p.copy()
+    q[axis] -= 1e-3 * h * sign
+    centre = (np.floor(q / h) + 0.5) * h
+    centre[axis] += 0.5 * h * sign
+    return a / math.pi * face_irradiance(*centre, face, *volume_args)
+
+
+def bounce_cache_args():
+    from clipgi.probes.bounce import bounce_cache
+
+    return (*bounce_cache(1), 0)
 
 
 def _albedo565(v):
@@ -429,17 +449,23 @@ def test_bounce_radiance_is_albedo_over_pi_times_the_face_irradiance():
         t = rng.uniform(0, 3)
         o = p - d * t
         a = rng.uniform(0, 1, 3)
-        got = np.array(bounce_mod.bounce_radiance(*o, *d, *a, t, int(f), *wd.args()))
-        want = bounce_radiance(*o, *d, *a, t, int(f), *wd.args())
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
-        assert np.allclose(got, a / math.pi * face_irradiance(*(o + d * t), int(f), *wd.args()), rtol=1e-9)
-    # no face, or nothing composited: no bounce (even where E is the sky)
+        cache = bounce_cache_args()
+        for _ in range(2):  # the second read comes from the cache: the same value
+            got = np.array(bounce_mod.bounce_radiance(*o, *d, *a, t, int(f), 0, *wd.args(), *cache))
+            want = bounce_radiance(*o, *d, *a, t, int(f), 0, *wd.args())
+            np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    # no face, or nothing composited: no bounce
     lo, _ = wd.pcm.bounds(1)
     for face, a in ((-1, (0.5, 0.5, 0.5)), (2, (0.0, 0.0, 0.0))):
-        assert bounce_mod.bounce_radiance(*(lo - 1), 0.0, 1.0, 0.0, *a, 0.5, face, *wd.args()) == (0.0, 0.0, 0.0)
+        assert bounce_mod.bounce_radiance(*(lo - 1), 0.0, 1.0, 0.0, *a, 0.5, face, 0, *wd.args(),
+                                          *bounce_cache_args()) == (0.0, 0.0, 0.0)
     # one channel of albedo: only that channel
-    got = bounce_mod.bounce_radiance(*(lo - 1), 0.0, 1.0, 0.0, 0.0, 0.25, 0.0, 0.5, 2, *wd.args())
-    np.testing.assert_allclose(got, [0.0, 0.25 / math.pi * SKY[2, 1], 0.0], rtol=1e-12)
+    p, f = pts[0], int(face_of := 2)
+    got = np.array(bounce_mod.bounce_radiance(*p, 0.0, 1.0, 0.0, 0.0, 0.25, 0.0, 0.0, f, 0, *wd.args(),
+                                              *bounce_cache_args()))
+    assert got[0] == 0.0 and got[2] == 0.0 and face_of == 2
+    np.testing.assert_allclose(got, bounce_radiance(*p, 0.0, 1.0, 0.0, 0.0, 0.25, 0.0, 0.0, f, 0, *wd.args()),
+                               rtol=1e-9, atol=1e-12)
 
 
 # ---- hit_radiance ------------------------------------------------------------------------------------------

@@ -37,20 +37,35 @@ box's corners, mean error 9.9 -> 10.0 %; counting it as seen let a probe nudged 
 wall light the room at low, 1.4 % of the exterior). Six short walks
 per bounce instead of eight voxel segments, one per probe (the sampler's VIS_VOXELS), each of which would cost
 about as much as the ray itself. No border blend between cascades either.
+
+Per voxel face, not per ray: E is read at the centre of the voxel face a ray entered, so every ray of a batch
+that enters the same face gets the same value, and each thread remembers the faces it read (a direct-mapped
+cache of BOUNCE_CACHE_SIZE entries per thread, fresh each batch; the value does not depend on which thread
+reads it, so the result does not either). Village medium, 600 probes x 1,024 rays: reading E at every hit point
+took the trace from 52 to 121 ms; per face with the cache (4,096 entries a thread: 87-96 ms; 32,768: 80 ms, against
+no bounce 43-53 ms in the same runs; the march itself, albedo composited, costs nothing measurable: 43 ms).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import jit
 from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
+from .addressing import voxel_cascade_at
 from .nudge import nudged_position
 from .sampling import SOLID_ALPHA8
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 
 BOUNCE_MARGIN_CELLS = 1.0  # a cascade holds a bounce point when its trilinear cell lies inside the box
+# E is read once per voxel face a batch's rays hit (at the face's centre) and remembered per thread: a direct-mapped
+# cache of this many entries (a power of two), keyed by the voxel's storage index and the face
+BOUNCE_CACHE_SIZE = 32768
+BOUNCE_CACHE_MIX = 0x9E3779B1  # Fibonacci hashing of the key into a slot
+FACE_POINT_BACK_CELLS = 1e-3  # the voxel entered: the face point moved this far (voxels) behind the face
 
 
 @jit
@@ -179,14 +194,48 @@ def face_irradiance(x, y, z, face, faces, weight, nudge, origins, cell_sizes, re
 
 
 @jit
-def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, faces, weight, nudge, origins, cell_sizes,
-                    res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs):
+def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, faces, weight, nudge, origins,
+                    cell_sizes, res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
+                    nudge_dirs, cache_keys, cache_values, tid):
     """A / pi x E at a probe ray's bounce point o + t_face d on ``face`` (clipgi.trace.voxel_march.march_ray_bounce
-    outputs); 0 when the ray has no bounce face."""
+    outputs; ``start``: the ray's first voxel cascade); 0 when the ray has no bounce face. E is read at the
+    centre of that voxel face and remembered in thread ``tid``'s row of the cache (cache_keys (threads, K) int64,
+    -1 empty; cache_values (threads, K, 3)): see the module docstring."""
     if face < 0 or not (ar > 0.0 or ag > 0.0 or ab > 0.0):
         return 0.0, 0.0, 0.0
-    er, eg, eb = face_irradiance(ox + dx * t_face, oy + dy * t_face, oz + dz * t_face, face, faces, weight, nudge,
-                                 origins, cell_sizes, res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes,
-                                 v_res, nudge_min, nudge_dirs)
+    axis = face >> 1
+    sign = 1.0 if (face & 1) == 0 else -1.0
+    # the voxel the ray entered: just behind the face point, against the face's normal
+    px, py, pz = ox + dx * t_face, oy + dy * t_face, oz + dz * t_face
+    vc = voxel_cascade_at(px, py, pz, start, v_origins, v_cell_sizes, v_res)
+    if vc < 0:
+        return 0.0, 0.0, 0.0
+    h = v_cell_sizes[vc]
+    back = FACE_POINT_BACK_CELLS * h * sign
+    wx = math.floor((px - (back if axis == 0 else 0.0)) / h)
+    wy = math.floor((py - (back if axis == 1 else 0.0)) / h)
+    wz = math.floor((pz - (back if axis == 2 else 0.0)) / h)
+    key = ((((vc * v_res[0] + wrap(wx, v_res[0])) * v_res[1] + wrap(wy, v_res[1])) * v_res[2] + wrap(wz, v_res[2]))
+           * 6 + face)
+    slot = (key * BOUNCE_CACHE_MIX) & (cache_keys.shape[1] - 1)
+    if cache_keys[tid, slot] == key:
+        er, eg, eb = cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2]
+    else:
+        cx, cy, cz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h  # the face's centre
+        if axis == 0:
+            cx += 0.5 * h * sign
+        elif axis == 1:
+            cy += 0.5 * h * sign
+        else:
+            cz += 0.5 * h * sign
+        er, eg, eb = face_irradiance(cx, cy, cz, face, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
+                                     normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
+        cache_keys[tid, slot] = key
+        cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2] = er, eg, eb
     s = 1.0 / math.pi
     return ar * s * er, ag * s * eg, ab * s * eb
+
+
+def bounce_cache(threads: int):
+    """Fresh (cache_keys, cache_values) for bounce_radiance: one row of BOUNCE_CACHE_SIZE per thread."""
+    return np.full((threads, BOUNCE_CACHE_SIZE), -1, np.int64), np.zeros((threads, BOUNCE_CACHE_SIZE, 3))

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from .._jit import jit, pjit, prange
@@ -38,7 +39,7 @@ from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..trace.directions import probe_ray_set
 from ..trace.sky import sky_radiance
 from ..trace.voxel_march import march_ray_bounce, occupied_bounds
-from .bounce import bounce_radiance
+from .bounce import bounce_cache, bounce_radiance
 from .hits import hit_radiance
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
@@ -112,7 +113,8 @@ def accumulate_ray(traced, i, r, fweights, lr, lg, lb):
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
                         occupied, v_origins, v_cell_sizes, v_res, sky, t_max, cutoff, hop_cells, nudge_alpha8,
                         nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, albedo, with_bounce,
-                        sky_cube, normal_bias, nudge, traced, origins_out, codes, status):
+                        sky_cube, normal_bias, nudge, cache_keys, cache_values, traced, origins_out, codes,
+                        status):
     """Trace every probe through the voxels (nothing is blended here: the bounce reads the faces of the
     irradiance volume as they were before the batch; blend_probes_kernel stores the results)."""
     n_rays = dirs.shape[0]
@@ -123,6 +125,7 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
         codes[i] = code
         origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
         traced[i] = 0.0
+        tid = numba.get_thread_id()  # the bounce cache's row
         buried = not ok
         if ok:
             blocked = 0
@@ -132,9 +135,10 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                     ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, v_origins, v_cell_sizes, v_res,
                     sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start, hop_cells, albedo, with_bounce)
                 if with_bounce and face >= 0:
-                    br, bg, bb = bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, faces, weight,
-                                                 nudge, p_origins, p_cell_sizes, p_res, sky_cube, normal_bias,
-                                                 alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
+                    br, bg, bb = bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, faces,
+                                                 weight, nudge, p_origins, p_cell_sizes, p_res, sky_cube,
+                                                 normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
+                                                 nudge_dirs, cache_keys, cache_values, tid)
                     lr, lg, lb = lr + br, lg + bg, lb + bb
                 if t_hit <= near:
                     blocked += 1
@@ -261,8 +265,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                                 occupied, v_origins, v_cell_sizes, v_res, sky_along, float(cfg.max_distance),
                                 float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells), *origin_args,
                                 float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels), albedo, with_bounce,
-                                sky_cube, float(cfg.normal_bias_cells), volume.nudge, traced, origins_out, codes,
-                                status)
+                                sky_cube, float(cfg.normal_bias_cells), volume.nudge,
+                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status)
         else:
             if not with_bounce:
                 raise ValueError("exact hits (triangles) need voxels that keep albedo (config.bounce_at_hit)")
