@@ -82,24 +82,34 @@ def _decode_rgb9e5_flat(v, out):
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
 
 
-def encode_rgb9e5_array(rgb) -> np.ndarray:
-    """(..., 3) float -> (...) uint32."""
+def _encode_array(rgb, kernel, dtype) -> np.ndarray:
+    """(..., 3) float -> (...) ``dtype`` through a flat encode kernel."""
     a = np.ascontiguousarray(np.asarray(rgb, dtype=np.float64))
     if a.shape[-1] != 3:
         raise ValueError(f"rgb must have a last axis of 3, got {a.shape}")
     flat = a.reshape(-1, 3)
-    out = np.empty(flat.shape[0], np.uint32)
-    _encode_rgb9e5_flat(flat, out)
+    out = np.empty(flat.shape[0], dtype)
+    kernel(flat, out)
     return out.reshape(a.shape[:-1])
+
+
+def _decode_array(v, kernel, dtype) -> np.ndarray:
+    """(...) ``dtype`` -> (..., 3) float32 through a flat decode kernel."""
+    a = np.ascontiguousarray(np.asarray(v, dtype=dtype))
+    flat = a.reshape(-1)
+    out = np.empty((flat.shape[0], 3), np.float64)
+    kernel(flat, out)
+    return out.reshape(a.shape + (3,)).astype(np.float32)
+
+
+def encode_rgb9e5_array(rgb) -> np.ndarray:
+    """(..., 3) float -> (...) uint32."""
+    return _encode_array(rgb, _encode_rgb9e5_flat, np.uint32)
 
 
 def decode_rgb9e5_array(v) -> np.ndarray:
     """(...) uint32 -> (..., 3) float32."""
-    a = np.ascontiguousarray(np.asarray(v, dtype=np.uint32))
-    flat = a.reshape(-1)
-    out = np.empty((flat.shape[0], 3), np.float64)
-    _decode_rgb9e5_flat(flat, out)
-    return out.reshape(a.shape + (3,)).astype(np.float32)
+    return _decode_array(v, _decode_rgb9e5_flat, np.uint32)
 
 
 # -- albedo: RGB565 on a square-root curve -------------------------------------------------------------
@@ -157,19 +167,9 @@ def _decode_albedo_flat(v, out):
 
 def encode_albedo565_array(rgb) -> np.ndarray:
     """(..., 3) float albedo -> (...) uint16."""
-    a = np.ascontiguousarray(np.asarray(rgb, dtype=np.float64))
-    if a.shape[-1] != 3:
-        raise ValueError(f"rgb must have a last axis of 3, got {a.shape}")
-    flat = a.reshape(-1, 3)
-    out = np.empty(flat.shape[0], np.uint16)
-    _encode_albedo_flat(flat, out)
-    return out.reshape(a.shape[:-1])
+    return _encode_array(rgb, _encode_albedo_flat, np.uint16)
 
 
 def decode_albedo565_array(v) -> np.ndarray:
     """(...) uint16 -> (..., 3) float32 albedo."""
-    a = np.ascontiguousarray(np.asarray(v, dtype=np.uint16))
-    flat = a.reshape(-1)
-    out = np.empty((flat.shape[0], 3), np.float64)
-    _decode_albedo_flat(flat, out)
-    return out.reshape(a.shape + (3,)).astype(np.float32)
+    return _decode_array(v, _decode_albedo_flat, np.uint16)

@@ -57,7 +57,7 @@ from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
 from .addressing import voxel_cascade_at
 from .nudge import nudged_position
-from .sampling import SOLID_ALPHA8
+from .sampling import SOLID_ALPHA8, trilinear_corner
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 
 BOUNCE_MARGIN_CELLS = 1.0  # a cascade holds a bounce point when its trilinear cell lies inside the box
@@ -154,13 +154,9 @@ def face_irradiance(x, y, z, face, faces, weight, nudge, origins, cell_sizes, re
         r = g = b = 0.0
         wsum = 0.0
         for corner in range(8):
-            dx, dy, dz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
-            w = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy) * (fz if dz else 1.0 - fz)
+            dx, dy, dz, w, sx, sy, sz = trilinear_corner(corner, fx, fy, fz, ix, iy, iz, c, origins, res)
             if w <= 0.0:
                 continue
-            sx = wrap(origins[c, 0] + ix + dx, res[0])
-            sy = wrap(origins[c, 1] + iy + dy, res[1])
-            sz = wrap(origins[c, 2] + iz + dz, res[2])
             w8 = weight[c, sx, sy, sz]
             if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:
                 continue

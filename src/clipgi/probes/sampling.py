@@ -51,6 +51,16 @@ VIS_PLANE = 2
 
 
 @jit
+def trilinear_corner(corner, fx, fy, fz, ix, iy, iz, c, origins, res):
+    """Corner 0..7 of the trilinear cell (ix, iy, iz) + (0|1)^3 of cascade c with fractions f:
+    (dx, dy, dz, trilinear weight, storage sx, sy, sz)."""
+    dx, dy, dz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
+    w = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy) * (fz if dz else 1.0 - fz)
+    return (dx, dy, dz, w, wrap(origins[c, 0] + ix + dx, res[0]), wrap(origins[c, 1] + iy + dy, res[1]),
+            wrap(origins[c, 2] + iz + dz, res[2]))
+
+
+@jit
 def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, res, normal_bias):
     """Trilinear ambient-cube irradiance of cascade c at world (x, y, z) for unit normal n, without
     visibility (probe-to-probe copies). Returns (r, g, b, w_sum); w_sum is the trilinear weight of the
@@ -95,13 +105,9 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
         hv = v_cell_sizes[vc]
         vwx, vwy, vwz = math.floor(vx / hv), math.floor(vy / hv), math.floor(vz / hv)
     for corner in range(8):
-        dx, dy, dz = corner & 1, (corner >> 1) & 1, (corner >> 2) & 1
-        w = (fx if dx else 1.0 - fx) * (fy if dy else 1.0 - fy) * (fz if dz else 1.0 - fz)
+        dx, dy, dz, w, sx, sy, sz = trilinear_corner(corner, fx, fy, fz, ix, iy, iz, c, origins, res)
         if w <= 0.0:
             continue
-        sx = wrap(origins[c, 0] + ix + dx, res[0])
-        sy = wrap(origins[c, 1] + iy + dy, res[1])
-        sz = wrap(origins[c, 2] + iz + dz, res[2])
         w8 = weight[c, sx, sy, sz]
         if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:  # nothing there / buried in a wall
             continue
