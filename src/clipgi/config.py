@@ -44,6 +44,12 @@ class GIConfig:
     # voxel averaging several probes: every probe traces this many rays (the notes' 64: 9.3 s of a 9.9 s first
     # frame at medium in the village)
     rays_teleport_first: int = 16
+    # with bounce_at_hit, this many more teleport passes over the probes near geometry (rays_teleport_first rays)
+    # before the last one: each adds a bounce everywhere, seen or not, before the first frame. Measured on zdm2
+    # (albedo 0.8, compact clipmaps, 32 frames): 0 -> 2 passes, irradiance error 56.8 -> 45.9 %, E/E_ref 0.50 ->
+    # 0.64, first frame 3.2 -> 6.8 s (over the 5 s target: off in every preset); Veach and the thin-wall room do
+    # not move (93 %, 64 %: not a bounce count there)
+    teleport_bounce_passes: int = 0
     ray_group_size: int = 64  # 1024 directions traced in groups of 64 (clustered for coherence)
     ray_budget: int = 600_000  # rays per frame across all queues (bounded per-frame cost)
     max_distance: float = 35.0  # metres (notes: maximum trace distance 35 m)

@@ -402,7 +402,9 @@ class GI:
         everywhere, enclosed rooms included (copying from a coarser cascade there would let the coarse probes'
         outdoor light in): the probes whose trilinear support holds geometry -- all that surfaces are shaded
         with -- with config.rays_new_probe rays (the notes' first raycast), free-space probes (every cascade)
-        with config.rays_teleport_first (the free queue refines them)."""
+        with config.rays_teleport_first (the free queue refines them). With config.bounce_at_hit,
+        config.teleport_bounce_passes passes over every probe with config.rays_teleport_first rays come before (4),
+        each adding one more bounce everywhere."""
         from .probes.intersect import occupancy_bricks, probes_intersect
         from .voxels.fill import fill_slabs, light_slabs
 
@@ -423,6 +425,9 @@ class GI:
         if not self.config.bounce_at_hit:  # (3) the same voxels, albedo, normals (with bounce_at_hit the voxels
             light_slabs(self.voxels, v_slabs, self._lighting(), surfaces)  # keep direct light: (4) adds the bounce)
         del surfaces
+        extra = int(self.config.teleport_bounce_passes) if self.config.bounce_at_hit else 0
+        for _ in range(extra):  # more bounces first, one a pass: the probes near geometry, the first pass's rays
+            st.rays += self._trace_all_probes(lambda ids: rays_of(ids, first, 0), keep=True)
         st.rays += self._trace_all_probes(lambda ids: rays_of(ids, int(self.config.rays_new_probe), first),
                                           keep=True)  # (4)
         st.teleported = True
