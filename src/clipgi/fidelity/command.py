@@ -175,23 +175,22 @@ note, with the presets' rays, queues and feedback.
 
 Where clipgi medium does not beat both baselines (the verdict lines above) and why:
 
-- **Veach, Ajar**: medium beats both baselines, but only just (93.2 % against 94.1 % and 100 %), so noise may
-  flip it. The room is lit only by light that got through the gap of the ajar door after bouncing off the
-  walls behind it, and clipgi gets little of it into the room (E / E_ref 0.15). The emitter and the walls it
-  lights are behind the door, out of the camera's view. The g-buffer feedback never refreshes their voxels,
-  and the view-driven queues never choose the probes there. Only the background refresh (a few probes and
-  one voxel slab per frame) lifts them above the teleport's two bounces. Exact lamp shadows changed nothing
-  here (92.3 % -> 93.5 %, within the 6.7 % reference noise). clipgi low, with 20 cm voxels, gets more through
-  the gap and reads 72.0 %.
+- **Veach, Ajar**: medium beats both baselines, but only just (93 % against 94 % and 100 %), so noise may
+  flip it. The room is lit only by light that got through the gap of the ajar door, and clipgi gets little of
+  it into the room (E / E_ref 0.16). The door stands 7 m from the camera, beyond the finest voxel cascade: in
+  30 cm voxels the door and its frame close the gap (docs/interiors-log.md). Exact hits
+  (`trace="triangles"`) open it for the probe rays: 83 %. At low the finest cascade (20 cm voxels, 19 m
+  wide) reaches the door, gets more through and reads 72 %.
 - **Sauerbraten zdm2**: here the constant ambient wins. The map is one grey surface of albedo 0.8 (the file
   has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect light nearly
-  uniform, so pi x mean sky radiance is a good guess, while clipgi is far too dark (E / E_ref) and still
-  converging at frame 32 (see the plot): the extra bounces build up only through the feedback of
-  camera-visible pixels (7.5 % blend per frame), everything out of view keeps its two teleport bounces.
+  uniform, so pi x mean sky radiance is a good guess, while clipgi is too dark (E / E_ref 0.50) and still
+  converging at frame 32 (see the plot): every probe trace adds one bounce (the bounce at hits), about 600
+  probes a frame. Two more teleport passes (`teleport_bounce_passes=2`) read 45.9 % at twice the first frame.
 
 Leak: the closed thin-wall room (10 cm walls, full sun; the GI acceptance test's points and definition) stays
 dark at medium (25 cm voxels) as the acceptance asks (<= 1 %); at low (50 cm voxels, five times the wall
-thickness) it does not -- an open GI-core issue at that preset, listed as measured.
+thickness) it does not: points inside the floor's 50 cm voxel start their visibility walk under the ground or
+outside the wall (docs/interiors-log.md has the fix, not merged yet), listed as measured.
 
 Tungsten comparison (Veach, Ajar and the breakfast room; Bitterli's renders at 1280x720, box-downsampled to
 the table's size, same camera): Tungsten renders the full materials and clipgi and Mitsuba here do not. In
