@@ -71,6 +71,11 @@ class GIConfig:
     # further bounces come only through the g-buffer feedback of pixels the camera sees. Costs 2 B a voxel
     # (clipgi.voxels.volume: RGB565 albedo, 6.3 MB at medium).
     bounce_at_hit: bool = True
+    # the bounce is added to every n-th probe ray of a probe's set (n x its value: the same mean): the irradiance
+    # reads at hits are the bounce's whole cost. `clipgi compare`, medium, 1 -> 4: zdm2 56.8 -> 55.6 %, living
+    # room 22.6 -> 22.4, Cornell 9.9 -> 9.6, breakfast 85.1 -> 84.8 (the probes' moving average takes the extra
+    # noise); ms / frame zdm2 479 -> 352, living room 347 -> 232, Cornell 199 -> 159
+    bounce_ray_stride: int = 4
     # what probe rays hit (seed: "Using HW RT caps to improve quality"): "voxels" -- the DDA through the voxel
     # clipmap (clipgi.trace.voxel_march); "triangles" -- the scene's real triangles through Embree
     # (clipgi.probes.hits: exact hit points and normals, narrow gaps stay open), lit from the voxel under the hit
@@ -169,7 +174,8 @@ class GIConfig:
                              "direct light and albedo)")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
-        for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size"):
+        for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size",
+                     "bounce_ray_stride"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 

@@ -48,6 +48,7 @@ from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, 
 WEIGHT_BOOST = 1.51 / 255.0  # notes: new weight = clamp(1 + 1.51/255 - d, 3.2/255, 1)
 WEIGHT_FLOOR = 3.2 / 255.0
 STATUS_BLENDED, STATUS_TAKEN, STATUS_BURIED = 0, 1, 2  # per-probe outcome reported by trace_probes
+BOUNCE_STRIDE_MIN_RAYS = 256  # ray sets smaller than this add the bounce on every ray (bounce_weights)
 
 
 @jit
@@ -74,6 +75,25 @@ def blend_probe(face_row, traced_row, tag, blend_min, blend_extra, brightness_fl
     if stored == WEIGHT_BURIED:
         stored = WEIGHT_BURIED - 1
     return stored
+
+
+def bounce_weights(fweights, stride: int) -> np.ndarray:
+    """The face weights of the rays that carry the bounce (config.bounce_ray_stride): every stride-th ray, its
+    W[r, f] scaled per face by sum_r W[r, f] / sum_(bounce rays) W[r, f], so the bounce's estimate of each face
+    has the same quadrature weight as the direct light's; -1 rows: rays without the bounce. Sets of fewer than
+    BOUNCE_STRIDE_MIN_RAYS rays carry it on every ray: every probe traces the same directions, so the few rays of
+    a small set that would carry it bias every probe alike (the open ground's E(down) read 6 % low with 16-ray
+    teleport passes at stride 4)."""
+    s = int(stride)
+    if s < 1:
+        raise ValueError(f"bounce_ray_stride must be >= 1, got {stride}")
+    if len(fweights) < BOUNCE_STRIDE_MIN_RAYS:
+        s = 1
+    carry = np.arange(len(fweights)) % s == 0
+    part = fweights[carry].sum(axis=0)
+    out = np.full_like(fweights, -1.0)
+    out[carry] = fweights[carry] * (fweights.sum(axis=0) / np.maximum(part, 1e-300))
+    return np.ascontiguousarray(out)
 
 
 @jit
@@ -113,8 +133,8 @@ def accumulate_ray(traced, i, r, fweights, lr, lg, lb):
 def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
                         occupied, v_origins, v_cell_sizes, v_res, sky, t_max, cutoff, hop_cells, nudge_alpha8,
                         nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, albedo, with_bounce,
-                        sky_cube, normal_bias, nudge, cache_keys, cache_values, traced, origins_out, codes,
-                        status):
+                        sky_cube, normal_bias, bweights, nudge, cache_keys, cache_values, traced, origins_out,
+                        codes, status):
     """Trace every probe through the voxels (nothing is blended here: the bounce reads the faces of the
     irradiance volume as they were before the batch; blend_probes_kernel stores the results)."""
     n_rays = dirs.shape[0]
@@ -134,12 +154,12 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                 lr, lg, lb, _t, t_hit, _a, ar, ag, ab, t_face, face = march_ray_bounce(
                     ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, v_origins, v_cell_sizes, v_res,
                     sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start, hop_cells, albedo, with_bounce)
-                if with_bounce and face >= 0:
+                if with_bounce and face >= 0 and bweights[r, 0] >= 0.0:
                     br, bg, bb = bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, faces,
                                                  weight, nudge, p_origins, p_cell_sizes, p_res, sky_cube,
                                                  normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
                                                  nudge_dirs, cache_keys, cache_values, tid)
-                    lr, lg, lb = lr + br, lg + bg, lb + bb
+                    accumulate_ray(traced, i, r, bweights, br, bg, bb)
                 if t_hit <= near:
                     blocked += 1
                 accumulate_ray(traced, i, r, fweights, lr, lg, lb)
@@ -265,7 +285,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                                 occupied, v_origins, v_cell_sizes, v_res, sky_along, float(cfg.max_distance),
                                 float(cfg.transmittance_cutoff), float(cfg.probe_ray_hop_cells), *origin_args,
                                 float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels), albedo, with_bounce,
-                                sky_cube, float(cfg.normal_bias_cells), volume.nudge,
+                                sky_cube, float(cfg.normal_bias_cells), bounce_weights(fw, cfg.bounce_ray_stride),
+                                volume.nudge,
                                 *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status)
         else:
             if not with_bounce:
