@@ -72,9 +72,10 @@ class GIConfig:
     # (clipgi.voxels.volume: RGB565 albedo, 6.3 MB at medium).
     bounce_at_hit: bool = True
     # the bounce is added to every n-th probe ray of a probe's set (n x its value: the same mean): the irradiance
-    # reads at hits are the bounce's whole cost. `clipgi compare`, medium, 1 -> 4: zdm2 56.8 -> 55.6 %, living
-    # room 22.6 -> 22.4, Cornell 9.9 -> 9.6, breakfast 85.1 -> 84.8 (the probes' moving average takes the extra
-    # noise); ms / frame zdm2 479 -> 352, living room 347 -> 232, Cornell 199 -> 159
+    # reads at hits are the bounce's whole cost (sets under 256 rays, the teleport's, carry it on every ray:
+    # clipgi.probes.update.bounce_weights). `clipgi compare`, medium, 1 -> 4: zdm2 56.8 -> 56.7 %, living room
+    # 22.6 -> 22.6, Cornell 9.9 -> 9.8, breakfast 85.1 -> 84.9 (the probes' moving average takes the extra noise);
+    # ms / frame zdm2 479 -> 379, living room 347 -> 262, Cornell 199 -> 159
     bounce_ray_stride: int = 4
     # what probe rays hit (seed: "Using HW RT caps to improve quality"): "voxels" -- the DDA through the voxel
     # clipmap (clipgi.trace.voxel_march); "triangles" -- the scene's real triangles through Embree
