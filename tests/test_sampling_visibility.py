@@ -12,6 +12,7 @@ import clipgi
 from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
 from clipgi.probes.sampling import (
+    INDOOR_REGION_PUSH_CELLS,
     SOLID_ALPHA8,
     VISIBILITY_BIAS_VOXELS,
     VISIBILITY_END_VOXELS,
@@ -63,7 +64,19 @@ def nudged_position(q, code, c, vox, nudge_min):
     return q + NUDGE_DIRECTIONS[j] * (nudge_min + k * NUDGE_STEP_VOXELS) * h[vc]
 
 
-def sample_cascade(p, n, c, irr, vox, start, visibility="voxels"):
+def containing_volume(q, indoor):
+    """The first indoor volume (planes, spans, boxes) holding q, -1 for none."""
+    if indoor is None:
+        return -1
+    planes, spans, boxes = indoor
+    for v, (s0, cnt) in enumerate(spans):
+        if np.all(boxes[v, :3] <= q) and np.all(q <= boxes[v, 3:]) and np.all(
+                planes[s0:s0 + cnt, :3] @ q <= planes[s0:s0 + cnt, 3]):
+            return v
+    return -1
+
+
+def sample_cascade(p, n, c, irr, vox, start, visibility="voxels", indoor=None, region=-1):
     faces = decode_rgb9e5_array(irr.faces).astype(float)
     o, h, r = irr.clipmap.kernel_args()
     g = np.clip((p + n * CFG.normal_bias_cells * h[c]) / h[c] - o[c] - 0.5, 0, r - 1.0)
@@ -76,9 +89,11 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels"):
         s = tuple(np.mod(o[c] + i0 + d, r))
         if w <= 0 or irr.weight[c][s] in (0, WEIGHT_BURIED):
             continue
-        wsum += w
         q = (o[c] + i0 + np.array(d) + 0.5) * h[c]
         q = nudged_position(q, irr.nudge[c][s], c, vox, CFG.probe_nudge_min_voxels)
+        if containing_volume(q, indoor) != region:
+            continue
+        wsum += w
         dist = np.linalg.norm(q - start)
         vis = 1.0
         vc = finest(start, *vox.kernel_args()[2:])
@@ -93,11 +108,23 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels"):
     return (acc / wvis if wvis > 0 else acc), wsum
 
 
-def sample_irradiance(p, n, irr, vox, sky_cube, visibility="voxels"):
+def sample_irradiance(p, n, irr, vox, sky_cube, visibility="voxels", indoor=None):
     o, h, r = irr.clipmap.kernel_args()
     start = visibility_start(p, n, vox) if visibility == "voxels" else p
-    return blend_cascades(p, n, lambda c: sample_cascade(p, n, c, irr, vox, start, visibility), o, h, r, sky_cube,
-                          CFG.border_fade_cells_xz, CFG.border_fade_cells_y)
+    region = containing_volume(p + n * INDOOR_REGION_PUSH_CELLS * h[0], indoor)  # a hair in front of the surface
+
+    def sample_c(c):
+        return sample_cascade(p, n, c, irr, vox, start, visibility, indoor, region)
+
+    if region < 0:
+        return blend_cascades(p, n, sample_c, o, h, r, sky_cube, CFG.border_fade_cells_xz, CFG.border_fade_cells_y)
+    # indoors: no open sky; the cascades with probes of the room share the whole weight (the sky's share, found
+    # by blending a unit sky, is what they left)
+    probes = blend_cascades(p, n, sample_c, o, h, r, np.zeros_like(sky_cube), CFG.border_fade_cells_xz,
+                            CFG.border_fade_cells_y)
+    left = blend_cascades(p, np.array([1.0, 0, 0]), lambda c: (np.zeros(3), sample_c(c)[1]), o, h, r,
+                          np.ones_like(sky_cube), CFG.border_fade_cells_xz, CFG.border_fade_cells_y)[0]
+    return probes / (1.0 - left) if left < 1.0 else np.zeros(3)
 
 
 def world_with_wall(seed=0):
@@ -140,6 +167,70 @@ def test_visibility_sampler_matches_numpy_reference(seed, visibility):
     close = np.isclose(got, want, rtol=2e-5, atol=2e-5).all(axis=1)
     assert close.mean() >= 0.98
     np.testing.assert_allclose(got, want, rtol=5e-3, atol=2e-5)
+
+
+def indoor_rooms(rng):
+    """Two indoor volumes: a box across the wall, and a rotated box (an oriented volume, its planes tilted)."""
+    s = clipgi.Scene()
+    s.add_indoor_volume(rng.uniform(-2.0, -0.5, 3), rng.uniform(0.3, 2.0, 3))
+    s.add_indoor_volume(center=rng.uniform(-1.5, 1.5, 3), half_extents=rng.uniform(0.3, 1.2, 3),
+                        rotation=np.linalg.qr(rng.normal(size=(3, 3)))[0])
+    return (*s.indoor_planes(), s.indoor_boxes())
+
+
+@pytest.mark.parametrize("visibility", ["voxels", "plane", None])
+@pytest.mark.parametrize("seed", range(2))
+def test_indoor_sampler_matches_numpy_reference(seed, visibility):
+    """Random points in, out of and on the borders of two indoor volumes: the kernel matches the reference,
+    which keeps only probes of the point's region and gives an indoor point no open sky."""
+    irr, vox, rng = world_with_wall(seed + 10)
+    indoor = indoor_rooms(rng)
+    lo, hi = irr.clipmap.bounds(1)
+    pts = rng.uniform(lo - 0.5, hi + 0.5, (150, 3))
+    pts[:40] = rng.uniform(indoor[2][0, :3], indoor[2][0, 3:], (40, 3))  # inside the first room
+    pts[40:50] = indoor[2][0, :3] + rng.choice([0, 1], (10, 3)) * (indoor[2][0, 3:] - indoor[2][0, :3])  # corners
+    nrm = rng.normal(size=(150, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    _, cube = sky_arrays(clipgi.UniformSky((0.3, 0.2, 0.1)))
+    voxels = None if visibility is None else vox
+    got = irradiance_at(irr, pts, nrm, cube, voxels, visibility=visibility or "voxels", indoor=indoor)
+    if visibility is None:  # plain trilinear: the reference with every probe visible
+        vox_open = VoxelVolume(CFG)
+        vox_open.clipmap.recenter((0.1, 0.3, -0.2))
+        irr.nudge[:] = 0
+        want = np.array([sample_irradiance(p, n, irr, vox_open, cube, "voxels", indoor) for p, n in zip(pts, nrm)])
+    else:
+        want = np.array([sample_irradiance(p, n, irr, vox, cube, visibility, indoor) for p, n in zip(pts, nrm)])
+    close = np.isclose(got, want, rtol=2e-5, atol=2e-5).all(axis=1)
+    assert close.mean() >= 0.98
+    np.testing.assert_allclose(got, want, rtol=5e-3, atol=2e-5)
+
+
+def test_indoor_volume_keeps_outside_probes_out_and_inside_probes_in():
+    """Bright probes outside a room, dark inside (no wall in the voxels at all): with the room declared indoors
+    a point inside reads the dark probes only and a point outside the bright ones only; undeclared, both blend."""
+    irr, _, _ = world_with_wall()
+    o, h, r = irr.clipmap.kernel_args()
+    irr.nudge[:] = 0
+    irr.weight[:] = 3
+    room_lo, room_hi = np.array([-1.0, -0.5, -1.0]), np.array([1.0, 1.0, 1.0])
+    for c in range(2):
+        for w in np.ndindex(*r):
+            centre = (o[c] + np.mod(np.array(w) - o[c], r) + 0.5) * h[c]
+            inside = np.all(room_lo <= centre) and np.all(centre <= room_hi)
+            irr.faces[c][w] = encode_rgb9e5_array(np.full(3, 0.5 if inside else 10.0))
+    s = clipgi.Scene()
+    s.add_indoor_volume(room_lo, room_hi)
+    indoor = (*s.indoor_planes(), s.indoor_boxes())
+    pts = np.array([[0.85, 0.2, 0.1], [1.1, 0.2, 0.1], [0.1, 0.85, -0.9]])  # in, just out, in a corner
+    nrm = np.array([[1.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0]])  # (the region is decided 10 cm along n)
+    cube = np.full((6, 3), 10.0)  # the open sky as bright as outside (the coarse cascade's thin y fades to it)
+    e_in = irradiance_at(irr, pts, nrm, cube, indoor=indoor)
+    e_plain = irradiance_at(irr, pts, nrm, cube)
+    print("indoor filter: declared", e_in[:, 0], "undeclared", e_plain[:, 0])
+    np.testing.assert_allclose(e_in[[0, 2], 0], 0.5, rtol=1e-2)
+    np.testing.assert_allclose(e_in[1, 0], 10.0, rtol=1e-2)
+    assert 0.6 < e_plain[0, 0] < 9.9 and 0.6 < e_plain[1, 0] < 9.9  # both sides blend without the volume
 
 
 def test_probes_behind_a_wall_have_no_say():

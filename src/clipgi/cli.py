@@ -99,16 +99,18 @@ def _apply_sun(scene, args):
     scene.sun = clipgi.Sun.from_angles(el, az, irr)
 
 
-def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: int = 0):
+def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: int = 0,
+                 return_gbuffer: bool = False):
     """Linear radiance (H, W, 3) of ``scene`` from ``camera``: direct light with the constant ambient, or
-    with clipgi's GI converged for ``frames`` frames."""
+    with clipgi's GI converged for ``frames`` frames. ``return_gbuffer``: (image, the g-buffer it shaded)."""
     from clipgi.progress import progress
 
     if not gi:
         from clipgi.render import Renderer
 
         with progress("Rendering"):
-            return Renderer().render(scene, camera)
+            image, gb = Renderer().render(scene, camera, return_gbuffer=True)
+        return (image, gb) if return_gbuffer else image
     from clipgi import GI
 
     engine = GI(scene, quality=quality, seed=seed, **scale_to_scene(scene, quality))
@@ -116,7 +118,8 @@ def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: in
         for _ in range(frames):
             engine.update(camera)
             advance()
-    return engine.render(camera)
+    image = engine.render(camera)
+    return (image, engine.renderer.last_gbuffer) if return_gbuffer else image
 
 
 def _has_lights(scene) -> tuple[bool, bool]:
@@ -167,9 +170,25 @@ def cmd_render(args) -> int:
     _default_lights(scene, args)
     _apply_sun(scene, args)
     camera = _camera_for(scene, args)
+    if args.debug is not None and not str(args.output).lower().endswith(".png"):
+        raise ValueError(f"--debug {args.debug} draws over the tone-mapped image: write a .png, not {args.output}")
     t0 = time.perf_counter()
-    image = render_image(scene, camera, gi=args.gi, frames=args.frames, quality=args.quality)
-    write_image(args.output, image, exposure=args.exposure)
+    image, gb = render_image(scene, camera, gi=args.gi, frames=args.frames, quality=args.quality,
+                             return_gbuffer=True)
+    if args.debug is None:
+        write_image(args.output, image, exposure=args.exposure)
+    else:
+        from PIL import Image
+
+        from clipgi.render.debug import DEBUG_VIEWS, draw_volumes
+        from clipgi.render.tonemap import tonemap
+
+        kinds = DEBUG_VIEWS[args.debug]
+        counts = {k: len(scene.indoor_volumes if k == "indoor" else scene.window_volumes) for k in kinds}
+        if not any(counts.values()):
+            print(f"note: the scene has no {' or '.join(kinds)} volumes: --debug {args.debug} draws nothing")
+        rgb = draw_volumes(tonemap(image, args.exposure), camera, gb, scene, kinds)
+        Image.fromarray(rgb, "RGB").save(args.output)
     print(f"wrote {args.output} ({camera.width}x{camera.height}, {time.perf_counter() - t0:.1f} s)")
     return 0
 
@@ -243,6 +262,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--exposure", type=float, help="exposure in stops for PNG (default: automatic)")
     r.add_argument("--no-default-lights", action="store_true",
                    help="render a scene without lights as it is (black) instead of adding a sun and sky")
+    from clipgi.render.debug import DEBUG_VIEWS
+
+    r.add_argument("--debug", choices=sorted(DEBUG_VIEWS),
+                   help="draw a debug view over the image (.png): indoor / window volumes (tinted surfaces inside, "
+                        "edges), or both (volumes)")
     r.add_argument("-o", "--output", required=True)
     r.set_defaults(func=cmd_render)
 

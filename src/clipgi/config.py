@@ -99,6 +99,11 @@ class GIConfig:
     # error Cornell 12.0 -> 11.9 %, thin-wall 98.1 -> 98.1, village 6.1 -> 6.1, living room 31.3 -> 31.4, zdm2
     # 72.3 -> 72.3, Veach 72.1 -> 72.1, breakfast 127.0 -> 126.7, leak 756 -> 757 %.
     feedback_visibility: str = "voxels"
+    # gi.irradiance / gi.render: a surface point whose visibility walk along its normal ends in solid voxels (the
+    # joint of a floor and a wall thinner than a voxel) picks its side of the wall with rays against the real
+    # triangles (Embree; clipgi.probes.sampling.resolve_stuck_starts). False: it keeps the stuck start, where every
+    # probe is hidden and the outside's light shows along the joints of closed rooms
+    sampler_side_rays: bool = True
     alpha_transparent_cap: float = 0.992  # notes: transparent alpha capped; opaque stays opaque
     # --- lighting of new voxels
     fill_point_lights: int = 8  # "the most important lights in the area"

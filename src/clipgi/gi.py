@@ -494,8 +494,19 @@ class GI:
             unit = nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-30)
             radiance = radiance + (np.clip(alb, 0.0, None) / np.pi * self._area_direct(pos, unit)).astype(np.float32)
         windows = (*self.scene.window_planes(), self.scene.window_boxes()) if self.scene.window_volumes else None
-        feedback(self.voxels, pos, nrm, radiance, self.rng, albedo=alb, windows=windows)
+        feedback(self.voxels, pos, nrm, radiance, self.rng, albedo=alb, windows=windows, indoor=self._indoor())
         return n
+
+    def _side_rays(self, origins, directions, t_max):
+        """Triangle ray test for the sampler's stuck visibility starts (config.sampler_side_rays); the occluder is
+        built only when some point needs it."""
+        return self._triangle_occluder().occluded(origins, directions, t_max)
+
+    def _indoor(self):
+        """The scene's indoor volumes as kernel arrays (planes, spans, boxes), None without any."""
+        if not self.scene.indoor_volumes:
+            return None
+        return (*self.scene.indoor_planes(), self.scene.indoor_boxes())
 
     # -- queries --------------------------------------------------------------------------------------
     def irradiance(self, points, normals) -> np.ndarray:
@@ -503,7 +514,8 @@ class GI:
         bounced) and bounced light at world ``points`` on surfaces with ``normals`` -- excluding the direct
         sun and punctual lights, which the renderer adds. A point outside every cascade gets the open sky's
         contribution."""
-        e = irradiance_at(self.probes, points, normals, self._sky_cube, self.voxels)
+        e = irradiance_at(self.probes, points, normals, self._sky_cube, self.voxels, indoor=self._indoor(),
+                          occluded=self._side_rays if self.config.sampler_side_rays else None)
         if self.area_lights.count:
             n = np.asarray(normals, np.float64)
             n = n / np.linalg.norm(n, axis=1, keepdims=True)  # irradiance_at has validated them

@@ -25,6 +25,7 @@ from .probes.nudge import NUDGE_DIRECTIONS
 from .probes.sampling import sample_irradiance, visibility_mode, visibility_start
 from .trace.area_light import area_light_irradiance, receiver_shift
 from .voxels.lighting import LightingArgs, select_lights, surface_irradiance
+from .voxels.windows import NO_BOXES, NO_PLANES, NO_SPANS
 
 INV_PI = 1.0 / math.pi
 
@@ -56,7 +57,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
             ir, ig, ib = sample_irradiance(px, py, pz, nx, ny, nz, faces, weight, nudge, probe_origins,
                                            probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
                                            vis_mode, alpha, origins, cell_sizes, res, cutoff, nudge_min,
-                                           NUDGE_DIRECTIONS)
+                                           NUDGE_DIRECTIONS, NO_PLANES, NO_SPANS, NO_BOXES)
             er, eg, eb = er + ir, eg + ig, eb + ib
         if area_v.shape[0] > 0:
             lr, lg, lb = surface_area_light(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res, cutoff, area_v,

@@ -279,9 +279,11 @@ def compare_scene(spec: FidelityScene, *, frames: int | None = None, methods=MET
 
 
 def leak_test(methods=("no_gi", "single_bounce", "low", "medium"), frames: int = 3, renderer=None,
-              reference: bool = True, wall_thickness: float = 0.10, seed: int = 0, **overrides) -> LeakResult:
+              reference: bool = True, wall_thickness: float = 0.10, seed: int = 0, indoor_volume: bool = False,
+              **overrides) -> LeakResult:
     """The closed thin-wall room (10 cm walls, full sun): leak ratio (metrics.leak_ratio) per method, and for
     the Mitsuba reference when ``reference`` (exactly 0 for a closed room: no path gets in).
+    ``indoor_volume``: declare the room's interior box an indoor volume (scene.add_indoor_volume).
     ``overrides``: GIConfig fields for every GI method (e.g. smaller clipmaps in tests)."""
     from .. import GI
     from ..render import Renderer
@@ -291,6 +293,8 @@ def leak_test(methods=("no_gi", "single_bounce", "low", "medium"), frames: int =
     t0 = time.perf_counter()
     scene = thin_wall_room(wall_thickness=wall_thickness)
     m = scene.metadata
+    if indoor_volume:
+        scene.add_indoor_volume(m["interior_lo"], m["interior_hi"], name="indoor_room")
     ip, ep = np.asarray(m["interior_points"], float), np.asarray(m["exterior_points"], float)
     renderer = renderer or Renderer()
 

@@ -18,6 +18,14 @@ One implementation serves shading, g-buffer feedback, voxel lighting and ``GI.ir
    81 % of the sky's irradiance);
 3. near the cascade's border (``fade_xz`` / ``fade_y`` cells) blend with the next coarser cascade;
    outside every cascade use the open-sky irradiance ``sky_cube`` (clipgi.trace.sky).
+
+Indoor volumes (seed: "Interiors and outdoors": "convex for indoor volumes ... filtering where we sample in one
+set of irradiance maps"; scene.add_indoor_volume): the *region* of a point is the first indoor volume that holds
+it (for a surface point: the point INDOOR_REGION_PUSH_CELLS finest probe cells in front of it), or -1 (outdoors). A probe counts only when the region of where its rays start (its centre, or its nudged
+origin when visibility is on) equals the sample's region: a point inside never blends probes from outside, a
+point outside never blends probes from inside. A cascade with no probe of the sample's region hands its share on
+to the next coarser one; for an indoor point the cascades that had some share the whole weight (never the open
+sky), and one that finds none anywhere gets no probe light.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ from ..clipmap import finest_cascade, wrap
 from ..packing import decode_rgb9e5
 from ..trace.sky import sky_irradiance
 from ..trace.voxel_march import segment_transmittance
+from ..voxels.windows import NO_BOXES, NO_PLANES, NO_SPANS, NO_VOLUMES, containing_volume
 from ..validation import check_points_directions
 from .nudge import NUDGE_DIRECTIONS, nudged_position
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
@@ -44,6 +53,11 @@ VISIBILITY_BIAS_VOXELS = 0.05  # the visibility segment starts this far (in voxe
 VISIBILITY_END_VOXELS = 0.05
 VISIBILITY_ESCAPE_VOXELS = 3  # solid voxels a sample's visibility start may step through along its normal
 SOLID_ALPHA8 = 128  # a sample point in a voxel at least this opaque starts its visibility segments outside it
+# A surface point's indoor region is that of the point this far (in finest probe cells) in front of it along its
+# normal: a volume declared as a room's interior box has the walls' inner faces on its boundary, where a plain
+# point-in-box test flips with float noise (interior walls speckled with outdoor light); pushed, an inner face
+# is inside and the outer face of a wall thicker than the push is outside.
+INDOOR_REGION_PUSH_CELLS = 0.2
 # visibility modes of the sampler (``vis_mode``): plain trilinear; voxel segments; the tangent-plane test only
 VIS_NONE = 0
 VIS_VOXELS = 1
@@ -67,19 +81,21 @@ def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, r
     non-empty probes (0: nothing there)."""
     return sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, weight, origins, cell_sizes, res,
                                   normal_bias, VIS_NONE, 0.0, 0.0, 0.0, weight, origins, cell_sizes, res, 0.0, 0.0,
-                                  NUDGE_DIRECTIONS)
+                                  NUDGE_DIRECTIONS, NO_PLANES, NO_SPANS, NO_BOXES, -1)
 
 
 @jit
 def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes, res, normal_bias,
                            vis_mode, vx, vy, vz, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
-                           nudge_dirs):
+                           nudge_dirs, in_planes, in_spans, in_boxes, region):
     """As sample_cascade; with ``vis_mode`` VIS_VOXELS each probe's weight is scaled by the voxel
     transmittance from (vx, vy, vz) (the sample point just outside its voxel) to where the probe's rays start
     (its centre, or where it was nudged out of a wall: ``nudge`` codes, clipgi.probes.nudge), floored at
     VISIBILITY_FLOOR; with VIS_PLANE only a probe whose rays start behind the plane through (x, y, z) normal
-    to n is floored.
-    w_sum stays the plain trilinear weight of the non-empty probes (it says whether there is data)."""
+    to n is floored. With indoor volumes (in_planes, in_spans, in_boxes; clipgi.voxels.windows arrays) only the
+    probes whose rays start in the sample's ``region`` count (module docstring).
+    w_sum stays the plain trilinear weight of the non-empty probes of the region (it says whether there is
+    data)."""
     h = cell_sizes[c]
     gx = (x + nx * normal_bias * h) / h - origins[c, 0] - 0.5
     gy = (y + ny * normal_bias * h) / h - origins[c, 1] - 0.5
@@ -111,12 +127,18 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
         w8 = weight[c, sx, sy, sz]
         if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:  # nothing there / buried in a wall
             continue
-        wsum += w
-        if use_vis:  # probe centre: world cell (origin + i + d), at (cell + 0.5) * h; then its nudge
+        # where its rays start: the probe centre, world cell (origin + i + d) at (cell + 0.5) * h; then its nudge
+        ox = (origins[c, 0] + ix + dx + 0.5) * h
+        oy = (origins[c, 1] + iy + dy + 0.5) * h
+        oz = (origins[c, 2] + iz + dz + 0.5) * h
+        if use_vis:
             start = min(c, v_origins.shape[0] - 1)
-            ox, oy, oz = nudged_position((origins[c, 0] + ix + dx + 0.5) * h, (origins[c, 1] + iy + dy + 0.5) * h,
-                                         (origins[c, 2] + iz + dz + 0.5) * h, nudge[c, sx, sy, sz], start,
-                                         v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
+            ox, oy, oz = nudged_position(ox, oy, oz, nudge[c, sx, sy, sz], start, v_origins, v_cell_sizes, v_res,
+                                         nudge_min, nudge_dirs)
+        if in_spans.shape[0] > 0 and containing_volume(ox, oy, oz, in_planes, in_spans, in_boxes) != region:
+            continue  # indoors vs outdoors: another region's probe never blends in
+        wsum += w
+        if use_vis:
             vis = 1.0
             if vis_mode == VIS_PLANE:  # hidden when its rays start behind the sample's tangent plane
                 if (ox - x) * nx + (oy - y) * ny + (oz - z) * nz < 0.0:
@@ -162,15 +184,23 @@ def visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res)
     VISIBILITY_ESCAPE_VOXELS voxels: a tilted face voxelizes into a staircase, and stopping in the next step
     would hide every probe from every other column of pixels), plus VISIBILITY_BIAS_VOXELS -- a surface
     point lies in or on the voxels that hold its own surface, which must not hide every probe."""
+    px, py, pz, _ = visibility_walk(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res)
+    return px, py, pz
+
+
+@jit
+def visibility_walk(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res):
+    """visibility_start, and whether the walk ended still in a solid voxel (``stuck``: a point at the joint of
+    two walls thinner than a voxel, whose walk along n runs up inside the other wall; see resolve_stuck_starts)."""
     vc = finest_cascade(x, y, z, v_origins, v_cell_sizes, v_res, 0.0)
     if vc < 0:
-        return x, y, z
+        return x, y, z, False
     h = v_cell_sizes[vc]
     px, py, pz = x, y, z
     for _ in range(VISIBILITY_ESCAPE_VOXELS):
         wx, wy, wz = math.floor(px / h), math.floor(py / h), math.floor(pz / h)
         if alpha[vc, wrap(wx, v_res[0]), wrap(wy, v_res[1]), wrap(wz, v_res[2])] < SOLID_ALPHA8:
-            return px, py, pz
+            return px, py, pz, False
         t = 1e30  # slab exit distance along n from the voxel [w h, (w + 1) h)
         if nx > 1e-9:
             t = min(t, ((wx + 1) * h - px) / nx)
@@ -185,23 +215,79 @@ def visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res)
         elif nz < -1e-9:
             t = min(t, (wz * h - pz) / nz)
         if t > 1e29:
-            return px, py, pz
+            return px, py, pz, True
         t += VISIBILITY_BIAS_VOXELS * h
         px, py, pz = px + nx * t, py + ny * t, pz + nz * t
-    return px, py, pz
+    wx, wy, wz = math.floor(px / h), math.floor(py / h), math.floor(pz / h)
+    stuck = alpha[vc, wrap(wx, v_res[0]), wrap(wy, v_res[1]), wrap(wz, v_res[2])] >= SOLID_ALPHA8
+    return px, py, pz, stuck
+
+
+@pjit
+def visibility_walks_kernel(points, normals, alpha, v_origins, v_cell_sizes, v_res, starts, stuck):
+    """starts[i], stuck[i] = visibility_walk of point i (unit normals)."""
+    for i in prange(points.shape[0]):
+        sx, sy, sz, st = visibility_walk(points[i, 0], points[i, 1], points[i, 2], normals[i, 0], normals[i, 1],
+                                         normals[i, 2], alpha, v_origins, v_cell_sizes, v_res)
+        starts[i, 0], starts[i, 1], starts[i, 2] = sx, sy, sz
+        stuck[i] = st
+
+
+@pjit
+def free_neighbour_kernel(points, alpha, v_origins, v_cell_sizes, v_res, cand, dist):
+    """For each point, the nearest point VISIBILITY_BIAS_VOXELS inside each free voxel (alpha < SOLID_ALPHA8)
+    among the 26 neighbours of its voxel: cand (N, 26, 3), dist (N, 26) (inf: solid or outside the cascade)."""
+    for i in prange(points.shape[0]):
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        for k in range(26):
+            dist[i, k] = math.inf
+        vc = finest_cascade(x, y, z, v_origins, v_cell_sizes, v_res, 0.0)
+        if vc < 0:
+            continue
+        h = v_cell_sizes[vc]
+        b = VISIBILITY_BIAS_VOXELS * h
+        w0x, w0y, w0z = math.floor(x / h), math.floor(y / h), math.floor(z / h)
+        k = 0
+        for m in range(27):
+            if m == 13:
+                continue
+            cx, cy, cz = w0x + m % 3 - 1, w0y + (m // 3) % 3 - 1, w0z + m // 9 - 1
+            inside = (0 <= cx - v_origins[vc, 0] < v_res[0] and 0 <= cy - v_origins[vc, 1] < v_res[1]
+                      and 0 <= cz - v_origins[vc, 2] < v_res[2])
+            if inside and alpha[vc, wrap(cx, v_res[0]), wrap(cy, v_res[1]), wrap(cz, v_res[2])] < SOLID_ALPHA8:
+                qx = min(max(x, cx * h + b), (cx + 1) * h - b)
+                qy = min(max(y, cy * h + b), (cy + 1) * h - b)
+                qz = min(max(z, cz * h + b), (cz + 1) * h - b)
+                cand[i, k, 0], cand[i, k, 1], cand[i, k, 2] = qx, qy, qz
+                dist[i, k] = math.sqrt((qx - x) ** 2 + (qy - y) ** 2 + (qz - z) ** 2)
+            k += 1
 
 
 @jit
 def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
                       normal_bias, fade_xz, fade_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff,
-                      nudge_min, nudge_dirs):
+                      nudge_min, nudge_dirs, in_planes, in_spans, in_boxes):
     """Irradiance (W/m^2, RGB) at world point (x, y, z) on a surface with unit normal n: finest cascade,
     blended toward coarser ones near borders, sky outside all cascades. ``vis_mode`` (VIS_NONE, VIS_VOXELS,
     VIS_PLANE): how the voxel scene (alpha, v_origins, v_cell_sizes, v_res) weights each probe by its
-    visibility (module docstring)."""
+    visibility; in_planes, in_spans, in_boxes: the indoor volumes (empty: none; module docstring)."""
     vx, vy, vz = x, y, z
     if vis_mode == VIS_VOXELS:
         vx, vy, vz = visibility_start(x, y, z, nx, ny, nz, alpha, v_origins, v_cell_sizes, v_res)
+    return sample_irradiance_from(x, y, z, nx, ny, nz, vx, vy, vz, faces, weight, nudge, origins, cell_sizes, res,
+                                  sky_cube, normal_bias, fade_xz, fade_y, vis_mode, alpha, v_origins, v_cell_sizes,
+                                  v_res, vis_cutoff, nudge_min, nudge_dirs, in_planes, in_spans, in_boxes)
+
+
+@jit
+def sample_irradiance_from(x, y, z, nx, ny, nz, vx, vy, vz, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
+                           normal_bias, fade_xz, fade_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff,
+                           nudge_min, nudge_dirs, in_planes, in_spans, in_boxes):
+    """sample_irradiance with the visibility segments' start (vx, vy, vz) given (VIS_VOXELS)."""
+    region = -1
+    if in_spans.shape[0] > 0:  # of the point a little in front of its surface (see INDOOR_REGION_PUSH_CELLS)
+        push = INDOOR_REGION_PUSH_CELLS * cell_sizes[0]
+        region = containing_volume(x + nx * push, y + ny * push, z + nz * push, in_planes, in_spans, in_boxes)
     r = g = b = 0.0
     remaining = 1.0  # weight still to distribute to coarser cascades / the sky
     for c in range(origins.shape[0]):
@@ -210,7 +296,8 @@ def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_s
             continue
         cr, cg, cb, ws = sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes,
                                                 res, normal_bias, vis_mode, vx, vy, vz, alpha, v_origins,
-                                                v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs)
+                                                v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs, in_planes,
+                                                in_spans, in_boxes, region)
         if ws <= 0.0:
             continue
         take = remaining * (1.0 if f >= FADE_DONE else f)
@@ -220,24 +307,64 @@ def sample_irradiance(x, y, z, nx, ny, nz, faces, weight, nudge, origins, cell_s
         remaining -= take
         if remaining <= 1e-6:
             return r, g, b
+    if region >= 0:  # indoors: the cascades that had probes of the room share the whole weight, never the sky
+        got = 1.0 - remaining
+        return (r / got, g / got, b / got) if got > 0.0 else (0.0, 0.0, 0.0)
     sr, sg, sb = sky_irradiance(nx, ny, nz, sky_cube)
     return r + remaining * sr, g + remaining * sg, b + remaining * sb
 
 
 @pjit
-def sample_irradiance_many(points, normals, faces, weight, nudge, origins, cell_sizes, res, sky_cube, normal_bias,
-                           fade_xz, fade_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
-                           nudge_dirs, out):
+def sample_irradiance_many(points, normals, starts, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
+                           normal_bias, fade_xz, fade_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff,
+                           nudge_min, nudge_dirs, in_planes, in_spans, in_boxes, out):
+    """out[i] = irradiance of point i (unit normals); with VIS_VOXELS its visibility segments start at
+    starts[i] (visibility_walks_kernel, resolve_stuck_starts)."""
     for j in prange(points.shape[0]):
         i = balanced_index(j, points.shape[0])  # points in image order cost unevenly along the image
-        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
-        ln = math.sqrt(nx * nx + ny * ny + nz * nz)
-        if ln > 0.0:
-            nx, ny, nz = nx / ln, ny / ln, nz / ln
-        r, g, b = sample_irradiance(points[i, 0], points[i, 1], points[i, 2], nx, ny, nz, faces, weight, nudge,
-                                    origins, cell_sizes, res, sky_cube, normal_bias, fade_xz, fade_y, vis_mode,
-                                    alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs)
+        r, g, b = sample_irradiance_from(points[i, 0], points[i, 1], points[i, 2], normals[i, 0], normals[i, 1],
+                                         normals[i, 2], starts[i, 0], starts[i, 1], starts[i, 2], faces, weight,
+                                         nudge, origins, cell_sizes, res, sky_cube, normal_bias, fade_xz, fade_y,
+                                         vis_mode, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
+                                         nudge_dirs, in_planes, in_spans, in_boxes)
         out[i, 0], out[i, 1], out[i, 2] = r, g, b
+
+
+SIDE_RAY_OFFSET = 1e-4  # m: resolve_stuck_starts' rays leave the point this far along n (off its own surface)
+
+
+def resolve_stuck_starts(points, normals, starts, stuck, voxels, occluded) -> int:
+    """Where a point's walk along its normal ends in solid voxels (the joint of a floor and a wall thinner than a
+    voxel: the walk runs up inside the wall), every probe would be hidden and the sampler's floor would blend
+    them all -- the light outside the room: bright lines along every joint of a closed room (2.4 W/m^2 against
+    0.47 on the rest of the thin-wall room's surfaces at medium, no direct light there). The voxels cannot tell
+    which of the free voxels around the point lies on its side of the wall; the real triangles can: the start
+    moves to the nearest free neighbour (free_neighbour_kernel) that a ray from the point reaches without
+    crossing a triangle (``occluded(origins, directions, t_max) -> (N,) bool``, e.g. TriangleOccluder.occluded).
+    Updates ``starts`` in place; returns how many points moved."""
+    idx = np.flatnonzero(stuck)
+    if not len(idx):
+        return 0
+    p = points[idx]
+    _, alpha, v_origins, v_cell_sizes, v_res = voxels.kernel_args()
+    cand = np.zeros((len(idx), 26, 3))
+    dist = np.zeros((len(idx), 26))
+    free_neighbour_kernel(p, alpha, v_origins, v_cell_sizes, v_res, cand, dist)
+    order = np.argsort(dist, axis=1)
+    dist = np.take_along_axis(dist, order, axis=1)
+    cand = np.take_along_axis(cand, order[..., None], axis=1)
+    o = p + SIDE_RAY_OFFSET * normals[idx]
+    todo = np.arange(len(idx))
+    moved = 0
+    for k in range(dist.shape[1]):  # nearest first: most points are settled by their first or second candidate
+        todo = todo[np.isfinite(dist[todo, k])]
+        if not len(todo):
+            break
+        free = ~occluded(o[todo], cand[todo, k] - o[todo], np.ones(len(todo)))
+        starts[idx[todo[free]]] = cand[todo[free], k]
+        moved += int(free.sum())
+        todo = todo[~free]
+    return moved
 
 
 def check_points_normals(points, normals) -> tuple[np.ndarray, np.ndarray]:
@@ -255,12 +382,19 @@ def visibility_mode(name: str) -> int:
     return VISIBILITY_MODES[name]
 
 
-def irradiance_at(volume, points, normals, sky_cube, voxels=None, visibility: str = "voxels") -> np.ndarray:
+def irradiance_at(volume, points, normals, sky_cube, voxels=None, visibility: str = "voxels",
+                  indoor=None, occluded=None) -> np.ndarray:
     """Public sampler: (N,3) points and normals -> (N,3) float32 irradiance from the volume. ``voxels``: the
     VoxelVolume for visibility-weighted filtering (None: plain trilinear); ``visibility`` with voxels: "voxels"
-    (transmittance segments) or "plane" (the tangent-plane test only, see the module docstring)."""
+    (transmittance segments) or "plane" (the tangent-plane test only, see the module docstring); ``indoor``:
+    the indoor volumes as (planes, spans, boxes) (scene.indoor_planes() + (scene.indoor_boxes(),)), None: none;
+    ``occluded``: a triangle ray test (origins, directions, t_max) -> (N,) bool that decides the visibility start
+    of points whose walk ends in solid voxels (resolve_stuck_starts), None: they keep it."""
     mode = visibility_mode(visibility)
     p, n = check_points_normals(points, normals)
+    ln = np.sqrt(np.einsum("ij,ij->i", n, n))
+    n = n / ln[:, None]
+    in_planes, in_spans, in_boxes = NO_VOLUMES if indoor is None else indoor
     cfg = volume.config
     faces, weight, origins, cell_sizes, res = volume.kernel_args()
     if voxels is None:
@@ -269,9 +403,16 @@ def irradiance_at(volume, points, normals, sky_cube, voxels=None, visibility: st
         vis_mode = mode
         _, alpha, v_origins, v_cell_sizes, v_res = voxels.kernel_args()
     out = np.zeros((len(p), 3), np.float64)
+    starts = p
+    if len(p) and vis_mode == VIS_VOXELS:
+        starts, stuck = np.empty_like(p), np.zeros(len(p), np.bool_)
+        visibility_walks_kernel(p, n, alpha, v_origins, v_cell_sizes, v_res, starts, stuck)
+        if occluded is not None:
+            resolve_stuck_starts(p, n, starts, stuck, voxels, occluded)
     if len(p):
-        sample_irradiance_many(p, n, faces, weight, volume.nudge, origins, cell_sizes, res,
+        sample_irradiance_many(p, n, starts, faces, weight, volume.nudge, origins, cell_sizes, res,
                                np.asarray(sky_cube, np.float64), cfg.normal_bias_cells, cfg.border_fade_cells_xz,
                                cfg.border_fade_cells_y, vis_mode, alpha, v_origins, v_cell_sizes, v_res,
-                               cfg.transmittance_cutoff, float(cfg.probe_nudge_min_voxels), NUDGE_DIRECTIONS, out)
+                               cfg.transmittance_cutoff, float(cfg.probe_nudge_min_voxels), NUDGE_DIRECTIONS,
+                               in_planes, in_spans, in_boxes, out)
     return out.astype(np.float32)

@@ -48,6 +48,7 @@ def thin_wall_room(
     sun_irradiance=SUN_IRRADIANCE,
     sky_radiance=SKY_RADIANCE,
     resolution=(640, 360),
+    offset=(0.0, 0.0, 0.0),
 ) -> Scene:
     """A closed room of ``wall_thickness`` walls, floor and ceiling on a 100 m ground, in sun and sky.
 
@@ -61,6 +62,8 @@ def thin_wall_room(
         sun stands in the north-north-east and shines through the north window onto the floor).
     sun_irradiance : W/m^2 facing the sun (RGB); sky_radiance : uniform sky radiance W/(m^2 sr) (RGB).
     resolution : (width, height) of the default camera, which stands inside the room.
+    offset : (x, y, z) metres the whole scene (ground, room, camera, metadata) is moved by: the same room at
+        other positions against the voxel and probe grids (the leak tests).
     """
     t = float(wall_thickness)
     if not (np.isfinite(t) and t >= MIN_WALL_THICKNESS):
@@ -81,13 +84,17 @@ def thin_wall_room(
     if not (-90.0 <= sun_elevation_deg <= 90.0):
         raise ValueError(f"sun_elevation_deg must be in [-90, 90], got {sun_elevation_deg}")
 
+    off = np.asarray(offset, np.float64).reshape(-1)
+    if off.size != 3 or not np.all(np.isfinite(off)):
+        raise ValueError(f"thin_wall_room offset must be 3 finite metres, got {offset!r}")
     scene = Scene("thin_wall_room")
     hw, hd = 0.5 * w, 0.5 * d
     y_floor, y_ceil = t, t + h  # interior floor and ceiling heights
     ids = {}
 
     def add(part, name, albedo):
-        ids[name] = scene.add_mesh(part.vertices, part.faces, albedo=albedo, normals=part.normals, name=name)
+        ids[name] = scene.add_mesh(np.asarray(part.vertices) + off, part.faces, albedo=albedo, normals=part.normals,
+                                   name=name)
 
     g = 0.5 * GROUND_SIZE
     add(shapes.box((-g, -GROUND_THICKNESS, -g), (g, 0.0, g)), "ground", GROUND_ALBEDO)
@@ -118,7 +125,8 @@ def thin_wall_room(
     eye = (-hw + 0.35 * min(w, 2.0), y_floor + min(1.6, 0.6 * h), -hd + 0.35 * min(d, 2.0))
     target = (0.3 * hw, y_floor + 0.35 * h, hd)
     rw, rh = (int(x) for x in resolution)
-    scene.camera = Camera(eye, target, fov_deg=70.0, width=rw, height=rh, near=0.02, far=500.0)
+    scene.camera = Camera(np.add(eye, off), np.add(target, off), fov_deg=70.0, width=rw, height=rh, near=0.02,
+                          far=500.0)
 
     interior_lo = np.array([-hw, y_floor, -hd])
     interior_hi = np.array([hw, y_ceil, hd])
@@ -142,13 +150,15 @@ def thin_wall_room(
             [outer_hi[0] + gap, 0.5, outer_hi[2] + gap],
         ]
     )
+    if window_box is not None:
+        window_box = (window_box[0] + off, window_box[1] + off)
     scene.metadata = {
-        "interior_lo": interior_lo,
-        "interior_hi": interior_hi,
-        "outer_lo": outer_lo,
-        "outer_hi": outer_hi,
-        "interior_points": interior_points,
-        "exterior_points": exterior_points,
+        "interior_lo": interior_lo + off,
+        "interior_hi": interior_hi + off,
+        "outer_lo": outer_lo + off,
+        "outer_hi": outer_hi + off,
+        "interior_points": interior_points + off,
+        "exterior_points": exterior_points + off,
         "window": window_box,
         "wall_thickness": t,
         "mesh_ids": ids,

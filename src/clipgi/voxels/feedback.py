@@ -31,6 +31,14 @@ A sample whose voxel's centre lies inside a window volume (scene.add_window_volu
 windows "won't be filled with voxels ever", by the feedback either (else a camera looking at a small window
 re-filled its emptied voxel within ~20 frames).
 
+Indoor volumes (scene.add_indoor_volume): a voxel whose cube overlaps an indoor volume's box belongs to that
+room's walls, and only samples from inside the room (the pixel, moved INDOOR_REGION_PUSH_VOXELS along its normal, in the
+volume) are blended into it. A 10 cm wall
+in a 25 cm voxel has one radiance for both faces; the fill lights such a sheet with its darker face, and without
+this rule a camera outside blends the sunlit outer face into it, which the room's probes then see (a 3 x 2.5 x 3 m
+room walked into from outside: leak 106 % at medium, 0 % with the rule; a voxel between two rooms takes
+samples from neither).
+
 Samples are applied by a serial kernel in input order, so several samples landing in one voxel blend one after
 the other (deterministic; 32k samples take a few milliseconds, no parallel race to resolve).
 """
@@ -43,7 +51,7 @@ import numpy as np
 
 from .._jit import jit
 from ..clipmap import finest_cascade, wrap
-from .windows import inside_any
+from .windows import NO_VOLUMES, containing_volume, inside_any
 from ..packing import (
     RGB9E5_EXP_BIAS,
     RGB9E5_MANTISSA_BITS,
@@ -60,6 +68,9 @@ MIN_LUMA = 1e-6
 # voxelize.BEHIND_SHIFT (1e-4) voxels against its normal; we look this far behind the pixel (a little more, for
 # the g-buffer's float error). Only when that voxel is empty is the pixel pushed feedback_push_cells deeper.
 SURFACE_HAIR_CELLS = 1e-3
+# which room a pixel belongs to is decided this far (voxels of its cascade) in front of it: a room's interior box
+# has the inner wall faces on its boundary (clipgi.probes.sampling.INDOOR_REGION_PUSH_CELLS)
+INDOOR_REGION_PUSH_VOXELS = 0.5
 CREATED_REACH_CELLS = 2.0  # a voxel the feedback created is marked dirty within this many voxels of its pixel
 
 
@@ -95,9 +106,23 @@ def _cell_in(x, y, z, c, origins, cell_sizes, res):
 
 
 @jit
+def foreign_room_voxel(wx, wy, wz, h, region, in_boxes):
+    """True when the cube of world voxel (wx, wy, wz) (size h) overlaps the box of an indoor volume other than
+    ``region`` (the sample's own volume, -1 outdoors): that room's wall, which only its own samples may light."""
+    for v in range(in_boxes.shape[0]):
+        if v == region:
+            continue
+        if (wx * h <= in_boxes[v, 3] and (wx + 1) * h >= in_boxes[v, 0] and wy * h <= in_boxes[v, 4]
+                and (wy + 1) * h >= in_boxes[v, 1] and wz * h <= in_boxes[v, 5] and (wz + 1) * h >= in_boxes[v, 2]):
+            return True
+    return False
+
+
+@jit
 def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fraction, push_cells, alpha_blend,
                     color_blend, color_extra, alpha_cap, vox_radiance, vox_alpha, origins, cell_sizes, res, out_cascade,
-                    created, albedo_in, vox_albedo, with_albedo, win_planes, win_spans, win_boxes):
+                    created, albedo_in, vox_albedo, with_albedo, win_planes, win_spans, win_boxes, in_planes, in_spans,
+                    in_boxes):
     n_casc = origins.shape[0]
     cap8 = min(int(alpha_cap * 255.0 + 0.5), OPAQUE - 1)
     for i in range(positions.shape[0]):
@@ -131,6 +156,11 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         if win_spans.shape[0] > 0:  # a window volume's voxels are never filled (clipgi.voxels.windows)
             h = cell_sizes[c]
             if inside_any((wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h, win_planes, win_spans, win_boxes):
+                continue
+        if in_spans.shape[0] > 0:  # an indoor volume's walls take samples from inside it only
+            push = INDOOR_REGION_PUSH_VOXELS * cell_sizes[c]  # the pixel's side of its surface
+            region = containing_volume(px + nx * push, py + ny * push, pz + nz * push, in_planes, in_spans, in_boxes)
+            if foreign_room_voxel(wx, wy, wz, cell_sizes[c], region, in_boxes):
                 continue
         out_cascade[i] = c
         qx, qy, qz = wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])
@@ -181,12 +211,21 @@ def _rows(name, a, n=None):
     return np.ascontiguousarray(x)
 
 
-def feedback(volume, positions, normals, radiance, rng, albedo=None, windows=None) -> np.ndarray:
+def _volume_set(arrays):
+    """(planes, spans, boxes) as the kernels' contiguous dtypes; None: no volumes."""
+    if arrays is None:
+        return NO_VOLUMES
+    return tuple(np.ascontiguousarray(a, t) for a, t in zip(arrays, (np.float64, np.int64, np.float64)))
+
+
+def feedback(volume, positions, normals, radiance, rng, albedo=None, windows=None, indoor=None) -> np.ndarray:
     """Blend relit g-buffer samples into the voxels (see the module docstring).
     positions, normals (unit), radiance: (N, 3); rng: numpy Generator (cascade choice); albedo: (N, 3) the
     samples' diffuse albedo (or one (3,) for all), required when the volume keeps albedo (config.bounce_at_hit), ignored otherwise;
     windows: the scene's window volumes as (planes, spans, boxes) (scene.window_planes(), scene.window_boxes()):
-    a sample whose voxel's centre lies inside one is dropped, so the feedback never fills a window either.
+    a sample whose voxel's centre lies inside one is dropped, so the feedback never fills a window either;
+    indoor: the indoor volumes the same way (scene.indoor_planes(), scene.indoor_boxes()): a voxel overlapping one
+    takes only samples from inside it (module docstring).
     Returns the cascade each sample went to, (N,) int32 (-1: outside every cascade)."""
     p = _rows("positions", positions)
     n = _rows("normals", normals, len(p))
@@ -207,8 +246,7 @@ def feedback(volume, positions, normals, radiance, rng, albedo=None, windows=Non
     if not isinstance(rng, np.random.Generator):
         raise ValueError("rng must be a numpy.random.Generator")  # noqa: TRY004
     cfg = volume.config
-    win = (np.zeros((0, 4)), np.zeros((0, 2), np.int64), np.zeros((0, 6))) if windows is None else \
-        tuple(np.ascontiguousarray(a, t) for a, t in zip(windows, (np.float64, np.int64, np.float64)))
+    win, ind = _volume_set(windows), _volume_set(indoor)
     draws = rng.random(len(p))
     dither = rng.random(len(p))
     out = np.full(len(p), -1, np.int32)
@@ -218,7 +256,7 @@ def feedback(volume, positions, normals, radiance, rng, albedo=None, windows=Non
         feedback_kernel(p, n, r, draws, dither, float(cfg.feedback_coarse_fraction), float(cfg.feedback_push_cells),
                         float(cfg.feedback_alpha_blend), float(cfg.feedback_color_blend),
                         float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap), rad, alpha, origins,
-                        cell_sizes, res, out, created, alb, volume.albedo, volume.has_albedo, *win)
+                        cell_sizes, res, out, created, alb, volume.albedo, volume.has_albedo, *win, *ind)
     new = np.flatnonzero(created)
     if len(new):  # the voxel lies within push_cells (< 1) voxels of the pixel: a 2-voxel box holds it
         reach = (CREATED_REACH_CELLS * cell_sizes[out[new]])[:, None]

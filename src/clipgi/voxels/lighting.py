@@ -54,6 +54,7 @@ from ..probes.sampling import VIS_VOXELS, sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
 from ..trace.area_light import area_light_irradiance, receiver_shift
 from ..trace.voxel_march import transmittance_ray
+from .windows import NO_BOXES, NO_PLANES, NO_SPANS
 
 NORMAL_GIVEN = 0  # the caller's normal (triangles / terrain)
 NORMAL_ONE_SIDED = 1  # alpha gradient
@@ -287,7 +288,8 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
             qx, qy, qz = px + nx * f, py + ny * f, pz + nz * f
         ir, ig, ib = sample_irradiance(qx, qy, qz, nx, ny, nz, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                        probe_res, sky_cube, normal_bias, fade_xz, fade_y, vis_mode, alpha, origins,
-                                       cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS)
+                                       cell_sizes, res, cutoff, nudge_min, NUDGE_DIRECTIONS, NO_PLANES,
+                                       NO_SPANS, NO_BOXES)
         er += ir
         eg += ig
         eb += ib

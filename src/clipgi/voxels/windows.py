@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from .._jit import jit, pjit, prange
+from ..scene.volumes import volume_arrays
 
 
 # -- inner kernels --------------------------------------------------------------------------------
@@ -42,6 +43,26 @@ def inside_any(px, py, pz, planes, spans, boxes):
         if inside_convex(px, py, pz, planes, spans[v, 0], spans[v, 1]):
             return True
     return False
+
+
+@jit
+def containing_volume(px, py, pz, planes, spans, boxes):
+    """Index of the first volume p lies inside (its box, then its planes), -1 when none (indoor volumes: the
+    sampler's region of a point, clipgi.probes.sampling)."""
+    for v in range(spans.shape[0]):
+        if not (boxes[v, 0] <= px <= boxes[v, 3] and boxes[v, 1] <= py <= boxes[v, 4]
+                and boxes[v, 2] <= pz <= boxes[v, 5]):
+            continue
+        if inside_convex(px, py, pz, planes, spans[v, 0], spans[v, 1]):
+            return v
+    return -1
+
+
+# (planes, spans, boxes) of no volumes, for kernels that take a set and have none (read-only, shared)
+NO_VOLUMES = volume_arrays(())
+NO_PLANES, NO_SPANS, NO_BOXES = NO_VOLUMES  # the same, one by one (jitted code reads them as globals)
+for _a in NO_VOLUMES:
+    _a.flags.writeable = False
 
 
 # -- parallel drivers -----------------------------------------------------------------------------
