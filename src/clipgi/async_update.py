@@ -35,6 +35,8 @@ import threading
 import time
 from dataclasses import dataclass
 
+from .changelog import ChangeLog
+
 
 @dataclass
 class Snapshot:
@@ -57,6 +59,9 @@ def _copy_volume(vol, names):
         setattr(out, n, getattr(vol, n).copy())
     if hasattr(out, "mark_dirty"):  # its own dirty record (the shallow copy shares the engine's list)
         out.mark_dirty()
+    for log in ("changes", "alpha_changes"):  # and its own GPU change logs, new ("everything")
+        if hasattr(out, log):
+            setattr(out, log, ChangeLog(getattr(vol, log).shape))
     return out
 
 

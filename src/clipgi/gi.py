@@ -356,6 +356,7 @@ class GI:
                 else:
                     w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_COPIED
                 self.probes.weight[c][idx] = w
+                self.probes.changes.mark_box(c, a, b)
 
     def _all_voxel_chunks(self) -> list:
         """Every voxel cascade cut into config.refill_chunks_per_cascade slabs along x, finest first."""
@@ -413,6 +414,7 @@ class GI:
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
+        self.probes.changes.mark_all()
         direct_only = self._lighting(indirect=False)
         surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
         first = int(self.config.rays_teleport_first)

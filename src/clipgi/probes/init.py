@@ -89,6 +89,7 @@ def copy_probes_from_coarser(volume, ids, sky_cube) -> None:
     cube = _check_sky_cube(sky_cube)
     faces, weight, origins, cell_sizes, res = volume.kernel_args()
     copy_from_coarser(ids, faces, weight, origins, cell_sizes, res, cube, _FACE_AXES)
+    volume.changes.mark_ids(ids)
 
 
 def init_new_probes(volume, slabs, voxels, sky_map, sky_cube, config=None, triangles=None) -> dict:
@@ -134,6 +135,7 @@ def reset_after_sky_change(volume) -> int:
     keep = (w == WEIGHT_EMPTY) | (w == WEIGHT_COPIED) | (w == WEIGHT_BURIED)
     n = int(np.count_nonzero(~keep))
     w[~keep] = WEIGHT_SKY_CHANGED
+    volume.changes.mark_all()  # every weight: rare (a sky change), one full upload
     return n
 
 

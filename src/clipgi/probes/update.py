@@ -304,7 +304,15 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                               NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), traced, status)
         blend_probes_kernel(ids, codes, traced, status, faces, weight, volume.nudge, float(cfg.probe_blend_min),
                             float(cfg.probe_blend_extra), float(cfg.probe_brightness_floor), fixed)
+        _log_changes(volume, ids)
     return {"traced": traced, "origins": origins_out, "status": status, "rays": len(ids) * n}
+
+
+def _log_changes(volume, ids) -> None:
+    """Tell the volume's GPU change log (clipgi.changelog) which probes were written, if it keeps one."""
+    log = getattr(volume, "changes", None)
+    if log is not None:
+        log.mark_ids(ids)
 
 
 def blend_weight_value(d: float) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..changelog import ChangeLog
 from ..clipmap import Clipmap
 from ..config import GIConfig
 
@@ -40,6 +41,8 @@ class IrradianceVolume:
         # distance of the nudge out of solid voxels). The sampler tests visibility to that point, so a probe in
         # a wall only serves the side it was nudged to.
         self.nudge = np.zeros((c, px, py, pz), np.uint8)
+        # which probes' faces / weight / nudge changed since the GPU mirror last looked (clipgi.changelog)
+        self.changes = ChangeLog(self.weight.shape)
 
     def kernel_args(self):
         """(faces, weight, origins, cell_sizes, resolution) -- what sampling / update kernels take."""

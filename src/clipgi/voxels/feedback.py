@@ -181,6 +181,22 @@ def _rows(name, a, n=None):
     return np.ascontiguousarray(x)
 
 
+def _log_alpha_writes(volume, p, n, cascades, push_cells) -> None:
+    """Tell the volume's GPU alpha change log (clipgi.changelog) which voxels the kernel may have written: for
+    each applied sample both candidates of feedback_kernel (the hair-behind voxel and the pushed one, computed
+    the same way), so the mirror re-reads their current alpha -- one extra cell per sample at most."""
+    log = getattr(volume, "alpha_changes", None)
+    ok = np.flatnonzero(cascades >= 0)
+    if log is None or not len(ok):
+        return
+    c = cascades[ok].astype(np.int64)
+    h = volume.clipmap.cell_sizes[c][:, None]
+    res = volume.clipmap.resolution
+    for shift in (SURFACE_HAIR_CELLS, push_cells):
+        w = np.floor((p[ok] - n[ok] * (shift * h)) / h).astype(np.int64) % res
+        log.mark_flat(np.ravel_multi_index((c, w[:, 0], w[:, 1], w[:, 2]), volume.alpha.shape))
+
+
 def feedback(volume, positions, normals, radiance, rng, albedo=None, windows=None) -> np.ndarray:
     """Blend relit g-buffer samples into the voxels (see the module docstring).
     positions, normals (unit), radiance: (N, 3); rng: numpy Generator (cascade choice); albedo: (N, 3) the
@@ -219,6 +235,7 @@ def feedback(volume, positions, normals, radiance, rng, albedo=None, windows=Non
                         float(cfg.feedback_alpha_blend), float(cfg.feedback_color_blend),
                         float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap), rad, alpha, origins,
                         cell_sizes, res, out, created, alb, volume.albedo, volume.has_albedo, *win)
+    _log_alpha_writes(volume, p, n, out, float(cfg.feedback_push_cells))
     new = np.flatnonzero(created)
     if len(new):  # the voxel lies within push_cells (< 1) voxels of the pixel: a 2-voxel box holds it
         reach = (CREATED_REACH_CELLS * cell_sizes[out[new]])[:, None]

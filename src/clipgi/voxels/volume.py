@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..changelog import ChangeLog
 from ..clipmap import Clipmap, Slab
 from ..config import GIConfig
 
@@ -55,6 +56,9 @@ class VoxelVolume:
         self.emissive_radiance = np.zeros((0, 3), np.float32)
         self._dirty: list[np.ndarray] = []  # (K, 6) world boxes (lo xyz, hi xyz) whose occupancy changed
         self._dirty_all = True  # everything may have changed (new volume, clear_all, too many boxes)
+        # which voxels' alpha values changed since the GPU mirror last looked (clipgi.changelog; the dirty boxes
+        # above record occupancy only, the feedback's alpha blends are not in them)
+        self.alpha_changes = ChangeLog(shape)
 
     @property
     def cascades(self) -> int:
@@ -130,12 +134,14 @@ class VoxelVolume:
             if self.has_albedo:
                 self.albedo[c][idx] = 0
         self.mark_dirty(*self.world_box(slab))
+        self.alpha_changes.mark_box(slab.cascade, slab.lo, slab.hi)
         if len(self.emissive_cells):
             self.emissive_cells, self.emissive_radiance = _drop_inside(
                 self.emissive_cells, self.emissive_radiance, slab)
 
     def clear_all(self) -> None:
         self.mark_dirty()
+        self.alpha_changes.mark_all()
         self.radiance[:] = 0
         self.alpha[:] = 0
         self.albedo[:] = 0
