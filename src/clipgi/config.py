@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, fields, replace
 PRESETS = ("low", "medium", "high")
 AREA_LIGHT_SHADOWS = ("triangles", "voxels")
 FEEDBACK_VISIBILITY = ("voxels", "plane")  # clipgi.probes.sampling.VISIBILITY_MODES
+FRAME_PIPELINES = ("numpy", "gpu")  # GIConfig.frame_pipeline
 TRACE_MODES = ("voxels", "triangles")  # what probe rays hit (GIConfig.trace)
 
 
@@ -140,6 +141,10 @@ class GIConfig:
     teleport_distance: float | None = None
     # --- g-buffer the GI renders for itself when none is handed in
     gbuffer_size: tuple[int, int] = (320, 180)
+    # --- how GI.render composes the displayed frame: "numpy" reads the float g-buffers back and samples the
+    # irradiance with numba (clipgi.render.shading); "gpu" samples it in the fragment shader from 3-D textures
+    # updated in place (clipgi.render.irradiance_textures, clipgi.render.compose) and reads back the image only
+    frame_pipeline: str = "numpy"
     # --- probe tracing details (engineer B; notes "Ray marching", "Choosing probes", "Convergence weights")
     probe_nudge_alpha: float = 0.5  # a probe centre in a voxel at least this opaque is nudged out (notes)
     probe_nudge_min_voxels: float = 0.25  # notes: "nudged out 0.25-1.25 voxels"
@@ -168,6 +173,8 @@ class GIConfig:
         if self.feedback_visibility not in FEEDBACK_VISIBILITY:
             raise ValueError(f"feedback_visibility must be one of {FEEDBACK_VISIBILITY}, "
                              f"got {self.feedback_visibility!r}")
+        if self.frame_pipeline not in FRAME_PIPELINES:
+            raise ValueError(f"frame_pipeline must be one of {FRAME_PIPELINES}, got {self.frame_pipeline!r}")
         if self.trace not in TRACE_MODES:
             raise ValueError(f"trace must be one of {TRACE_MODES}, got {self.trace!r}")
         if self.trace == "triangles" and not self.bounce_at_hit:

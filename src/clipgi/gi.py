@@ -512,12 +512,35 @@ class GI:
             e = (e + self._area_direct(np.asarray(points, np.float64), n)).astype(np.float32)
         return e
 
-    def render(self, camera: Camera) -> np.ndarray:
-        """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``."""
+    def render(self, camera: Camera, pipeline: str | None = None) -> np.ndarray:
+        """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``.
+        pipeline: "numpy" or "gpu" (None: config.frame_pipeline, which says what each does)."""
+        pipeline = self.config.frame_pipeline if pipeline is None else pipeline
+        if pipeline not in ("numpy", "gpu"):
+            raise ValueError(f"pipeline must be 'numpy' or 'gpu', got {pipeline!r}")
         t = time.perf_counter()
-        image = self.renderer.render(self.scene, camera, indirect=self.irradiance)
+        if pipeline == "gpu":
+            extra = None
+            if self.area_lights.count:  # the shader has no area lights: their direct light comes from the CPU
+                def extra(p, n):
+                    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+                    return self._area_direct(np.asarray(p, np.float64), n)
+            image = self.renderer.render_frame(self.scene, camera, gi=self.gpu_textures(), extra=extra)
+        else:
+            image = self.renderer.render(self.scene, camera, indirect=self.irradiance)
         self.stats.ms["lighting"] = (time.perf_counter() - t) * 1e3
         return image
+
+    def gpu_textures(self):
+        """The irradiance volume and voxel alpha as textures in the renderer's GL context
+        (clipgi.render.irradiance_textures), synced with the current GI state (in place: what changed)."""
+        from .render.irradiance_textures import IrradianceTextures
+
+        tex = getattr(self, "_gpu_tex", None)
+        if tex is None or tex.ctx is not self.renderer.ctx:
+            tex = self._gpu_tex = IrradianceTextures(self.renderer.ctx, self.config)
+        tex.sync(self.probes, self.voxels, self._sky_cube)
+        return tex
 
     def memory_bytes(self) -> int:
         """Bytes of GI state: voxel clipmaps + irradiance clipmaps + temporal buffers (selection state)."""

@@ -163,8 +163,9 @@ class LightingPass:
         self.light_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.light_key = key
 
-    def draw(self, gbuffer_pass, shadow_pass, cascades, sun, point_lights, spot_lights):
-        """Run the pass over the g-buffer targets; returns (direct (H,W,3), sun_visibility (H,W)), row 0 top."""
+    def draw(self, gbuffer_pass, shadow_pass, cascades, sun, point_lights, spot_lights, read: bool = True):
+        """Run the pass over the g-buffer targets; returns (direct (H,W,3), sun_visibility (H,W)), row 0 top.
+        ``read=False``: leave the result in ``self.target`` (RGBA32F: direct rgb, visibility) and return None."""
         size = gbuffer_pass.size
         self._ensure_target(size)
         lights = pack_lights(point_lights, spot_lights)
@@ -201,6 +202,8 @@ class LightingPass:
             prog["shadow_size"].value = float(shadow_pass.size)
         self.fbo.clear(0.0, 0.0, 0.0, 0.0)
         self.vao.render(moderngl.TRIANGLES, vertices=3)
+        if not read:
+            return None
         w, h = size
         out = np.frombuffer(self.fbo.read(components=4, dtype="f4"), np.float32).reshape(h, w, 4)[::-1]
         return np.ascontiguousarray(out[..., :3]), np.ascontiguousarray(out[..., 3])

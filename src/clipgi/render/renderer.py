@@ -15,6 +15,7 @@ import numpy as np
 from ..gbuffer import GBuffer
 from ..scene.camera import Camera
 from ..scene.scene import Scene
+from .compose import ComposePass
 from .context import create_context
 from .gpu_scene import GpuScene
 from .lighting import LightingPass
@@ -44,6 +45,7 @@ class Renderer:
         self._shadow = ShadowPass(self.ctx, size, count)
         self._gbuffer = GBufferPass(self.ctx)
         self._lighting = LightingPass(self.ctx)
+        self._compose = None  # ComposePass, made on first render_frame
         self._scenes: dict[int, GpuScene] = {}
         self.last_gbuffer: GBuffer | None = None
 
@@ -84,9 +86,8 @@ class Renderer:
         return Camera(camera.position, camera.target, camera.up, camera.fov_deg, camera.width, camera.height,
                       camera.near, far)
 
-    def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
-        """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included."""
-        self._check(scene, camera)
+    def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool):
+        """Shadows, g-buffer and direct light on the GPU; (direct, visibility) read back when ``read``."""
         g = self._gpu_scene(scene)
         batches = list(g.batches.values())
         bounds = scene.bounds
@@ -96,8 +97,13 @@ class Renderer:
         if sun is not None and batches:
             cascades = self._shadow.draw(batches, camera, bounds, sun.direction)
         self._gbuffer.draw(batches, camera, raster_cam.clip_from_world)
-        direct, vis = self._lighting.draw(self._gbuffer, self._shadow, cascades, sun,
-                                          list(scene.point_lights.values()), list(scene.spot_lights.values()))
+        return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
+                                   list(scene.spot_lights.values()), read=read)
+
+    def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
+        """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included."""
+        self._check(scene, camera)
+        direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True)
         gb = self._gbuffer.read(camera)
         gb.direct_irradiance = direct
         gb.sun_visibility = vis
@@ -129,13 +135,35 @@ class Renderer:
         image = shade(gb, e, scene.sky)
         return (image, gb) if return_gbuffer else image
 
+    def render_frame(self, scene: Scene, camera: Camera, gi=None, extra=None) -> np.ndarray:
+        """Linear radiance (H, W, 3) float32 composed on the GPU (clipgi.render.compose): the same picture as
+        ``render`` with ``indirect`` the irradiance sampler, but only the image is read back.
+
+        gi: a synced clipgi.render.irradiance_textures.IrradianceTextures (None: the ambient fallback);
+        extra: None, or a callable(points (N, 3), normals (N, 3)) -> (N, 3) irradiance added on surface pixels
+        for what the shader cannot compute (area lights): it reads the g-buffer back, as ``render`` does.
+        """
+        self._check(scene, camera)
+        self._draw_gbuffer_and_light(scene, camera, read=False)
+        e = None
+        if extra is not None:
+            gb = self._gbuffer.read(camera)
+            mask = gb.mask
+            e = np.zeros(gb.shape + (3,), np.float32)
+            if np.any(mask):
+                e[mask] = np.asarray(extra(gb.position[mask], gb.normal[mask]), np.float32)
+        if self._compose is None:
+            self._compose = ComposePass(self.ctx)
+        return self._compose.draw(self._gbuffer, self._lighting, scene.sky, gi=gi, extra=e, camera=camera)
+
     # -- lifetime -------------------------------------------------------------------------------------
     def release(self) -> None:
         for g in self._scenes.values():
             g.release()
         self._scenes.clear()
-        for p in (self._shadow, self._gbuffer, self._lighting):
-            p.release()
+        for p in (self._shadow, self._gbuffer, self._lighting, self._compose):
+            if p is not None:
+                p.release()
         if self._own_context:
             self.ctx.release()
         self.ctx = None

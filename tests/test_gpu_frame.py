@@ -1,0 +1,50 @@
+"""The GPU frame pipeline (GI.render(camera, pipeline="gpu"): g-buffer, direct light, irradiance sampler and
+composition on the GPU, the image read back) against the NumPy one (float g-buffers read back, numba
+irradiance, clipgi.render.shading) on the Cornell box (area light: its direct light from the CPU in both) and
+the village: the same picture within 1 % mean relative difference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import clipgi
+
+pytestmark = pytest.mark.gl
+
+CORNELL = dict(voxel_cell_size=0.025, probe_cell_size=0.05)
+
+
+def _both(name, scene, camera, overrides, frames=3):
+    renderer = clipgi.Renderer()
+    gi = clipgi.GI(scene, "low", seed=2, renderer=renderer, **overrides)
+    for _ in range(frames):
+        gi.update(scene.camera)
+    a = gi.render(camera, pipeline="numpy")
+    b = gi.render(camera, pipeline="gpu")
+    assert a.shape == b.shape and np.all(np.isfinite(b))
+    mean_rel = np.abs(b - a).mean() / np.abs(a).mean()
+    lum_a, lum_b = a.sum(-1), b.sum(-1)
+    lit = lum_a > 1e-3 * lum_a.max()
+    per_pixel = np.abs(lum_b - lum_a)[lit] / lum_a[lit]
+    print(f"\n{name} {camera.width}x{camera.height}: gpu vs numpy pipeline, mean relative difference "
+          f"{mean_rel:.2e}, per-pixel median {np.median(per_pixel):.2e}, p99 {np.percentile(per_pixel, 99):.2e}, "
+          f"max {per_pixel.max():.2e}; sync {gi.gpu_textures().last_sync}")
+    assert mean_rel <= 0.01
+    renderer.release()
+
+
+def test_gpu_pipeline_matches_numpy_cornell_box():
+    scene = clipgi.scenes.cornell_box(resolution=128)
+    _both("Cornell box", scene, scene.camera, CORNELL)
+
+
+def test_gpu_pipeline_matches_numpy_village():
+    scene = clipgi.scenes.village()
+    _both("village", scene, scene.camera.with_size(320, 180), {})
+
+
+def test_frame_pipeline_knob():
+    assert clipgi.config.preset("low", frame_pipeline="gpu").frame_pipeline == "gpu"
+    with pytest.raises(ValueError, match="frame_pipeline"):
+        clipgi.config.preset("low", frame_pipeline="cuda")
