@@ -14,7 +14,10 @@ Sections (``--only`` picks some):
 - ``first_frame``: process start to the first rendered frame with a cold and a warm numba cache;
 - ``mitsuba``: a converged clipgi frame vs the time Mitsuba 3 needs to reach the same image error;
 - ``paired``: on the village, each quality's GI update with the seed's voxel layout (no bounce at probe hits),
-  the default and exact hits, frame by frame in one process: median ms and the median per-frame ratio.
+  the default and exact hits, frame by frame in one process: median ms and the median per-frame ratio;
+- ``frame_pipeline``: on the village at the frame size, the displayed frame (g-buffer + lighting + compose) of
+  the NumPy pipeline and the GPU one (config.frame_pipeline), both every frame in one process: median ms, the
+  median per-frame ratio, the display rate and the GI update rate side by side.
 
 Qualities are the presets, or ``medium_exact`` / ``low_exact`` (the preset with ``trace="triangles"``).
 
@@ -36,7 +39,7 @@ from . import measure, report
 from .gauge import GAUGE_STEPS, host_gauge_ms
 from .scenes import SCENES, available
 
-SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired")
+SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline")
 # the issue's targets
 # --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
 QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
@@ -57,7 +60,7 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
            "settings": {"qualities": list(qualities), "scenes": list(scenes), "frames": frames, "size": list(size),
                         "threads": threads, "quick": quick},
            "targets": TARGETS, "breakdown": [], "rays": [], "memory": {}, "skipped": [], "errors": [],
-           "host_gauge_ms": [], "paired": []}
+           "host_gauge_ms": [], "paired": [], "frame_pipeline": []}
     gauge_steps = 2_000 if quick else GAUGE_STEPS
 
     def gauge():
@@ -118,6 +121,14 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
                           size, overrides=dict(QUICK_OVERRIDES) if quick else None)
             if got is not None:
                 out["paired"].append(got)
+        gauge()
+    if "frame_pipeline" in only and available("village")[0]:
+        for q in qualities:
+            log(f"bench: displayed frame, NumPy vs GPU pipeline, village / {q} at {size[0]}x{size[1]}")
+            got = guarded(f"frame_pipeline {q}", measure.paired_frame_pipelines, "village", q,
+                          min(frames, 4) if quick else frames, size, overrides=dict(QUICK_OVERRIDES) if quick else None)
+            if got is not None:
+                out["frame_pipeline"].append(got)
         gauge()
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]

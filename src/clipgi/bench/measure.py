@@ -133,6 +133,41 @@ def paired_updates(scene_name: str, quality: str, frames: int, size: tuple[int, 
                          for name, v in ms.items()}}
 
 
+def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tuple[int, int],
+                           overrides: dict | None = None) -> dict:
+    """The displayed frame (g-buffer + direct light + irradiance + compose, the image back in NumPy) of the
+    NumPy pipeline and the GPU one (config.frame_pipeline) on one fly-through, both rendered every frame after
+    the frame's GI update (order alternating), in one process: per pipeline median ms, the median per-frame
+    ratio numpy / gpu, the display rate 1000 / median ms, and the GI update rate beside it. The GPU
+    pipeline's time includes syncing its textures with what the update changed."""
+    scene = load_scene(scene_name)
+    gi = make_gi(scene, quality, **(overrides or {}))
+    cams = fly_through(scene, scene_name, frames, *size)
+    ms = {"numpy": [], "gpu": []}
+    update, sync, sync_kib = [], [], []
+    try:
+        for k, cam in enumerate(cams):
+            update.append(float(gi.update(cam).update_ms))
+            for name in (("numpy", "gpu") if k % 2 == 0 else ("gpu", "numpy")):
+                t = time.perf_counter()
+                gi.render(cam, pipeline=name)
+                ms[name].append((time.perf_counter() - t) * 1e3)
+                if name == "gpu":
+                    st = gi._gpu_tex.last_sync  # the sync gi.render just did
+                    sync.append(float(st["ms"]))
+                    sync_kib.append(st["bytes"] / 1024)
+    finally:
+        gi.close()
+    a, b = np.array(ms["numpy"][1:]), np.array(ms["gpu"][1:])
+    med_upd = float(np.median(update[1:]))
+    return {"scene": scene_name, "quality": quality, "frames": len(cams), "size": list(size),
+            "numpy_ms": float(np.median(a)), "gpu_ms": float(np.median(b)),
+            "ratio_median": float(np.median(a / np.maximum(b, 1e-9))),
+            "gpu_sync_ms": float(np.median(sync[1:])), "gpu_sync_KiB": float(np.median(sync_kib[1:])),
+            "display_fps_gpu": 1e3 / float(np.median(b)), "display_fps_numpy": 1e3 / float(np.median(a)),
+            "gi_update_ms": med_upd, "gi_update_fps": 1e3 / max(med_upd, 1e-9)}
+
+
 def memory(gi) -> dict:
     tab = gi.memory_table()
     return {"bytes": {k: int(v) for k, v in tab.items()}, "MB": {k: v / 1e6 for k, v in tab.items()},

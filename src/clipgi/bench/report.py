@@ -155,6 +155,19 @@ def markdown(res) -> str:
             lines.append(f"| {p['quality']} ({p['frames']} frames) | " + " | ".join(
                 f"{p['variants'][n]['median_ms']:.1f} ms / {p['variants'][n]['ratio_median']:.2f}x" for n in names)
                 + " |")
+    fp = res.get("frame_pipeline") or []
+    if fp:
+        lines.append("")
+        lines.append("| displayed frame (g-buffer + lighting + compose), village, paired in one process | NumPy "
+                     "pipeline | GPU pipeline | ratio (median per frame) | display rate NumPy / GPU | GI update "
+                     "(rate) | GPU texture sync |")
+        lines.append("|---|---|---|---|---|---|---|")
+        for p in fp:
+            lines.append(f"| {p['quality']} {p['size'][0]}x{p['size'][1]} ({p['frames']} frames) | "
+                         f"{p['numpy_ms']:.1f} ms | {p['gpu_ms']:.1f} ms | {p['ratio_median']:.2f}x | "
+                         f"{p['display_fps_numpy']:.1f} / {p['display_fps_gpu']:.1f} frames/s | "
+                         f"{p['gi_update_ms']:.1f} ms ({p['gi_update_fps']:.1f}/s) | "
+                         f"{p['gpu_sync_ms']:.2f} ms, {p['gpu_sync_KiB']:.0f} KiB |")
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")

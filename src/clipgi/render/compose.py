@@ -114,11 +114,11 @@ class ComposePass:
         ctx.viewport = (0, 0) + size
         ctx.disable(moderngl.DEPTH_TEST)
         units = {"g_position": 0, "g_normal": 1, "g_albedo": 2, "g_emission": 3, "g_id": 4}
+        units["g_direct"] = 5
         for name, unit in units.items():
-            gbuffer_pass.targets[unit].use(unit)
-            prog[name].value = unit
-        lighting_pass.target.use(5)
-        prog["g_direct"].value = 5
+            (lighting_pass.target if unit == 5 else gbuffer_pass.targets[unit]).use(unit)
+            if name in prog:  # the fallback leaves position and normal unread
+                prog[name].value = unit
         has_extra = extra is not None
         if has_extra:
             self._aux_texture("extra", extra).use(6)
