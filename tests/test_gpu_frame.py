@@ -48,3 +48,25 @@ def test_frame_pipeline_knob():
     assert clipgi.config.preset("low", frame_pipeline="gpu").frame_pipeline == "gpu"
     with pytest.raises(ValueError, match="frame_pipeline"):
         clipgi.config.preset("low", frame_pipeline="cuda")
+
+
+def test_gpu_gbuffer_feedback_gathers_only_the_picked_pixels_and_changes_nothing():
+    """config.frame_pipeline "gpu": the update's g-buffer stays on the GPU, its depth and the feedback's picked
+    pixels come back; the GI state is bit for bit that of the full read-back."""
+    from clipgi.bench.scenes import fly_through
+
+    scene = clipgi.scenes.village()
+    renderer = clipgi.Renderer()
+    a = clipgi.GI(scene, "low", seed=4, renderer=renderer)
+    b = clipgi.GI(scene, "low", seed=4, renderer=renderer, frame_pipeline="gpu")
+    for cam in fly_through(scene, "village", 3, 320, 180):
+        sa, sb = a.update(cam), b.update(cam)
+        assert sa.feedback_samples == sb.feedback_samples > 0
+    assert np.array_equal(a.voxels.alpha, b.voxels.alpha) and np.array_equal(a.voxels.radiance, b.voxels.radiance)
+    assert np.array_equal(a.probes.faces, b.probes.faces)
+    w, h = a.config.gbuffer_size
+    print(f"\nupdate g-buffer {w}x{h}: read back {w * h * 4 // 1024} KiB depth + "
+          f"{sb.feedback_samples * 80 // 1024} KiB of {sb.feedback_samples} feedback pixels instead of "
+          f"{w * h * (4 * 16 + 4 + 16) // 1024} KiB; g-buffer pass {sa.ms['gbuffer']:.1f} -> {sb.ms['gbuffer']:.1f} ms, "
+          f"feedback {sa.ms['feedback']:.1f} -> {sb.ms['feedback']:.1f} ms (one frame, busy host)")
+    renderer.release()

@@ -212,7 +212,10 @@ class GI:
         t = time.perf_counter()
         if gbuffer is None:
             w, h = self.config.gbuffer_size
-            gbuffer = self.renderer.render_gbuffer(self.scene, camera.with_size(w, h))
+            if self.config.frame_pipeline == "gpu":  # left on the GPU: depth and the feedback's pixels come back
+                gbuffer = self.renderer.render_gbuffer_gpu(self.scene, camera.with_size(w, h))
+            else:
+                gbuffer = self.renderer.render_gbuffer(self.scene, camera.with_size(w, h))
         st.ms["gbuffer"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
@@ -468,7 +471,7 @@ class GI:
                     total += out["rays"]
         return total
 
-    def _feedback(self, gb: GBuffer) -> int:
+    def _feedback(self, gb) -> int:
         from .relight import relight_samples
         from .voxels.feedback import feedback
 
@@ -482,10 +485,14 @@ class GI:
         def rows(a):  # np.take: a sixth of the time of a[pick] on (H * W, 3) rows (0.013 vs 0.075 ms)
             return np.take(a.reshape(-1, a.shape[-1]), pick, axis=0)
 
-        direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
-        pos, nrm, alb = rows(gb.position), rows(gb.normal), rows(gb.albedo)
-        # area lights' emission is direct light (added where it lands), not voxel radiance: leave it out
-        emission = rows(gb.emission) if self.area_lights.count == 0 else np.zeros((n, 3), np.float32)
+        if hasattr(gb, "gather"):  # a g-buffer left on the GPU (clipgi.render.gbuffer_gather): these rows only
+            g = gb.gather(pick)
+            direct, pos, nrm, alb, emission = g["direct"], g["position"], g["normal"], g["albedo"], g["emission"]
+        else:
+            direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
+            pos, nrm, alb, emission = rows(gb.position), rows(gb.normal), rows(gb.albedo), rows(gb.emission)
+        if self.area_lights.count:  # area lights' emission is direct light (added where it lands), not voxel
+            emission = np.zeros((n, 3), np.float32)  # radiance: leave it out
         args = self._lighting()
         exact = self.area_lights.count and self.config.area_light_shadows == "triangles"
         if exact:  # the kernel lights everything else; the area lights come with exact shadows, added here

@@ -46,6 +46,8 @@ class Renderer:
         self._gbuffer = GBufferPass(self.ctx)
         self._lighting = LightingPass(self.ctx)
         self._compose = None  # ComposePass, made on first render_frame
+        self._gather = None  # GatherPrograms, made on first render_gbuffer_gpu
+        self._gbuffer_generation = 0  # g-buffers drawn so far (a GpuGBuffer is valid until the next)
         self._scenes: dict[int, GpuScene] = {}
         self.last_gbuffer: GBuffer | None = None
 
@@ -88,6 +90,7 @@ class Renderer:
 
     def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool):
         """Shadows, g-buffer and direct light on the GPU; (direct, visibility) read back when ``read``."""
+        self._gbuffer_generation += 1
         g = self._gpu_scene(scene)
         batches = list(g.batches.values())
         bounds = scene.bounds
@@ -109,6 +112,17 @@ class Renderer:
         gb.sun_visibility = vis
         self.last_gbuffer = gb
         return gb
+
+    def render_gbuffer_gpu(self, scene: Scene, camera: Camera):
+        """The g-buffer and direct light drawn and left on the GPU: a clipgi.render.gbuffer_gather.GpuGBuffer
+        with the view depth read back and ``gather(pick)`` for the rows of chosen pixels (the GI's feedback)."""
+        from .gbuffer_gather import GatherPrograms, GpuGBuffer
+
+        self._check(scene, camera)
+        self._draw_gbuffer_and_light(scene, camera, read=False)
+        if self._gather is None:
+            self._gather = GatherPrograms(self.ctx)
+        return GpuGBuffer(self._gather, self._gbuffer, self._lighting, camera, self._gbuffer_generation, self)
 
     def render(self, scene: Scene, camera: Camera, indirect=None, return_gbuffer: bool = False):
         """Linear radiance (H, W, 3) float32 of ``scene`` from ``camera``.
@@ -161,7 +175,7 @@ class Renderer:
         for g in self._scenes.values():
             g.release()
         self._scenes.clear()
-        for p in (self._shadow, self._gbuffer, self._lighting, self._compose):
+        for p in (self._shadow, self._gbuffer, self._lighting, self._compose, self._gather):
             if p is not None:
                 p.release()
         if self._own_context:

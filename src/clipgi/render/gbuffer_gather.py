@@ -1,0 +1,126 @@
+"""A g-buffer left on the GPU, of which only what the GI update reads comes back (config.frame_pipeline "gpu").
+
+The update needs the view depth of every pixel (probe selection: occlusion against a max-depth pyramid) and,
+for the g-buffer feedback, position / normal / albedo / emission / direct light of a few thousand random
+pixels (config.feedback_pixels). :class:`GpuGBuffer` reads the depth back (4 bytes a pixel, inf on the
+background, from which the mask follows) and gathers the picked pixels with a compute shader (80 bytes a
+sample), instead of the ~84 bytes a pixel of the whole float g-buffer and direct light. The gathered rows are
+the very texels a full read would give, so the GI evolves exactly as with ``Renderer.render_gbuffer``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+DEPTH_SHADER = """
+#version 450
+layout(local_size_x = 64) in;
+uniform sampler2D g_position;
+uniform isampler2D g_id;
+uniform ivec2 size;
+layout(std430, binding = 0) writeonly buffer Depth { float depth[]; };  // row 0 = top of the image
+void main() {
+    int i = int(gl_GlobalInvocationID.x);
+    if (i >= size.x * size.y) return;
+    ivec2 px = ivec2(i % size.x, size.y - 1 - i / size.x);
+    depth[i] = texelFetch(g_id, px, 0).r == 0 ? uintBitsToFloat(0x7f800000u) : texelFetch(g_position, px, 0).w;
+}
+"""
+
+GATHER_SHADER = """
+#version 450
+layout(local_size_x = 64) in;
+uniform sampler2D g_position;
+uniform sampler2D g_normal;
+uniform sampler2D g_albedo;
+uniform sampler2D g_emission;
+uniform sampler2D g_direct;
+uniform ivec2 size;
+uniform int count;
+layout(std430, binding = 0) readonly buffer Pick { int pick[]; };  // flat pixel index, row 0 = top
+layout(std430, binding = 1) writeonly buffer Rows { vec4 rows[]; };  // 5 per sample
+void main() {
+    int k = int(gl_GlobalInvocationID.x);
+    if (k >= count) return;
+    int i = pick[k];
+    ivec2 px = ivec2(i % size.x, size.y - 1 - i / size.x);
+    rows[5 * k + 0] = texelFetch(g_position, px, 0);
+    rows[5 * k + 1] = texelFetch(g_normal, px, 0);
+    rows[5 * k + 2] = texelFetch(g_albedo, px, 0);
+    rows[5 * k + 3] = texelFetch(g_emission, px, 0);
+    rows[5 * k + 4] = texelFetch(g_direct, px, 0);
+}
+"""
+
+
+class GatherPrograms:
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.depth = ctx.compute_shader(DEPTH_SHADER)
+        self.gather = ctx.compute_shader(GATHER_SHADER)
+
+    def release(self):
+        self.depth.release()
+        self.gather.release()
+
+
+class GpuGBuffer:
+    """What ``Renderer.render_gbuffer_gpu`` returns: ``depth`` (H, W) float32 (inf = background), ``mask``,
+    ``shape``, ``camera``, and ``gather(pick)`` -> dict of (N, 3) float32 rows (position, normal, albedo,
+    emission, direct) for flat pixel indices (row 0 = top). Valid until the renderer draws its next g-buffer."""
+
+    direct_irradiance = "gpu"  # computed: GI._feedback gathers it with the rest
+
+    def __init__(self, programs: GatherPrograms, gbuffer_pass, lighting_pass, camera, generation: int, renderer):
+        self._programs, self._gb, self._light = programs, gbuffer_pass, lighting_pass
+        self.camera = camera
+        self._generation, self._renderer = generation, renderer
+        w, h = gbuffer_pass.size
+        ctx = programs.ctx
+        prog = programs.depth
+        gbuffer_pass.targets[0].use(0)
+        gbuffer_pass.targets[4].use(1)
+        prog["g_position"].value, prog["g_id"].value = 0, 1
+        prog["size"].value = (w, h)
+        buf = ctx.buffer(reserve=w * h * 4)
+        buf.bind_to_storage_buffer(0)
+        prog.run((w * h + 63) // 64)
+        ctx.memory_barrier()
+        self.depth = np.frombuffer(buf.read(), np.float32).reshape(h, w).copy()
+        buf.release()
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape
+
+    @property
+    def mask(self) -> np.ndarray:
+        return np.isfinite(self.depth)
+
+    def gather(self, pick) -> dict:
+        if self._renderer._gbuffer_generation != self._generation:
+            raise RuntimeError("GpuGBuffer.gather: the renderer has drawn another g-buffer since")
+        idx = np.ascontiguousarray(pick, np.int32).reshape(-1)
+        out = {k: np.zeros((len(idx), 3), np.float32) for k in ("position", "normal", "albedo", "emission", "direct")}
+        if not len(idx):
+            return out
+        ctx, prog = self._programs.ctx, self._programs.gather
+        for unit, tex in enumerate(self._gb.targets[:4] + [self._light.target]):
+            tex.use(unit)
+        for unit, name in enumerate(("g_position", "g_normal", "g_albedo", "g_emission", "g_direct")):
+            prog[name].value = unit
+        w, h = self._gb.size
+        prog["size"].value = (w, h)
+        prog["count"].value = len(idx)
+        src = ctx.buffer(idx.tobytes())
+        dst = ctx.buffer(reserve=len(idx) * 80)
+        src.bind_to_storage_buffer(0)
+        dst.bind_to_storage_buffer(1)
+        prog.run((len(idx) + 63) // 64)
+        ctx.memory_barrier()
+        rows = np.frombuffer(dst.read(), np.float32).reshape(len(idx), 5, 4)
+        src.release()
+        dst.release()
+        for j, k in enumerate(("position", "normal", "albedo", "emission", "direct")):
+            out[k] = np.ascontiguousarray(rows[:, j, :3])
+        return out
