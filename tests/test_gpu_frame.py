@@ -15,8 +15,8 @@ pytestmark = pytest.mark.gl
 CORNELL = dict(voxel_cell_size=0.025, probe_cell_size=0.05)
 
 
-def _both(name, scene, camera, overrides, frames=3):
-    renderer = clipgi.Renderer()
+def _both(gl_context, name, scene, camera, overrides, frames=3):
+    renderer = clipgi.Renderer(gl_context)
     gi = clipgi.GI(scene, "low", seed=2, renderer=renderer, **overrides)
     for _ in range(frames):
         gi.update(scene.camera)
@@ -34,14 +34,14 @@ def _both(name, scene, camera, overrides, frames=3):
     renderer.release()
 
 
-def test_gpu_pipeline_matches_numpy_cornell_box():
+def test_gpu_pipeline_matches_numpy_cornell_box(gl_context):
     scene = clipgi.scenes.cornell_box(resolution=128)
-    _both("Cornell box", scene, scene.camera, CORNELL)
+    _both(gl_context, "Cornell box", scene, scene.camera, CORNELL)
 
 
-def test_gpu_pipeline_matches_numpy_village():
+def test_gpu_pipeline_matches_numpy_village(gl_context):
     scene = clipgi.scenes.village()
-    _both("village", scene, scene.camera.with_size(320, 180), {})
+    _both(gl_context, "village", scene, scene.camera.with_size(320, 180), {})
 
 
 def test_frame_pipeline_knob():
@@ -50,13 +50,13 @@ def test_frame_pipeline_knob():
         clipgi.config.preset("low", frame_pipeline="cuda")
 
 
-def test_gpu_gbuffer_feedback_gathers_only_the_picked_pixels_and_changes_nothing():
+def test_gpu_gbuffer_feedback_gathers_only_the_picked_pixels_and_changes_nothing(gl_context):
     """config.frame_pipeline "gpu": the update's g-buffer stays on the GPU, its depth and the feedback's picked
     pixels come back; the GI state is bit for bit that of the full read-back."""
     from clipgi.bench.scenes import fly_through
 
     scene = clipgi.scenes.village()
-    renderer = clipgi.Renderer()
+    renderer = clipgi.Renderer(gl_context)
     a = clipgi.GI(scene, "low", seed=4, renderer=renderer)
     b = clipgi.GI(scene, "low", seed=4, renderer=renderer, frame_pipeline="gpu")
     for cam in fly_through(scene, "village", 3, 320, 180):
@@ -69,4 +69,35 @@ def test_gpu_gbuffer_feedback_gathers_only_the_picked_pixels_and_changes_nothing
           f"{sb.feedback_samples * 80 // 1024} KiB of {sb.feedback_samples} feedback pixels instead of "
           f"{w * h * (4 * 16 + 4 + 16) // 1024} KiB; g-buffer pass {sa.ms['gbuffer']:.1f} -> {sb.ms['gbuffer']:.1f} ms, "
           f"feedback {sa.ms['feedback']:.1f} -> {sb.ms['feedback']:.1f} ms (one frame, busy host)")
+    renderer.release()
+
+
+def test_half_resolution_lighting_against_full_resolution(gl_context):
+    """config.half_res_lighting: the irradiance once per 2x2 pixels, upsampled depth / normal aware; the
+    picture within 2 % mean relative difference of the full-resolution GPU frame (measured, printed)."""
+    import time
+
+    scene = clipgi.scenes.village()
+    renderer = clipgi.Renderer(gl_context)
+    gi = clipgi.GI(scene, "low", seed=2, renderer=renderer)
+    for _ in range(3):
+        gi.update(scene.camera)
+    cam = scene.camera.with_size(640, 360)
+    ms = {}
+    for half in (False, True, False, True):
+        t = time.perf_counter()
+        img = gi.render(cam, pipeline="gpu", half_res=half)
+        ms.setdefault(half, []).append((time.perf_counter() - t) * 1e3)
+        if half:
+            half_img = img
+        else:
+            full_img = img
+    mean_rel = np.abs(half_img - full_img).mean() / np.abs(full_img).mean()
+    lum_f, lum_h = full_img.sum(-1), half_img.sum(-1)
+    lit = lum_f > 1e-3 * lum_f.max()
+    per_pixel = np.abs(lum_h - lum_f)[lit] / lum_f[lit]
+    print(f"\nvillage 640x360, half vs full resolution lighting: mean relative difference {mean_rel:.2e}, "
+          f"per-pixel p50 {np.median(per_pixel):.2e}, p99 {np.percentile(per_pixel, 99):.2e}, max "
+          f"{per_pixel.max():.2e}; frame {min(ms[False]):.0f} -> {min(ms[True]):.0f} ms (best of 2, busy host)")
+    assert mean_rel <= 0.02
     renderer.release()

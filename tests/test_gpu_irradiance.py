@@ -39,10 +39,10 @@ def _surface_points(gi, camera, rng, n=POINTS):
     return gb.position.reshape(-1, 3)[pick].astype(float), gb.normal.reshape(-1, 3)[pick].astype(float)
 
 
-def _compare(name, scene, quality, frames, overrides):
+def _compare(gl_context, name, scene, quality, frames, overrides):
     from clipgi.render.irradiance_textures import IrradianceTextures
 
-    renderer = clipgi.Renderer()
+    renderer = clipgi.Renderer(gl_context)
     gi = clipgi.GI(scene, quality, seed=1, renderer=renderer, **overrides)
     cam = scene.camera
     tex = IrradianceTextures(renderer.ctx, gi.config)
@@ -77,9 +77,9 @@ def _compare(name, scene, quality, frames, overrides):
     renderer.release()
 
 
-def test_shader_irradiance_matches_numba_cornell_box():
-    _compare("Cornell box", clipgi.scenes.cornell_box(resolution=160), "low", 4, CORNELL)
+def test_shader_irradiance_matches_numba_cornell_box(gl_context):
+    _compare(gl_context, "Cornell box", clipgi.scenes.cornell_box(resolution=160), "low", 4, CORNELL)
 
 
-def test_shader_irradiance_matches_numba_village():
-    _compare("village", clipgi.scenes.village(), "low", 4, {})
+def test_shader_irradiance_matches_numba_village(gl_context):
+    _compare(gl_context, "village", clipgi.scenes.village(), "low", 4, {})

@@ -145,6 +145,8 @@ class GIConfig:
     # irradiance with numba (clipgi.render.shading); "gpu" samples it in the fragment shader from 3-D textures
     # updated in place (clipgi.render.irradiance_textures, clipgi.render.compose) and reads back the image only
     frame_pipeline: str = "numpy"
+    # ... with "gpu": the irradiance sampled once per 2x2 pixels and upsampled depth / normal aware (compose.py)
+    half_res_lighting: bool = False
     # --- probe tracing details (engineer B; notes "Ray marching", "Choosing probes", "Convergence weights")
     probe_nudge_alpha: float = 0.5  # a probe centre in a voxel at least this opaque is nudged out (notes)
     probe_nudge_min_voxels: float = 0.25  # notes: "nudged out 0.25-1.25 voxels"

@@ -519,9 +519,10 @@ class GI:
             e = (e + self._area_direct(np.asarray(points, np.float64), n)).astype(np.float32)
         return e
 
-    def render(self, camera: Camera, pipeline: str | None = None) -> np.ndarray:
+    def render(self, camera: Camera, pipeline: str | None = None, half_res: bool | None = None) -> np.ndarray:
         """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``.
-        pipeline: "numpy" or "gpu" (None: config.frame_pipeline, which says what each does)."""
+        pipeline: "numpy" or "gpu" (None: config.frame_pipeline, which says what each does); half_res: with
+        "gpu", the irradiance at half resolution (None: config.half_res_lighting)."""
         pipeline = self.config.frame_pipeline if pipeline is None else pipeline
         if pipeline not in ("numpy", "gpu"):
             raise ValueError(f"pipeline must be 'numpy' or 'gpu', got {pipeline!r}")
@@ -532,7 +533,9 @@ class GI:
                 def extra(p, n):
                     n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
                     return self._area_direct(np.asarray(p, np.float64), n)
-            image = self.renderer.render_frame(self.scene, camera, gi=self.gpu_textures(), extra=extra)
+            half = self.config.half_res_lighting if half_res is None else bool(half_res)
+            image = self.renderer.render_frame(self.scene, camera, gi=self.gpu_textures(), extra=extra,
+                                               half_res=half)
         else:
             image = self.renderer.render(self.scene, camera, indirect=self.irradiance)
         self.stats.ms["lighting"] = (time.perf_counter() - t) * 1e3

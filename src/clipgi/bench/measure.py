@@ -139,31 +139,42 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
     NumPy pipeline and the GPU one (config.frame_pipeline) on one fly-through, both rendered every frame after
     the frame's GI update (order alternating), in one process: per pipeline median ms, the median per-frame
     ratio numpy / gpu, the display rate 1000 / median ms, and the GI update rate beside it. The GPU
-    pipeline's time includes syncing its textures with what the update changed."""
+    pipeline's time includes syncing its textures with what the update changed. Also timed: the GPU pipeline
+    with half-resolution lighting (config.half_res_lighting), and its floor, the same frame without any GI
+    (ambient fallback: shadows + g-buffer + direct light + compose + read-back, what the shader lighting
+    cannot remove)."""
     scene = load_scene(scene_name)
     gi = make_gi(scene, quality, **(overrides or {}))
     cams = fly_through(scene, scene_name, frames, *size)
-    ms = {"numpy": [], "gpu": []}
+    ms = {"numpy": [], "gpu": [], "gpu_half": [], "no_gi": []}
     update, sync, sync_kib = [], [], []
+    renders = {"numpy": lambda c: gi.render(c, pipeline="numpy"), "gpu": lambda c: gi.render(c, pipeline="gpu"),
+               "gpu_half": lambda c: gi.render(c, pipeline="gpu", half_res=True),
+               "no_gi": lambda c: gi.renderer.render_frame(gi.scene, c, gi=None)}
+    order = list(renders)
     try:
         for k, cam in enumerate(cams):
             update.append(float(gi.update(cam).update_ms))
-            for name in (("numpy", "gpu") if k % 2 == 0 else ("gpu", "numpy")):
+            for name in order[k % len(order):] + order[:k % len(order)]:  # rotated: each meets each position
                 t = time.perf_counter()
-                gi.render(cam, pipeline=name)
+                renders[name](cam)
                 ms[name].append((time.perf_counter() - t) * 1e3)
-                if name == "gpu":
-                    st = gi._gpu_tex.last_sync  # the sync gi.render just did
+                if name == "gpu" and gi._gpu_tex.last_sync["bytes"]:  # the first GPU render after the update
+                    st = gi._gpu_tex.last_sync
                     sync.append(float(st["ms"]))
                     sync_kib.append(st["bytes"] / 1024)
     finally:
         gi.close()
     a, b = np.array(ms["numpy"][1:]), np.array(ms["gpu"][1:])
+    half, floor = np.array(ms["gpu_half"][1:]), np.array(ms["no_gi"][1:])
     med_upd = float(np.median(update[1:]))
+    sync, sync_kib = sync[1:] or [0.0], sync_kib[1:] or [0.0]
     return {"scene": scene_name, "quality": quality, "frames": len(cams), "size": list(size),
             "numpy_ms": float(np.median(a)), "gpu_ms": float(np.median(b)),
             "ratio_median": float(np.median(a / np.maximum(b, 1e-9))),
-            "gpu_sync_ms": float(np.median(sync[1:])), "gpu_sync_KiB": float(np.median(sync_kib[1:])),
+            "gpu_half_ms": float(np.median(half)), "ratio_half_median": float(np.median(a / np.maximum(half, 1e-9))),
+            "no_gi_ms": float(np.median(floor)), "ratio_floor_median": float(np.median(a / np.maximum(floor, 1e-9))),
+            "gpu_sync_ms": float(np.median(sync)), "gpu_sync_KiB": float(np.median(sync_kib)),
             "display_fps_gpu": 1e3 / float(np.median(b)), "display_fps_numpy": 1e3 / float(np.median(a)),
             "gi_update_ms": med_upd, "gi_update_fps": 1e3 / max(med_upd, 1e-9)}
 

@@ -8,6 +8,12 @@ clipgi.render.irradiance_textures (or, without GI, the ambient fallback pi * mea
 optional per-pixel texture for what the shader cannot compute (area lights' direct light, from the CPU).
 The image goes to an RGBA16F target and only it is read back: 8 bytes a pixel instead of the ~80 the float
 g-buffers and the direct light take.
+
+Half-resolution lighting (``half_res=True``): the irradiance sampler runs once per 2x2 block, at the block's
+even pixel (a half-size RGBA32F pass), and each full pixel blends the 1, 2 or 4 nearest block samples
+bilinearly, keeping only those whose pixel lies on the same surface (view depth within HALF_DEPTH_TOLERANCE
+of its own, normals within HALF_NORMAL_COS); a pixel none of them matches (silhouettes, creases) runs the
+sampler itself. The even pixels read their own sample, so the error is the interpolation's on smooth surfaces.
 """
 
 from __future__ import annotations
@@ -20,6 +26,52 @@ import numpy as np
 from ..scene.lights import UniformSky
 from .lighting import FULLSCREEN_VERTEX_SHADER
 from .shading import ambient_irradiance
+
+HALF_DEPTH_TOLERANCE = 0.02  # relative view depth
+HALF_NORMAL_COS = 0.95
+
+HALF_RES_FRAGMENT_SHADER = """
+#version 450
+uniform sampler2D g_position;
+uniform sampler2D g_normal;
+uniform isampler2D g_id;
+uniform ivec2 full_size;
+layout(location = 0) out vec4 o_irradiance;  // rgb, a = 1 on a surface pixel, 0 on the background
+{sampler}
+void main() {
+    ivec2 q = min(ivec2(gl_FragCoord.xy) * 2, full_size - 1);
+    if (texelFetch(g_id, q, 0).r == 0) { o_irradiance = vec4(0.0); return; }
+    o_irradiance = vec4(gi_irradiance(texelFetch(g_position, q, 0).xyz, texelFetch(g_normal, q, 0).xyz), 1.0);
+}
+"""
+
+UPSAMPLE_GLSL = """
+uniform sampler2D g_half;
+uniform ivec2 half_size;
+vec3 indirect_upsampled(ivec2 px, vec3 p, vec3 n, float depth) {
+    vec2 f = vec2(px) * 0.5;
+    ivec2 i0 = ivec2(floor(f));
+    vec2 fr = f - vec2(i0);
+    vec3 acc = vec3(0.0);
+    float wsum = 0.0;
+    ivec2 full = textureSize(g_position, 0);
+    for (int k = 0; k < 4; ++k) {
+        ivec2 d = ivec2(k & 1, k >> 1);
+        float wb = (d.x == 1 ? fr.x : 1.0 - fr.x) * (d.y == 1 ? fr.y : 1.0 - fr.y);
+        ivec2 i = i0 + d;
+        if (wb <= 0.0 || any(greaterThanEqual(i, half_size))) continue;
+        vec4 e = texelFetch(g_half, i, 0);
+        if (e.a == 0.0) continue;
+        ivec2 q = min(i * 2, full - 1);
+        float dq = texelFetch(g_position, q, 0).w;
+        if (abs(dq - depth) > HALF_DEPTH_TOLERANCE * depth) continue;
+        if (dot(texelFetch(g_normal, q, 0).xyz, n) < HALF_NORMAL_COS) continue;
+        acc += wb * e.rgb;
+        wsum += wb;
+    }
+    return wsum > 0.0 ? acc / wsum : gi_irradiance(p, n);  // no block sample on this surface: its own
+}
+"""
 
 COMPOSE_FRAGMENT_SHADER = """
 #version 450
@@ -43,10 +95,13 @@ void main() {
         o_color = vec4(has_background ? texelFetch(g_background, px, 0).rgb : sky_radiance, 1.0);
         return;
     }
-    vec3 p = texelFetch(g_position, px, 0).xyz;
+    vec4 pd = texelFetch(g_position, px, 0);
+    vec3 p = pd.xyz;
     vec3 n = texelFetch(g_normal, px, 0).xyz;
     vec3 e = texelFetch(g_direct, px, 0).rgb;
-#ifdef WITH_GI
+#if defined(WITH_GI) && defined(HALF_RES)
+    e += indirect_upsampled(px, p, n, pd.w);
+#elif defined(WITH_GI)
     e += gi_irradiance(p, n);
 #else
     e += ambient;
@@ -67,16 +122,51 @@ class ComposePass:
         self.size = None
         self.target = self.fbo = None
         self._aux: dict = {}  # name -> (texture, size)
+        self.half_size = None
+        self.half_target = self.half_fbo = None
 
-    def _program(self, glsl: str | None):
-        if glsl not in self._programs:
-            head = f"#define PI {math.pi:.9f}\n" + ("#define WITH_GI\n" + glsl if glsl is not None else "")
-            src = COMPOSE_FRAGMENT_SHADER.replace("{sampler}", head)
+    def _program(self, glsl: str | None, kind: str = "compose"):
+        """kind: "compose", "compose_half" (upsampling the half-res pass) or "half" (the half-res pass)."""
+        key = (glsl, kind)
+        if key not in self._programs:
+            head = f"#define PI {math.pi:.9f}\n#define HALF_DEPTH_TOLERANCE {HALF_DEPTH_TOLERANCE:.9f}\n" \
+                   f"#define HALF_NORMAL_COS {HALF_NORMAL_COS:.9f}\n"
+            if glsl is not None:
+                head += "#define WITH_GI\n" + glsl
+            if kind == "compose_half":
+                head += "#define HALF_RES\n" + UPSAMPLE_GLSL
+            body = HALF_RES_FRAGMENT_SHADER if kind == "half" else COMPOSE_FRAGMENT_SHADER
+            if kind == "half":
+                body = body.replace("#version 450\n", "#version 450\n" + f"#define PI {math.pi:.9f}\n", 1)
+                head = glsl
             prog = self.ctx.program(vertex_shader=FULLSCREEN_VERTEX_SHADER.replace("#version 330", "#version 450"),
-                                    fragment_shader=src)
-            self._programs[glsl] = prog
-            self._vaos[glsl] = self.ctx.vertex_array(prog, [])
-        return self._programs[glsl], self._vaos[glsl]
+                                    fragment_shader=body.replace("{sampler}", head))
+            self._programs[key] = prog
+            self._vaos[key] = self.ctx.vertex_array(prog, [])
+        return self._programs[key], self._vaos[key]
+
+    def _half_pass(self, gbuffer_pass, gi):
+        """The irradiance sampler at every 2x2 block's even pixel, into ``half_target``."""
+        w, h = gbuffer_pass.size
+        size = ((w + 1) // 2, (h + 1) // 2)
+        if self.half_size != size:
+            if self.half_fbo is not None:
+                self.half_fbo.release()
+                self.half_target.release()
+            self.half_target = self.ctx.texture(size, 4, dtype="f4")
+            self.half_target.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.half_fbo = self.ctx.framebuffer([self.half_target])
+            self.half_size = size
+        prog, vao = self._program(gi.glsl, "half")
+        self.half_fbo.use()
+        self.ctx.viewport = (0, 0) + size
+        for name, unit in (("g_position", 0), ("g_normal", 1), ("g_id", 4)):
+            gbuffer_pass.targets[unit].use(unit)
+            prog[name].value = unit
+        prog["full_size"].value = (w, h)
+        gi.bind(prog, 8)
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        return size
 
     def _ensure_target(self, size):
         if self.size == size:
@@ -102,13 +192,16 @@ class ComposePass:
         return tex
 
     def draw(self, gbuffer_pass, lighting_pass, sky, gi=None, extra: np.ndarray | None = None, camera=None,
-             read: bool = True):
+             read: bool = True, half_res: bool = False):
         """Compose into the RGBA16F target; returns the (H, W, 3) float32 image (row 0 top) when ``read``.
         gi: a synced IrradianceTextures (None: ambient fallback); extra: (H, W, 3) more irradiance; camera: for
-        the background of a non-uniform sky."""
+        the background of a non-uniform sky; half_res: the irradiance at half resolution, upsampled (module
+        docstring)."""
         size = gbuffer_pass.size
+        half = half_res and gi is not None
+        half_size = self._half_pass(gbuffer_pass, gi) if half else None
         self._ensure_target(size)
-        prog, vao = self._program(None if gi is None else gi.glsl)
+        prog, vao = self._program(None if gi is None else gi.glsl, "compose_half" if half else "compose")
         ctx = self.ctx
         self.fbo.use()
         ctx.viewport = (0, 0) + size
@@ -139,6 +232,10 @@ class ComposePass:
             prog["ambient"].value = tuple(float(v) for v in ambient_irradiance(sky))
         if gi is not None:
             gi.bind(prog, 8)
+        if half:
+            self.half_target.use(11)
+            prog["g_half"].value = 11
+            prog["half_size"].value = half_size
         vao.render(moderngl.TRIANGLES, vertices=3)
         if not read:
             return None
@@ -149,7 +246,7 @@ class ComposePass:
     def release(self):
         for r in list(self._vaos.values()) + list(self._programs.values()) + [t for t, _ in self._aux.values()]:
             r.release()
-        if self.fbo is not None:
-            self.fbo.release()
-            self.target.release()
-
+        for fbo, tex in ((self.fbo, self.target), (self.half_fbo, self.half_target)):
+            if fbo is not None:
+                fbo.release()
+                tex.release()

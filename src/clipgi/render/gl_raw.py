@@ -71,6 +71,16 @@ class RawGL:
         ids = (_U * 1)(name)
         self.DeleteTextures(1, ids)
 
+    def clear_errors(self) -> int:
+        """Drain GL's error flags (set by earlier calls of anyone); returns the first one (0: none)."""
+        first = 0
+        for _ in range(16):
+            e = self.GetError()
+            if not e:
+                break
+            first = first or e
+        return first
+
     def check(self, what: str) -> None:
         e = self.GetError()
         if e:

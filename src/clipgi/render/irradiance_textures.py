@@ -329,6 +329,7 @@ class IrradianceTextures:
         vc, (vx, vy, vz) = config.voxel_cascades, config.voxel_resolution
         self.p_shape, self.v_shape = (c, px, py, pz), (vc, vx, vy, vz)
         gl = self.gl
+        stale = gl.clear_errors()
         self.faces_name = gl.gen_texture()
         self.faces_view = gl.gen_texture()
         self._bind_raw(self.faces_name)
@@ -336,7 +337,10 @@ class IrradianceTextures:
         gl.TexParameteri(TEXTURE_3D, TEXTURE_MIN_FILTER, NEAREST)
         gl.TexParameteri(TEXTURE_3D, TEXTURE_MAG_FILTER, NEAREST)
         gl.TextureView(self.faces_view, TEXTURE_3D, self.faces_name, R32UI, 0, 1, 0, 1)
-        gl.check("creating the GL_RGB9_E5 irradiance texture and its R32UI view")
+        e = gl.clear_errors()
+        if e:
+            raise RuntimeError(f"OpenGL error 0x{e:x} creating the GL_RGB9_E5 irradiance texture and its R32UI view "
+                               f"(GL 4.3 texture views are needed; an earlier call had left 0x{stale:x})")
         self.meta = ctx.texture3d((pz, py, c * px), 2, dtype="u1")
         self.alpha = ctx.texture3d((vz, vy, vc * vx), 1, dtype="u1")
         for t in (self.meta, self.alpha):

@@ -149,13 +149,15 @@ class Renderer:
         image = shade(gb, e, scene.sky)
         return (image, gb) if return_gbuffer else image
 
-    def render_frame(self, scene: Scene, camera: Camera, gi=None, extra=None) -> np.ndarray:
+    def render_frame(self, scene: Scene, camera: Camera, gi=None, extra=None, half_res: bool = False) -> np.ndarray:
         """Linear radiance (H, W, 3) float32 composed on the GPU (clipgi.render.compose): the same picture as
         ``render`` with ``indirect`` the irradiance sampler, but only the image is read back.
 
         gi: a synced clipgi.render.irradiance_textures.IrradianceTextures (None: the ambient fallback);
         extra: None, or a callable(points (N, 3), normals (N, 3)) -> (N, 3) irradiance added on surface pixels
         for what the shader cannot compute (area lights): it reads the g-buffer back, as ``render`` does.
+        half_res: the irradiance sampled at half resolution and upsampled depth / normal aware
+        (clipgi.render.compose; GIConfig.half_res_lighting).
         """
         self._check(scene, camera)
         self._draw_gbuffer_and_light(scene, camera, read=False)
@@ -168,7 +170,8 @@ class Renderer:
                 e[mask] = np.asarray(extra(gb.position[mask], gb.normal[mask]), np.float32)
         if self._compose is None:
             self._compose = ComposePass(self.ctx)
-        return self._compose.draw(self._gbuffer, self._lighting, scene.sky, gi=gi, extra=e, camera=camera)
+        return self._compose.draw(self._gbuffer, self._lighting, scene.sky, gi=gi, extra=e, camera=camera,
+                                  half_res=half_res)
 
     # -- lifetime -------------------------------------------------------------------------------------
     def release(self) -> None:
