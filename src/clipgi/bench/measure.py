@@ -142,15 +142,22 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
     pipeline's time includes syncing its textures with what the update changed. Also timed: the GPU pipeline
     with half-resolution lighting (config.half_res_lighting), and its floor, the same frame without any GI
     (ambient fallback: shadows + g-buffer + direct light + compose + read-back, what the shader lighting
-    cannot remove)."""
+    cannot remove); and both GPU variants with the renderer's shadow cache (Renderer(shadow_cache=True), a
+    second renderer on the same context), with the share of frames that re-rendered any cascade."""
+    import clipgi
+
     scene = load_scene(scene_name)
     gi = make_gi(scene, quality, **(overrides or {}))
+    cached = clipgi.Renderer(gi.renderer.ctx, shadow_cache=True)
+    redrawn = []
     cams = fly_through(scene, scene_name, frames, *size)
-    ms = {"numpy": [], "gpu": [], "gpu_half": [], "no_gi": []}
+    ms = {"numpy": [], "gpu": [], "gpu_half": [], "no_gi": [], "gpu_cached": [], "gpu_half_cached": []}
     update, sync, sync_kib = [], [], []
     renders = {"numpy": lambda c: gi.render(c, pipeline="numpy"), "gpu": lambda c: gi.render(c, pipeline="gpu"),
                "gpu_half": lambda c: gi.render(c, pipeline="gpu", half_res=True),
-               "no_gi": lambda c: gi.renderer.render_frame(gi.scene, c, gi=None)}
+               "no_gi": lambda c: gi.renderer.render_frame(gi.scene, c, gi=None),
+               "gpu_cached": lambda c: cached.render_frame(gi.scene, c, gi=gi.gpu_textures()),
+               "gpu_half_cached": lambda c: cached.render_frame(gi.scene, c, gi=gi.gpu_textures(), half_res=True)}
     order = list(renders)
     try:
         for k, cam in enumerate(cams):
@@ -159,11 +166,14 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
                 t = time.perf_counter()
                 renders[name](cam)
                 ms[name].append((time.perf_counter() - t) * 1e3)
+                if name == "gpu_cached":
+                    redrawn.append(len(cached._shadow.rendered))
                 if name == "gpu" and gi._gpu_tex.last_sync["bytes"]:  # the first GPU render after the update
                     st = gi._gpu_tex.last_sync
                     sync.append(float(st["ms"]))
                     sync_kib.append(st["bytes"] / 1024)
     finally:
+        cached.release()
         gi.close()
     a, b = np.array(ms["numpy"][1:]), np.array(ms["gpu"][1:])
     half, floor = np.array(ms["gpu_half"][1:]), np.array(ms["no_gi"][1:])
@@ -174,6 +184,10 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
             "ratio_median": float(np.median(a / np.maximum(b, 1e-9))),
             "gpu_half_ms": float(np.median(half)), "ratio_half_median": float(np.median(a / np.maximum(half, 1e-9))),
             "no_gi_ms": float(np.median(floor)), "ratio_floor_median": float(np.median(a / np.maximum(floor, 1e-9))),
+            **{f"{k}_ms": float(np.median(ms[k][1:])) for k in ("gpu_cached", "gpu_half_cached")},
+            **{f"ratio_{k}_median": float(np.median(a / np.maximum(np.array(ms[k][1:]), 1e-9)))
+               for k in ("gpu_cached", "gpu_half_cached")},
+            "shadow_redraw_frames": float(np.mean(np.array(redrawn[1:]) > 0)) if len(redrawn) > 1 else None,
             "gpu_sync_ms": float(np.median(sync)), "gpu_sync_KiB": float(np.median(sync_kib)),
             "display_fps_gpu": 1e3 / float(np.median(b)), "display_fps_numpy": 1e3 / float(np.median(a)),
             "gi_update_ms": med_upd, "gi_update_fps": 1e3 / max(med_upd, 1e-9)}

@@ -160,14 +160,19 @@ def markdown(res) -> str:
         lines.append("")
         lines.append("| displayed frame (g-buffer + lighting + compose), village, paired in one process | NumPy "
                      "pipeline | GPU pipeline (ratio) | GPU, half-res lighting (ratio) | GPU without GI: the floor "
-                     "(ratio) | display rate NumPy / GPU | GI update (rate) | GPU texture sync |")
-        lines.append("|---|---|---|---|---|---|---|---|")
+                     "(ratio) | GPU + shadow cache, full / half-res lighting (ratio) | display rate NumPy / GPU / "
+                     "GPU half-res + shadow cache | GI update (rate) | GPU texture sync |")
+        lines.append("|---|---|---|---|---|---|---|---|---|")
         for p in fp:
             lines.append(f"| {p['quality']} {p['size'][0]}x{p['size'][1]} ({p['frames']} frames) | "
                          f"{p['numpy_ms']:.1f} ms | {p['gpu_ms']:.1f} ms ({p['ratio_median']:.2f}x) | "
                          f"{p['gpu_half_ms']:.1f} ms ({p['ratio_half_median']:.2f}x) | "
                          f"{p['no_gi_ms']:.1f} ms ({p['ratio_floor_median']:.2f}x) | "
-                         f"{p['display_fps_numpy']:.1f} / {p['display_fps_gpu']:.1f} frames/s | "
+                         f"{p['gpu_cached_ms']:.1f} ({p['ratio_gpu_cached_median']:.2f}x) / "
+                         f"{p['gpu_half_cached_ms']:.1f} ms ({p['ratio_gpu_half_cached_median']:.2f}x); cascades "
+                         f"re-rendered on {100 * (p['shadow_redraw_frames'] or 0):.0f} % of frames | "
+                         f"{p['display_fps_numpy']:.1f} / {p['display_fps_gpu']:.1f} / "
+                         f"{1e3 / p['gpu_half_cached_ms']:.1f} frames/s | "
                          f"{p['gi_update_ms']:.1f} ms ({p['gi_update_fps']:.1f}/s) | "
                          f"{p['gpu_sync_ms']:.2f} ms, {p['gpu_sync_KiB']:.0f} KiB |")
     g = res.get("host_gauge_ms") or []

@@ -28,13 +28,16 @@ NEAR_FAR_MARGIN = 1.01  # the depth range ends just beyond the scene box (tight 
 
 
 class Renderer:
-    """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3).
+    """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3, shadow_cache=False).
 
     context: a moderngl context (None = :func:`create_context`). The renderer releases only contexts
-    it created itself (``release()`` or use it as a context manager).
+    it created itself (``release()`` or use it as a context manager). shadow_cache: keep each shadow cascade
+    while sun, scene and the camera's slice allow, re-rendering only the cascades it outgrew (shadows.py;
+    texels 1.4x larger).
     """
 
-    def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3):
+    def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3,
+                 shadow_cache: bool = False):
         self._own_context = context is None
         self.ctx = create_context() if context is None else context
         try:
@@ -42,7 +45,7 @@ class Renderer:
         except (TypeError, ValueError):
             raise ValueError("shadow_map_size and shadow_cascades must be integers") from None
         self.shadow_map_size, self.shadow_cascades = size, count
-        self._shadow = ShadowPass(self.ctx, size, count)
+        self._shadow = ShadowPass(self.ctx, size, count, cache=shadow_cache)
         self._gbuffer = GBufferPass(self.ctx)
         self._lighting = LightingPass(self.ctx)
         self._compose = None  # ComposePass, made on first render_frame
@@ -98,7 +101,7 @@ class Renderer:
         sun = scene.sun
         cascades = []
         if sun is not None and batches:
-            cascades = self._shadow.draw(batches, camera, bounds, sun.direction)
+            cascades = self._shadow.draw(batches, camera, bounds, sun.direction, key=(id(scene), scene.revision))
         self._gbuffer.draw(batches, camera, raster_cam.clip_from_world)
         return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
                                    list(scene.spot_lights.values()), read=read)

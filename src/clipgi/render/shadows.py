@@ -9,6 +9,12 @@ scene bounds (nothing outside casts or receives), padded by the PCF kernel and s
 so every caster between the sun and the slice is in the map. The C maps share one depth atlas
 (C*S x S), cascade c in columns [c*S, (c+1)*S).
 
+Cached mode (``ShadowPass(..., cache=True)``, Renderer(shadow_cache=True)): a cascade is fitted with
+CACHE_MARGIN of its extent spare on every side, and kept -- matrix and map -- for as long as the sun, the
+scene's revision and the depth range stand still and the fresh fit of its slice still lies inside it (and needs
+more than CACHE_MIN_FILL of it); only a cascade that fails that is re-rendered. The price: texels
+(1 + 2 CACHE_MARGIN) times larger.
+
 Light space: x = dot(p, right), y = dot(p, up), d = dot(p, -sun.direction) (distance travelled by the
 light); ndc = 2 (q - q0) / (q1 - q0) - 1 for each of x, y, d.
 
@@ -34,6 +40,8 @@ NORMAL_OFFSET_TEXELS = 1.5
 DEPTH_BIAS_TEXELS = 1.0
 PAD_TEXELS = PCF_RADIUS + 3
 MAX_CASCADES = 4
+CACHE_MARGIN = 0.2  # cached mode: spare extent per side, as a fraction of the fitted extent
+CACHE_MIN_FILL = 0.5  # ... re-fit once the slice needs less than this fraction of the cached extent
 
 SHADOW_FRAGMENT_SHADER = """
 #version 330
@@ -99,8 +107,10 @@ def frustum_slice_corners(camera, d0: float, d1: float) -> np.ndarray:
     return np.array(out)
 
 
-def fit_cascades(camera, bounds, direction, count: int, size: int) -> list[Cascade]:
-    """Fit ``count`` orthographic light views covering the visible part of the scene box."""
+def fit_cascades(camera, bounds, direction, count: int, size: int, margin_frac: float = 0.0,
+                 boxes: list | None = None) -> list[Cascade]:
+    """Fit ``count`` orthographic light views covering the visible part of the scene box. margin_frac: spare
+    extent per side (cached mode); boxes: a list to append each slice's tight light-space (lo, hi) to."""
     basis = light_basis(direction)
     scene_ls = box_corners(*bounds) @ basis.T
     slo, shi = scene_ls.min(axis=0), scene_ls.max(axis=0)
@@ -116,7 +126,9 @@ def fit_cascades(camera, bounds, direction, count: int, size: int) -> list[Casca
         hi = np.minimum(ls.max(axis=0)[:2], shi[:2])
         if np.any(hi <= lo):  # the slice sees none of the scene box: cover the whole box
             lo, hi = slo[:2].copy(), shi[:2].copy()
-        extent = float(max(np.max(hi - lo), 1e-3))
+        if boxes is not None:
+            boxes.append((lo.copy(), hi.copy()))
+        extent = float(max(np.max(hi - lo), 1e-3)) * (1.0 + 2.0 * margin_frac)
         texel = extent / (size - 2 * PAD_TEXELS)
         centre = (lo + hi) / 2
         half = size * texel / 2
@@ -137,7 +149,7 @@ def fit_cascades(camera, bounds, direction, count: int, size: int) -> list[Casca
 class ShadowPass:
     """Renders the cascades into one depth atlas with hardware depth comparison enabled."""
 
-    def __init__(self, ctx: moderngl.Context, size: int, cascades: int):
+    def __init__(self, ctx: moderngl.Context, size: int, cascades: int, cache: bool = False):
         if cascades < 1 or cascades > MAX_CASCADES:
             raise ValueError(f"shadow_cascades must be in 1..{MAX_CASCADES}, got {cascades}")
         max_size = ctx.info["GL_MAX_TEXTURE_SIZE"]
@@ -152,9 +164,53 @@ class ShadowPass:
         self.atlas.repeat_x = self.atlas.repeat_y = False
         self.fbo = ctx.framebuffer(depth_attachment=self.atlas)
         self.cascades: list[Cascade] = []
+        self.cache = bool(cache)
+        self._cached: list = [None] * self.count  # cached mode: per cascade (key, Cascade, light-space lo, hi)
+        self.rendered: list[int] = []  # the cascades the last draw rendered
 
-    def draw(self, batches, camera, bounds, direction) -> list[Cascade]:
+    def _cached_draw(self, batches, camera, bounds, direction, key) -> list[Cascade]:
         ctx, prog = self.ctx, self.program
+        tight: list = []
+        fresh = fit_cascades(camera, bounds, direction, self.count, self.size, CACHE_MARGIN, tight)
+        basis = light_basis(direction)
+        out, self.rendered = [], []
+        self.fbo.use()
+        ctx.enable_only(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
+        for c, cas in enumerate(fresh):
+            lo, hi = tight[c]
+            old = self._cached[c]
+            if old is not None and old[0] == key:
+                _, ocas, olo, ohi = old
+                need = float(np.max(hi - lo))
+                if np.all(lo >= olo) and np.all(hi <= ohi) and need >= CACHE_MIN_FILL * float(np.max(ohi - olo)):
+                    out.append(ocas)
+                    continue
+            # the region this cascade's map covers (its matrix inverted on x, y), less the PCF pad
+            inv = np.linalg.inv(cas.ndc_from_world)
+            corners = np.array([inv @ np.array([x, y, 0.0, 1.0]) for x in (-1, 1) for y in (-1, 1)])[:, :3]
+            ls = corners @ basis[:2].T
+            pad = PAD_TEXELS * cas.texel_size
+            self._cached[c] = (key, cas, ls.min(axis=0) + pad, ls.max(axis=0) - pad)
+            viewport = (c * self.size, 0, self.size, self.size)
+            self.fbo.clear(depth=1.0, viewport=viewport)
+            ctx.viewport = viewport
+            prog["clip_from_world"].write(gl_matrix(cas.ndc_from_world))
+            draw_batches(ctx, prog, batches)
+            self.rendered.append(c)
+            out.append(cas)
+        self.cascades = out
+        return out
+
+    def draw(self, batches, camera, bounds, direction, key=None) -> list[Cascade]:
+        """Render the cascades for ``camera``; cached mode (and a ``key`` naming the scene state, e.g. its
+        revision): only those the camera has outgrown (module docstring)."""
+        if self.cache and key is not None:
+            lo, hi = (np.asarray(b, float) for b in bounds)
+            full = (key, tuple(np.round(np.asarray(direction, float), 9)), tuple(lo), tuple(hi))
+            return self._cached_draw(batches, camera, bounds, direction, full)
+        ctx, prog = self.ctx, self.program
+        self.rendered = list(range(self.count))
         self.cascades = fit_cascades(camera, bounds, direction, self.count, self.size)
         self.fbo.use()
         ctx.viewport = (0, 0, self.size * self.count, self.size)
