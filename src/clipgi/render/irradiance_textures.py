@@ -98,10 +98,10 @@ uniform usampler3D gi_meta;
 uniform usampler3D gi_alpha;
 uniform ivec3 gi_p_origin[GI_PC];
 uniform float gi_p_cell[GI_PC];
-uniform ivec3 gi_p_res;
+const ivec3 gi_p_res = ivec3({p_res});
 uniform ivec3 gi_v_origin[GI_VC];
 uniform float gi_v_cell[GI_VC];
-uniform ivec3 gi_v_res;
+const ivec3 gi_v_res = ivec3({v_res});
 uniform vec3 gi_sky_cube[6];
 uniform float gi_normal_bias;
 uniform float gi_fade_xz;
@@ -110,7 +110,10 @@ uniform float gi_vis_cutoff;
 uniform float gi_nudge_min;
 const vec3 GI_NUDGE_DIRS[26] = vec3[]({nudge_dirs});
 
-int gi_wrap(int i, int n) { return i >= 0 ? i % n : (n - 1) - ((-i - 1) % n); }
+// storage index of world cell i on an axis of n cells (clipgi.clipmap.wrap); the resolutions are constants, and
+// a power of two takes the mask (two's complement), as the numba code does: an integer division per axis and
+// voxel is what llvmpipe's SIMD lanes pay most for in the visibility walk
+int gi_wrap(int i, int n) { return (n & (n - 1)) == 0 ? (i & (n - 1)) : (i >= 0 ? i % n : (n - 1) - ((-i - 1) % n)); }
 
 uint gi_alpha_at(int c, ivec3 w) {
     return texelFetch(gi_alpha, ivec3(gi_wrap(w.z, gi_v_res.z), gi_wrap(w.y, gi_v_res.y),
@@ -282,10 +285,11 @@ vec3 gi_irradiance(vec3 x, vec3 n) {
 """
 
 
-def sampler_glsl(p_cascades: int, v_cascades: int) -> str:
-    """SAMPLER_GLSL with the cascade counts and clipgi.probes.sampling's constants filled in."""
+def sampler_glsl(p_cascades: int, v_cascades: int, p_res=(64, 32, 64), v_res=(128, 64, 128)) -> str:
+    """SAMPLER_GLSL with the cascade counts, resolutions and clipgi.probes.sampling's constants filled in."""
     dirs = ", ".join(f"vec3({x:.9f}, {y:.9f}, {z:.9f})" for x, y, z in NUDGE_DIRECTIONS)
     values = {"p_cascades": p_cascades, "v_cascades": v_cascades, "nudge_dirs": dirs,
+              "p_res": ", ".join(str(int(r)) for r in p_res), "v_res": ", ".join(str(int(r)) for r in v_res),
               "switch_eps": f"{SWITCH_EPS_CELLS:.9e}", "escape_voxels": VISIBILITY_ESCAPE_VOXELS,
               "solid_alpha8": SOLID_ALPHA8, "bias_voxels": f"{VISIBILITY_BIAS_VOXELS:.9e}",
               "weight_empty": WEIGHT_EMPTY, "weight_buried": WEIGHT_BURIED, "nudge_max_steps": NUDGE_MAX_STEPS,
@@ -345,7 +349,7 @@ class IrradianceTextures:
         self.alpha = ctx.texture3d((vz, vy, vc * vx), 1, dtype="u1")
         for t in (self.meta, self.alpha):
             t.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.glsl = sampler_glsl(c, vc)
+        self.glsl = sampler_glsl(c, vc, (px, py, pz), (vx, vy, vz))
         self._probe_scatter = ctx.compute_shader(PROBE_SCATTER_SHADER)
         self._alpha_scatter = ctx.compute_shader(ALPHA_SCATTER_SHADER)
         self._records = ctx.buffer(reserve=4096)
@@ -477,7 +481,6 @@ class IrradianceTextures:
         cfg = self.config
         p_org, p_cell, v_org, v_cell = self._origins
         values = {"gi_faces": first_unit, "gi_meta": first_unit + 1, "gi_alpha": first_unit + 2,
-                  "gi_p_res": tuple(int(r) for r in self.p_shape[1:]), "gi_v_res": tuple(int(r) for r in self.v_shape[1:]),
                   "gi_normal_bias": float(cfg.normal_bias_cells), "gi_fade_xz": float(cfg.border_fade_cells_xz),
                   "gi_fade_y": float(cfg.border_fade_cells_y), "gi_vis_cutoff": float(cfg.transmittance_cutoff),
                   "gi_nudge_min": float(cfg.probe_nudge_min_voxels)}
