@@ -61,13 +61,24 @@ def test_paired_updates(report):
 
 
 @pytest.mark.gl
+def test_frame_pipeline_section(report):
+    """The displayed frame, NumPy vs GPU pipeline (and its half-res, shadow-cache and no-GI variants), paired."""
+    (p,) = report["frame_pipeline"]
+    assert p["quality"] == "low" and p["frames"] == 4
+    for k in ("numpy_ms", "gpu_ms", "gpu_half_ms", "no_gi_ms", "gpu_cached_ms", "gpu_half_cached_ms", "ratio_median",
+              "display_fps_gpu", "gi_update_fps"):
+        assert _positive(p[k]), k
+    assert "displayed frame" in markdown(report)
+
+
+@pytest.mark.gl
 def test_mitsuba_and_summary(report, tmp_path):
     m = report["mitsuba"]
     if "skipped" not in m:
         assert m["clipgi_rel_mse"] >= 0 and _positive(m["clipgi_frame_s"])
         assert m["mitsuba"] and all(_positive(x["s"]) for x in m["mitsuba"])
-    g = report["host_gauge_ms"]  # before, after the one scene / quality, after the paired section, after the rest
-    assert len(g) == 4 and all(_positive(x) for x in g)
+    g = report["host_gauge_ms"]  # before, after the one scene / quality, after the paired and frame-pipeline
+    assert len(g) == 5 and all(_positive(x) for x in g)  # sections, after the rest
     assert "Host gauge" in markdown(report)
     names = [row["target"] for row in report["summary"]]
     assert report["errors"] == []
@@ -80,7 +91,7 @@ def test_mitsuba_and_summary(report, tmp_path):
     update_readme(readme, report)
     s = readme.read_text()
     assert "old" not in s and s.count("<!-- performance:begin -->") == 1 and s.endswith("rest\n")
-    assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba", "paired"}
+    assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline"}
 
 
 def test_rel_mse():
