@@ -101,3 +101,22 @@ def test_half_resolution_lighting_against_full_resolution(gl_context):
           f"{per_pixel.max():.2e}; frame {min(ms[False]):.0f} -> {min(ms[True]):.0f} ms (best of 2, busy host)")
     assert mean_rel <= 0.02
     renderer.release()
+
+
+def test_async_gpu_pipeline_gathers_feedback_pixels_on_the_caller_thread(gl_context):
+    """Async GI with frame_pipeline "gpu": submit picks and gathers the feedback's pixels from the GPU g-buffer
+    (the worker has no GL context), the worker feeds them back, and the GPU frame renders the installed state."""
+    from clipgi.bench.scenes import fly_through
+
+    scene = clipgi.scenes.village()
+    renderer = clipgi.Renderer(gl_context)
+    with clipgi.GI(scene, "low", seed=4, renderer=renderer, async_update=True, frame_pipeline="gpu") as agi:
+        for cam in fly_through(scene, "village", 3, 160, 90):
+            agi.update(cam)
+            assert agi.wait(timeout=300)
+        assert agi.stats.feedback_samples == agi.config.feedback_pixels
+        req = agi._async.installed
+        assert req is not None
+        image = agi.render(cam)
+        assert np.all(np.isfinite(image)) and image.mean() > 0
+    renderer.release()

@@ -35,6 +35,8 @@ import threading
 import time
 from dataclasses import dataclass
 
+import numpy as np
+
 from .changelog import ChangeLog
 
 
@@ -81,6 +83,8 @@ class AsyncUpdater:
 
         self.gi = gi
         self.engine = GI(gi.scene, gi.quality, seed, **overrides)  # private, synchronous
+        # frame_pipeline "gpu": the feedback's pixels are picked here, on the thread that owns the GL context
+        self._pick_rng = np.random.default_rng([seed, 1])
         self._cv = threading.Condition()
         self._request = None  # (id, camera, gbuffer) not yet taken by the worker
         self._submitted = 0
@@ -99,8 +103,13 @@ class AsyncUpdater:
     def submit(self, camera, gbuffer):
         self._check()
         if gbuffer is None:
-            w, h = self.gi.config.gbuffer_size
-            gbuffer = self.gi.renderer.render_gbuffer(self.gi.scene, camera.with_size(w, h))
+            cfg = self.gi.config
+            w, h = cfg.gbuffer_size
+            if cfg.frame_pipeline == "gpu":  # only the depth and the feedback's pixels come back
+                g = self.gi.renderer.render_gbuffer_gpu(self.gi.scene, camera.with_size(w, h))
+                gbuffer = g.gathered(cfg.feedback_pixels if cfg.feedback else 0, self._pick_rng)
+            else:
+                gbuffer = self.gi.renderer.render_gbuffer(self.gi.scene, camera.with_size(w, h))
         with self._cv:
             if self._closed:
                 raise RuntimeError("GI async worker is closed")

@@ -106,6 +106,7 @@ class GI:
         self._area_revision = -1
         self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
         self._occluder_key = None
+        self._gpu_tex = None  # IrradianceTextures of the "gpu" frame pipeline, made on first need
         self.stats = FrameStats()
         self.frame = 0
         self._async = None
@@ -192,7 +193,7 @@ class GI:
         (a clipgi.GBuffer); None renders one at ``config.gbuffer_size`` with clipgi's renderer."""
         if not isinstance(camera, Camera):
             raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
-        if gbuffer is not None and not isinstance(gbuffer, GBuffer):
+        if gbuffer is not None and not isinstance(gbuffer, GBuffer) and getattr(gbuffer, "prepicked", None) is None:
             raise ValueError(f"gbuffer must be a clipgi.GBuffer or None, got {type(gbuffer).__name__}")
         if self._async is not None:
             return self._async.submit(camera, gbuffer)
@@ -478,9 +479,14 @@ class GI:
         idx = np.flatnonzero(gb.mask.reshape(-1))
         if len(idx) == 0:
             return 0
-        n = min(int(self.config.feedback_pixels), len(idx))
-        # in scanline order: neighbouring samples then read neighbouring probes and voxels (the draws stay random)
-        pick = np.sort(idx[self.rng.integers(0, len(idx), n)])
+        pick = getattr(gb, "prepicked", None)  # a g-buffer gathered in advance (async, frame_pipeline "gpu")
+        if pick is None:
+            n = min(int(self.config.feedback_pixels), len(idx))
+            # in scanline order: neighbouring samples then read neighbouring probes and voxels (the draws stay random)
+            pick = np.sort(idx[self.rng.integers(0, len(idx), n)])
+        n = len(pick)
+        if n == 0:
+            return 0
 
         def rows(a):  # np.take: a sixth of the time of a[pick] on (H * W, 3) rows (0.013 vs 0.075 ms)
             return np.take(a.reshape(-1, a.shape[-1]), pick, axis=0)
@@ -546,7 +552,7 @@ class GI:
         (clipgi.render.irradiance_textures), synced with the current GI state (in place: what changed)."""
         from .render.irradiance_textures import IrradianceTextures
 
-        tex = getattr(self, "_gpu_tex", None)
+        tex = self._gpu_tex
         if tex is None or tex.ctx is not self.renderer.ctx:
             tex = self._gpu_tex = IrradianceTextures(self.renderer.ctx, self.config)
         tex.sync(self.probes, self.voxels, self._sky_cube)
@@ -575,6 +581,9 @@ class GI:
         """Stop the async worker (if any); re-raises an error it met that was not raised yet."""
         if self._occluder is not None:
             self._occluder.close()
+        if self._gpu_tex is not None and self._renderer is not None and self._renderer.ctx is not None:
+            self._gpu_tex.release()
+            self._gpu_tex = None
         if self._async is not None:
             self._async.close()
 

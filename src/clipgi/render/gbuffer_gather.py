@@ -124,3 +124,34 @@ class GpuGBuffer:
         for j, k in enumerate(("position", "normal", "albedo", "emission", "direct")):
             out[k] = np.ascontiguousarray(rows[:, j, :3])
         return out
+
+    def gathered(self, count: int, rng) -> "GatheredGBuffer":
+        """Pick ``count`` random surface pixels now (as GI._feedback would, with ``rng``), gather their rows and
+        return them with the depth: a g-buffer that no longer needs the GL context (GI's async worker)."""
+        idx = np.flatnonzero(self.mask.reshape(-1))
+        n = min(int(count), len(idx))
+        pick = np.sort(idx[rng.integers(0, len(idx), n)]) if n else np.zeros(0, np.int64)
+        return GatheredGBuffer(self.depth, self.camera, pick, self.gather(pick))
+
+
+class GatheredGBuffer:
+    """Depth plus the rows of pixels picked in advance (``prepicked``): GI._feedback takes those instead of
+    drawing its own (the async update, whose worker thread cannot read the GL context)."""
+
+    direct_irradiance = "gpu"
+
+    def __init__(self, depth, camera, pick, rows):
+        self.depth, self.camera, self.prepicked, self._rows = depth, camera, pick, rows
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape
+
+    @property
+    def mask(self) -> np.ndarray:
+        return np.isfinite(self.depth)
+
+    def gather(self, pick) -> dict:
+        if not np.array_equal(pick, self.prepicked):
+            raise ValueError("GatheredGBuffer.gather: only the pixels picked in advance are here")
+        return self._rows
