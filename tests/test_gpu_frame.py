@@ -12,7 +12,7 @@ import clipgi
 
 pytestmark = pytest.mark.gl
 
-CORNELL = dict(voxel_cell_size=0.025, probe_cell_size=0.05)
+CORNELL = {"voxel_cell_size": 0.025, "probe_cell_size": 0.05}
 
 
 def _both(gl_context, name, scene, camera, overrides, frames=3):

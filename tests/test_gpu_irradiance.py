@@ -14,7 +14,7 @@ from clipgi.probes.sampling import irradiance_at
 
 pytestmark = pytest.mark.gl
 
-CORNELL = dict(voxel_cell_size=0.025, probe_cell_size=0.05)
+CORNELL = {"voxel_cell_size": 0.025, "probe_cell_size": 0.05}
 POINTS = 1000
 
 
@@ -23,7 +23,7 @@ def test_change_log_collapses_and_boxes_wrap():
     assert log.take()[0]  # new: everything
     log.mark_ids([[1, 0, 1, 2]])
     log.mark_flat([3, 3])
-    everything, flat, boxes = log.take()
+    everything, flat, _ = log.take()
     assert not everything and flat.tolist() == [3, 64 + 4 * 4 * 0 + 4 * 1 + 2]
     log.mark_flat(np.arange(17))  # more than an eighth of 128 cells
     assert log.take()[0]

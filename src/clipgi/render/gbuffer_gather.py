@@ -125,7 +125,7 @@ class GpuGBuffer:
             out[k] = np.ascontiguousarray(rows[:, j, :3])
         return out
 
-    def gathered(self, count: int, rng) -> "GatheredGBuffer":
+    def gathered(self, count: int, rng) -> GatheredGBuffer:
         """Pick ``count`` random surface pixels now (as GI._feedback would, with ``rng``), gather their rows and
         return them with the depth: a g-buffer that no longer needs the GL context (GI's async worker)."""
         idx = np.flatnonzero(self.mask.reshape(-1))

@@ -403,7 +403,7 @@ class IrradianceTextures:
         return data.nbytes
 
     def _scatter_probes(self, probes, flat) -> int:
-        c, px, py, pz = self.p_shape
+        _, px, py, pz = self.p_shape
         rec = np.empty((len(flat), 8), np.uint32)
         rec[:, 0] = flat
         rec[:, 1:7] = probes.faces.reshape(-1, FACE_COUNT)[flat]
@@ -447,7 +447,7 @@ class IrradianceTextures:
             st["probe_boxes"] = len(boxes)
             if len(flat):
                 st["bytes"] += self._scatter_probes(probes, flat)
-                st["probes_scattered"] = int(len(flat))
+                st["probes_scattered"] = len(flat)
         everything, flat, boxes = voxels.alpha_changes.take()
         if everything or new_v:
             self.alpha.write(np.ascontiguousarray(voxels.alpha))
@@ -459,7 +459,7 @@ class IrradianceTextures:
             st["alpha_boxes"] = len(boxes)
             if len(flat):
                 st["bytes"] += self._scatter_alpha(voxels, flat)
-                st["voxels_scattered"] = int(len(flat))
+                st["voxels_scattered"] = len(flat)
         self._synced = (probes, voxels)
         self._sky_cube = np.asarray(sky_cube, np.float32).reshape(6, 3)
         self._origins = (probes.clipmap.origins.astype(np.int32).copy(), probes.clipmap.cell_sizes.astype(np.float32),
