@@ -106,6 +106,7 @@ class GI:
         self._area_revision = -1
         self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
         self._occluder_key = None
+        self._gpu_tex = None  # IrradianceTextures of the "gpu" frame pipeline, made on first need
         self.stats = FrameStats()
         self.frame = 0
         self._async = None
@@ -192,7 +193,7 @@ class GI:
         (a clipgi.GBuffer); None renders one at ``config.gbuffer_size`` with clipgi's renderer."""
         if not isinstance(camera, Camera):
             raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
-        if gbuffer is not None and not isinstance(gbuffer, GBuffer):
+        if gbuffer is not None and not isinstance(gbuffer, GBuffer) and getattr(gbuffer, "prepicked", None) is None:
             raise ValueError(f"gbuffer must be a clipgi.GBuffer or None, got {type(gbuffer).__name__}")
         if self._async is not None:
             return self._async.submit(camera, gbuffer)
@@ -212,7 +213,10 @@ class GI:
         t = time.perf_counter()
         if gbuffer is None:
             w, h = self.config.gbuffer_size
-            gbuffer = self.renderer.render_gbuffer(self.scene, camera.with_size(w, h))
+            if self.config.frame_pipeline == "gpu":  # left on the GPU: depth and the feedback's pixels come back
+                gbuffer = self.renderer.render_gbuffer_gpu(self.scene, camera.with_size(w, h))
+            else:
+                gbuffer = self.renderer.render_gbuffer(self.scene, camera.with_size(w, h))
         st.ms["gbuffer"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
@@ -356,6 +360,7 @@ class GI:
                 else:
                     w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_COPIED
                 self.probes.weight[c][idx] = w
+                self.probes.changes.mark_box(c, a, b)
 
     def _all_voxel_chunks(self) -> list:
         """Every voxel cascade cut into config.refill_chunks_per_cascade slabs along x, finest first."""
@@ -413,6 +418,7 @@ class GI:
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
+        self.probes.changes.mark_all()
         direct_only = self._lighting(indirect=False)
         surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
         first = int(self.config.rays_teleport_first)
@@ -466,24 +472,33 @@ class GI:
                     total += out["rays"]
         return total
 
-    def _feedback(self, gb: GBuffer) -> int:
+    def _feedback(self, gb) -> int:
         from .relight import relight_samples
         from .voxels.feedback import feedback
 
         idx = np.flatnonzero(gb.mask.reshape(-1))
         if len(idx) == 0:
             return 0
-        n = min(int(self.config.feedback_pixels), len(idx))
-        # in scanline order: neighbouring samples then read neighbouring probes and voxels (the draws stay random)
-        pick = np.sort(idx[self.rng.integers(0, len(idx), n)])
+        pick = getattr(gb, "prepicked", None)  # a g-buffer gathered in advance (async, frame_pipeline "gpu")
+        if pick is None:
+            n = min(int(self.config.feedback_pixels), len(idx))
+            # in scanline order: neighbouring samples then read neighbouring probes and voxels (the draws stay random)
+            pick = np.sort(idx[self.rng.integers(0, len(idx), n)])
+        n = len(pick)
+        if n == 0:
+            return 0
 
         def rows(a):  # np.take: a sixth of the time of a[pick] on (H * W, 3) rows (0.013 vs 0.075 ms)
             return np.take(a.reshape(-1, a.shape[-1]), pick, axis=0)
 
-        direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
-        pos, nrm, alb = rows(gb.position), rows(gb.normal), rows(gb.albedo)
-        # area lights' emission is direct light (added where it lands), not voxel radiance: leave it out
-        emission = rows(gb.emission) if self.area_lights.count == 0 else np.zeros((n, 3), np.float32)
+        if hasattr(gb, "gather"):  # a g-buffer left on the GPU (clipgi.render.gbuffer_gather): these rows only
+            g = gb.gather(pick)
+            direct, pos, nrm, alb, emission = g["direct"], g["position"], g["normal"], g["albedo"], g["emission"]
+        else:
+            direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
+            pos, nrm, alb, emission = rows(gb.position), rows(gb.normal), rows(gb.albedo), rows(gb.emission)
+        if self.area_lights.count:  # area lights' emission is direct light (added where it lands), not voxel
+            emission = np.zeros((n, 3), np.float32)  # radiance: leave it out
         args = self._lighting()
         exact = self.area_lights.count and self.config.area_light_shadows == "triangles"
         if exact:  # the kernel lights everything else; the area lights come with exact shadows, added here
@@ -522,12 +537,38 @@ class GI:
             e = (e + self._area_direct(np.asarray(points, np.float64), n)).astype(np.float32)
         return e
 
-    def render(self, camera: Camera) -> np.ndarray:
-        """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``."""
+    def render(self, camera: Camera, pipeline: str | None = None, half_res: bool | None = None) -> np.ndarray:
+        """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``.
+        pipeline: "numpy" or "gpu" (None: config.frame_pipeline, which says what each does); half_res: with
+        "gpu", the irradiance at half resolution (None: config.half_res_lighting)."""
+        pipeline = self.config.frame_pipeline if pipeline is None else pipeline
+        if pipeline not in ("numpy", "gpu"):
+            raise ValueError(f"pipeline must be 'numpy' or 'gpu', got {pipeline!r}")
         t = time.perf_counter()
-        image = self.renderer.render(self.scene, camera, indirect=self.irradiance)
+        if pipeline == "gpu":
+            extra = None
+            if self.area_lights.count:  # the shader has no area lights: their direct light comes from the CPU
+                def extra(p, n):
+                    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
+                    return self._area_direct(np.asarray(p, np.float64), n)
+            half = self.config.half_res_lighting if half_res is None else bool(half_res)
+            image = self.renderer.render_frame(self.scene, camera, gi=self.gpu_textures(), extra=extra,
+                                               half_res=half)
+        else:
+            image = self.renderer.render(self.scene, camera, indirect=self.irradiance)
         self.stats.ms["lighting"] = (time.perf_counter() - t) * 1e3
         return image
+
+    def gpu_textures(self):
+        """The irradiance volume and voxel alpha as textures in the renderer's GL context
+        (clipgi.render.irradiance_textures), synced with the current GI state (in place: what changed)."""
+        from .render.irradiance_textures import IrradianceTextures
+
+        tex = self._gpu_tex
+        if tex is None or tex.ctx is not self.renderer.ctx:
+            tex = self._gpu_tex = IrradianceTextures(self.renderer.ctx, self.config)
+        tex.sync(self.probes, self.voxels, self._sky_cube, self._indoor())
+        return tex
 
     def memory_bytes(self) -> int:
         """Bytes of GI state: voxel clipmaps + irradiance clipmaps + temporal buffers (selection state)."""
@@ -552,6 +593,9 @@ class GI:
         """Stop the async worker (if any); re-raises an error it met that was not raised yet."""
         if self._occluder is not None:
             self._occluder.close()
+        if self._gpu_tex is not None and self._renderer is not None and self._renderer.ctx is not None:
+            self._gpu_tex.release()
+            self._gpu_tex = None
         if self._async is not None:
             self._async.close()
 

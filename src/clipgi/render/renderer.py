@@ -15,6 +15,7 @@ import numpy as np
 from ..gbuffer import GBuffer
 from ..scene.camera import Camera
 from ..scene.scene import Scene
+from .compose import ComposePass
 from .context import create_context
 from .gpu_scene import GpuScene
 from .lighting import LightingPass
@@ -27,13 +28,16 @@ NEAR_FAR_MARGIN = 1.01  # the depth range ends just beyond the scene box (tight 
 
 
 class Renderer:
-    """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3).
+    """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3, shadow_cache=False).
 
     context: a moderngl context (None = :func:`create_context`). The renderer releases only contexts
-    it created itself (``release()`` or use it as a context manager).
+    it created itself (``release()`` or use it as a context manager). shadow_cache: keep each shadow cascade
+    while sun, scene and the camera's slice allow, re-rendering only the cascades it outgrew (shadows.py;
+    texels 1.4x larger).
     """
 
-    def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3):
+    def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3,
+                 shadow_cache: bool = False):
         self._own_context = context is None
         self.ctx = create_context() if context is None else context
         try:
@@ -41,9 +45,12 @@ class Renderer:
         except (TypeError, ValueError):
             raise ValueError("shadow_map_size and shadow_cascades must be integers") from None
         self.shadow_map_size, self.shadow_cascades = size, count
-        self._shadow = ShadowPass(self.ctx, size, count)
+        self._shadow = ShadowPass(self.ctx, size, count, cache=shadow_cache)
         self._gbuffer = GBufferPass(self.ctx)
         self._lighting = LightingPass(self.ctx)
+        self._compose = None  # ComposePass, made on first render_frame
+        self._gather = None  # GatherPrograms, made on first render_gbuffer_gpu
+        self._gbuffer_generation = 0  # g-buffers drawn so far (a GpuGBuffer is valid until the next)
         self._scenes: dict[int, GpuScene] = {}
         self.last_gbuffer: GBuffer | None = None
 
@@ -84,9 +91,9 @@ class Renderer:
         return Camera(camera.position, camera.target, camera.up, camera.fov_deg, camera.width, camera.height,
                       camera.near, far)
 
-    def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
-        """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included."""
-        self._check(scene, camera)
+    def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool):
+        """Shadows, g-buffer and direct light on the GPU; (direct, visibility) read back when ``read``."""
+        self._gbuffer_generation += 1
         g = self._gpu_scene(scene)
         batches = list(g.batches.values())
         bounds = scene.bounds
@@ -94,15 +101,31 @@ class Renderer:
         sun = scene.sun
         cascades = []
         if sun is not None and batches:
-            cascades = self._shadow.draw(batches, camera, bounds, sun.direction)
+            cascades = self._shadow.draw(batches, camera, bounds, sun.direction, key=(id(scene), scene.revision))
         self._gbuffer.draw(batches, camera, raster_cam.clip_from_world)
-        direct, vis = self._lighting.draw(self._gbuffer, self._shadow, cascades, sun,
-                                          list(scene.point_lights.values()), list(scene.spot_lights.values()))
+        return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
+                                   list(scene.spot_lights.values()), read=read)
+
+    def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
+        """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included."""
+        self._check(scene, camera)
+        direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True)
         gb = self._gbuffer.read(camera)
         gb.direct_irradiance = direct
         gb.sun_visibility = vis
         self.last_gbuffer = gb
         return gb
+
+    def render_gbuffer_gpu(self, scene: Scene, camera: Camera):
+        """The g-buffer and direct light drawn and left on the GPU: a clipgi.render.gbuffer_gather.GpuGBuffer
+        with the view depth read back and ``gather(pick)`` for the rows of chosen pixels (the GI's feedback)."""
+        from .gbuffer_gather import GatherPrograms, GpuGBuffer
+
+        self._check(scene, camera)
+        self._draw_gbuffer_and_light(scene, camera, read=False)
+        if self._gather is None:
+            self._gather = GatherPrograms(self.ctx)
+        return GpuGBuffer(self._gather, self._gbuffer, self._lighting, camera, self._gbuffer_generation, self)
 
     def render(self, scene: Scene, camera: Camera, indirect=None, return_gbuffer: bool = False):
         """Linear radiance (H, W, 3) float32 of ``scene`` from ``camera``.
@@ -129,13 +152,38 @@ class Renderer:
         image = shade(gb, e, scene.sky)
         return (image, gb) if return_gbuffer else image
 
+    def render_frame(self, scene: Scene, camera: Camera, gi=None, extra=None, half_res: bool = False) -> np.ndarray:
+        """Linear radiance (H, W, 3) float32 composed on the GPU (clipgi.render.compose): the same picture as
+        ``render`` with ``indirect`` the irradiance sampler, but only the image is read back.
+
+        gi: a synced clipgi.render.irradiance_textures.IrradianceTextures (None: the ambient fallback);
+        extra: None, or a callable(points (N, 3), normals (N, 3)) -> (N, 3) irradiance added on surface pixels
+        for what the shader cannot compute (area lights): it reads the g-buffer back, as ``render`` does.
+        half_res: the irradiance sampled at half resolution and upsampled depth / normal aware
+        (clipgi.render.compose; GIConfig.half_res_lighting).
+        """
+        self._check(scene, camera)
+        self._draw_gbuffer_and_light(scene, camera, read=False)
+        e = None
+        if extra is not None:
+            gb = self._gbuffer.read(camera)
+            mask = gb.mask
+            e = np.zeros(gb.shape + (3,), np.float32)
+            if np.any(mask):
+                e[mask] = np.asarray(extra(gb.position[mask], gb.normal[mask]), np.float32)
+        if self._compose is None:
+            self._compose = ComposePass(self.ctx)
+        return self._compose.draw(self._gbuffer, self._lighting, scene.sky, gi=gi, extra=e, camera=camera,
+                                  half_res=half_res)
+
     # -- lifetime -------------------------------------------------------------------------------------
     def release(self) -> None:
         for g in self._scenes.values():
             g.release()
         self._scenes.clear()
-        for p in (self._shadow, self._gbuffer, self._lighting):
-            p.release()
+        for p in (self._shadow, self._gbuffer, self._lighting, self._compose, self._gather):
+            if p is not None:
+                p.release()
         if self._own_context:
             self.ctx.release()
         self.ctx = None

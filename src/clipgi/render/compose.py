@@ -1,0 +1,252 @@
+"""The GPU composition pass: clipgi.render.shading.shade as a full-screen fragment shader.
+
+    L = albedo / pi * (E_direct + E_indirect [+ E_extra]) + L_emitted      on surface pixels
+    L = sky radiance                                                       on background pixels
+
+E_direct is the lighting pass's target (left on the GPU), E_indirect the GLSL irradiance sampler over
+clipgi.render.irradiance_textures (or, without GI, the ambient fallback pi * mean sky radiance), E_extra an
+optional per-pixel texture for what the shader cannot compute (area lights' direct light, from the CPU).
+The image goes to an RGBA16F target and only it is read back: 8 bytes a pixel instead of the ~80 the float
+g-buffers and the direct light take.
+
+Half-resolution lighting (``half_res=True``): the irradiance sampler runs once per 2x2 block, at the block's
+even pixel (a half-size RGBA32F pass), and each full pixel blends the 1, 2 or 4 nearest block samples
+bilinearly, keeping only those whose pixel lies on the same surface (view depth within HALF_DEPTH_TOLERANCE
+of its own, normals within HALF_NORMAL_COS); a pixel none of them matches (silhouettes, creases) runs the
+sampler itself. The even pixels read their own sample, so the error is the interpolation's on smooth surfaces.
+"""
+
+from __future__ import annotations
+
+import math
+
+import moderngl
+import numpy as np
+
+from ..scene.lights import UniformSky
+from .lighting import FULLSCREEN_VERTEX_SHADER
+from .shading import ambient_irradiance
+
+HALF_DEPTH_TOLERANCE = 0.02  # relative view depth
+HALF_NORMAL_COS = 0.95
+
+HALF_RES_FRAGMENT_SHADER = """
+#version 450
+uniform sampler2D g_position;
+uniform sampler2D g_normal;
+uniform isampler2D g_id;
+uniform ivec2 full_size;
+layout(location = 0) out vec4 o_irradiance;  // rgb, a = 1 on a surface pixel, 0 on the background
+{sampler}
+void main() {
+    ivec2 q = min(ivec2(gl_FragCoord.xy) * 2, full_size - 1);
+    if (texelFetch(g_id, q, 0).r == 0) { o_irradiance = vec4(0.0); return; }
+    o_irradiance = vec4(gi_irradiance(texelFetch(g_position, q, 0).xyz, texelFetch(g_normal, q, 0).xyz), 1.0);
+}
+"""
+
+UPSAMPLE_GLSL = """
+uniform sampler2D g_half;
+uniform ivec2 half_size;
+vec3 indirect_upsampled(ivec2 px, vec3 p, vec3 n, float depth) {
+    vec2 f = vec2(px) * 0.5;
+    ivec2 i0 = ivec2(floor(f));
+    vec2 fr = f - vec2(i0);
+    vec3 acc = vec3(0.0);
+    float wsum = 0.0;
+    ivec2 full = textureSize(g_position, 0);
+    for (int k = 0; k < 4; ++k) {
+        ivec2 d = ivec2(k & 1, k >> 1);
+        float wb = (d.x == 1 ? fr.x : 1.0 - fr.x) * (d.y == 1 ? fr.y : 1.0 - fr.y);
+        ivec2 i = i0 + d;
+        if (wb <= 0.0 || any(greaterThanEqual(i, half_size))) continue;
+        vec4 e = texelFetch(g_half, i, 0);
+        if (e.a == 0.0) continue;
+        ivec2 q = min(i * 2, full - 1);
+        float dq = texelFetch(g_position, q, 0).w;
+        if (abs(dq - depth) > HALF_DEPTH_TOLERANCE * depth) continue;
+        if (dot(texelFetch(g_normal, q, 0).xyz, n) < HALF_NORMAL_COS) continue;
+        acc += wb * e.rgb;
+        wsum += wb;
+    }
+    return wsum > 0.0 ? acc / wsum : gi_irradiance(p, n);  // no block sample on this surface: its own
+}
+"""
+
+COMPOSE_FRAGMENT_SHADER = """
+#version 450
+uniform sampler2D g_position;
+uniform sampler2D g_normal;
+uniform sampler2D g_albedo;
+uniform sampler2D g_emission;
+uniform isampler2D g_id;
+uniform sampler2D g_direct;
+uniform sampler2D g_extra;        // (has_extra) more irradiance per pixel, row 0 at the bottom like the targets
+uniform sampler2D g_background;   // (has_background) sky radiance per pixel
+uniform bool has_extra;
+uniform bool has_background;
+uniform vec3 sky_radiance;
+uniform vec3 ambient;
+layout(location = 0) out vec4 o_color;
+{sampler}
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    if (texelFetch(g_id, px, 0).r == 0) {
+        o_color = vec4(has_background ? texelFetch(g_background, px, 0).rgb : sky_radiance, 1.0);
+        return;
+    }
+    vec4 pd = texelFetch(g_position, px, 0);
+    vec3 p = pd.xyz;
+    vec3 n = texelFetch(g_normal, px, 0).xyz;
+    vec3 e = texelFetch(g_direct, px, 0).rgb;
+#if defined(WITH_GI) && defined(HALF_RES)
+    e += indirect_upsampled(px, p, n, pd.w);
+#elif defined(WITH_GI)
+    e += gi_irradiance(p, n);
+#else
+    e += ambient;
+#endif
+    if (has_extra) e += texelFetch(g_extra, px, 0).rgb;
+    o_color = vec4(texelFetch(g_albedo, px, 0).rgb * (1.0 / PI) * e + texelFetch(g_emission, px, 0).rgb, 1.0);
+}
+"""
+
+
+class ComposePass:
+    """ComposePass(ctx): programs per sampler source (one with GI, one with the ambient fallback)."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self._programs: dict = {}
+        self._vaos: dict = {}
+        self.size = None
+        self.target = self.fbo = None
+        self._aux: dict = {}  # name -> (texture, size)
+        self.half_size = None
+        self.half_target = self.half_fbo = None
+
+    def _program(self, glsl: str | None, kind: str = "compose"):
+        """kind: "compose", "compose_half" (upsampling the half-res pass) or "half" (the half-res pass)."""
+        key = (glsl, kind)
+        if key not in self._programs:
+            head = f"#define PI {math.pi:.9f}\n#define HALF_DEPTH_TOLERANCE {HALF_DEPTH_TOLERANCE:.9f}\n" \
+                   f"#define HALF_NORMAL_COS {HALF_NORMAL_COS:.9f}\n"
+            if glsl is not None:
+                head += "#define WITH_GI\n" + glsl
+            if kind == "compose_half":
+                head += "#define HALF_RES\n" + UPSAMPLE_GLSL
+            body = HALF_RES_FRAGMENT_SHADER if kind == "half" else COMPOSE_FRAGMENT_SHADER
+            if kind == "half":
+                body = body.replace("#version 450\n", "#version 450\n" + f"#define PI {math.pi:.9f}\n", 1)
+                head = glsl
+            prog = self.ctx.program(vertex_shader=FULLSCREEN_VERTEX_SHADER.replace("#version 330", "#version 450"),
+                                    fragment_shader=body.replace("{sampler}", head))
+            self._programs[key] = prog
+            self._vaos[key] = self.ctx.vertex_array(prog, [])
+        return self._programs[key], self._vaos[key]
+
+    def _half_pass(self, gbuffer_pass, gi):
+        """The irradiance sampler at every 2x2 block's even pixel, into ``half_target``."""
+        w, h = gbuffer_pass.size
+        size = ((w + 1) // 2, (h + 1) // 2)
+        if self.half_size != size:
+            if self.half_fbo is not None:
+                self.half_fbo.release()
+                self.half_target.release()
+            self.half_target = self.ctx.texture(size, 4, dtype="f4")
+            self.half_target.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.half_fbo = self.ctx.framebuffer([self.half_target])
+            self.half_size = size
+        prog, vao = self._program(gi.glsl, "half")
+        self.half_fbo.use()
+        self.ctx.viewport = (0, 0) + size
+        for name, unit in (("g_position", 0), ("g_normal", 1), ("g_id", 4)):
+            gbuffer_pass.targets[unit].use(unit)
+            prog[name].value = unit
+        prog["full_size"].value = (w, h)
+        gi.bind(prog, 8)
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        return size
+
+    def _ensure_target(self, size):
+        if self.size == size:
+            return
+        if self.fbo is not None:
+            self.fbo.release()
+            self.target.release()
+        self.target = self.ctx.texture(size, 4, dtype="f2")
+        self.fbo = self.ctx.framebuffer([self.target])
+        self.size = size
+
+    def _aux_texture(self, name, image: np.ndarray):
+        """Upload (H, W, 3) float32 (row 0 = top) as an RGB32F texture with GL's bottom-up rows."""
+        h, w = image.shape[:2]
+        tex, size = self._aux.get(name, (None, None))
+        if size != (w, h):
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.texture((w, h), 3, dtype="f4")
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self._aux[name] = (tex, (w, h))
+        tex.write(np.ascontiguousarray(image[::-1], np.float32))
+        return tex
+
+    def draw(self, gbuffer_pass, lighting_pass, sky, gi=None, extra: np.ndarray | None = None, camera=None,
+             read: bool = True, half_res: bool = False):
+        """Compose into the RGBA16F target; returns the (H, W, 3) float32 image (row 0 top) when ``read``.
+        gi: a synced IrradianceTextures (None: ambient fallback); extra: (H, W, 3) more irradiance; camera: for
+        the background of a non-uniform sky; half_res: the irradiance at half resolution, upsampled (module
+        docstring)."""
+        size = gbuffer_pass.size
+        half = half_res and gi is not None
+        half_size = self._half_pass(gbuffer_pass, gi) if half else None
+        self._ensure_target(size)
+        prog, vao = self._program(None if gi is None else gi.glsl, "compose_half" if half else "compose")
+        ctx = self.ctx
+        self.fbo.use()
+        ctx.viewport = (0, 0) + size
+        ctx.disable(moderngl.DEPTH_TEST)
+        units = {"g_position": 0, "g_normal": 1, "g_albedo": 2, "g_emission": 3, "g_id": 4}
+        units["g_direct"] = 5
+        for name, unit in units.items():
+            (lighting_pass.target if unit == 5 else gbuffer_pass.targets[unit]).use(unit)
+            if name in prog:  # the fallback leaves position and normal unread
+                prog[name].value = unit
+        has_extra = extra is not None
+        if has_extra:
+            self._aux_texture("extra", extra).use(6)
+        uniform = sky is None or isinstance(sky, UniformSky)
+        if not uniform:
+            if camera is None:
+                raise ValueError("compose: a camera is needed to look up a non-uniform sky in the background")
+            bg = np.asarray(sky.radiance_in(camera.pixel_directions().reshape(-1, 3)), np.float32)
+            self._aux_texture("background", bg.reshape(size[1], size[0], 3)).use(7)
+        for name, value in (("g_extra", 6), ("g_background", 7), ("has_extra", has_extra),
+                            ("has_background", not uniform)):
+            if name in prog:
+                prog[name].value = value
+        mean = np.zeros(3) if sky is None else np.asarray(sky.mean_radiance, np.float64)
+        if "sky_radiance" in prog:
+            prog["sky_radiance"].value = tuple(float(v) for v in mean)
+        if "ambient" in prog:
+            prog["ambient"].value = tuple(float(v) for v in ambient_irradiance(sky))
+        if gi is not None:
+            gi.bind(prog, 8)
+        if half:
+            self.half_target.use(11)
+            prog["g_half"].value = 11
+            prog["half_size"].value = half_size
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        if not read:
+            return None
+        w, h = size
+        out = np.frombuffer(self.fbo.read(components=4, dtype="f2"), np.float16).reshape(h, w, 4)[::-1]
+        return np.ascontiguousarray(out[..., :3], np.float32)
+
+    def release(self):
+        for r in list(self._vaos.values()) + list(self._programs.values()) + [t for t, _ in self._aux.values()]:
+            r.release()
+        for fbo, tex in ((self.fbo, self.target), (self.half_fbo, self.half_target)):
+            if fbo is not None:
+                fbo.release()
+                tex.release()
