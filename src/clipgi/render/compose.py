@@ -24,6 +24,7 @@ import moderngl
 import numpy as np
 
 from ..scene.lights import UniformSky
+from .context import ensure_color_target
 from .lighting import FULLSCREEN_VERTEX_SHADER
 from .shading import ambient_irradiance
 
@@ -169,14 +170,7 @@ class ComposePass:
         return size
 
     def _ensure_target(self, size):
-        if self.size == size:
-            return
-        if self.fbo is not None:
-            self.fbo.release()
-            self.target.release()
-        self.target = self.ctx.texture(size, 4, dtype="f2")
-        self.fbo = self.ctx.framebuffer([self.target])
-        self.size = size
+        ensure_color_target(self, size, "f2")
 
     def _aux_texture(self, name, image: np.ndarray):
         """Upload (H, W, 3) float32 (row 0 = top) as an RGB32F texture with GL's bottom-up rows."""

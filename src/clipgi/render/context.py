@@ -31,3 +31,16 @@ def create_context() -> moderngl.Context:
         return ctx
     raise RuntimeError("clipgi could not create an OpenGL >= 3.3 context (" + "; ".join(errors) + "). "
                        "Headless machines need EGL (Mesa's libEGL, e.g. apt-get install libegl1 libgl1-mesa-dri).")
+
+
+def ensure_color_target(owner, size, dtype: str) -> None:
+    """(Re)make ``owner.target`` (an RGBA texture of ``dtype``) and ``owner.fbo`` when ``owner.size`` differs from
+    ``size``: the full-screen passes' one colour target, kept between frames of the same size."""
+    if owner.size == size:
+        return
+    if owner.fbo is not None:
+        owner.fbo.release()
+        owner.target.release()
+    owner.target = owner.ctx.texture(size, 4, dtype=dtype)
+    owner.fbo = owner.ctx.framebuffer([owner.target])
+    owner.size = size

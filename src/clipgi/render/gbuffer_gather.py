@@ -64,7 +64,21 @@ class GatherPrograms:
         self.gather.release()
 
 
-class GpuGBuffer:
+class _DepthView:
+    """What the GI reads of a g-buffer it did not read back whole: the view depth (inf = sky) and its mask."""
+
+    depth: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.depth.shape
+
+    @property
+    def mask(self) -> np.ndarray:
+        return np.isfinite(self.depth)
+
+
+class GpuGBuffer(_DepthView):
     """What ``Renderer.render_gbuffer_gpu`` returns: ``depth`` (H, W) float32 (inf = background), ``mask``,
     ``shape``, ``camera``, and ``gather(pick)`` -> dict of (N, 3) float32 rows (position, normal, albedo,
     emission, direct) for flat pixel indices (row 0 = top). Valid until the renderer draws its next g-buffer."""
@@ -88,14 +102,6 @@ class GpuGBuffer:
         ctx.memory_barrier()
         self.depth = np.frombuffer(buf.read(), np.float32).reshape(h, w).copy()
         buf.release()
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.depth.shape
-
-    @property
-    def mask(self) -> np.ndarray:
-        return np.isfinite(self.depth)
 
     def gather(self, pick) -> dict:
         if self._renderer._gbuffer_generation != self._generation:
@@ -134,7 +140,7 @@ class GpuGBuffer:
         return GatheredGBuffer(self.depth, self.camera, pick, self.gather(pick))
 
 
-class GatheredGBuffer:
+class GatheredGBuffer(_DepthView):
     """Depth plus the rows of pixels picked in advance (``prepicked``): GI._feedback takes those instead of
     drawing its own (the async update, whose worker thread cannot read the GL context)."""
 
@@ -142,14 +148,6 @@ class GatheredGBuffer:
 
     def __init__(self, depth, camera, pick, rows):
         self.depth, self.camera, self.prepicked, self._rows = depth, camera, pick, rows
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self.depth.shape
-
-    @property
-    def mask(self) -> np.ndarray:
-        return np.isfinite(self.depth)
 
     def gather(self, pick) -> dict:
         if not np.array_equal(pick, self.prepicked):

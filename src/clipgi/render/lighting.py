@@ -21,6 +21,7 @@ import math
 import moderngl
 import numpy as np
 
+from .context import ensure_color_target
 from .shadows import DEPTH_BIAS_TEXELS, MAX_CASCADES, NORMAL_OFFSET_TEXELS, PCF_RADIUS
 
 LIGHT_TEXELS = 4
@@ -143,14 +144,7 @@ class LightingPass:
         self.light_key = None
 
     def _ensure_target(self, size):
-        if self.size == size:
-            return
-        if self.fbo is not None:
-            self.fbo.release()
-            self.target.release()
-        self.target = self.ctx.texture(size, 4, dtype="f4")
-        self.fbo = self.ctx.framebuffer([self.target])
-        self.size = size
+        ensure_color_target(self, size, "f4")
 
     def _upload_lights(self, lights: np.ndarray):
         key = lights.tobytes()
