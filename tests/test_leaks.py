@@ -92,7 +92,7 @@ def test_indoor_rooms_do_not_leak_over_sizes_offsets_and_walks_in(quality, size,
     assert leak <= LEAK_MAX_INDOOR
 
 
-# measured on main (north walk, rooms in ROOMS' order): low 310 / 125 / 121 %, medium 106 / 0.1 / 82 %. The cause is
+# measured on main (north walk, rooms in ROOMS' order): low 153 / 7.1 / 13.7 %, medium 106 / 0.1 / 82 %. The cause is
 # the g-buffer feedback (0 % with feedback off): pixels of the sunlit outer face blend into the wall's voxels,
 # whose one radiance the room's probes then see. The fix (a sheet code per voxel, the face it is lit for) is in
 # docs/pending/leak-low.patch, not merged: it needs a byte a voxel that medium's 31 MiB does not have.

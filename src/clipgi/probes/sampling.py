@@ -333,6 +333,22 @@ def sample_irradiance_many(points, normals, starts, faces, weight, nudge, origin
 SIDE_RAY_OFFSET = 1e-4  # m: resolve_stuck_starts' rays leave the point this far along n (off its own surface)
 
 
+def crossed_walls(points, normals, starts, stuck, occluded) -> int:
+    """Mark as ``stuck`` the points whose walk along n went through a surface: the walk leaves the solid voxels
+    the point lies in, but a voxel of a wall thinner than it also holds air on the wall's other side -- at low
+    (50 cm voxels) a point 30 cm inside a closed room beside its 10 cm wall walked out through the wall, whose
+    outside probes then lit it (the fidelity leak test: 407 % of the exterior). One triangle ray per walked point
+    (from a hair off its surface to its start) tells; resolve_stuck_starts then finds a start on its side.
+    Returns how many were marked."""
+    walked = np.flatnonzero(~stuck & np.any(starts != points, axis=1))
+    if not len(walked):
+        return 0
+    o = points[walked] + SIDE_RAY_OFFSET * normals[walked]
+    hit = occluded(o, starts[walked] - o, np.ones(len(walked)))
+    stuck[walked[hit]] = True
+    return int(hit.sum())
+
+
 def resolve_stuck_starts(points, normals, starts, stuck, voxels, occluded) -> int:
     """Where a point's walk along its normal ends in solid voxels (the joint of a floor and a wall thinner than a
     voxel: the walk runs up inside the wall), every probe would be hidden and the sampler's floor would blend
@@ -408,6 +424,7 @@ def irradiance_at(volume, points, normals, sky_cube, voxels=None, visibility: st
         starts, stuck = np.empty_like(p), np.zeros(len(p), np.bool_)
         visibility_walks_kernel(p, n, alpha, v_origins, v_cell_sizes, v_res, starts, stuck)
         if occluded is not None:
+            crossed_walls(p, n, starts, stuck, occluded)
             resolve_stuck_starts(p, n, starts, stuck, voxels, occluded)
     if len(p):
         sample_irradiance_many(p, n, starts, faces, weight, volume.nudge, origins, cell_sizes, res,
