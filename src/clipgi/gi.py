@@ -57,6 +57,10 @@ class FrameStats:
     teleported: bool = False
     relit: bool = False
     edits: int = 0
+    # for debug views (the viewer): per queue the (N, 4) storage ids (cascade, sx, sy, sz) of the probes traced
+    # this frame, and the world positions (N, 3) float32 of this frame's feedback samples; not in as_dict
+    traced: dict = field(default_factory=dict)
+    feedback_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
 
     @property
     def update_ms(self) -> float:
@@ -217,7 +221,7 @@ class GI:
 
         t = time.perf_counter()
         if self.config.feedback:
-            st.feedback_samples = self._feedback(gbuffer)
+            st.feedback_samples, st.feedback_points = self._feedback(gbuffer)
         st.ms["feedback"] = (time.perf_counter() - t) * 1e3
 
         t = time.perf_counter()
@@ -229,6 +233,7 @@ class GI:
         out = update_probes(self.probes, self.voxels, camera, gbuffer.depth, self._sky_map, self._sky_cube,
                             self.config, self.rng, self._selection, occupied, triangles=self._probe_triangles())
         st.probes = out["probes"]
+        st.traced = out["traced"]
         st.rays += out["rays"]
         st.probes["background"] = self._background_probes(occupied)
         st.rays += st.probes["background"] * self.config.rays_initial
@@ -472,7 +477,7 @@ class GI:
 
         idx = np.flatnonzero(gb.mask.reshape(-1))
         if len(idx) == 0:
-            return 0
+            return 0, np.zeros((0, 3), np.float32)
         n = min(int(self.config.feedback_pixels), len(idx))
         # in scanline order: neighbouring samples then read neighbouring probes and voxels (the draws stay random)
         pick = np.sort(idx[self.rng.integers(0, len(idx), n)])
@@ -495,7 +500,7 @@ class GI:
             radiance = radiance + (np.clip(alb, 0.0, None) / np.pi * self._area_direct(pos, unit)).astype(np.float32)
         windows = (*self.scene.window_planes(), self.scene.window_boxes()) if self.scene.window_volumes else None
         feedback(self.voxels, pos, nrm, radiance, self.rng, albedo=alb, windows=windows)
-        return n
+        return n, np.array(pos, np.float32)
 
     # -- queries --------------------------------------------------------------------------------------
     def irradiance(self, points, normals) -> np.ndarray:
