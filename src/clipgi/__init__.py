@@ -40,6 +40,7 @@ __all__ = [
     "GBuffer",
     "GIConfig",
     "Heightmap",
+    "Image",
     "Instance",
     "Material",
     "Mesh",
@@ -54,6 +55,7 @@ __all__ = [
     "load",
     "preset",
     "scenes",
+    "show",
 ]
 
 
@@ -73,6 +75,10 @@ def __getattr__(name):  # lazy: importing clipgi does not start numba or OpenGL
         from .gi import GI
 
         return GI
+    if name in ("Image", "show"):  # Jupyter: clipgi.show(gi.render(camera)) displays inline
+        from .render import display
+
+        return getattr(display, name)
     if name == "scenes":
         # import_module, not "from . import scenes": the latter asks this __getattr__ again (recursion).
         import importlib

@@ -1,4 +1,4 @@
-"""The ``clipgi`` command line: render, demo, info (and later bench, compare)."""
+"""The ``clipgi`` command line: render, demo, info, view, bench, compare."""
 
 from __future__ import annotations
 
@@ -227,6 +227,37 @@ def cmd_compare(args) -> int:
     return fidelity_command.run(args)
 
 
+def cmd_view(args) -> int:
+    """The interactive viewer (clipgi.viewer, the ``viewer`` extra): one clear line and exit code 2 when it
+    cannot start here (no display, no glfw / imgui-bundle, no OpenGL 3.3)."""
+    try:
+        from clipgi.viewer import Viewer, ViewerOptions, ViewerUnavailable
+    except ImportError as e:  # clipgi.viewer itself imports nothing optional; a broken install lands here
+        print(f"clipgi: error: clipgi view cannot start ({e}): pip install -e '.[viewer]'", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    scene = _load_scene(args)
+    _default_lights(scene, args)
+    w, h = args.size
+    opts = ViewerOptions(width=w, height=h, quality=args.quality, async_gi=not args.no_async,
+                         render_scale=args.render_scale, record=args.record, hour=args.hour,
+                         overrides=scale_to_scene(scene, args.quality))
+    try:
+        viewer = Viewer(scene, opts)
+    except ViewerUnavailable as e:
+        print(f"clipgi: error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        if args.frames:
+            viewer.step(args.frames)
+        else:
+            viewer.run()
+        if args.screenshot:
+            viewer.screenshot(args.screenshot, ui=True)
+    finally:
+        viewer.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="clipgi", description="Real-time dynamic global illumination.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -258,6 +289,21 @@ def build_parser() -> argparse.ArgumentParser:
     i = sub.add_parser("info", help="print triangles, materials, lights and bounds of a scene")
     _add_scene_args(i)
     i.set_defaults(func=cmd_info)
+
+    v = sub.add_parser("view", help="fly through a scene with GI in a window (needs the viewer extra and a "
+                                    "display)")
+    _add_scene_args(v)
+    v.add_argument("--size", type=_parse_size, default=(1280, 720), help="window WIDTHxHEIGHT (default 1280x720)")
+    v.add_argument("--quality", default="low", help="GI preset: low (default), medium, high")
+    v.add_argument("--render-scale", type=float, default=0.5,
+                   help="render at this fraction of the window, scaled up (default 0.5)")
+    v.add_argument("--hour", type=float, help="start time of day, 0-24 (default: the scene's own sun)")
+    v.add_argument("--no-async", action="store_true", help="run the GI update on the render thread")
+    v.add_argument("--record", metavar="OUT.mp4", help="record the shown frames as video (imageio-ffmpeg)")
+    v.add_argument("--frames", type=int, default=0, help="run this many frames, then close (0: until closed)")
+    v.add_argument("--screenshot", metavar="PNG", help="save the last frame (with panels) on exit")
+    v.add_argument("--no-default-lights", action="store_true", help="a scene without lights stays dark")
+    v.set_defaults(func=cmd_view, gi=True)
 
     b = sub.add_parser("bench", help="measure the GI's per-frame cost, rays/s vs Embree, memory, first frame, "
                                      "time vs Mitsuba 3")
