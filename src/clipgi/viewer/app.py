@@ -41,7 +41,8 @@ LIGHT_INTENSITY = (60.0, 45.0, 25.0)  # W/sr, warm
 LIGHT_OFFSET = 0.6  # m off the clicked surface
 HISTORY = 240  # frames kept for the frame-time graph
 EXPOSURE_SMOOTHING = 0.15  # auto exposure moves this share toward the frame's value per frame
-AUTO_EXPOSURE_MAX_GAIN = 2.5  # stops above the day's auto exposure: night stays dark
+AUTO_EXPOSURE_MAX_GAIN = 5.5  # stops above the day auto exposure: night stays darker than day
+RELIGHT_REINIT_RATIO = 4.0  # set_hour re-initializes the GI when the light changes more than this (see there)
 
 
 class ViewerUnavailable(RuntimeError):
@@ -220,6 +221,7 @@ class Viewer:
         self.gi = GI(self.scene, self.quality, self.options.seed, renderer=self.renderer,
                      async_update=self.async_gi, **self.overrides)
         self._last_gi_frame = -1
+        self._gi_light = self._light_level()
         self.say(f"GI: {self.quality}, async {'on' if self.async_gi else 'off'}"
                  + (f", {len(self.overrides)} override(s)" if self.overrides else ""))
 
@@ -264,11 +266,25 @@ class Viewer:
             self.gi.wait()
 
     # -- time of day and edits ------------------------------------------------------------------------
+    def _light_level(self) -> float:
+        """Sun irradiance + pi x sky radiance (mean of RGB), W/m^2: how much light the scene has."""
+        sun = float(np.mean(self.scene.sun.irradiance)) if self.scene.sun is not None else 0.0
+        return sun + math.pi * float(np.mean(self.scene.sky.mean_radiance))
+
     def set_hour(self, hour: float):
+        """Time of day 0..24 h (clipgi.viewer.daylight). When the scene's light changes by more than
+        RELIGHT_REINIT_RATIO since the GI was built (dusk to night), the GI is re-initialized: after a light
+        change the GI keeps the probes' old values and re-traces them a queue at a time (about 100 of the
+        village's ~10^5 probes a frame at low), so a day-to-night change would take minutes to show."""
         self._settle()
         self.hour = float(hour) % 24.0
         info = self.daylight.apply(self.scene, self.hour)
         self.say(f"{self.hour:05.2f} h: {info['light']} at {info['elevation_deg']:.1f} deg")
+        level = self._light_level()
+        ratio = max(level, 1e-6) / max(self._gi_light, 1e-6)
+        if max(ratio, 1.0 / ratio) > RELIGHT_REINIT_RATIO:
+            self.rebuild_gi()
+            self.say("large change of light: GI re-initialized")
 
     def pick(self, x: float, y: float):
         """(object id, world position, normal) of the surface under window pixel (x, y), or None."""

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..scene.lights import Sun, UniformSky
 
-MOON_IRRADIANCE = np.array([0.25, 0.30, 0.45])  # W/m^2 (a bright moon ~ 1e-3 of the sun; brighter here, to see)
+MOON_IRRADIANCE = np.array([0.5, 0.6, 0.9])  # W/m^2 (a real full moon is ~1e-3 W/m^2: this one is to see by)
 NIGHT_SKY = np.array([0.004, 0.006, 0.014])  # W/(m^2 sr)
 TWILIGHT_DEG = (-6.0, 10.0)  # sky fades in over these sun elevations; the sun over 0..10 deg
 

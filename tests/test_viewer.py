@@ -1,0 +1,287 @@
+"""The viewer (clipgi view, issue 15): a scripted session under a display (Xvfb when DISPLAY is unset), the
+CLI's one-line errors, the fly camera's arithmetic and the Jupyter image.
+
+The window test opens the village at 320x180, low quality, async GI, and drives it through Viewer.step / press /
+click / set_* (no real input, no timing: fixed camera time step, the async worker waited for after each
+update). Every screenshot must be neither black nor uniform; blowing up house 0's walls must change the image
+where they were much more than elsewhere.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import clipgi
+from clipgi.viewer.camera import FlyCamera
+
+SIZE = (320, 180)
+GALLERY = os.environ.get("CLIPGI_VIEWER_GALLERY")  # a folder: also save the screenshots there (README gallery)
+
+
+def _viewer_deps():
+    for mod in ("glfw", "imgui_bundle", "OpenGL"):
+        try:
+            __import__(mod)
+        except Exception as e:  # noqa: BLE001
+            return f"{mod} not importable ({e}): pip install -e '.[viewer]'"
+    return None
+
+
+@pytest.fixture(scope="module")
+def display():
+    """A display for glfw: $DISPLAY, or an Xvfb started for this module."""
+    if os.environ.get("DISPLAY"):
+        yield os.environ["DISPLAY"]
+        return
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None:
+        pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb)")
+    num = f":{150 + os.getpid() % 400}"
+    proc = subprocess.Popen([xvfb, num, "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(1.0)
+    if proc.poll() is not None:
+        pytest.skip(f"Xvfb {num} did not start")
+    os.environ["DISPLAY"] = num
+    try:
+        yield num
+    finally:
+        del os.environ["DISPLAY"]
+        proc.terminate()
+        proc.wait(10)
+
+
+@pytest.fixture(scope="module")
+def viewer(display):
+    reason = _viewer_deps()
+    if reason:
+        pytest.skip(reason)
+    from clipgi.viewer import Viewer, ViewerOptions, ViewerUnavailable
+
+    scene = clipgi.scenes.village()
+    try:
+        v = Viewer(scene, ViewerOptions(width=SIZE[0], height=SIZE[1], quality="low", async_gi=True,
+                                        render_scale=1.0, fixed_dt=1 / 30))
+    except ViewerUnavailable as e:
+        pytest.skip(str(e))
+    yield v
+    v.close()
+
+
+def _check_image(img: np.ndarray, name: str):
+    a = np.asarray(img, np.float64)
+    assert a.ndim == 3 and a.shape[2] == 3, name
+    assert a.mean() > 8.0, f"{name}: black (mean {a.mean():.1f})"
+    assert a.std() > 6.0, f"{name}: uniform (std {a.std():.1f})"
+    # and not a single flat colour over most of the frame
+    q = (a // 8).astype(np.int64)
+    codes = q[..., 0] * 1024 + q[..., 1] * 32 + q[..., 2]
+    assert np.unique(codes).size > 4, f"{name}: only {np.unique(codes).size} colours"
+
+
+def _shot(v, tmp_path, name, shots):
+    path = v.screenshot(tmp_path / f"{name}.png")
+    from PIL import Image
+
+    img = np.asarray(Image.open(path).convert("RGB"))
+    _check_image(img, name)
+    shots[name] = img
+    if GALLERY:
+        v.screenshot(Path(GALLERY) / f"{name}.png")
+    return img
+
+
+def test_scripted_session_flies_changes_the_hour_blows_up_a_wall_and_shows_every_debug_view(viewer, tmp_path):
+    v = viewer
+    shots: dict[str, np.ndarray] = {}
+    v.step(2, wait_gi=True)  # first frame: teleport init in the worker
+    _shot(v, tmp_path, "day", shots)
+
+    # fly: W held for 10 frames moves the camera forward and changes the picture
+    start = v.fly.position.copy()
+    v.press("w", frames=10)
+    v.step(10, wait_gi=True)
+    moved = float(np.linalg.norm(v.fly.position - start))
+    assert moved > 1.0, moved
+    assert v.gi.stats.frame >= 5  # the async GI kept updating
+    flown = _shot(v, tmp_path, "flown", shots)
+    assert np.abs(flown.astype(float) - shots["day"].astype(float)).mean() > 2.0
+
+    # bookmarks: ctrl+1 saves, flying away and pressing 1 comes back
+    v.press("ctrl+1")
+    saved = v.fly.position.copy()
+    v.press("shift+s", frames=3)
+    v.step(3, wait_gi=True)
+    assert np.linalg.norm(v.fly.position - saved) > 0.5
+    v.press("1")
+    assert np.allclose(v.fly.position, saved)
+    v.step(2, wait_gi=True)
+
+    # blow up house 0's walls (the mesh under the cursor), fixed exposure so only the scene changes
+    walls = v.scene.metadata["houses"][0]["mesh_ids"]["walls"]
+    oid = v.frame.gbuffer.object_id
+    ys, xs = np.nonzero(oid == walls)
+    assert len(xs) > 50, "house 0's walls should be in view"
+    where = oid == walls
+    k = len(xs) // 2
+    v.auto_exposure = False
+    v.step(1, wait_gi=True)
+    before = _shot(v, tmp_path, "before_blow_up", shots)
+    v.tool = "blow up"
+    assert v.click(xs[k] + 0.5, ys[k] + 0.5) == ("removed", walls)
+    assert walls not in v.scene.meshes
+    v.step(4, wait_gi=True)
+    after = _shot(v, tmp_path, "after_blow_up", shots)
+    diff = np.abs(after.astype(float) - before.astype(float)).mean(axis=2)
+    inside, outside = diff[where].mean(), diff[~where].mean()
+    print(f"blow-up: mean |change| where the walls were {inside:.1f}, elsewhere {outside:.1f} (0-255 sRGB)")
+    assert inside > 10.0 and inside > 4.0 * outside, (inside, outside)
+    v.auto_exposure = True
+
+    # build a wall and place a light where we click (the middle of the frame holds ground or a house)
+    cx, cy = SIZE[0] / 2, SIZE[1] * 0.7
+    built = v.click(cx, cy, tool="build")
+    assert built is not None and built[0] == "built" and built[1] in v.scene.meshes
+    light = v.click(cx, cy, tool="light")
+    assert light is not None and light[1] in v.scene.point_lights
+    v.step(2, wait_gi=True)
+
+    # every debug view
+    views = [("voxels", dict(cascade=0, channel="lit")), ("voxels", dict(cascade=1, channel="alpha")),
+             ("probes", dict(cascade=0, colour="irradiance")), ("probes", dict(cascade=0, colour="weight")),
+             ("probes", dict(cascade=0, colour="queue")), ("cascades", {}), ("feedback", {})]
+    views += [("gbuffer", dict(channel=c)) for c in ("albedo", "normal", "depth", "position", "direct", "indirect",
+                                                       "object_id")]
+    for view, params in views:
+        v.set_view(view, **params)
+        v.step(1, wait_gi=True)
+        name = "view_" + "_".join([view] + [str(x) for x in params.values()])
+        _shot(v, tmp_path, name, shots)
+    v.set_view("lit")
+
+    # the hour: night darkens the frame (the sun becomes a dim moon; exposure gains at most a few stops)
+    day_mean = v.shown.astype(float).mean()
+    v.set_hour(23.0)
+    assert v.scene.sun.irradiance[0] < 1.0
+    v.step(8, wait_gi=True)
+    night = _shot(v, tmp_path, "night", shots)
+    print(f"mean sRGB day {day_mean:.1f}, night {night.mean():.1f}")
+    assert night.mean() < day_mean - 5
+    v.set_hour(15.0)
+
+    # the window with its panels (ImGui drawn over the frame), and the stats it shows
+    v.step(1, wait_gi=True)
+    v.screenshot(tmp_path / "ui.png", ui=True)
+    from PIL import Image
+
+    ui = np.asarray(Image.open(tmp_path / "ui.png").convert("RGB"))
+    assert ui.shape == (SIZE[1], SIZE[0], 3)
+    _check_image(ui, "ui")
+    assert len(v.history["frame_ms"]) > 20 and v.gi_updates_seen > 10
+    print(f"{len(shots)} screenshots; GI updates shown {v.gi_updates_seen}, frames {v.frames}")
+
+
+def test_settings_rebuild_the_gi(viewer):
+    v = viewer
+    old = v.gi
+    v.set_config("feedback_pixels", 2048)
+    assert v.gi is not old and v.gi.config.feedback_pixels == 2048
+    v.set_config("trace", "nonsense")  # rejected, the old setting stays
+    assert v.gi.config.trace == "voxels"
+    v.set_feedback(False)
+    assert v.gi.config.feedback is False
+    v.set_async(False)
+    v.step(1)
+    assert v.gi._async is None and v.gi.stats.frame == 0
+    v.set_async(True)
+    v.set_feedback(True)
+    v.set_config("feedback_pixels", clipgi.preset("low").feedback_pixels)
+    assert v.overrides == {}
+
+
+def _cli(args, env):
+    return subprocess.run([sys.executable, "-c", "import sys; from clipgi.cli import main; sys.exit(main(sys.argv[1:]))",
+                           *args], check=False, capture_output=True, text=True, env=env, timeout=120)
+
+
+def _env(**changes):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(Path(clipgi.__file__).parents[1]) + os.pathsep + env.get("PYTHONPATH", "")
+    for k, val in changes.items():
+        if val is None:
+            env.pop(k, None)
+        else:
+            env[k] = val
+    return env
+
+
+def test_cli_view_without_a_display_says_so_in_one_line():
+    r = _cli(["view", "--builtin", "village"], _env(DISPLAY=None, WAYLAND_DISPLAY=None))
+    print(r.stderr)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("clipgi: error: clipgi view needs")
+    assert ("display" in lines[0] and "xvfb-run" in lines[0]) or "pip install" in lines[0]
+
+
+def test_cli_view_without_glfw_says_what_to_install(tmp_path):
+    (tmp_path / "glfw.py").write_text("raise ImportError('no glfw here')\n")  # shadows the real one
+    env = _env()
+    env["PYTHONPATH"] = str(tmp_path) + os.pathsep + env["PYTHONPATH"]
+    r = _cli(["view", "--builtin", "village"], env)
+    print(r.stderr)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "glfw" in lines[0] and "pip install -e '.[viewer]'" in lines[0]
+
+
+def test_fly_camera_moves_bookmarks_and_teleports():
+    cam = clipgi.Camera((0, 2, 10), (0, 2, 0))
+    fly = FlyCamera.from_camera(cam, speed=2.0)
+    assert np.allclose(fly.forward, (0, 0, -1), atol=1e-9)
+    fly.move(1.0, forward=1.0)
+    assert np.allclose(fly.position, (0, 2, 8))
+    fly.move(0.5, right=1.0, fast=True)
+    assert np.allclose(fly.position, (4, 2, 8))
+    fly.save_bookmark(3)
+    fly.look(600, 0)  # 90 degrees right: now looking along +X
+    assert np.allclose(fly.forward, (1, 0, 0), atol=1e-9)
+    fly.scroll(2)
+    assert fly.speed == pytest.approx(2.0 * 1.25 ** 2)
+    fly.teleport((20, 0, 8), normal=(0, 1, 0))  # onto the ground: eye height above, a step back
+    assert np.allclose(fly.position, (18, 1.7, 8))
+    assert fly.recall_bookmark(3) and np.allclose(fly.position, (4, 2, 8)) and np.allclose(fly.forward, (0, 0, -1))
+    assert not fly.recall_bookmark(9)
+    c = fly.camera(64, 36)
+    assert (c.width, c.height) == (64, 36) and np.allclose(c.forward, (0, 0, -1))
+
+
+def test_image_repr_png_is_the_tonemapped_srgb():
+    from PIL import Image as PILImage
+
+    from clipgi.render import tonemap
+
+    rng = np.random.default_rng(0)
+    radiance = (rng.random((12, 20, 3)) * 3).astype(np.float32)
+    img = clipgi.show(radiance)
+    png = img._repr_png_()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    decoded = np.asarray(PILImage.open(io.BytesIO(png)).convert("RGB"))
+    assert decoded.shape == (12, 20, 3)
+    assert np.array_equal(decoded, tonemap(radiance))
+    fixed = clipgi.Image(radiance, exposure=-1.0)
+    assert np.array_equal(np.asarray(PILImage.open(io.BytesIO(fixed._repr_png_())).convert("RGB")),
+                          tonemap(radiance, -1.0))
+    assert "20x12" in repr(fixed)
+    with pytest.raises(ValueError):
+        clipgi.Image(np.zeros((4, 4)))
