@@ -22,7 +22,7 @@ from ..render.tonemap import tonemap
 GBUFFER_CHANNELS = ("albedo", "normal", "depth", "position", "direct", "indirect", "object_id")
 PROBE_COLOURS = ("irradiance", "weight", "queue")
 QUEUE_COLOURS = {"initial": (255, 60, 40), "intersecting": (60, 230, 60), "free": (70, 120, 255)}
-CASCADE_TINTS = np.array([(255, 90, 90), (90, 255, 90), (90, 140, 255), (255, 230, 80), (220, 90, 255)], np.float32)
+CASCADE_TINTS = np.array([(90, 140, 255), (255, 90, 90), (255, 230, 80), (90, 255, 90), (220, 90, 255)], np.float32)
 SPLAT_MAX_PX = 7
 PROBE_NEAR_CELLS = 1.5
 
@@ -60,9 +60,12 @@ def voxel_view(gi, camera, cascade: int, channel: str, exposure: float) -> np.nd
     c = int(min(max(cascade, 0), gi.voxels.cascades - 1))
     out = trace_rays(gi.voxels, orig, dirs, gi._sky_map, t_max=1e4, start_cascade=c)
     h, w = camera.height, camera.width
-    if channel == "alpha":
-        a = np.clip(1.0 - out[:, 3], 0.0, 1.0).reshape(h, w)
-        return np.round(np.repeat(a[..., None], 3, axis=2) * 255).astype(np.uint8)
+    if channel == "alpha":  # 1 - transmittance, shaded by the hit distance (nearer brighter) to show shapes
+        a = np.clip(1.0 - out[:, 3], 0.0, 1.0)
+        t = np.where(np.isfinite(out[:, 4]), out[:, 4], 0.0)
+        shade = 0.35 + 0.65 * np.exp(-t / (8.0 * gi.voxels.clipmap.cell_sizes[c] * 4))
+        g = (a * shade).reshape(h, w)
+        return np.round(np.repeat(g[..., None], 3, axis=2) * 255).astype(np.uint8)
     return tonemap(out[:, :3].reshape(h, w, 3).astype(np.float32), exposure)
 
 
@@ -138,7 +141,7 @@ def cascade_view(gi, base: np.ndarray, gbuffer) -> np.ndarray:
         level[np.all((p >= lo + margin) & (p < hi - margin), axis=1)] = c
     idx[mask] = level
     tint = np.vstack([CASCADE_TINTS, [(40, 40, 40)] * 8])[np.clip(idx, 0, None)]
-    out = base.astype(np.float32) * 0.55 + tint * 0.45
+    out = base.astype(np.float32) * 0.65 + tint * 0.35
     out[~mask] = base[~mask]
     edge = np.zeros((h, w), bool)
     edge[:, 1:] |= (idx[:, 1:] != idx[:, :-1]) & (idx[:, 1:] >= 0) & (idx[:, :-1] >= 0)
@@ -174,7 +177,7 @@ def gbuffer_view(gi, gbuffer, channel: str, exposure: float) -> np.ndarray:
         e = np.zeros((h, w, 3), np.float32)
         if np.any(mask):
             e[mask] = gi.irradiance(gb.position[mask], gb.normal[mask])
-        return tonemap(e * np.float32(0.5 / np.pi), exposure + 2.0)  # two stops brighter: it is dimmer
+        return tonemap(e * np.float32(0.5 / np.pi), exposure + 0.5)  # half a stop brighter: it is dimmer
     if channel == "object_id":
         oid = gb.object_id.astype(np.uint64)
         hsh = (oid * np.uint64(2654435761)) & np.uint64(0xFFFFFF)
