@@ -285,3 +285,24 @@ def test_image_repr_png_is_the_tonemapped_srgb():
     assert "20x12" in repr(fixed)
     with pytest.raises(ValueError):
         clipgi.Image(np.zeros((4, 4)))
+
+
+def test_record_video_and_f12_screenshot(viewer, tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio.v2 as iio
+
+    v = viewer
+    v.options.screenshot_dir = str(tmp_path)
+    v.start_recording(tmp_path / "fly.mp4")
+    v.press("d", frames=4)
+    v.step(4, wait_gi=True)
+    v.press("f12")
+    v.step(1)
+    v.stop_recording()
+    frames = iio.mimread(tmp_path / "fly.mp4", memtest=False)
+    assert len(frames) == 5 and frames[0].shape[:2] == (v.render_size()[1], v.render_size()[0])
+    pngs = list(tmp_path.glob("clipgi-*.png"))
+    assert len(pngs) == 1
+    from PIL import Image
+
+    _check_image(np.asarray(Image.open(pngs[0]).convert("RGB")), "f12")

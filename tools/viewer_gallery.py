@@ -2,7 +2,8 @@
 
     DISPLAY=:99 python tools/viewer_gallery.py docs/images/viewer
 
-Scripted like tests/test_viewer.py (fixed camera step, the async GI waited for), 640x360. PNGs are saved
+Scripted like tests/test_viewer.py (fixed camera step, the async GI waited for), 640x360; before_blow_up is
+also the day shot. PNGs are saved
 palette-quantized when that keeps them under 200 KB.
 """
 
@@ -37,7 +38,6 @@ def main(out="docs/images/viewer"):
         v.fly.position = np.array([10.0, 3.2, 14.0])
         v.fly.yaw, v.fly.pitch = -35.0, -8.0
         v.step(12, wait_gi=True)
-        save(v, out, "day")
         walls = scene.metadata["houses"][0]["mesh_ids"]["walls"]
         where = v.frame.gbuffer.object_id == walls
         ys, xs = np.nonzero(where)
