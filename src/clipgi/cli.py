@@ -252,6 +252,8 @@ def cmd_view(args) -> int:
         else:
             viewer.run()
         if args.screenshot:
+            viewer.step(1, wait_gi=True)  # the GI's newest update in the saved frame
+            viewer.step(1)
             viewer.screenshot(args.screenshot, ui=True)
     finally:
         viewer.close()

@@ -172,6 +172,8 @@ class Viewer:
             from ..cli import default_camera
 
             self.fly = FlyCamera.from_camera(default_camera(scene, o.width, o.height))
+        lo, hi = scene.bounds
+        self.fly.speed = float(np.clip(np.max(hi - lo) / 25.0, 0.05, 20.0))  # crosses the scene in ~25 s
         self.daylight = Daylight.of_scene(scene)
         self.hour = 15.0 if o.hour is None else float(o.hour)
         if o.hour is not None:

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..scene.camera import Camera
 
-MIN_SPEED, MAX_SPEED = 0.25, 200.0  # m/s
+MIN_SPEED, MAX_SPEED = 0.01, 500.0  # m/s
 SCROLL_STEP = 1.25  # speed factor per scroll notch
 SHIFT_FACTOR = 4.0  # shift held: this much faster
 MOUSE_DEG_PER_PIXEL = 0.15
