@@ -178,7 +178,13 @@ def test_scripted_session_flies_changes_the_hour_blows_up_a_wall_and_shows_every
     assert night.mean() < day_mean - 5
     v.set_hour(15.0)
 
-    # the window with its panels (ImGui drawn over the frame), and the stats it shows
+    # the window with its panels (ImGui drawn over the frame), and the stats it shows; every section and the
+    # "advanced" fold open once, so every widget is drawn (with each debug view's own controls)
+    v.ui_open_all = True
+    for view in ("voxels", "probes", "gbuffer", "lit"):
+        v.set_view(view)
+        v.step(1, wait_gi=True)
+    v.ui_open_all = False
     v.step(1, wait_gi=True)
     v.screenshot(tmp_path / "ui.png", ui=True)
     from PIL import Image
@@ -306,3 +312,46 @@ def test_record_video_and_f12_screenshot(viewer, tmp_path):
     from PIL import Image
 
     _check_image(np.asarray(Image.open(pngs[0]).convert("RGB")), "f12")
+
+
+def test_glfw_input_callbacks_fly_look_and_scroll(viewer):
+    """The real input path: the callbacks glfw calls, fed synthetic events."""
+    import glfw
+
+    v, cb, win = viewer, viewer._callbacks, viewer.window
+    v.show_ui = False  # no panel under the cursor to capture the mouse
+    v.step(1)
+    pos, yaw, speed = v.fly.position.copy(), v.fly.yaw, v.fly.speed
+    cb["key"](win, glfw.KEY_W, 0, glfw.PRESS, 0)
+    v.step(3)
+    cb["key"](win, glfw.KEY_W, 0, glfw.RELEASE, 0)
+    assert float(np.dot(v.fly.position - pos, v.fly.forward)) > 0.1
+    v.step(1)
+    moved = v.fly.position.copy()
+    v.step(2)
+    assert np.allclose(v.fly.position, moved)  # released: it stops
+    cb["mouse_button"](win, glfw.MOUSE_BUTTON_RIGHT, glfw.PRESS, 0)
+    x, y = glfw.get_cursor_pos(win)
+    cb["cursor"](win, x + 100.0, y)
+    cb["mouse_button"](win, glfw.MOUSE_BUTTON_RIGHT, glfw.RELEASE, 0)
+    assert (v.fly.yaw - yaw) % 360 == pytest.approx(15.0)
+    cb["scroll"](win, 0.0, 1.0)
+    assert v.fly.speed == pytest.approx(speed * 1.25)
+    cb["key"](win, glfw.KEY_G, 0, glfw.PRESS, 0)
+    assert v.gi_on is False
+    cb["key"](win, glfw.KEY_G, 0, glfw.PRESS, 0)
+    assert v.gi_on is True
+    v.show_ui = True
+
+
+def test_cli_view_without_opengl_33_says_so_in_one_line(display):
+    if _viewer_deps():
+        pytest.skip(_viewer_deps())
+    code = ("import sys, glfw; glfw.create_window = lambda *a, **k: None; from clipgi.cli import main; "
+            "sys.exit(main(['view', '--builtin', 'village']))")
+    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True,
+                       env=_env(DISPLAY=display), timeout=120)
+    print(r.stderr)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert len(lines) == 1 and "OpenGL 3.3" in lines[0]

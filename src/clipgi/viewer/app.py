@@ -188,6 +188,7 @@ class Viewer:
         self.gbuffer_channel = "albedo"
         self.tool = "teleport"
         self.show_ui = True
+        self.ui_open_all = False  # every panel section and fold open (tests)
         self.auto_exposure = True
         self.exposure = 0.0
         self._day_exposure = None
@@ -496,6 +497,8 @@ class Viewer:
             if not imgui.get_io().want_capture_mouse:
                 self.fly.scroll(dy)
 
+        # kept for tests, which call them with synthetic events as glfw would
+        self._callbacks = {"key": on_key, "mouse_button": on_mouse_button, "cursor": on_cursor, "scroll": on_scroll}
         glfw.set_key_callback(self.window, on_key)
         glfw.set_mouse_button_callback(self.window, on_mouse_button)
         glfw.set_cursor_pos_callback(self.window, on_cursor)

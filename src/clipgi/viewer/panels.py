@@ -26,17 +26,27 @@ def _combo(imgui, label, value, items):
     return changed, items[idx]
 
 
+def _open(imgui, v):
+    """Viewer.ui_open_all: every header and fold open (tests draw every widget that way)."""
+    if getattr(v, "ui_open_all", False):
+        imgui.set_next_item_open(True)
+
+
 def draw(v) -> None:
     from imgui_bundle import imgui
 
     imgui.set_next_window_pos(imgui.ImVec2(8, 8), imgui.Cond_.first_use_ever)
     imgui.set_next_window_size(imgui.ImVec2(330, 0), imgui.Cond_.first_use_ever)
     imgui.set_next_window_collapsed(v.options.width < 640, imgui.Cond_.first_use_ever)
+    if getattr(v, "ui_open_all", False):
+        imgui.set_next_window_collapsed(False, imgui.Cond_.always)
     imgui.begin("clipgi")
     fps = v.display_fps
     st = v.gi.stats
     imgui.text(f"{fps:5.1f} frames/s shown   GI frame {st.frame}   {v.pipeline.__class__.__name__}")
     imgui.text(f"speed {v.fly.speed:.1f} m/s   pos {np.round(v.fly.position, 1).tolist()}")
+
+    _open(imgui, v)
 
     if imgui.collapsing_header("Lighting", imgui.TreeNodeFlags_.default_open):
         changed, hour = imgui.slider_float("time of day (h)", float(v.hour), 0.0, 24.0, "%.2f")
@@ -51,6 +61,8 @@ def draw(v) -> None:
         changed, e = imgui.slider_float("exposure (stops)", float(v.exposure), -12.0, 12.0, "%.2f")
         if changed:
             v.auto_exposure, v.exposure = False, e
+
+    _open(imgui, v)
 
     if imgui.collapsing_header("GI", imgui.TreeNodeFlags_.default_open):
         changed, q = _combo(imgui, "quality", v.quality, PRESETS)
@@ -67,9 +79,12 @@ def draw(v) -> None:
         ch, on = imgui.checkbox("feedback", bool(v.gi.config.feedback))
         if ch:
             v.set_feedback(on)
+        _open(imgui, v)
         if imgui.tree_node("advanced (every GIConfig field; a change rebuilds the GI)"):
             _advanced(imgui, v)
             imgui.tree_pop()
+
+    _open(imgui, v)
 
     if imgui.collapsing_header("Edit", imgui.TreeNodeFlags_.default_open):
         from .app import TOOLS
@@ -80,6 +95,8 @@ def draw(v) -> None:
             if imgui.radio_button(t, v.tool == t):
                 v.tool = t
         imgui.text(f"{len(v.edits)} edit(s)")
+
+    _open(imgui, v)
 
     if imgui.collapsing_header("View", imgui.TreeNodeFlags_.default_open):
         from .app import VIEWS
@@ -104,8 +121,12 @@ def draw(v) -> None:
             if ch:
                 v.set_view("gbuffer", channel=chan)
 
+    _open(imgui, v)
+
     if imgui.collapsing_header("Stats", imgui.TreeNodeFlags_.default_open):
         _stats(imgui, v)
+
+    _open(imgui, v)
 
     if imgui.collapsing_header("Controls"):
         for line in CONTROLS:
