@@ -205,7 +205,8 @@ class Viewer:
         self._shift = False
         self._pending_screenshot = False
         self._t_last = time.perf_counter()
-        self._fps = deque(maxlen=60)
+        self._fps = deque(maxlen=60)  # times of the last frames shown
+        self._gi_times = deque(maxlen=30)  # times a new GI update was installed
         self.frame = None  # the last pipeline Frame
         self.shown = None  # the last shown image (uint8, render size)
         self._writer = None
@@ -326,10 +327,12 @@ class Viewer:
             self.say("blow up: the terrain stays")
             return None
         self._settle()
-        name = (self.scene.meshes.get(object_id) or getattr(self.scene.instances.get(object_id), "mesh_id", None))
-        self.scene.remove(object_id)
+        sc = self.scene
+        mesh = sc.meshes.get(object_id) or (sc.meshes.get(sc.instances[object_id].mesh_id)
+                                            if object_id in sc.instances else None)
+        sc.remove(object_id)  # a mesh takes its instances with it (the first fence post takes every post)
         self.edits.append(("removed", object_id))
-        self.say(f"blew up object {object_id}" + (f" ({name.name})" if hasattr(name, "name") else ""))
+        self.say(f"blew up object {object_id}" + (f" ({mesh.name})" if mesh is not None else ""))
         return ("removed", object_id)
 
     def build_wall(self, point):
@@ -604,13 +607,23 @@ class Viewer:
         if self.gi_on and st.frame != self._last_gi_frame:  # a new GI update was installed
             self._last_gi_frame = st.frame
             self.gi_updates_seen += 1
+            self._gi_times.append(now)
             for k in ("movement", "feedback", "irradiance_update", "gbuffer"):
                 h[k].append(float(st.ms.get(k, 0.0)))
 
+    @staticmethod
+    def _rate(t) -> float:
+        return (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else 0.0
+
     @property
     def display_fps(self) -> float:
-        t = self._fps
-        return (len(t) - 1) / (t[-1] - t[0]) if len(t) > 1 and t[-1] > t[0] else 0.0
+        """Frames shown per second (the last 60)."""
+        return self._rate(self._fps)
+
+    @property
+    def gi_fps(self) -> float:
+        """New GI states shown per second (the last 30 installs)."""
+        return self._rate(self._gi_times)
 
     # -- output --------------------------------------------------------------------------------------
     def screenshot(self, path, ui: bool = False) -> Path:

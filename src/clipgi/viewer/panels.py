@@ -43,7 +43,7 @@ def draw(v) -> None:
     imgui.begin("clipgi")
     fps = v.display_fps
     st = v.gi.stats
-    imgui.text(f"{fps:5.1f} frames/s shown   GI frame {st.frame}   {v.pipeline.__class__.__name__}")
+    imgui.text(f"{fps:5.1f} frames/s shown, GI {v.gi_fps:4.1f} updates/s (frame {st.frame})")
     imgui.text(f"speed {v.fly.speed:.1f} m/s   pos {np.round(v.fly.position, 1).tolist()}")
 
     _open(imgui, v)
@@ -101,6 +101,9 @@ def draw(v) -> None:
     if imgui.collapsing_header("View", imgui.TreeNodeFlags_.default_open):
         from .app import VIEWS
 
+        ch, scale = imgui.slider_float("render scale", float(v.options.render_scale), 0.125, 1.0, "%.3f")
+        if ch:
+            v.options.render_scale = scale
         changed, view = _combo(imgui, "debug view", v.view, VIEWS)
         if changed:
             v.set_view(view)
