@@ -24,7 +24,9 @@ import clipgi
 from clipgi.viewer.camera import FlyCamera
 
 SIZE = (320, 180)
-GALLERY = os.environ.get("CLIPGI_VIEWER_GALLERY")  # a folder: also save the screenshots there (README gallery)
+GALLERY = os.environ.get(
+    "CLIPGI_VIEWER_GALLERY"
+)  # a folder: also save the screenshots there (README gallery)
 
 
 def _viewer_deps():
@@ -46,8 +48,11 @@ def display():
     if xvfb is None:
         pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb)")
     num = f":{150 + os.getpid() % 400}"
-    proc = subprocess.Popen([xvfb, num, "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [xvfb, num, "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     time.sleep(1.0)
     if proc.poll() is not None:
         pytest.skip(f"Xvfb {num} did not start")
@@ -69,8 +74,12 @@ def viewer(display):
 
     scene = clipgi.scenes.village()
     try:
-        v = Viewer(scene, ViewerOptions(width=SIZE[0], height=SIZE[1], quality="low", async_gi=True,
-                                        render_scale=1.0, fixed_dt=1 / 30))
+        v = Viewer(
+            scene,
+            ViewerOptions(
+                width=SIZE[0], height=SIZE[1], quality="low", async_gi=True, render_scale=1.0, fixed_dt=1 / 30
+            ),
+        )
     except ViewerUnavailable as e:
         pytest.skip(str(e))
     yield v
@@ -156,11 +165,19 @@ def test_scripted_session_flies_changes_the_hour_blows_up_a_wall_and_shows_every
     v.step(2, wait_gi=True)
 
     # every debug view
-    views = [("voxels", dict(cascade=0, channel="lit")), ("voxels", dict(cascade=1, channel="alpha")),
-             ("probes", dict(cascade=0, colour="irradiance")), ("probes", dict(cascade=0, colour="weight")),
-             ("probes", dict(cascade=0, colour="queue")), ("cascades", {}), ("feedback", {})]
-    views += [("gbuffer", dict(channel=c)) for c in ("albedo", "normal", "depth", "position", "direct", "indirect",
-                                                       "object_id")]
+    views = [
+        ("voxels", dict(cascade=0, channel="lit")),
+        ("voxels", dict(cascade=1, channel="alpha")),
+        ("probes", dict(cascade=0, colour="irradiance")),
+        ("probes", dict(cascade=0, colour="weight")),
+        ("probes", dict(cascade=0, colour="queue")),
+        ("cascades", {}),
+        ("feedback", {}),
+    ]
+    views += [
+        ("gbuffer", dict(channel=c))
+        for c in ("albedo", "normal", "depth", "position", "direct", "indirect", "object_id")
+    ]
     for view, params in views:
         v.set_view(view, **params)
         v.step(1, wait_gi=True)
@@ -215,8 +232,19 @@ def test_settings_rebuild_the_gi(viewer):
 
 
 def _cli(args, env):
-    return subprocess.run([sys.executable, "-c", "import sys; from clipgi.cli import main; sys.exit(main(sys.argv[1:]))",
-                           *args], check=False, capture_output=True, text=True, env=env, timeout=120)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from clipgi.cli import main; sys.exit(main(sys.argv[1:]))",
+            *args,
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
 
 
 def _env(**changes):
@@ -263,10 +291,14 @@ def test_fly_camera_moves_bookmarks_and_teleports():
     fly.look(600, 0)  # 90 degrees right: now looking along +X
     assert np.allclose(fly.forward, (1, 0, 0), atol=1e-9)
     fly.scroll(2)
-    assert fly.speed == pytest.approx(2.0 * 1.25 ** 2)
+    assert fly.speed == pytest.approx(2.0 * 1.25**2)
     fly.teleport((20, 0, 8), normal=(0, 1, 0))  # onto the ground: eye height above, a step back
     assert np.allclose(fly.position, (18, 1.7, 8))
-    assert fly.recall_bookmark(3) and np.allclose(fly.position, (4, 2, 8)) and np.allclose(fly.forward, (0, 0, -1))
+    assert (
+        fly.recall_bookmark(3)
+        and np.allclose(fly.position, (4, 2, 8))
+        and np.allclose(fly.forward, (0, 0, -1))
+    )
     assert not fly.recall_bookmark(9)
     c = fly.camera(64, 36)
     assert (c.width, c.height) == (64, 36) and np.allclose(c.forward, (0, 0, -1))
@@ -286,8 +318,9 @@ def test_image_repr_png_is_the_tonemapped_srgb():
     assert decoded.shape == (12, 20, 3)
     assert np.array_equal(decoded, tonemap(radiance))
     fixed = clipgi.Image(radiance, exposure=-1.0)
-    assert np.array_equal(np.asarray(PILImage.open(io.BytesIO(fixed._repr_png_())).convert("RGB")),
-                          tonemap(radiance, -1.0))
+    assert np.array_equal(
+        np.asarray(PILImage.open(io.BytesIO(fixed._repr_png_())).convert("RGB")), tonemap(radiance, -1.0)
+    )
     assert "20x12" in repr(fixed)
     with pytest.raises(ValueError):
         clipgi.Image(np.zeros((4, 4)))
@@ -347,10 +380,18 @@ def test_glfw_input_callbacks_fly_look_and_scroll(viewer):
 def test_cli_view_without_opengl_33_says_so_in_one_line(display):
     if _viewer_deps():
         pytest.skip(_viewer_deps())
-    code = ("import sys, glfw; glfw.create_window = lambda *a, **k: None; from clipgi.cli import main; "
-            "sys.exit(main(['view', '--builtin', 'village']))")
-    r = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True,
-                       env=_env(DISPLAY=display), timeout=120)
+    code = (
+        "import sys, glfw; glfw.create_window = lambda *a, **k: None; from clipgi.cli import main; "
+        "sys.exit(main(['view', '--builtin', 'village']))"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=_env(DISPLAY=display),
+        timeout=120,
+    )
     print(r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert r.returncode == 2 and "Traceback" not in r.stderr

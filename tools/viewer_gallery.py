@@ -32,8 +32,10 @@ def main(out="docs/images/viewer"):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     scene = clipgi.scenes.village()
-    v = Viewer(scene, ViewerOptions(width=640, height=360, quality="low", render_scale=1.0, fixed_dt=1 / 30,
-                                    hour=16.5))
+    v = Viewer(
+        scene,
+        ViewerOptions(width=640, height=360, quality="low", render_scale=1.0, fixed_dt=1 / 30, hour=16.5),
+    )
     try:
         v.fly.position = np.array([10.0, 3.2, 14.0])
         v.fly.yaw, v.fly.pitch = -35.0, -8.0
@@ -47,14 +49,16 @@ def main(out="docs/images/viewer"):
         v.step(10, wait_gi=True)
         save(v, out, "after_blow_up")
         v.auto_exposure = True
-        for view, params, name in (("voxels", {"cascade": 0, "channel": "lit"}, "voxels_cascade0_lit"),
-                                   ("voxels", {"cascade": 1, "channel": "alpha"}, "voxels_cascade1_alpha"),
-                                   ("probes", {"cascade": 0, "colour": "irradiance"}, "probes_irradiance"),
-                                   ("probes", {"cascade": 0, "colour": "weight"}, "probes_weight"),
-                                   ("probes", {"cascade": 0, "colour": "queue"}, "probes_queue"),
-                                   ("gbuffer", {"channel": "normal"}, "gbuffer_normal"),
-                                   ("gbuffer", {"channel": "indirect"}, "gbuffer_indirect"),
-                                   ("feedback", {}, "feedback_samples")):
+        for view, params, name in (
+            ("voxels", {"cascade": 0, "channel": "lit"}, "voxels_cascade0_lit"),
+            ("voxels", {"cascade": 1, "channel": "alpha"}, "voxels_cascade1_alpha"),
+            ("probes", {"cascade": 0, "colour": "irradiance"}, "probes_irradiance"),
+            ("probes", {"cascade": 0, "colour": "weight"}, "probes_weight"),
+            ("probes", {"cascade": 0, "colour": "queue"}, "probes_queue"),
+            ("gbuffer", {"channel": "normal"}, "gbuffer_normal"),
+            ("gbuffer", {"channel": "indirect"}, "gbuffer_indirect"),
+            ("feedback", {}, "feedback_samples"),
+        ):
             v.set_view(view, **params)
             v.step(1, wait_gi=True)
             save(v, out, name)
@@ -74,8 +78,10 @@ def main(out="docs/images/viewer"):
     finally:
         v.close()
     # the whole window with its panels, at 1280x720 (the frame rendered at half size), real time
-    v = Viewer(clipgi.scenes.village(), ViewerOptions(width=1280, height=720, quality="low", render_scale=0.5,
-                                                      hour=16.5))
+    v = Viewer(
+        clipgi.scenes.village(),
+        ViewerOptions(width=1280, height=720, quality="low", render_scale=0.5, hour=16.5),
+    )
     try:
         v.fly.position = np.array([10.0, 3.2, 14.0])
         v.fly.yaw, v.fly.pitch = -35.0, -8.0

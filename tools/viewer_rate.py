@@ -18,8 +18,10 @@ from clipgi.viewer import Viewer, ViewerOptions
 
 
 def measure(size, quality, seconds, scale, warmup=5.0):
-    v = Viewer(clipgi.scenes.village(), ViewerOptions(width=size[0], height=size[1], quality=quality,
-                                                      async_gi=True, render_scale=scale))
+    v = Viewer(
+        clipgi.scenes.village(),
+        ViewerOptions(width=size[0], height=size[1], quality=quality, async_gi=True, render_scale=scale),
+    )
     try:
         v.fly.speed = 1.0
         t_end = time.perf_counter() + warmup
@@ -33,9 +35,14 @@ def measure(size, quality, seconds, scale, warmup=5.0):
             render_ms.append(v.frame.ms)
             gi_ms.append(v.gi.stats.update_ms)
         dt = time.perf_counter() - t0
-        return {"scale": scale, "render": v.render_size(), "display_fps": (v.frames - frames0) / dt,
-                "gi_updates_per_s": (v.gi._async.updates - updates0) / dt,
-                "render_ms_median": float(np.median(render_ms)), "gi_update_ms_median": float(np.median(gi_ms))}
+        return {
+            "scale": scale,
+            "render": v.render_size(),
+            "display_fps": (v.frames - frames0) / dt,
+            "gi_updates_per_s": (v.gi._async.updates - updates0) / dt,
+            "render_ms_median": float(np.median(render_ms)),
+            "gi_update_ms_median": float(np.median(gi_ms)),
+        }
     finally:
         v.close()
 
@@ -50,10 +57,12 @@ def main():
     size = tuple(int(x) for x in a.size.split("x"))
     for s in a.scales:
         r = measure(size, a.quality, a.seconds, s)
-        print(f"{a.size} {a.quality} render scale {s:g} ({r['render'][0]}x{r['render'][1]}): "
-              f"{r['display_fps']:.2f} frames/s shown, GI {r['gi_updates_per_s']:.2f} updates/s; "
-              f"frame render {r['render_ms_median']:.0f} ms, GI update {r['gi_update_ms_median']:.0f} ms (medians)",
-              flush=True)
+        print(
+            f"{a.size} {a.quality} render scale {s:g} ({r['render'][0]}x{r['render'][1]}): "
+            f"{r['display_fps']:.2f} frames/s shown, GI {r['gi_updates_per_s']:.2f} updates/s; "
+            f"frame render {r['render_ms_median']:.0f} ms, GI update {r['gi_update_ms_median']:.0f} ms (medians)",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

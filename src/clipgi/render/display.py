@@ -58,4 +58,8 @@ class Image:
 
 def show(radiance, exposure: float | None = None) -> Image:
     """Wrap linear radiance (e.g. ``gi.render(camera)``) so Jupyter shows it inline (tonemapped sRGB)."""
-    return radiance if isinstance(radiance, Image) and exposure is None else Image(np.asarray(radiance), exposure)
+    return (
+        radiance
+        if isinstance(radiance, Image) and exposure is None
+        else Image(np.asarray(radiance), exposure)
+    )

@@ -78,11 +78,17 @@ def _require():
         except Exception:  # noqa: BLE001 -- a broken install is as missing as an absent one
             missing.append(pkg)
     if missing:
-        raise ViewerUnavailable(f"clipgi view needs {', '.join(missing)}: pip install -e '.[viewer]' "
-                                f"(or pip install 'clipgi[viewer]')")
-    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise ViewerUnavailable("clipgi view needs a display: set DISPLAY or run under xvfb-run "
-                                "(e.g. xvfb-run -s '-screen 0 1920x1080x24' clipgi view --builtin village)")
+        raise ViewerUnavailable(
+            f"clipgi view needs {', '.join(missing)}: pip install -e '.[viewer]' "
+            f"(or pip install 'clipgi[viewer]')"
+        )
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        raise ViewerUnavailable(
+            "clipgi view needs a display: set DISPLAY or run under xvfb-run "
+            "(e.g. xvfb-run -s '-screen 0 1920x1080x24' clipgi view --builtin village)"
+        )
 
 
 def _open_window(width: int, height: int, visible: bool, title: str):
@@ -90,17 +96,24 @@ def _open_window(width: int, height: int, visible: bool, title: str):
 
     glfw.set_error_callback(None)
     if not glfw.init():
-        raise ViewerUnavailable("clipgi view could not open the display (glfw.init failed): check DISPLAY, "
-                                "or run under xvfb-run")
-    for hint, value in ((glfw.CONTEXT_VERSION_MAJOR, 3), (glfw.CONTEXT_VERSION_MINOR, 3),
-                        (glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE), (glfw.OPENGL_FORWARD_COMPAT, True),
-                        (glfw.VISIBLE, bool(visible))):
+        raise ViewerUnavailable(
+            "clipgi view could not open the display (glfw.init failed): check DISPLAY, or run under xvfb-run"
+        )
+    for hint, value in (
+        (glfw.CONTEXT_VERSION_MAJOR, 3),
+        (glfw.CONTEXT_VERSION_MINOR, 3),
+        (glfw.OPENGL_PROFILE, glfw.OPENGL_CORE_PROFILE),
+        (glfw.OPENGL_FORWARD_COMPAT, True),
+        (glfw.VISIBLE, bool(visible)),
+    ):
         glfw.window_hint(hint, value)
     window = glfw.create_window(int(width), int(height), title, None, None)
     if not window:
         glfw.terminate()
-        raise ViewerUnavailable("clipgi view needs OpenGL 3.3: install Mesa's GL drivers "
-                                "(apt-get install libgl1-mesa-dri libglx-mesa0) or a GPU driver")
+        raise ViewerUnavailable(
+            "clipgi view needs OpenGL 3.3: install Mesa's GL drivers "
+            "(apt-get install libgl1-mesa-dri libglx-mesa0) or a GPU driver"
+        )
     glfw.make_context_current(window)
     glfw.swap_interval(0)
     return window
@@ -129,9 +142,17 @@ def _key_names():
         import glfw
 
         names = {getattr(glfw, f"KEY_{c}"): c.lower() for c in "ABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789"}
-        names.update({glfw.KEY_F12: "f12", glfw.KEY_ESCAPE: "escape", glfw.KEY_TAB: "tab",
-                      glfw.KEY_LEFT_SHIFT: "shift", glfw.KEY_RIGHT_SHIFT: "shift", glfw.KEY_SPACE: "space",
-                      glfw.KEY_F1: "f1"})
+        names.update(
+            {
+                glfw.KEY_F12: "f12",
+                glfw.KEY_ESCAPE: "escape",
+                glfw.KEY_TAB: "tab",
+                glfw.KEY_LEFT_SHIFT: "shift",
+                glfw.KEY_RIGHT_SHIFT: "shift",
+                glfw.KEY_SPACE: "space",
+                glfw.KEY_F1: "f1",
+            }
+        )
         GLFW_NAMES = names
     return GLFW_NAMES
 
@@ -153,7 +174,9 @@ class Viewer:
         self.window = _open_window(o.width, o.height, o.visible, f"clipgi - {scene.name}")
         self.ctx = moderngl.create_context()
         if self.ctx.version_code < 330:
-            raise ViewerUnavailable(f"clipgi view needs OpenGL 3.3, this display gives {self.ctx.version_code}")
+            raise ViewerUnavailable(
+                f"clipgi view needs OpenGL 3.3, this display gives {self.ctx.version_code}"
+            )
         self.renderer = Renderer(context=self.ctx)
         self.pipeline = FramePipeline(self.renderer)
         self._quad_prog = self.ctx.program(vertex_shader=QUAD_VS, fragment_shader=QUAD_FS)
@@ -194,8 +217,10 @@ class Viewer:
         self._day_exposure = None
         self.edits: list[tuple[str, int]] = []  # (what, object id)
         self.messages: deque = deque(maxlen=6)
-        self.history = {k: deque(maxlen=HISTORY) for k in ("frame_ms", "render_ms", "movement", "feedback",
-                                                            "irradiance_update", "gbuffer")}
+        self.history = {
+            k: deque(maxlen=HISTORY)
+            for k in ("frame_ms", "render_ms", "movement", "feedback", "irradiance_update", "gbuffer")
+        }
         self.frames = 0
         self.gi_updates_seen = 0
         self._last_gi_frame = -1
@@ -222,12 +247,20 @@ class Viewer:
 
         if self.gi is not None:
             self.gi.close()
-        self.gi = GI(self.scene, self.quality, self.options.seed, renderer=self.renderer,
-                     async_update=self.async_gi, **self.overrides)
+        self.gi = GI(
+            self.scene,
+            self.quality,
+            self.options.seed,
+            renderer=self.renderer,
+            async_update=self.async_gi,
+            **self.overrides,
+        )
         self._last_gi_frame = -1
         self._gi_light = self._light_level()
-        self.say(f"GI: {self.quality}, async {'on' if self.async_gi else 'off'}"
-                 + (f", {len(self.overrides)} override(s)" if self.overrides else ""))
+        self.say(
+            f"GI: {self.quality}, async {'on' if self.async_gi else 'off'}"
+            + (f", {len(self.overrides)} override(s)" if self.overrides else "")
+        )
 
     def set_quality(self, quality: str):
         if quality != self.quality:
@@ -328,8 +361,9 @@ class Viewer:
             return None
         self._settle()
         sc = self.scene
-        mesh = sc.meshes.get(object_id) or (sc.meshes.get(sc.instances[object_id].mesh_id)
-                                            if object_id in sc.instances else None)
+        mesh = sc.meshes.get(object_id) or (
+            sc.meshes.get(sc.instances[object_id].mesh_id) if object_id in sc.instances else None
+        )
         sc.remove(object_id)  # a mesh takes its instances with it (the first fence post takes every post)
         self.edits.append(("removed", object_id))
         self.say(f"blew up object {object_id}" + (f" ({mesh.name})" if mesh is not None else ""))
@@ -342,10 +376,12 @@ class Viewer:
         f = self.fly.forward
         yaw = math.degrees(math.atan2(f[0], f[2]))  # the wall faces the camera
         part = shapes.box((-w / 2, 0.0, -t / 2), (w / 2, h, t / 2)).transformed(
-            shapes.translate(np.asarray(point, float) - np.array([0.0, 0.1, 0.0])) @ shapes.rotate_y(yaw))
+            shapes.translate(np.asarray(point, float) - np.array([0.0, 0.1, 0.0])) @ shapes.rotate_y(yaw)
+        )
         self._settle()
-        oid = self.scene.add_mesh(part.vertices, part.faces, albedo=(0.55, 0.45, 0.35), normals=part.normals,
-                                  name="built_wall")
+        oid = self.scene.add_mesh(
+            part.vertices, part.faces, albedo=(0.55, 0.45, 0.35), normals=part.normals, name="built_wall"
+        )
         self.edits.append(("built", oid))
         self.say(f"built wall {oid}")
         return ("built", oid)
@@ -391,7 +427,9 @@ class Viewer:
         if v == "voxels":
             return debug.voxel_view(self.gi, camera, self.voxel_cascade, self.voxel_channel, self.exposure)
         if v == "probes":
-            return debug.probe_view(self.gi, camera, lit, gb, self.probe_cascade, self.probe_colour, self.exposure)
+            return debug.probe_view(
+                self.gi, camera, lit, gb, self.probe_cascade, self.probe_colour, self.exposure
+            )
         if v == "cascades":
             return debug.cascade_view(self.gi, lit, gb)
         if v == "gbuffer":
@@ -501,7 +539,12 @@ class Viewer:
                 self.fly.scroll(dy)
 
         # kept for tests, which call them with synthetic events as glfw would
-        self._callbacks = {"key": on_key, "mouse_button": on_mouse_button, "cursor": on_cursor, "scroll": on_scroll}
+        self._callbacks = {
+            "key": on_key,
+            "mouse_button": on_mouse_button,
+            "cursor": on_cursor,
+            "scroll": on_scroll,
+        }
         glfw.set_key_callback(self.window, on_key)
         glfw.set_mouse_button_callback(self.window, on_mouse_button)
         glfw.set_cursor_pos_callback(self.window, on_cursor)
@@ -552,7 +595,9 @@ class Viewer:
         self.shown = shown
 
         self._draw_image(shown)
-        err = self.ctx.error  # reads (and clears) glGetError: PyOpenGL in the ImGui backend raises on a stale one
+        err = (
+            self.ctx.error
+        )  # reads (and clears) glGetError: PyOpenGL in the ImGui backend raises on a stale one
         if err != "GL_NO_ERROR":
             self.say(f"GL: {err}")
         self._imgui.process_inputs()
@@ -586,7 +631,9 @@ class Viewer:
         self.ctx.screen.use()
         fw, fh = self._framebuffer_size()
         self.ctx.viewport = (0, 0, fw, fh)
-        self.ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND)  # the renderer may leave them on
+        self.ctx.disable(
+            moderngl.DEPTH_TEST | moderngl.CULL_FACE | moderngl.BLEND
+        )  # the renderer may leave them on
         self.ctx.clear(0.0, 0.0, 0.0)
         self._texture.use(0)
         self._quad_prog["image"].value = 0

@@ -45,7 +45,9 @@ class FlyCamera:
         yaw = math.degrees(math.atan2(f[0], -f[2]))
         pitch = math.degrees(math.asin(max(-1.0, min(1.0, float(f[1])))))
         dist = float(np.linalg.norm(cam.target - cam.position))
-        return cls(np.array(cam.position, float), yaw, pitch, speed or max(2.0, min(20.0, dist / 4)), cam.fov_deg)
+        return cls(
+            np.array(cam.position, float), yaw, pitch, speed or max(2.0, min(20.0, dist / 4)), cam.fov_deg
+        )
 
     # -- frame ----------------------------------------------------------------------------------------
     @property
@@ -59,7 +61,9 @@ class FlyCamera:
         return np.array([math.cos(y), 0.0, math.sin(y)])
 
     def camera(self, width: int, height: int) -> Camera:
-        return Camera(self.position, self.position + self.forward, fov_deg=self.fov_deg, width=width, height=height)
+        return Camera(
+            self.position, self.position + self.forward, fov_deg=self.fov_deg, width=width, height=height
+        )
 
     # -- input ----------------------------------------------------------------------------------------
     def move(self, dt: float, forward: float = 0.0, right: float = 0.0, up: float = 0.0, fast: bool = False):
@@ -67,7 +71,9 @@ class FlyCamera:
         v = forward * self.forward + right * self.right + up * np.array([0.0, 1.0, 0.0])
         n = float(np.linalg.norm(v))
         if n > 0:
-            self.position = self.position + v / max(n, 1.0) * self.speed * (SHIFT_FACTOR if fast else 1.0) * dt
+            self.position = (
+                self.position + v / max(n, 1.0) * self.speed * (SHIFT_FACTOR if fast else 1.0) * dt
+            )
 
     def look(self, dx_pixels: float, dy_pixels: float):
         """Mouse look: dx right turns right, dy down looks down."""
@@ -75,7 +81,7 @@ class FlyCamera:
         self.pitch = max(-PITCH_LIMIT, min(PITCH_LIMIT, self.pitch - dy_pixels * MOUSE_DEG_PER_PIXEL))
 
     def scroll(self, notches: float):
-        self.speed = max(MIN_SPEED, min(MAX_SPEED, self.speed * SCROLL_STEP ** notches))
+        self.speed = max(MIN_SPEED, min(MAX_SPEED, self.speed * SCROLL_STEP**notches))
 
     # -- bookmarks and teleport -------------------------------------------------------------------------
     def save_bookmark(self, digit: int):

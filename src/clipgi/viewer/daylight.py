@@ -58,7 +58,7 @@ class Daylight:
         s = np.clip(el / 10.0, 0.0, 1.0)
         warm = np.array([1.0, 0.75 + 0.25 * s, 0.5 + 0.5 * s])  # low sun: less blue
         if el > 0.0:
-            scene.sun = Sun(tuple(v), tuple(np.asarray(self.sun_irradiance) * warm * s ** 0.5))
+            scene.sun = Sun(tuple(v), tuple(np.asarray(self.sun_irradiance) * warm * s**0.5))
             kind = "sun"
         else:
             scene.sun = Sun((-v[0], max(-v[1], 0.25), -v[2]), tuple(MOON_IRRADIANCE))  # opposite the sun

@@ -22,7 +22,9 @@ from ..render.tonemap import tonemap
 GBUFFER_CHANNELS = ("albedo", "normal", "depth", "position", "direct", "indirect", "object_id")
 PROBE_COLOURS = ("irradiance", "weight", "queue")
 QUEUE_COLOURS = {"initial": (255, 60, 40), "intersecting": (60, 230, 60), "free": (70, 120, 255)}
-CASCADE_TINTS = np.array([(90, 140, 255), (255, 90, 90), (255, 230, 80), (90, 255, 90), (220, 90, 255)], np.float32)
+CASCADE_TINTS = np.array(
+    [(90, 140, 255), (255, 90, 90), (255, 230, 80), (90, 255, 90), (220, 90, 255)], np.float32
+)
 SPLAT_MAX_PX = 7
 PROBE_NEAR_CELLS = 1.5
 
@@ -43,7 +45,7 @@ def _splat(img, x, y, radius, colour):
     """Draw discs (far ones first: the caller sorts) into img (H, W, 3) uint8 in place."""
     h, w = img.shape[:2]
     r = int(SPLAT_MAX_PX)
-    oy, ox = np.mgrid[-r:r + 1, -r:r + 1]
+    oy, ox = np.mgrid[-r : r + 1, -r : r + 1]
     oy, ox, od = oy.ravel(), ox.ravel(), np.hypot(oy.ravel(), ox.ravel())
     xi = np.round(x).astype(np.int64)[:, None] + ox[None]
     yi = np.round(y).astype(np.int64)[:, None] + oy[None]
@@ -69,8 +71,16 @@ def voxel_view(gi, camera, cascade: int, channel: str, exposure: float) -> np.nd
     return tonemap(out[:, :3].reshape(h, w, 3).astype(np.float32), exposure)
 
 
-def probe_view(gi, camera, base: np.ndarray, gbuffer, cascade: int, colour_by: str, exposure: float,
-               max_splats: int = 6000) -> np.ndarray:
+def probe_view(
+    gi,
+    camera,
+    base: np.ndarray,
+    gbuffer,
+    cascade: int,
+    colour_by: str,
+    exposure: float,
+    max_splats: int = 6000,
+) -> np.ndarray:
     """Probes of ``cascade`` in view, not hidden behind the g-buffer's surfaces, splatted over a dimmed ``base``."""
     vol = gi.probes
     cm = vol.clipmap
@@ -101,7 +111,9 @@ def probe_view(gi, camera, base: np.ndarray, gbuffer, cascade: int, colour_by: s
     radius = np.clip(0.18 * cm.cell_sizes[c] * focal / d[sel], 1.0, SPLAT_MAX_PX)
     if colour_by == "weight":
         wv = wgt[sel].astype(np.float32)
-        t = np.clip(np.log(np.maximum(wv, 1.0)) / np.log(WEIGHT_CONVERGED), 0, 1)  # log: most weights are small
+        t = np.clip(
+            np.log(np.maximum(wv, 1.0)) / np.log(WEIGHT_CONVERGED), 0, 1
+        )  # log: most weights are small
         col = np.stack([255 * (1 - t), 255 * t, 60 + 0 * t], axis=1)
         col[wgt[sel] == WEIGHT_BURIED] = (90, 90, 90)
     elif colour_by == "queue":
@@ -122,7 +134,9 @@ def probe_view(gi, camera, base: np.ndarray, gbuffer, cascade: int, colour_by: s
         sel, col, radius = sel[order], col[order], radius[order]
     else:
         faces = decode_rgb9e5_array(vol.faces[c].reshape(-1, 6)[sel]).reshape(len(sel), 6, 3).mean(axis=1)
-        col = tonemap((faces * (0.5 / np.pi)).reshape(1, -1, 3).astype(np.float32), exposure)[0].astype(np.float32)
+        col = tonemap((faces * (0.5 / np.pi)).reshape(1, -1, 3).astype(np.float32), exposure)[0].astype(
+            np.float32
+        )
     _splat(img, x[sel], y[sel], radius, col.astype(np.uint8))
     return img
 
@@ -163,9 +177,18 @@ def gbuffer_view(gi, gbuffer, channel: str, exposure: float) -> np.ndarray:
         return np.round(np.where(mask[..., None], gb.normal * 0.5 + 0.5, 0) * 255).astype(np.uint8)
     if channel == "depth":
         d = np.where(mask, gb.depth, np.nan)
-        lo, hi = (np.nanpercentile(d, [1, 99]) if np.any(mask) else (0, 1))
-        t = np.where(mask, 1 - np.clip((np.log(np.maximum(d, 1e-3)) - np.log(max(lo, 1e-3)))
-                                       / max(np.log(max(hi, 1e-3)) - np.log(max(lo, 1e-3)), 1e-6), 0, 1), 0)
+        lo, hi = np.nanpercentile(d, [1, 99]) if np.any(mask) else (0, 1)
+        t = np.where(
+            mask,
+            1
+            - np.clip(
+                (np.log(np.maximum(d, 1e-3)) - np.log(max(lo, 1e-3)))
+                / max(np.log(max(hi, 1e-3)) - np.log(max(lo, 1e-3)), 1e-6),
+                0,
+                1,
+            ),
+            0,
+        )
         return np.round(np.repeat(t[..., None], 3, axis=2) * 255).astype(np.uint8)
     if channel == "position":
         p = gb.position

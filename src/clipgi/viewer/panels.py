@@ -15,9 +15,11 @@ import numpy as np
 from ..config import PRESETS, GIConfig, preset
 from . import debug
 
-CONTROLS = ("WASD fly, Q/E down/up, shift faster, scroll: speed, right-drag: look",
-            "left click: the tool (teleport, blow up, build, light)",
-            "1-9 bookmark, ctrl+1-9 save one, G GI on/off, Tab panels, F12 screenshot, Esc quit")
+CONTROLS = (
+    "WASD fly, Q/E down/up, shift faster, scroll: speed, right-drag: look",
+    "left click: the tool (teleport, blow up, build, light)",
+    "1-9 bookmark, ctrl+1-9 save one, G GI on/off, Tab panels, F12 screenshot, Esc quit",
+)
 
 
 def _combo(imgui, label, value, items):
@@ -150,10 +152,15 @@ def _advanced(imgui, v) -> None:
         elif isinstance(value, int):
             ch, new = imgui.input_int(label, value, 0, 0, imgui.InputTextFlags_.enter_returns_true)
         elif isinstance(value, float):
-            ch, new = imgui.input_float(label, value, 0.0, 0.0, "%.4g", imgui.InputTextFlags_.enter_returns_true)
+            ch, new = imgui.input_float(
+                label, value, 0.0, 0.0, "%.4g", imgui.InputTextFlags_.enter_returns_true
+            )
         elif isinstance(value, str):
-            choices = {"trace": ("voxels", "triangles"), "feedback_visibility": ("voxels", "plane"),
-                       "area_light_shadows": ("triangles", "voxels")}.get(name)
+            choices = {
+                "trace": ("voxels", "triangles"),
+                "feedback_visibility": ("voxels", "plane"),
+                "area_light_shadows": ("triangles", "voxels"),
+            }.get(name)
             if choices:
                 ch, new = _combo(imgui, label, value, choices)
             else:
@@ -184,7 +191,9 @@ def _stats(imgui, v) -> None:
         vals = np.asarray(h[k], np.float32)
         if len(vals):
             imgui.plot_lines(f"{k} ms", vals, graph_size=imgui.ImVec2(0, 24), scale_min=0.0)
-    imgui.text(f"GI update {st.update_ms:.1f} ms: " + ", ".join(f"{k} {st.ms.get(k, 0):.1f}"
-                                                               for k in ("movement", "feedback", "irradiance_update")))
+    imgui.text(
+        f"GI update {st.update_ms:.1f} ms: "
+        + ", ".join(f"{k} {st.ms.get(k, 0):.1f}" for k in ("movement", "feedback", "irradiance_update"))
+    )
     imgui.text(f"probes {dict(st.probes)}  rays {st.rays:,}")
     imgui.text(f"feedback samples {st.feedback_samples:,}  GI updates shown {v.gi_updates_seen}")
