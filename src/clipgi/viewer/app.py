@@ -312,7 +312,7 @@ class Viewer:
         """Time of day 0..24 h (clipgi.viewer.daylight). When the scene's light changes by more than
         RELIGHT_REINIT_RATIO since the GI was built (dusk to night), the GI is re-initialized: after a light
         change the GI keeps the probes' old values and re-traces them a queue at a time (about 100 of the
-        village's ~10^5 probes a frame at low), so a day-to-night change would take minutes to show."""
+        393k probes a frame at low), so a day-to-night change would take minutes to show."""
         self._settle()
         self.hour = float(hour) % 24.0
         info = self.daylight.apply(self.scene, self.hour)
