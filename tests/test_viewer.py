@@ -200,3 +200,33 @@ def test_the_window_session_in_its_own_process(display):
     print(r.stdout[-6000:], r.stderr[-3000:])
     assert r.returncode == 0, r.stdout[-3000:]
     assert " passed" in r.stdout and "skipped" not in r.stdout.splitlines()[-1]
+
+
+def test_a_process_holding_an_egl_context_gets_a_clear_error_not_an_abort(display):
+    if _viewer_deps():
+        pytest.skip(_viewer_deps())
+    code = (
+        "import os, moderngl\n"
+        "ctx = moderngl.create_standalone_context(backend='egl')\n"
+        f"os.environ['DISPLAY'] = {display!r}\n"
+        "import clipgi\n"
+        "from clipgi.viewer import Viewer, ViewerOptions, ViewerUnavailable\n"
+        "try:\n"
+        "    Viewer(clipgi.scenes.cornell_box(), ViewerOptions(width=64, height=36))\n"
+        "except ViewerUnavailable as e:\n"
+        "    print('unavailable:', e)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=_env(DISPLAY=None),
+        timeout=120,
+    )
+    if "EGL" in r.stderr and "unavailable" not in r.stdout:
+        pytest.skip(f"no EGL here: {r.stderr[-300:]}")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert (
+        "unavailable: clipgi view cannot open its window in a process that holds a headless (EGL)" in r.stdout
+    )

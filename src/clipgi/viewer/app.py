@@ -91,8 +91,30 @@ def _require():
         )
 
 
+def _egl_context_current() -> bool:
+    """Is an EGL context current on this thread? (A headless clipgi.Renderer / moderngl standalone EGL context:
+    making the window's GLX context current next to it aborts the process with an X error.)"""
+    import ctypes
+    import ctypes.util
+
+    try:
+        lib = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1", mode=ctypes.RTLD_GLOBAL)
+        lib.eglGetCurrentContext.restype = ctypes.c_void_p
+        return bool(lib.eglGetCurrentContext())
+    except (OSError, AttributeError):
+        return False
+
+
 def _open_window(width: int, height: int, visible: bool, title: str):
+    import sys
+
     import glfw
+
+    if sys.platform.startswith("linux") and _egl_context_current():
+        raise ViewerUnavailable(
+            "clipgi view cannot open its window in a process that holds a headless (EGL) OpenGL context, "
+            "e.g. a clipgi.Renderer made without DISPLAY: start the viewer in a fresh process"
+        )
 
     glfw.set_error_callback(None)
     if not glfw.init():
