@@ -115,6 +115,17 @@ def test_scripted_session_flies_changes_the_hour_blows_up_a_wall_and_shows_every
     assert inside > 10.0 and inside > 4.0 * outside, (inside, outside)
     v.auto_exposure = True
 
+    # teleport: a click on the ground puts the camera at eye height above a point just short of it
+    keep = v.fly.position.copy(), v.fly.yaw, v.fly.pitch
+    gb = v.frame.gbuffer
+    gx, gy = SIZE[0] // 2, int(SIZE[1] * 0.9)
+    assert gb.object_id[gy, gx] >= 0
+    p = gb.position[gy, gx].astype(float)
+    assert v.click(gx + 0.5, gy + 0.5, tool="teleport")[0] == "teleport"
+    assert float(np.linalg.norm(v.fly.position - p)) < 3.0 < float(np.linalg.norm(keep[0] - p))
+    v.fly.position, v.fly.yaw, v.fly.pitch = keep
+    v.step(1, wait_gi=True)
+
     # build a wall and place a light where we click (the middle of the frame holds ground or a house)
     cx, cy = SIZE[0] / 2, SIZE[1] * 0.7
     built = v.click(cx, cy, tool="build")
