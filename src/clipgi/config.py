@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, fields, replace
 PRESETS = ("low", "medium", "high")
 AREA_LIGHT_SHADOWS = ("triangles", "voxels")
 FEEDBACK_VISIBILITY = ("voxels", "plane")  # clipgi.probes.sampling.VISIBILITY_MODES
+FRAME_PIPELINES = ("numpy", "gpu")  # GIConfig.frame_pipeline
 TRACE_MODES = ("voxels", "triangles")  # what probe rays hit (GIConfig.trace)
 
 
@@ -99,6 +100,11 @@ class GIConfig:
     # error Cornell 12.0 -> 11.9 %, thin-wall 98.1 -> 98.1, village 6.1 -> 6.1, living room 31.3 -> 31.4, zdm2
     # 72.3 -> 72.3, Veach 72.1 -> 72.1, breakfast 127.0 -> 126.7, leak 756 -> 757 %.
     feedback_visibility: str = "voxels"
+    # gi.irradiance / gi.render: a surface point whose visibility walk along its normal ends in solid voxels (the
+    # joint of a floor and a wall thinner than a voxel) picks its side of the wall with rays against the real
+    # triangles (Embree; clipgi.probes.sampling.resolve_stuck_starts). False: it keeps the stuck start, where every
+    # probe is hidden and the outside's light shows along the joints of closed rooms
+    sampler_side_rays: bool = True
     alpha_transparent_cap: float = 0.992  # notes: transparent alpha capped; opaque stays opaque
     # --- lighting of new voxels
     fill_point_lights: int = 8  # "the most important lights in the area"
@@ -140,6 +146,12 @@ class GIConfig:
     teleport_distance: float | None = None
     # --- g-buffer the GI renders for itself when none is handed in
     gbuffer_size: tuple[int, int] = (320, 180)
+    # --- how GI.render composes the displayed frame: "numpy" reads the float g-buffers back and samples the
+    # irradiance with numba (clipgi.render.shading); "gpu" samples it in the fragment shader from 3-D textures
+    # updated in place (clipgi.render.irradiance_textures, clipgi.render.compose) and reads back the image only
+    frame_pipeline: str = "numpy"
+    # ... with "gpu": the irradiance sampled once per 2x2 pixels and upsampled depth / normal aware (compose.py)
+    half_res_lighting: bool = False
     # --- probe tracing details (engineer B; notes "Ray marching", "Choosing probes", "Convergence weights")
     probe_nudge_alpha: float = 0.5  # a probe centre in a voxel at least this opaque is nudged out (notes)
     probe_nudge_min_voxels: float = 0.25  # notes: "nudged out 0.25-1.25 voxels"
@@ -168,6 +180,8 @@ class GIConfig:
         if self.feedback_visibility not in FEEDBACK_VISIBILITY:
             raise ValueError(f"feedback_visibility must be one of {FEEDBACK_VISIBILITY}, "
                              f"got {self.feedback_visibility!r}")
+        if self.frame_pipeline not in FRAME_PIPELINES:
+            raise ValueError(f"frame_pipeline must be one of {FRAME_PIPELINES}, got {self.frame_pipeline!r}")
         if self.trace not in TRACE_MODES:
             raise ValueError(f"trace must be one of {TRACE_MODES}, got {self.trace!r}")
         if self.trace == "triangles" and not self.bounce_at_hit:
