@@ -198,7 +198,14 @@ def test_settings_rebuild_the_gi(viewer):
     v.set_async(True)
     v.set_feedback(True)
     v.set_config("feedback_pixels", clipgi.preset("low").feedback_pixels)
-    assert v.overrides == {}
+    assert v.overrides == {"frame_pipeline": "gpu"}  # the viewer's default; the presets' is "numpy"
+    v.set_config("frame_pipeline", "numpy")  # the NumPy pipeline: its g-buffer is shared with the GI update
+    v.step(2, wait_gi=True)
+    assert v.pipeline.name == "numpy" and v.overrides == {}
+    _check_image(v.shown, "numpy pipeline")
+    v.set_config("frame_pipeline", "gpu")
+    v.step(1, wait_gi=True)
+    assert v.pipeline.name == "gpu"
 
 
 def test_record_video_and_f12_screenshot(viewer, tmp_path):

@@ -17,10 +17,17 @@ import clipgi
 from clipgi.viewer import Viewer, ViewerOptions
 
 
-def measure(size, quality, seconds, scale, warmup=5.0):
+def measure(size, quality, seconds, scale, pipeline="gpu", warmup=5.0):
     v = Viewer(
         clipgi.scenes.village(),
-        ViewerOptions(width=size[0], height=size[1], quality=quality, async_gi=True, render_scale=scale),
+        ViewerOptions(
+            width=size[0],
+            height=size[1],
+            quality=quality,
+            async_gi=True,
+            render_scale=scale,
+            pipeline=pipeline,
+        ),
     )
     try:
         v.fly.speed = 1.0
@@ -53,12 +60,13 @@ def main():
     p.add_argument("--quality", default="low")
     p.add_argument("--seconds", type=float, default=30.0)
     p.add_argument("--scales", type=float, nargs="+", default=[1.0, 0.5])
+    p.add_argument("--pipeline", default="gpu", help="gpu (the shader lighting) or numpy")
     a = p.parse_args()
     size = tuple(int(x) for x in a.size.split("x"))
     for s in a.scales:
-        r = measure(size, a.quality, a.seconds, s)
+        r = measure(size, a.quality, a.seconds, s, a.pipeline)
         print(
-            f"{a.size} {a.quality} render scale {s:g} ({r['render'][0]}x{r['render'][1]}): "
+            f"{a.pipeline} {a.size} {a.quality} render scale {s:g} ({r['render'][0]}x{r['render'][1]}): "
             f"{r['display_fps']:.2f} frames/s shown, GI {r['gi_updates_per_s']:.2f} updates/s; "
             f"frame render {r['render_ms_median']:.0f} ms, GI update {r['gi_update_ms_median']:.0f} ms (medians)",
             flush=True,

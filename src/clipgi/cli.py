@@ -258,7 +258,7 @@ def cmd_view(args) -> int:
     _default_lights(scene, args)
     w, h = args.size
     opts = ViewerOptions(width=w, height=h, quality=args.quality, async_gi=not args.no_async,
-                         render_scale=args.render_scale, record=args.record, hour=args.hour,
+                         render_scale=args.render_scale, record=args.record, hour=args.hour, pipeline=args.pipeline,
                          overrides=scale_to_scene(scene, args.quality))
     try:
         viewer = Viewer(scene, opts)
@@ -325,6 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render at this fraction of the window, scaled up (default 0.5)")
     v.add_argument("--hour", type=float, help="start time of day, 0-24 (default: the scene's own sun)")
     v.add_argument("--no-async", action="store_true", help="run the GI update on the render thread")
+    v.add_argument("--pipeline", choices=("gpu", "numpy"), default="gpu",
+                   help="frame pipeline: gpu (lighting in the shader, default) or numpy")
     v.add_argument("--record", metavar="OUT.mp4", help="record the shown frames as video (imageio-ffmpeg)")
     v.add_argument("--frames", type=int, default=0, help="run this many frames, then close (0: until closed)")
     v.add_argument("--screenshot", metavar="PNG", help="save the last frame (with panels) on exit")

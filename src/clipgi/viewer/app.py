@@ -32,7 +32,7 @@ from ..render.tonemap import auto_exposure, tonemap
 from . import debug
 from .camera import FlyCamera
 from .daylight import Daylight
-from .pipeline import FramePipeline
+from .pipeline import pipeline_for
 
 TOOLS = ("teleport", "blow up", "build", "light")
 VIEWS = ("lit", "voxels", "probes", "cascades", "gbuffer", "feedback")
@@ -62,6 +62,7 @@ class ViewerOptions:
     record_fps: int = 30
     screenshot_dir: str = "."
     seed: int = 0
+    pipeline: str = "gpu"  # GIConfig.frame_pipeline: "gpu" (lighting in the shader) or "numpy"
     hour: float | None = None  # start time of day; None: leave the scene's sun as it is
     overrides: dict = field(default_factory=dict)  # GIConfig fields
 
@@ -200,7 +201,7 @@ class Viewer:
                 f"clipgi view needs OpenGL 3.3, this display gives {self.ctx.version_code}"
             )
         self.renderer = Renderer(context=self.ctx)
-        self.pipeline = FramePipeline(self.renderer)
+        self._pipelines = {}
         self._quad_prog = self.ctx.program(vertex_shader=QUAD_VS, fragment_shader=QUAD_FS)
         vbo = self.ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32).tobytes())
         self._quad = self.ctx.vertex_array(self._quad_prog, [(vbo, "2f", "in_pos")])
@@ -225,6 +226,8 @@ class Viewer:
             self.daylight.apply(scene, self.hour)
         self.quality = o.quality
         self.overrides = dict(o.overrides)
+        if o.pipeline != "numpy":  # the preset's frame_pipeline is "numpy"
+            self.overrides.setdefault("frame_pipeline", o.pipeline)
         self.async_gi = bool(o.async_gi)
         self.gi_on = True
         self.view = "lit"
@@ -345,6 +348,14 @@ class Viewer:
             self.rebuild_gi()
             self.say("large change of light: GI re-initialized")
 
+    @property
+    def pipeline(self):
+        """The frame pipeline of the GI's config.frame_pipeline (clipgi.viewer.pipeline)."""
+        name = self.gi.config.frame_pipeline
+        if name not in self._pipelines:
+            self._pipelines[name] = pipeline_for(name, self.renderer)
+        return self._pipelines[name]
+
     def pick(self, x: float, y: float):
         """(object id, world position, normal) of the surface under window pixel (x, y), or None."""
         if self.frame is None:
@@ -432,9 +443,8 @@ class Viewer:
             self.gbuffer_channel = params.get("channel", self.gbuffer_channel)
 
     def _compose(self, frame, camera) -> np.ndarray:
-        gb = frame.gbuffer
         if self.auto_exposure:
-            target = auto_exposure(frame.image, gb.mask)
+            target = auto_exposure(frame.image, frame.mask)
             if self._day_exposure is None and self.scene.sun is not None and self.hour_is_day():
                 self._day_exposure = target
             if self._day_exposure is not None:
@@ -446,6 +456,7 @@ class Viewer:
         v = self.view
         if v == "lit":
             return lit
+        gb = frame.gbuffer if v in ("probes", "cascades", "gbuffer", "feedback") else None
         if v == "voxels":
             return debug.voxel_view(self.gi, camera, self.voxel_cascade, self.voxel_channel, self.exposure)
         if v == "probes":
@@ -606,9 +617,10 @@ class Viewer:
         self.fly.move(dt, f, r, u, fast)
         camera = self.fly.camera(*self.render_size())
 
-        frame = self.pipeline.render(self.gi, camera, self.gi_on)
+        pipeline = self.pipeline
+        frame = pipeline.render(self.gi, camera, self.gi_on)
         if self.gi_on:
-            self.gi.update(camera, gbuffer=frame.gbuffer)
+            self.gi.update(camera, gbuffer=frame.gbuffer if pipeline.shares_gbuffer else None)
             if wait_gi:
                 self.gi.wait()
         self.frame = frame

@@ -70,6 +70,9 @@ def draw(v) -> None:
         changed, q = _combo(imgui, "quality", v.quality, PRESETS)
         if changed:
             v.set_quality(q)
+        changed, fp = _combo(imgui, "frame pipeline", v.gi.config.frame_pipeline, ("gpu", "numpy"))
+        if changed:
+            v.set_config("frame_pipeline", fp)
         ch, on = imgui.checkbox("GI", v.gi_on)
         if ch:
             v.gi_on = on
@@ -160,6 +163,7 @@ def _advanced(imgui, v) -> None:
                 "trace": ("voxels", "triangles"),
                 "feedback_visibility": ("voxels", "plane"),
                 "area_light_shadows": ("triangles", "voxels"),
+                "frame_pipeline": ("gpu", "numpy"),
             }.get(name)
             if choices:
                 ch, new = _combo(imgui, label, value, choices)

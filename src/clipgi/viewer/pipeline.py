@@ -1,42 +1,91 @@
-"""The frame pipeline the viewer shows: the ONE place that turns (GI, camera) into a displayed frame.
+"""The frame pipelines the viewer shows: the ONE place that turns (GI, camera) into a displayed frame.
 
-Today it is the public API: ``Renderer.render(scene, camera, indirect=gi.irradiance, return_gbuffer=True)``
-(what ``GI.render`` does), rasterized and shaded on the window's own moderngl context, read back, tonemapped
-in NumPy and uploaded as a texture. A faster pipeline (lighting in the fragment shader, issue 15) replaces
-:meth:`FramePipeline.render` and nothing else: it must return a :class:`Frame` (linear image and the
-g-buffer the viewer picks, teleports and draws its debug views from).
+- ``numpy`` (:class:`FramePipeline`): ``Renderer.render(scene, camera, indirect=gi.irradiance,
+  return_gbuffer=True)``, what ``GI.render`` does with ``frame_pipeline="numpy"``: the g-buffer is read back,
+  the irradiance sampled per pixel in numba, composed in NumPy. The same g-buffer is handed to ``gi.update``
+  (``shares_gbuffer``), so a shown frame rasterizes the scene once.
+- ``gpu`` (:class:`GpuFramePipeline`): ``GI.render(camera, pipeline="gpu")``, the lighting in the fragment
+  shader from the irradiance cascades as 3-D textures (clipgi.render.irradiance_textures, compose); only the
+  image and the object ids (4 B a pixel: the auto exposure's mask, what is under the cursor) come back. The
+  full g-buffer is rasterized again only when something asks for it (a click, a debug view). ``gi.update`` then
+  draws its own g-buffer on the GPU and reads back depth and the feedback's pixels (GIConfig.frame_pipeline).
 
-The same g-buffer is handed to ``gi.update`` (``share_gbuffer``), so each displayed frame rasterizes the scene
-once instead of twice (the GI would otherwise render its own 320x180 one).
+Which one runs follows the GI's ``config.frame_pipeline`` (:func:`pipeline_for`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..gbuffer import GBuffer
 
 
-@dataclass
 class Frame:
-    image: np.ndarray  # (H, W, 3) float32 linear radiance
-    gbuffer: GBuffer
-    ms: float  # time to produce it
+    """A shown frame: linear ``image`` (H, W, 3), ``object_id`` (H, W) and the ``gbuffer`` (made on first use
+    when the pipeline did not read it back)."""
+
+    def __init__(self, image, ms: float, gbuffer: GBuffer | None = None, object_id=None, make_gbuffer=None):
+        self.image = image
+        self.ms = ms
+        self._gbuffer = gbuffer
+        self._object_id = object_id
+        self._make_gbuffer = make_gbuffer
+
+    @property
+    def gbuffer(self) -> GBuffer:
+        if self._gbuffer is None:
+            self._gbuffer = self._make_gbuffer()
+        return self._gbuffer
+
+    @property
+    def object_id(self) -> np.ndarray:
+        return self._object_id if self._object_id is not None else self.gbuffer.object_id
+
+    @property
+    def mask(self) -> np.ndarray:
+        return self.object_id >= 0
 
 
 class FramePipeline:
     """``render(gi, camera, gi_on)`` -> Frame. ``gi_on`` False: direct light + the constant ambient."""
 
-    name = "public API (Renderer.render + gi.irradiance, NumPy compose)"
+    name = "numpy"
+    shares_gbuffer = True  # the viewer hands frame.gbuffer to gi.update
 
     def __init__(self, renderer):
         self.renderer = renderer
 
     def render(self, gi, camera, gi_on: bool = True) -> Frame:
         t = time.perf_counter()
-        indirect = gi.irradiance if (gi_on and gi is not None) else None
+        indirect = gi.irradiance if gi_on else None
         image, gb = self.renderer.render(gi.scene, camera, indirect=indirect, return_gbuffer=True)
-        return Frame(image, gb, (time.perf_counter() - t) * 1e3)
+        return Frame(image, (time.perf_counter() - t) * 1e3, gbuffer=gb)
+
+
+class GpuFramePipeline(FramePipeline):
+    name = "gpu"
+    shares_gbuffer = False  # gi.update draws and gathers its own on the GPU
+
+    def render(self, gi, camera, gi_on: bool = True) -> Frame:
+        t = time.perf_counter()
+        r, scene = self.renderer, gi.scene
+        image = gi.render(camera, pipeline="gpu") if gi_on else r.render_frame(scene, camera, gi=None)
+        targets = r._gbuffer  # this frame's g-buffer targets, still on the GPU: read the object ids only
+        w, h = targets.size
+        raw = targets.fbo.read(attachment=4, components=1, dtype="i4")
+        oid = np.frombuffer(raw, np.int32).reshape(h, w)[::-1] - 1
+        return Frame(
+            image,
+            (time.perf_counter() - t) * 1e3,
+            object_id=oid,
+            make_gbuffer=lambda: r.render_gbuffer(scene, camera),
+        )
+
+
+PIPELINES = {"numpy": FramePipeline, "gpu": GpuFramePipeline}
+
+
+def pipeline_for(name: str, renderer) -> FramePipeline:
+    return PIPELINES[name](renderer)
