@@ -5,7 +5,8 @@ from .heightmap import Heightmap
 from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky, direction_from_angles
 from .material import Material
 from .mesh import Instance, Mesh
-from .scene import Change, DrawItem, Scene
+from .scene import Change, DrawItem, Scene, Sky
+from .sunsky import HosekWilkieSky, SunSky
 from .texture import Texture, linear_to_srgb, srgb_to_linear
 from .volumes import ConvexVolume
 
@@ -16,13 +17,16 @@ __all__ = [
            "DrawItem",
            "EnvironmentSky",
            "Heightmap",
+           "HosekWilkieSky",
            "Instance",
            "Material",
            "Mesh",
            "PointLight",
            "Scene",
+           "Sky",
            "SpotLight",
            "Sun",
+           "SunSky",
            "Texture",
            "UniformSky",
            "direction_from_angles",

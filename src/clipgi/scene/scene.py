@@ -15,12 +15,13 @@ import numpy as np
 from ..errors import SceneError
 from .heightmap import Heightmap
 from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
+from .sunsky import HosekWilkieSky, SunSky
 from .material import Material
 from .mesh import Instance, Mesh, transform_bounds
 from .texture import Texture
 from .volumes import ConvexVolume, convex_volume, volume_arrays
 
-Sky = UniformSky | EnvironmentSky
+Sky = UniformSky | EnvironmentSky | HosekWilkieSky
 
 
 @dataclass(frozen=True)
@@ -259,10 +260,17 @@ class Scene:
     def sky(self, value: Sky | None):
         if value is None:
             value = UniformSky((0.0, 0.0, 0.0))
-        if not isinstance(value, (UniformSky, EnvironmentSky)):
-            raise TypeError("scene.sky must be a clipgi.UniformSky or clipgi.EnvironmentSky")
+        if not isinstance(value, (UniformSky, EnvironmentSky, HosekWilkieSky)):
+            raise TypeError("scene.sky must be a clipgi.UniformSky, clipgi.EnvironmentSky or clipgi.HosekWilkieSky")
         self._sky = value
         self._record(None, "lighting")
+
+    def set_sunsky(self, sunsky: SunSky) -> None:
+        """Set ``sun`` and ``sky`` from a ``clipgi.SunSky`` (place, time, turbidity, ground albedo)."""
+        if not isinstance(sunsky, SunSky):
+            raise TypeError(f"set_sunsky needs a clipgi.SunSky, got {type(sunsky).__name__}")
+        self.sun = sunsky.sun
+        self.sky = sunsky.sky
 
     # -- queries --------------------------------------------------------------------------------
     def draw_items(self) -> Iterator[DrawItem]:

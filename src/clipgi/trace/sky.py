@@ -15,6 +15,7 @@ import numpy as np
 
 from .._jit import jit
 from ..scene.lights import EnvironmentSky, UniformSky
+from ..scene.sunsky import HosekWilkieSky
 
 FACE_AXES = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64)
 SKY_MAP_SIZE = (64, 32)  # (width, height) of the world-frame lat-long map handed to kernels
@@ -52,9 +53,12 @@ def sky_arrays(sky, size=SKY_MAP_SIZE) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(sky, UniformSky):
         L = np.asarray(sky.radiance, np.float64)
         return L.reshape(1, 1, 3).astype(np.float32), np.tile(math.pi * L, (6, 1))
-    if not isinstance(sky, EnvironmentSky):
+    if not isinstance(sky, (EnvironmentSky, HosekWilkieSky)):
         raise TypeError(f"unsupported sky {type(sky).__name__}")
-    w, h = size
+    # a sky with ``map_supersample`` s (HosekWilkieSky: its circumsolar peak is a few degrees wide) is
+    # sampled s x s times per texel: the map holds their mean and the cube integrates them all
+    s = max(1, int(getattr(sky, "map_supersample", 1)))
+    w, h = size[0] * s, size[1] * s
     u = (np.arange(w) + 0.5) / w
     v = (np.arange(h) + 0.5) / h
     uu, vv = np.meshgrid(u, v)
@@ -67,4 +71,9 @@ def sky_arrays(sky, size=SKY_MAP_SIZE) -> tuple[np.ndarray, np.ndarray]:
     d_omega = (np.sin(theta) * (math.pi / h) * (2 * math.pi / w)).reshape(-1)
     cos = np.clip(d.reshape(-1, 3) @ FACE_AXES.T, 0.0, None)  # (n, 6)
     cube = (cos * d_omega[:, None]).T @ sky_map.reshape(-1, 3).astype(np.float64)
+    if s > 1:  # solid-angle-weighted mean of each texel's s x s samples
+        wt = np.sin(theta).reshape(h, w, 1)
+        num = (sky_map * wt).reshape(size[1], s, size[0], s, 3).sum(axis=(1, 3))
+        den = wt.reshape(size[1], s, size[0], s, 1).sum(axis=(1, 3))
+        sky_map = (num / np.maximum(den, 1e-30)).astype(np.float32)
     return sky_map, cube
