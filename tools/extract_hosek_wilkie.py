@@ -27,7 +27,8 @@ def main() -> None:
     mi.set_variant("scalar_rgb")
     src = os.path.join(os.path.dirname(mi.__file__), "data", "sunsky")
     path = os.path.join(src, "sunsky_datasets.bin")
-    raw = open(path, "rb").read()
+    with open(path, "rb") as fh:
+        raw = fh.read()
     # mi.TensorFile lists each field's dtype, byte offset and shape; its Python binding reads no data, so the
     # float64 fields are sliced out of the file at those offsets.
     listing = str(mi.TensorFile(path))

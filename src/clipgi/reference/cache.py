@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..scene import Camera, EnvironmentSky, Material, Scene, Texture, UniformSky
+from ..scene import Camera, EnvironmentSky, HosekWilkieSky, Material, Scene, Texture, UniformSky
 
 # Bump when a change in this package changes the numbers it produces (invalidates every cached result).
 CODE_VERSION = "reference-1"
@@ -100,6 +100,8 @@ def hash_scene(hs: _Hasher, scene: Scene) -> None:
     elif isinstance(sky, EnvironmentSky):
         hs.value(["env", sky.scale, np.asarray(sky.world_from_env, np.float64)])
         _texture(hs, sky.texture)
+    elif isinstance(sky, HosekWilkieSky):
+        hs.value(["hosek-wilkie", sky.sun_direction, sky.turbidity, sky.ground_albedo])
     else:
         raise TypeError(f"unsupported sky {type(sky).__name__}")
     hs.tag("point_lights")

@@ -12,6 +12,11 @@ Conventions bridged here (each one is checked by tests/test_reference.py):
   opacity in "mask". Emission -> an "area" emitter with that radiance. Like Mitsuba's and pbrt's area
   lights it emits from the FRONT face only (the side counter-clockwise winding faces).
 - Sun -> "directional" (Mitsuba's direction is where light travels: -sun.direction), irradiance E.
+- HosekWilkieSky (sun above the horizon) -> Mitsuba's own "sunsky" with the same sun_direction, turbidity and
+  albedo, sun_scale 0 (clipgi's Sun is the "directional" above) and sky_scale = 106.75 (clipgi's units are
+  Mitsuba's per-nm radiance times the CIE y-bar integral); its local frame is Z up, so to_world takes local
+  (x, y, z) to world (z, x, y). With the sun below the horizon Mitsuba's sky is black: clipgi's twilight sky
+  is handed over as an "envmap" sampled from radiance_in.
 - UniformSky -> "constant" radiance L. EnvironmentSky -> "envmap" from the array. clipgi maps a world
   direction d to e = R^T d, u = atan2(e_x, -e_z)/(2 pi) + 1/2, v = acos(e_y)/pi; Mitsuba maps its local
   direction l = T^-1 d to u = atan2(l_x, -l_z)/(2 pi), v = acos(l_y)/pi. The extra half turn is a rotation
@@ -34,7 +39,8 @@ import warnings
 
 import numpy as np
 
-from ..scene import Camera, EnvironmentSky, Material, Scene, UniformSky
+from ..scene import Camera, EnvironmentSky, HosekWilkieSky, Material, Scene, UniformSky
+from ..scene.sunsky import CIE_Y_INTEGRAL_NM
 from .variant import activate
 
 # Mitsuba's texture v runs top-down, clipgi's bottom-up.
@@ -49,6 +55,10 @@ SPOT_TEXTURE_MAX_OUTER_DEG = 89.0
 ENV_HALF_TURN = np.diag([-1.0, 1.0, -1.0])
 # Environment maps with fewer rows than this are resampled finer (see ``envmap_pixels``).
 ENV_MIN_ROWS = 256
+# Mitsuba's sunsky is Z up: local (x, y, z) -> clipgi world (z, x, y) (a rotation).
+SUNSKY_TO_WORLD = np.array([[0, 1, 0, 0], [0, 0, 1, 0], [1, 0, 0, 0], [0, 0, 0, 1]], np.float64)
+# Lat-long resolution of a twilight HosekWilkieSky handed to Mitsuba as an envmap.
+TWILIGHT_ENV_SIZE = (512, 256)
 
 
 def _rgb(value) -> dict:
@@ -232,6 +242,19 @@ def sky_dict(mi, sky) -> dict | None:
     if isinstance(sky, EnvironmentSky):
         return {"type": "envmap", "bitmap": mi.Bitmap(envmap_pixels(sky)),
                 "to_world": mi.ScalarTransform4f(env_to_world(sky))}
+    if isinstance(sky, HosekWilkieSky):
+        if sky.sun_direction[1] > 0.0:
+            return {"type": "sunsky", "sun_direction": mi.ScalarVector3f(sky.sun_direction),
+                    "to_world": mi.ScalarTransform4f(SUNSKY_TO_WORLD), "turbidity": float(sky.turbidity),
+                    "albedo": _rgb(sky.ground_albedo), "sun_scale": 0.0, "sky_scale": CIE_Y_INTEGRAL_NM}
+        w, h = TWILIGHT_ENV_SIZE
+        u, v = np.meshgrid((np.arange(w) + 0.5) / w, (np.arange(h) + 0.5) / h)
+        phi, theta = (u - 0.5) * 2 * math.pi, v * math.pi
+        d = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), -np.sin(theta) * np.cos(phi)], -1)
+        px = sky.radiance_in(d.reshape(-1, 3)).reshape(h, w, 3)
+        # same lat-long convention as an EnvironmentSky with world_from_env = I
+        return {"type": "envmap", "bitmap": mi.Bitmap(np.ascontiguousarray(px, np.float32)),
+                "to_world": mi.ScalarTransform4f(np.diag([-1.0, 1.0, -1.0, 1.0]))}
     raise TypeError(f"unsupported sky {type(sky).__name__}")
 
 

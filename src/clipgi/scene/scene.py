@@ -15,9 +15,9 @@ import numpy as np
 from ..errors import SceneError
 from .heightmap import Heightmap
 from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
-from .sunsky import HosekWilkieSky, SunSky
 from .material import Material
 from .mesh import Instance, Mesh, transform_bounds
+from .sunsky import HosekWilkieSky, SunSky
 from .texture import Texture
 from .volumes import ConvexVolume, convex_volume, volume_arrays
 

@@ -80,7 +80,7 @@ def _check_albedo(value) -> tuple[float, float, float]:
 def _lerp_turbidity_albedo(table: np.ndarray, turbidity: float, albedo) -> np.ndarray:
     """table (10 turbidity, 2 albedo, 6 control points, 3 RGB, ...) -> (6, 3, ...)."""
     t = turbidity - 1.0
-    i0 = min(int(math.floor(t)), 8)
+    i0 = min(math.floor(t), 8)
     f = t - i0
     tt = table[i0] * (1.0 - f) + table[i0 + 1] * f  # (2, 6, 3, ...)
     a = np.asarray(albedo, np.float64).reshape((1, 3) + (1,) * (tt.ndim - 3))
@@ -135,11 +135,11 @@ def sun_irradiance(elevation_deg: float, turbidity: float, samples: int = 64) ->
         return np.zeros(3)
     tab = _tables()["sun_rad"]
     t = turbidity - 1.0
-    i0 = min(int(math.floor(t)), 8)
+    i0 = min(math.floor(t), 8)
     f = t - i0
     coef = tab[i0] * (1.0 - f) + tab[i0 + 1] * f  # (45, 3, 4, 6)
     el = min(el, 0.5 * math.pi)
-    pos = min(int(math.floor((2.0 * el / math.pi) ** (1.0 / 3.0) * SUN_SEGMENTS)), SUN_SEGMENTS - 1)
+    pos = min(math.floor((2.0 * el / math.pi) ** (1.0 / 3.0) * SUN_SEGMENTS), SUN_SEGMENTS - 1)
     x = el - 0.5 * math.pi * (pos / SUN_SEGMENTS) ** 3
     c = np.tensordot(x ** np.arange(4), coef[pos], axes=(0, 1))  # (3, 6) in powers of cos psi
     # E = 2 pi int_0^alpha L(gamma) sin(gamma) d gamma, cos psi = sqrt(1 - sin^2 gamma / sin^2 alpha)
@@ -197,7 +197,8 @@ class HosekWilkieSky:
         if np.any(up):
             du = d[up]
             gamma = np.arccos(np.clip(du @ np.asarray(self.sun_direction), -1.0, 1.0))
-            L = hosek_wilkie(du[:, 1], gamma, self._params, self._rad) * self._scale
+            # the RGB fit dips a little below zero near the horizon for a horizon sun: clipped (Mitsuba keeps it)
+            L = np.maximum(hosek_wilkie(du[:, 1], gamma, self._params, self._rad), 0.0) * self._scale
             if self._scale < 1.0:
                 L = L + np.asarray(NIGHT_SKY_RADIANCE)
             out[up] = L
@@ -233,7 +234,8 @@ class SunSky:
         self.latitude = _check_range("latitude", latitude, -90.0, 90.0, " degrees")
         self.longitude = _check_range("longitude", longitude, -180.0, 180.0, " degrees")
         if not isinstance(when, _dt.datetime):
-            raise ValueError(f"when must be a timezone-aware datetime.datetime, got {type(when).__name__}")
+            # ValueError like every other bad argument here (the CLI turns it into one line and exit 2)
+            raise ValueError(f"when must be a timezone-aware datetime.datetime, got {type(when).__name__}")  # noqa: TRY004
         if when.tzinfo is None or when.tzinfo.utcoffset(when) is None:
             raise ValueError("when must be a timezone-aware datetime (e.g. datetime(..., tzinfo=timezone.utc)), "
                              f"got the naive {when.isoformat()}")
