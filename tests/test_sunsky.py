@@ -349,3 +349,54 @@ def test_bad_sky_input():
         clipgi.HosekWilkieSky((0, 0, 0))
     with pytest.raises(ValueError, match=r"ground_albedo.*\[0, 1\]"):
         clipgi.HosekWilkieSky((0, 1, 0), ground_albedo=-0.1)
+
+
+# -- command line ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("extra, needle", [
+    (["--place", "47.6,-122.3", "--when", "2024-06-21T12:00"], "UTC offset"),
+    (["--place", "95,10", "--when", "2024-06-21T12:00Z"], "latitude must be in [-90, 90]"),
+    (["--place", "45,190", "--when", "2024-06-21T12:00Z"], "longitude must be in [-180, 180]"),
+    (["--place", "45", "--when", "2024-06-21T12:00Z"], "--place must be LAT,LON"),
+    (["--place", "45,7", "--when", "noon"], "--when must be an ISO 8601"),
+    (["--place", "45,7"], "go together"),
+    (["--place", "45,7", "--when", "2024-06-21T12:00Z", "--turbidity", "12"], "turbidity must be in [1, 10]"),
+    (["--place", "45,7", "--when", "2024-06-21T12:00Z", "--ground-albedo", "2"], "ground_albedo must be in [0, 1]"),
+])
+def test_cli_bad_place_or_time_is_one_line_and_exit_2(extra, needle, capsys, tmp_path):
+    from clipgi.cli import main
+
+    code = main(["render", "--builtin", "cornell_box", "--size", "16x16", "-o", str(tmp_path / "x.png"), *extra])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert needle in err and len(err.splitlines()) == 1, err
+
+
+@pytest.mark.gl
+def test_cli_render_with_place_and_time(tmp_path, capsys):
+    from clipgi.cli import main
+    from clipgi.render import read_image
+
+    out = tmp_path / "v.png"
+    assert main(["render", "--builtin", "village", "--size", "64x36", "--place", "47.6,-122.3",
+                 "--when", "2024-06-21T18:30-07:00", "-o", str(out)]) == 0
+    assert "sun elevation" in capsys.readouterr().err
+    assert read_image(out).max() > 0
+
+
+@pytest.mark.mitsuba
+def test_reference_converter_day_sunsky_night_envmap():
+    mi, _ = mitsuba()
+    from clipgi.reference import to_mitsuba
+    from clipgi.reference.cache import result_key
+
+    keys = []
+    for hour in (12, 23):
+        s = open_ground(clipgi.SunSky(51.48, 0.0, dt.datetime(2024, 12, 21, hour, 0, tzinfo=UTC)))
+        d = to_mitsuba(s)
+        assert d["sky"]["type"] == ("sunsky" if hour == 12 else "envmap")
+        assert "sun" not in d or hour == 12  # a zero-irradiance sun is left out
+        mi.load_dict(d)
+        keys.append(result_key("irradiance", s, {}, {}, "scalar_rgb"))
+    assert keys[0] != keys[1]

@@ -99,6 +99,38 @@ def _apply_sun(scene, args):
     scene.sun = clipgi.Sun.from_angles(el, az, irr)
 
 
+def sunsky_from_args(args):
+    """A clipgi.SunSky from --place LAT,LON, --when ISO8601, --turbidity, --ground-albedo, or None when neither
+    --place nor --when is given. Bad values raise ValueError naming the option and its valid range."""
+    import datetime as _dt
+
+    import clipgi
+
+    place, when = getattr(args, "place", None), getattr(args, "when", None)
+    if place is None and when is None:
+        return None
+    if place is None or when is None:
+        raise ValueError("--place LAT,LON and --when ISO8601 go together (e.g. --place 47.6,-122.3 "
+                         "--when 2024-06-21T12:00-07:00)")
+    parts = place.split(",")
+    try:
+        lat, lon = (float(v) for v in parts)
+    except ValueError:
+        raise ValueError(f"--place must be LAT,LON in degrees (latitude [-90, 90], longitude [-180, 180]), "
+                         f"got {place!r}") from None
+    try:
+        t = _dt.datetime.fromisoformat(when)
+    except ValueError:
+        raise ValueError(f"--when must be an ISO 8601 date and time with a UTC offset, e.g. "
+                         f"2024-06-21T12:00-07:00 or 2024-06-21T19:00Z, got {when!r}") from None
+    if t.tzinfo is None:
+        raise ValueError(f"--when {when!r} has no UTC offset: add one, e.g. {when}Z or {when}+02:00")
+    try:
+        return clipgi.SunSky(lat, lon, t, turbidity=args.turbidity, ground_albedo=args.ground_albedo)
+    except ValueError as e:
+        raise ValueError(f"--place/--when/--turbidity/--ground-albedo: {e}") from None
+
+
 def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: int = 0,
                  return_gbuffer: bool = False):
     """Linear radiance (H, W, 3) of ``scene`` from ``camera``: direct light with the constant ambient, or
@@ -166,7 +198,11 @@ def scale_to_scene(scene, quality: str) -> dict:
 def cmd_render(args) -> int:
     from clipgi.render import write_image
 
+    sunsky = sunsky_from_args(args)  # bad values fail before the scene loads
     scene = _load_scene(args)
+    if sunsky is not None:
+        scene.set_sunsky(sunsky)
+        print(f"clipgi: {sunsky}", file=sys.stderr)
     _default_lights(scene, args)
     _apply_sun(scene, args)
     camera = _camera_for(scene, args)
@@ -289,6 +325,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--size", type=_parse_size, help="WIDTHxHEIGHT, e.g. 1280x720")
     r.add_argument("--sun-elevation", type=float, metavar="DEG")
     r.add_argument("--sun-azimuth", type=float, metavar="DEG", help="from +Z toward +X")
+    r.add_argument("--place", metavar="LAT,LON", help="sun and Hosek-Wilkie sky for this place (degrees, "
+                   "north and east positive; north is -Z) at --when")
+    r.add_argument("--when", metavar="ISO8601", help="date and time with a UTC offset, e.g. 2024-06-21T12:00-07:00")
+    r.add_argument("--turbidity", type=float, default=3.0, help="with --place: haze, 1-10 (default 3)")
+    r.add_argument("--ground-albedo", type=float, default=0.3, help="with --place: 0-1 (default 0.3)")
     r.add_argument("--gi", action="store_true", help="add clipgi's global illumination")
     r.add_argument("--frames", type=int, default=30, help="GI frames to converge before writing (with --gi)")
     r.add_argument("--quality", default="medium", help="GI preset: low, medium, high")
