@@ -131,8 +131,8 @@ def test_scene_cells_scale_with_quality():
     assert low["voxel_cell_size"] == pytest.approx(0.05) and low["probe_cell_size"] == pytest.approx(0.1)
     room = scenes.get("living_room").cells(None, "low")
     assert room["voxel_resolution"] == scenes.COMPACT_CLIPMAPS["voxel_resolution"]  # the others: compact
-    assert {s.name for s in scenes.SCENES} == {"cornell_box", "thin_wall_room", "village", "living_room", "zdm2",
-                                               "veach_ajar", "breakfast_room"}
+    assert {s.name for s in scenes.SCENES} == {"cornell_box", "thin_wall_room", "village", "village_sunsky",
+                                               "living_room", "zdm2", "veach_ajar", "breakfast_room"}
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -134,6 +134,23 @@ def _village():
     return village()
 
 
+# Seattle, a summer evening: sun ~20 deg high in the west-north-west (behind the camera's left), Hosek-Wilkie
+# sky at turbidity 3 (Mitsuba renders the same sky with its own sunsky emitter, see reference/convert.py)
+SUNSKY_PLACE = (47.61, -122.33)
+SUNSKY_WHEN = "2024-06-21T18:30:00-07:00"
+
+
+def _village_sunsky():
+    import datetime as dt
+
+    from ..scene import SunSky
+    from ..scenes import village
+
+    scene = village()
+    scene.set_sunsky(SunSky(*SUNSKY_PLACE, dt.datetime.fromisoformat(SUNSKY_WHEN), turbidity=3.0))
+    return scene
+
+
 LIVING_ROOM = "godot-living-room/living_room.glb"
 ZDM2 = "sauerbraten-zdm2/zdm2.glb"
 VEACH = "veach-ajar/scene-v4.pbrt"
@@ -170,6 +187,8 @@ SCENES: tuple[FidelityScene, ...] = (
     FidelityScene("thin_wall_room", "thin-wall room (window)", _thin_wall_room,
                   note="10 cm walls, 6 x 3 x 6 m, sun through a north window; preset cells"),
     FidelityScene("village", "village", _village, note="heightmap terrain, houses, trees; preset cells"),
+    FidelityScene("village_sunsky", "village, physical sun and sky", _village_sunsky,
+                  note=f"clipgi.SunSky at {SUNSKY_PLACE} on {SUNSKY_WHEN}, turbidity 3 (Mitsuba: its sunsky)"),
     FidelityScene("living_room", "Godot living room", _living_room,
                   voxel_cell_size=0.1, probe_cell_size=0.18, camera_fn=_living_room_camera, files=(LIVING_ROOM,),
                   note="no lights in the file: default sky, sun from the Godot demo's "

@@ -21,7 +21,14 @@
   10^(0.4 h) for h in [-6, 0] deg (civil twilight, ~2.4 decades) and a further 0.3 decades/deg below, plus
   a constant night sky (~1e-3 cd/m^2, bluish). It is finite and >= 0 everywhere.
 
-Measured against Mitsuba 3.9.1's ``sunsky`` (see ``tests/test_sunsky.py`` and ``shared/notes/sunsky.md``).
+Why Hosek-Wilkie and not Preetham: Mitsuba's wheel ships the Hosek-Wilkie tables under a licence that allows
+keeping them here, so the model the issue asks for costs nothing more than Preetham's formulas would.
+
+Measured against Mitsuba 3.9.1's ``sunsky`` (``tests/test_sunsky.py``, ``shared/notes/sunsky.md``): sun
+direction within 0.035 deg (mean 0.012) over 20 places and times; sky radiance over the upper hemisphere within
+1e-6 mean relative error for turbidity 2-6 and sun elevations 5-80 deg (same model and tables); sun irradiance
+within 0.21 % (1 % at 10 deg, where Mitsuba's 3-deg irradiance table interpolates); the sky's ambient-cube E_up
+within 0.6 % of Mitsuba's path-traced E_up on open ground.
 """
 
 from __future__ import annotations
