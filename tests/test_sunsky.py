@@ -400,3 +400,24 @@ def test_reference_converter_day_sunsky_night_envmap():
         mi.load_dict(d)
         keys.append(result_key("irradiance", s, {}, {}, "scalar_rgb"))
     assert keys[0] != keys[1]
+
+
+def test_moon_lights_the_night_dimly():
+    full = clipgi.SunSky(51.48, 0.0, dt.datetime(2024, 12, 14, 23, 0, tzinfo=UTC))  # full moon 2024-12-15, 66 deg up
+    assert full.sun_elevation_deg < -30 and full.moon.elevation_deg > 50
+    E = np.asarray(full.moon.irradiance)
+    assert 1e-4 < float(E @ [0.2126, 0.7152, 0.0722]) < 5e-4  # ~0.1-0.3 lux / 683
+    assert E[0] > E[2]  # sunlight through the same air: not bluer than the sun
+    assert np.all(np.asarray(full.sun.irradiance) == 0)
+    s = clipgi.Scene()
+    s.set_sunsky(full, moon=True)
+    assert s.sun.direction == pytest.approx(full.moon.direction)
+    s.set_sunsky(full)
+    assert max(s.sun.irradiance) == 0
+    # new moon (2024-12-30): far dimmer; a moon below the horizon gives nothing
+    new = clipgi.SunSky(51.48, 0.0, dt.datetime(2024, 12, 30, 12, 0, tzinfo=UTC))
+    assert max(new.moon.irradiance) < 0.05 * max(E)
+    down = clipgi.SunSky(51.48, 0.0, dt.datetime(2024, 12, 28, 23, 0, tzinfo=UTC))
+    assert down.moon.elevation_deg < 0 and max(down.moon.irradiance) == 0
+    day = clipgi.SunSky(51.48, 0.0, dt.datetime(2024, 12, 15, 12, 0, tzinfo=UTC))
+    assert day.light.direction == pytest.approx(day.sun.direction)

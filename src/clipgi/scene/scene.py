@@ -265,11 +265,12 @@ class Scene:
         self._sky = value
         self._record(None, "lighting")
 
-    def set_sunsky(self, sunsky: SunSky) -> None:
-        """Set ``sun`` and ``sky`` from a ``clipgi.SunSky`` (place, time, turbidity, ground albedo)."""
+    def set_sunsky(self, sunsky: SunSky, moon: bool = False) -> None:
+        """Set ``sun`` and ``sky`` from a ``clipgi.SunSky`` (place, time, turbidity, ground albedo). ``moon``:
+        while the sun is below the horizon and the moon above it, ``sun`` is the moon (``sunsky.light``)."""
         if not isinstance(sunsky, SunSky):
             raise TypeError(f"set_sunsky needs a clipgi.SunSky, got {type(sunsky).__name__}")
-        self.sun = sunsky.sun
+        self.sun = sunsky.light if moon else sunsky.sun
         self.sky = sunsky.sky
 
     # -- queries --------------------------------------------------------------------------------

@@ -16,7 +16,8 @@
   106.75 nm (the integral of CIE y-bar; it is the tables' raw value), i.e. "CIE-Y-weighted" W/(m^2 sr) and W/m^2: 683 x the Y channel is luminance
   (cd/m^2) / illuminance (lux). A clear noon sun is ~100-150 W/m^2 of it, the sky's pi L ~20-30 W/m^2, the
   scale clipgi's built-in scenes already use.
-- **Night**: below the horizon the sun's irradiance is 0; the sky is the model's horizon-sun sky (its
+- **Night**: below the horizon the sun's irradiance is 0 (``.moon``: the moon as a dim directional light,
+  ``.light``: the sun by day, the moon by night; ``scene.set_sunsky(s, moon=True)`` uses it); the sky is the model's horizon-sun sky (its
   coefficients at elevation 0, the true sun direction for the angle gamma) dimmed by a twilight factor of
   10^(0.4 h) for h in [-6, 0] deg (civil twilight, ~2.4 decades) and a further 0.3 decades/deg below, plus
   a constant night sky (~1e-3 cd/m^2, bluish). It is finite and >= 0 everywhere.
@@ -55,6 +56,9 @@ SUN_SEGMENTS = 45
 # Twilight: decades of sky radiance lost per degree of sun depression, down to -6 deg, then below.
 TWILIGHT_DECADES_PER_DEG = (0.4, 0.3)
 CIVIL_TWILIGHT_DEG = -6.0
+# Full moon at the zenith above the atmosphere: ~0.25 lux -> clipgi units (lux / 683), as a colour the sun's
+MOON_FULL_ILLUMINANCE_LUX = 0.25
+SYNODIC_MONTH_DAYS = 29.530588
 # Night sky radiance (airglow + starlight, ~1e-3 cd/m^2), bluish, in clipgi's units.
 NIGHT_SKY_RADIANCE = (1.2e-6, 1.5e-6, 2.2e-6)
 
@@ -216,7 +220,7 @@ class HosekWilkieSky:
     def mean_radiance(self) -> np.ndarray:
         """Solid-angle mean radiance over the whole sphere (the lower half is zero), as EnvironmentSky's."""
         if self._mean is None:
-            w, h = 256, 128
+            w, h = 128, 64
             u = (np.arange(w) + 0.5) / w
             v = (np.arange(h) + 0.5) / h
             uu, vv = np.meshgrid(u, v)
@@ -259,6 +263,30 @@ class SunSky:
         return Sun(self.sun_direction, tuple(float(v) for v in E), angular_radius_deg=SUN_HALF_APERTURE_DEG)
 
     @property
+    def moon(self) -> Sun:
+        """The moon as a directional light (``astral``'s position and phase): full moon ~0.25 lux at the zenith
+        (3.7e-4 W/m^2 in these units), dimmed by phase (Allen's lunar magnitude, 0.026 mag/deg + 4e-9 deg^-4) and
+        by the atmosphere as the sun is at the same elevation; irradiance 0 below the horizon."""
+        el, az, phase_days = lunar_position(self.latitude, self.longitude, self.when)
+        alpha = abs(180.0 - 360.0 * (phase_days % SYNODIC_MONTH_DAYS) / SYNODIC_MONTH_DAYS)  # phase angle, deg
+        phase = 10.0 ** (-0.4 * (0.026 * alpha + 4e-9 * alpha**4))
+        E = np.zeros(3)
+        if el > 0.0:
+            zenith = sun_irradiance(90.0, self.turbidity)
+            sun = sun_irradiance(el, self.turbidity)
+            y = float(zenith @ [0.2126, 0.7152, 0.0722])
+            E = sun / y * (MOON_FULL_ILLUMINANCE_LUX / 683.0) * phase
+        return Sun(direction_from_compass(el, az), tuple(float(v) for v in E), angular_radius_deg=0.26)
+
+    @property
+    def light(self) -> Sun:
+        """The sun while it is up, else the moon while that is up, else the (dark) sun."""
+        if self.sun_elevation_deg > 0.0:
+            return self.sun
+        m = self.moon
+        return m if max(m.irradiance) > 0.0 else self.sun
+
+    @property
     def sky(self) -> HosekWilkieSky:
         if self._sky is None:
             self._sky = HosekWilkieSky(self.sun_direction, self.turbidity, self.ground_albedo)
@@ -268,6 +296,16 @@ class SunSky:
         return (f"SunSky(latitude={self.latitude:g}, longitude={self.longitude:g}, when={self.when.isoformat()}, "
                 f"turbidity={self.turbidity:g}, sun elevation {self.sun_elevation_deg:.2f} deg, azimuth "
                 f"{self.sun_azimuth_deg:.2f} deg)")
+
+
+def lunar_position(latitude: float, longitude: float, when: _dt.datetime) -> tuple[float, float, float]:
+    """(elevation, compass azimuth) in degrees and the phase in days (0 new, ~14.8 full), from ``astral``."""
+    from astral import Observer
+    from astral import moon as _moon
+
+    obs = Observer(latitude=latitude, longitude=longitude, elevation=0.0)
+    utc = when.astimezone(_dt.UTC)
+    return float(_moon.elevation(obs, utc)), float(_moon.azimuth(obs, utc)) % 360.0, float(_moon.phase(utc.date()))
 
 
 def solar_position(latitude: float, longitude: float, when: _dt.datetime) -> tuple[float, float]:
