@@ -36,13 +36,7 @@ def inside_convex(px, py, pz, planes, start, count):
 @jit
 def inside_any(px, py, pz, planes, spans, boxes):
     """True when p lies inside any of the volumes (its box first, then its planes)."""
-    for v in range(spans.shape[0]):
-        if not (boxes[v, 0] <= px <= boxes[v, 3] and boxes[v, 1] <= py <= boxes[v, 4]
-                and boxes[v, 2] <= pz <= boxes[v, 5]):
-            continue
-        if inside_convex(px, py, pz, planes, spans[v, 0], spans[v, 1]):
-            return True
-    return False
+    return containing_volume(px, py, pz, planes, spans, boxes) >= 0
 
 
 @jit
