@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from ..scene.heightmap import Heightmap
+from ..scene.heightmap import Heightmap, terrain_lods
 from ..scene.material import Material
 from ..scene.mesh import Mesh
 from ..scene.texture import Texture
@@ -75,6 +75,10 @@ class Batch:
     instance_count: int = 0
     texture: moderngl.Texture | None = None
     vaos: dict | None = None  # program glo -> vertex array (dropped when the instance buffer changes)
+    first_index: int = 0  # the whole draw is indices [first_index, first_index + index_count)
+    lods: object = None  # heightmaps: clipgi.scene.heightmap.TerrainLods (chunks x LOD levels in the same buffers)
+    inst_lo: np.ndarray | None = None  # (instances, 3) world boxes of the placed copies (frustum culling)
+    inst_hi: np.ndarray | None = None
 
     def vertex_array(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         if self.vaos is None:
@@ -131,7 +135,7 @@ class GpuScene:
         self.textures[id(tex)] = (tex, g)
         return g
 
-    def _upload(self, key, source, vertices, faces, normals, uvs, material) -> Batch:
+    def _upload(self, key, source, vertices, faces, normals, uvs, material, extra_faces=None) -> Batch:
         n = len(vertices)
         data = np.zeros((n, 8), np.float32)
         data[:, 0:3] = vertices
@@ -141,16 +145,25 @@ class GpuScene:
             data[:, 6:8] = uvs
         vbo = self.ctx.buffer(data.tobytes() if n else np.zeros(8, np.float32).tobytes())
         idx = np.ascontiguousarray(faces, np.int32).ravel()
+        first = 0
+        if extra_faces is not None:  # the LOD chunks first, the whole grid after them
+            first = int(extra_faces.size)
+            idx = np.concatenate([np.ascontiguousarray(extra_faces, np.int32).ravel(), idx])
         ibo = self.ctx.buffer(idx.tobytes() if idx.size else np.zeros(3, np.int32).tobytes())
         self.uploads += 1
-        return Batch(key, source, material, vbo, ibo, int(idx.size), normals is not None, uvs is not None)
+        return Batch(key, source, material, vbo, ibo, int(idx.size) - first, normals is not None, uvs is not None,
+                     first_index=first)
 
     def _upload_mesh(self, mid: int, mesh: Mesh) -> Batch:
         return self._upload(("mesh", mid), mesh, mesh.vertices, mesh.faces, mesh.normals, mesh.uvs, mesh.material)
 
     def _upload_heightmap(self, hid: int, hm: Heightmap) -> Batch:
-        v, f, uv = hm.to_mesh_arrays()
-        return self._upload(("heightmap", hid), hm, v, f, heightmap_vertex_normals(hm), uv, hm.material())
+        _, f, _ = hm.to_mesh_arrays()
+        lods = terrain_lods(hm, normals=heightmap_vertex_normals(hm))  # the grid's own vertices come first
+        b = self._upload(("heightmap", hid), hm, lods.vertices, f, lods.normals, lods.uvs, hm.material(),
+                         extra_faces=lods.indices)
+        b.lods = lods
+        return b
 
     def _set_instances(self, batch: Batch, items):
         batch.drop_vertex_arrays()
@@ -158,8 +171,17 @@ class GpuScene:
             batch.instances.release()
             batch.instances = None
         batch.instance_count = len(items)
+        batch.inst_lo = batch.inst_hi = None
         if items:
             batch.instances = self.ctx.buffer(instance_records(items).tobytes())
+            src = batch.source
+            if isinstance(src, Mesh) and len(src.vertices):
+                lo, hi = src.object_bounds()
+                corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                                    for z in (lo[2], hi[2])])
+                m = np.stack([np.asarray(t, np.float64) for _, t in items])
+                w = np.einsum("nij,cj->nci", m, corners)[..., :3]
+                batch.inst_lo, batch.inst_hi = w.min(axis=1), w.max(axis=1)
 
     # -- sync -------------------------------------------------------------------------------------
     def sync(self, scene) -> None:

@@ -120,13 +120,30 @@ def set_material_uniforms(prog: moderngl.Program, batch: Batch, texture_unit: in
         batch.texture.use(texture_unit)
 
 
-def draw_batches(ctx: moderngl.Context, prog: moderngl.Program, batches, texture_unit: int = 0) -> None:
-    """One instanced draw call per batch with its material uniforms."""
+def draw_batches(ctx: moderngl.Context, prog: moderngl.Program, batches, texture_unit: int = 0,
+                 drawset=None, clip_from_world=None) -> None:
+    """One instanced draw call per batch with its material uniforms. drawset (clipgi.render.culling.DrawSet) and
+    the pass's clip_from_world: only the instances and terrain chunks in its frustum, terrain at its LOD levels
+    (one multi-draw-indirect per batch); None: everything whole."""
+    indirect = drawset is not None and ctx.version_code >= 430
     for b in batches:
         if b.instance_count == 0 or b.index_count == 0:
             continue
+        cmd = drawset.commands(b, clip_from_world) if indirect else None
+        if cmd is not None and len(cmd) == 0:
+            continue
         set_material_uniforms(prog, b, texture_unit)
-        b.vertex_array(ctx, prog).render(moderngl.TRIANGLES, vertices=b.index_count, instances=b.instance_count)
+        vao = b.vertex_array(ctx, prog)
+        if cmd is None:
+            vao.render(moderngl.TRIANGLES, vertices=b.index_count, first=b.first_index, instances=b.instance_count)
+            if drawset is not None:
+                drawset.triangles += b.index_count // 3 * b.instance_count
+                drawset.draws += 1
+            continue
+        buf = drawset.indirect_buffer(ctx, cmd)
+        vao.render_indirect(buf, moderngl.TRIANGLES, count=len(cmd))
+        drawset.triangles += int(cmd[:, 0].astype(np.int64).sum() // 3)
+        drawset.draws += 1
 
 
 def gl_matrix(m: np.ndarray) -> bytes:
@@ -156,7 +173,7 @@ class GBufferPass:
         self.fbo = ctx.framebuffer(self.targets, self.depth)
         self.size = size
 
-    def draw(self, batches, camera, clip_from_world: np.ndarray) -> None:
+    def draw(self, batches, camera, clip_from_world: np.ndarray, drawset=None) -> None:
         """Rasterize into the g-buffer targets (left on the GPU for the lighting pass)."""
         size = (camera.width, camera.height)
         self._ensure_targets(size)
@@ -169,7 +186,7 @@ class GBufferPass:
         prog["clip_from_world"].write(gl_matrix(clip_from_world))
         prog["camera_position"].value = tuple(camera.position)
         prog["camera_forward"].value = tuple(camera.forward)
-        draw_batches(ctx, prog, batches)
+        draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=clip_from_world)
 
     def read(self, camera) -> GBuffer:
         """Read the targets back as a GBuffer (row 0 = top). Lighting fields are left None."""

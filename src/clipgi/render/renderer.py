@@ -28,16 +28,19 @@ NEAR_FAR_MARGIN = 1.01  # the depth range ends just beyond the scene box (tight 
 
 
 class Renderer:
-    """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3, shadow_cache=False).
+    """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3, shadow_cache=False, cull=True,
+    terrain_lod=True).
 
     context: a moderngl context (None = :func:`create_context`). The renderer releases only contexts
     it created itself (``release()`` or use it as a context manager). shadow_cache: keep each shadow cascade
     while sun, scene and the camera's slice allow, re-rendering only the cascades it outgrew (shadows.py;
-    texels 1.4x larger).
+    texels 1.4x larger). cull: draw only the instances and terrain chunks in each pass's frustum (the view, each
+    shadow cascade); terrain_lod: heightmap chunks at distance LODs (clipgi.render.culling). Both False: every
+    batch whole, the full terrain grid. ``last_drawset`` counts the triangles and draws of the last frame.
     """
 
     def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3,
-                 shadow_cache: bool = False):
+                 shadow_cache: bool = False, cull: bool = True, terrain_lod: bool = True):
         self._own_context = context is None
         self.ctx = create_context() if context is None else context
         try:
@@ -52,6 +55,9 @@ class Renderer:
         self._gather = None  # GatherPrograms, made on first render_gbuffer_gpu
         self._gbuffer_generation = 0  # g-buffers drawn so far (a GpuGBuffer is valid until the next)
         self._scenes: dict[int, GpuScene] = {}
+        self.cull, self.terrain_lod = bool(cull), bool(terrain_lod)
+        self._indirect: dict = {}  # the draw sets' indirect command buffers
+        self.last_drawset = None
         self.last_gbuffer: GBuffer | None = None
 
     # -- scene resources ------------------------------------------------------------------------------
@@ -91,6 +97,19 @@ class Renderer:
         return Camera(camera.position, camera.target, camera.up, camera.fov_deg, camera.width, camera.height,
                       camera.near, far)
 
+    def _drawset(self, batches, camera):
+        """This frame's culling and terrain LOD choices (clipgi.render.culling); None: draw everything whole."""
+        from .culling import DrawSet, lod_levels
+
+        if not (self.cull or self.terrain_lod):
+            return None
+        levels = {}
+        if self.terrain_lod:
+            for b in batches:
+                if b.lods is not None:
+                    levels[b.key] = lod_levels(b.lods, b.source.cell_size, camera.position)
+        return DrawSet(cull=self.cull, levels=levels, buffers=self._indirect)
+
     def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool):
         """Shadows, g-buffer and direct light on the GPU; (direct, visibility) read back when ``read``."""
         self._gbuffer_generation += 1
@@ -99,10 +118,13 @@ class Renderer:
         bounds = scene.bounds
         raster_cam = self._depth_range_camera(camera, bounds)
         sun = scene.sun
+        drawset = self._drawset(batches, camera)
         cascades = []
         if sun is not None and batches:
-            cascades = self._shadow.draw(batches, camera, bounds, sun.direction, key=(id(scene), scene.revision))
-        self._gbuffer.draw(batches, camera, raster_cam.clip_from_world)
+            cascades = self._shadow.draw(batches, camera, bounds, sun.direction, key=(id(scene), scene.revision),
+                                         drawset=drawset)
+        self._gbuffer.draw(batches, camera, raster_cam.clip_from_world, drawset=drawset)
+        self.last_drawset = drawset
         return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
                                    list(scene.spot_lights.values()), read=read)
 
@@ -184,6 +206,9 @@ class Renderer:
         for p in (self._shadow, self._gbuffer, self._lighting, self._compose, self._gather):
             if p is not None:
                 p.release()
+        for b in self._indirect.values():
+            b.release()
+        self._indirect.clear()
         if self._own_context:
             self.ctx.release()
         self.ctx = None

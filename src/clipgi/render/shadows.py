@@ -168,7 +168,7 @@ class ShadowPass:
         self._cached: list = [None] * self.count  # cached mode: per cascade (key, Cascade, light-space lo, hi)
         self.rendered: list[int] = []  # the cascades the last draw rendered
 
-    def _cached_draw(self, batches, camera, bounds, direction, key) -> list[Cascade]:
+    def _cached_draw(self, batches, camera, bounds, direction, key, drawset=None) -> list[Cascade]:
         ctx, prog = self.ctx, self.program
         tight: list = []
         fresh = fit_cascades(camera, bounds, direction, self.count, self.size, CACHE_MARGIN, tight)
@@ -196,19 +196,20 @@ class ShadowPass:
             self.fbo.clear(depth=1.0, viewport=viewport)
             ctx.viewport = viewport
             prog["clip_from_world"].write(gl_matrix(cas.ndc_from_world))
-            draw_batches(ctx, prog, batches)
+            draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=cas.ndc_from_world)
             self.rendered.append(c)
             out.append(cas)
         self.cascades = out
         return out
 
-    def draw(self, batches, camera, bounds, direction, key=None) -> list[Cascade]:
+    def draw(self, batches, camera, bounds, direction, key=None, drawset=None) -> list[Cascade]:
         """Render the cascades for ``camera``; cached mode (and a ``key`` naming the scene state, e.g. its
-        revision): only those the camera has outgrown (module docstring)."""
+        revision): only those the camera has outgrown (module docstring). drawset: clipgi.render.culling.DrawSet
+        (each cascade culls against its own box)."""
         if self.cache and key is not None:
             lo, hi = (np.asarray(b, float) for b in bounds)
             full = (key, tuple(np.round(np.asarray(direction, float), 9)), tuple(lo), tuple(hi))
-            return self._cached_draw(batches, camera, bounds, direction, full)
+            return self._cached_draw(batches, camera, bounds, direction, full, drawset)
         ctx, prog = self.ctx, self.program
         self.rendered = list(range(self.count))
         self.cascades = fit_cascades(camera, bounds, direction, self.count, self.size)
@@ -220,7 +221,7 @@ class ShadowPass:
         for c, cas in enumerate(self.cascades):
             ctx.viewport = (c * self.size, 0, self.size, self.size)
             prog["clip_from_world"].write(gl_matrix(cas.ndc_from_world))
-            draw_batches(ctx, prog, batches)
+            draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=cas.ndc_from_world)
         return self.cascades
 
     def release(self):
