@@ -120,3 +120,33 @@ def test_async_gpu_pipeline_gathers_feedback_pixels_on_the_caller_thread(gl_cont
         image = agi.render(cam)
         assert np.all(np.isfinite(image)) and image.mean() > 0
     renderer.release()
+
+
+@pytest.mark.parametrize("async_update", [False, True])
+def test_shown_frames_gpu_gbuffer_handed_to_the_update(gl_context, async_update):
+    """The viewer hands the shown frame's g-buffer, still on the GPU (Renderer.current_gbuffer_gpu after
+    render_frame), to gi.update instead of the update rasterizing its own: at the same resolution the GI state
+    after a few frames is bit for bit the same (sync and async)."""
+    from clipgi.bench.scenes import fly_through
+
+    scene = clipgi.scenes.village()
+    r_own, r_hand = clipgi.Renderer(gl_context), clipgi.Renderer(gl_context)
+    kw = dict(seed=4, frame_pipeline="gpu", async_update=async_update)
+    a = clipgi.GI(scene, "low", renderer=r_own, **kw)
+    b = clipgi.GI(scene, "low", renderer=r_hand, **kw)
+    w, h = a.config.gbuffer_size
+    for cam in fly_through(scene, "village", 3, w, h):
+        a.update(cam)
+        r_hand.render_frame(scene, cam, gi=b.gpu_textures())  # the shown frame
+        b.update(cam, gbuffer=r_hand.current_gbuffer_gpu(cam))
+        if async_update:
+            assert a.wait(timeout=300) and b.wait(timeout=300)
+    assert a.stats.feedback_samples == b.stats.feedback_samples > 0
+    assert np.array_equal(a.voxels.alpha, b.voxels.alpha) and np.array_equal(a.voxels.radiance, b.voxels.radiance)
+    assert np.array_equal(a.probes.faces, b.probes.faces)
+    with pytest.raises(ValueError, match="current_gbuffer_gpu"):
+        r_hand.current_gbuffer_gpu(cam.with_size(w + 2, h))
+    a.close()
+    b.close()
+    r_own.release()
+    r_hand.release()

@@ -110,6 +110,9 @@ class AsyncUpdater:
                 gbuffer = g.gathered(cfg.feedback_pixels if cfg.feedback else 0, self._pick_rng)
             else:
                 gbuffer = self.gi.renderer.render_gbuffer(self.gi.scene, camera.with_size(w, h))
+        elif hasattr(gbuffer, "gathered"):  # a g-buffer on the GPU (a shown frame's): its rows, gathered now
+            cfg = self.gi.config
+            gbuffer = gbuffer.gathered(cfg.feedback_pixels if cfg.feedback else 0, self._pick_rng)
         with self._cv:
             if self._closed:
                 raise RuntimeError("GI async worker is closed")

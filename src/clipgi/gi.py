@@ -197,7 +197,7 @@ class GI:
         (a clipgi.GBuffer); None renders one at ``config.gbuffer_size`` with clipgi's renderer."""
         if not isinstance(camera, Camera):
             raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
-        if gbuffer is not None and not isinstance(gbuffer, GBuffer) and getattr(gbuffer, "prepicked", None) is None:
+        if gbuffer is not None and not isinstance(gbuffer, GBuffer) and not hasattr(gbuffer, "gather"):
             raise ValueError(f"gbuffer must be a clipgi.GBuffer or None, got {type(gbuffer).__name__}")
         if self._async is not None:
             return self._async.submit(camera, gbuffer)

@@ -149,6 +149,18 @@ class Renderer:
             self._gather = GatherPrograms(self.ctx)
         return GpuGBuffer(self._gather, self._gbuffer, self._lighting, camera, self._gbuffer_generation, self)
 
+    def current_gbuffer_gpu(self, camera: Camera):
+        """The g-buffer the last render_frame / render_gbuffer_gpu drew, as a GpuGBuffer, drawn nothing again: hand
+        a shown frame's g-buffer to ``gi.update`` (the viewer). ``camera``: the one it was drawn with."""
+        from .gbuffer_gather import GatherPrograms, GpuGBuffer
+
+        if self._gbuffer.size != (camera.width, camera.height):
+            raise ValueError(f"current_gbuffer_gpu: the last g-buffer is {self._gbuffer.size}, the camera "
+                             f"{(camera.width, camera.height)}")
+        if self._gather is None:
+            self._gather = GatherPrograms(self.ctx)
+        return GpuGBuffer(self._gather, self._gbuffer, self._lighting, camera, self._gbuffer_generation, self)
+
     def render(self, scene: Scene, camera: Camera, indirect=None, return_gbuffer: bool = False):
         """Linear radiance (H, W, 3) float32 of ``scene`` from ``camera``.
 

@@ -620,7 +620,7 @@ class Viewer:
         pipeline = self.pipeline
         frame = pipeline.render(self.gi, camera, self.gi_on)
         if self.gi_on:
-            self.gi.update(camera, gbuffer=frame.gbuffer if pipeline.shares_gbuffer else None)
+            self.gi.update(camera, gbuffer=frame.gi_gbuffer if pipeline.shares_gbuffer else None)
             if wait_gi:
                 self.gi.wait()
         self.frame = frame

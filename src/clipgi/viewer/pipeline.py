@@ -7,8 +7,9 @@
 - ``gpu`` (:class:`GpuFramePipeline`): ``GI.render(camera, pipeline="gpu")``, the lighting in the fragment
   shader from the irradiance cascades as 3-D textures (clipgi.render.irradiance_textures, compose); only the
   image and the object ids (4 B a pixel: the auto exposure's mask, what is under the cursor) come back. The
-  full g-buffer is rasterized again only when something asks for it (a click, a debug view). ``gi.update`` then
-  draws its own g-buffer on the GPU and reads back depth and the feedback's pixels (GIConfig.frame_pipeline).
+  full g-buffer is rasterized again only when something asks for it (a click, a debug view). The shown frame's
+  g-buffer, still on the GPU, is handed to ``gi.update`` (``Frame.gi_gbuffer``: Renderer.current_gbuffer_gpu,
+  the depth read back and the feedback's pixels gathered), so a shown frame rasterizes the scene once here too.
 
 Which one runs follows the GI's ``config.frame_pipeline`` (:func:`pipeline_for`).
 """
@@ -26,8 +27,10 @@ class Frame:
     """A shown frame: linear ``image`` (H, W, 3), ``object_id`` (H, W) and the ``gbuffer`` (made on first use
     when the pipeline did not read it back)."""
 
-    def __init__(self, image, ms: float, gbuffer: GBuffer | None = None, object_id=None, make_gbuffer=None):
+    def __init__(self, image, ms: float, gbuffer: GBuffer | None = None, object_id=None, make_gbuffer=None,
+                 gi_gbuffer=None):
         self.image = image
+        self._gi_gbuffer = gi_gbuffer
         self.ms = ms
         self._gbuffer = gbuffer
         self._object_id = object_id
@@ -38,6 +41,11 @@ class Frame:
         if self._gbuffer is None:
             self._gbuffer = self._make_gbuffer()
         return self._gbuffer
+
+    @property
+    def gi_gbuffer(self):
+        """What ``gi.update`` takes for this frame: the g-buffer (numpy) or the GPU one (gpu)."""
+        return self._gi_gbuffer if self._gi_gbuffer is not None else self.gbuffer
 
     @property
     def object_id(self) -> np.ndarray:
@@ -66,7 +74,7 @@ class FramePipeline:
 
 class GpuFramePipeline(FramePipeline):
     name = "gpu"
-    shares_gbuffer = False  # gi.update draws and gathers its own on the GPU
+    shares_gbuffer = True  # frame.gi_gbuffer: the shown frame's g-buffer on the GPU
 
     def render(self, gi, camera, gi_on: bool = True) -> Frame:
         t = time.perf_counter()
@@ -76,11 +84,13 @@ class GpuFramePipeline(FramePipeline):
         w, h = targets.size
         raw = targets.fbo.read(attachment=4, components=1, dtype="i4")
         oid = np.frombuffer(raw, np.int32).reshape(h, w)[::-1] - 1
+        handed = r.current_gbuffer_gpu(camera) if gi_on else None  # the depth read now, before another draw
         return Frame(
             image,
             (time.perf_counter() - t) * 1e3,
             object_id=oid,
             make_gbuffer=lambda: r.render_gbuffer(scene, camera),
+            gi_gbuffer=handed,
         )
 
 
