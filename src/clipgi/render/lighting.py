@@ -55,6 +55,7 @@ uniform mat4 cascade_ndc_from_world[MAX_CASCADES];
 uniform float cascade_texel[MAX_CASCADES];
 uniform float cascade_depth_range[MAX_CASCADES];
 uniform float shadow_size;
+uniform bool pcf_early_out;
 layout(location = 0) out vec4 o_direct;
 
 float sun_visibility(vec3 p, vec3 n, float ndl) {
@@ -67,13 +68,23 @@ float sun_visibility(vec3 p, vec3 n, float ndl) {
         if (any(greaterThan(abs(ndc.xy), vec2(inner)))) continue;  // outside this cascade: try the next
         vec2 uv = ndc.xy * 0.5 + 0.5;
         float ref = ndc.z * 0.5 + 0.5 - {depth_bias} * texel / cascade_depth_range[c];
-        float sum = 0.0;
-        for (int j = -PCF_RADIUS; j <= PCF_RADIUS; ++j)
-            for (int i = -PCF_RADIUS; i <= PCF_RADIUS; ++i) {
-                vec2 t = uv + vec2(i, j) / shadow_size;
-                sum += texture(shadow_atlas, vec3((float(c) + t.x) / float(cascade_count), t.y, ref));
+        const int side = 2 * PCF_RADIUS + 1;
+        float a = 0.0;  // the kernel's four corners and centre: when they agree, the whole kernel (almost always) does
+        if (pcf_early_out)
+            for (int k = 0; k < 5; ++k) {
+                vec2 o = k == 4 ? vec2(0.0) : vec2((k & 1) == 0 ? -PCF_RADIUS : PCF_RADIUS,
+                                                   (k & 2) == 0 ? -PCF_RADIUS : PCF_RADIUS);
+                vec2 t = uv + o / shadow_size;
+                a += texture(shadow_atlas, vec3((float(c) + t.x) / float(cascade_count), t.y, ref));
             }
-        return sum / float((2 * PCF_RADIUS + 1) * (2 * PCF_RADIUS + 1));
+        bool agree = pcf_early_out && (a == 0.0 || a == 5.0);
+        int taps = agree ? 0 : side * side;  // a run-time count: a real loop, which a SIMD group whose pixels all
+        float sum = 0.0;                      // agreed skips (llvmpipe runs both sides of a branch otherwise)
+        for (int k = 0; k < taps; ++k) {
+            vec2 t = uv + vec2(k % side - PCF_RADIUS, k / side - PCF_RADIUS) / shadow_size;
+            sum += texture(shadow_atlas, vec3((float(c) + t.x) / float(cascade_count), t.y, ref));
+        }
+        return agree ? a / 5.0 : sum / float(side * side);
     }
     return 1.0;  // outside every cascade = outside the scene box: nothing can occlude
 }
@@ -134,8 +145,12 @@ def pack_lights(point_lights, spot_lights) -> np.ndarray:
 
 
 class LightingPass:
-    def __init__(self, ctx: moderngl.Context):
+    """pcf_early_out: the sun's PCF kernel takes 5 taps first (its corners and centre) and stops there when they
+    agree, fully lit or fully shadowed (the full (2r+1)^2 taps only in penumbrae)."""
+
+    def __init__(self, ctx: moderngl.Context, pcf_early_out: bool = True):
         self.ctx = ctx
+        self.pcf_early_out = bool(pcf_early_out)
         self.program = ctx.program(vertex_shader=FULLSCREEN_VERTEX_SHADER, fragment_shader=LIGHTING_FRAGMENT_SHADER)
         self.vao = ctx.vertex_array(self.program, [])
         self.size = None
@@ -194,6 +209,8 @@ class LightingPass:
             prog["cascade_texel"].write(texel.tobytes())
             prog["cascade_depth_range"].write(rng.tobytes())
             prog["shadow_size"].value = float(shadow_pass.size)
+            if "pcf_early_out" in prog:
+                prog["pcf_early_out"].value = self.pcf_early_out
         self.fbo.clear(0.0, 0.0, 0.0, 0.0)
         self.vao.render(moderngl.TRIANGLES, vertices=3)
         if not read:

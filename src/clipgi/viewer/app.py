@@ -64,6 +64,7 @@ class ViewerOptions:
     seed: int = 0
     pipeline: str = "gpu"  # GIConfig.frame_pipeline: "gpu" (lighting in the shader) or "numpy"
     hour: float | None = None  # start time of day; None: leave the scene's sun as it is
+    shadow_cache: bool = True  # Renderer(shadow_cache=True): cascades re-rendered only when outgrown or changed
     overrides: dict = field(default_factory=dict)  # GIConfig fields
 
 
@@ -200,7 +201,7 @@ class Viewer:
             raise ViewerUnavailable(
                 f"clipgi view needs OpenGL 3.3, this display gives {self.ctx.version_code}"
             )
-        self.renderer = Renderer(context=self.ctx)
+        self.renderer = Renderer(context=self.ctx, shadow_cache=self.options.shadow_cache)
         self._pipelines = {}
         self._quad_prog = self.ctx.program(vertex_shader=QUAD_VS, fragment_shader=QUAD_FS)
         vbo = self.ctx.buffer(np.array([-1, -1, 1, -1, -1, 1, 1, 1], np.float32).tobytes())
