@@ -150,3 +150,38 @@ def test_shown_frames_gpu_gbuffer_handed_to_the_update(gl_context, async_update)
     b.close()
     r_own.release()
     r_hand.release()
+
+
+def test_shown_frame_handed_at_a_stride_is_statistically_the_own_gbuffer(gl_context):
+    """The viewer's frame is larger than GIConfig.gbuffer_size: it hands every stride-th pixel (a 640x360 frame at
+    stride 2 for the 320x180 the GI draws itself at low). Pixel centres sit half a frame pixel apart from the GI's
+    own raster, so the state is not bit for bit the same; the probes traced and the irradiance are the same
+    within a few per cent."""
+    from clipgi.bench.scenes import fly_through
+
+    scene = clipgi.scenes.village()
+    r_own, r_hand = clipgi.Renderer(gl_context), clipgi.Renderer(gl_context)
+    a = clipgi.GI(scene, "low", seed=4, renderer=r_own, frame_pipeline="gpu")
+    b = clipgi.GI(scene, "low", seed=4, renderer=r_hand, frame_pipeline="gpu")
+    w, h = a.config.gbuffer_size
+    traced_a, traced_b = [], []
+    for cam in fly_through(scene, "village", 4, 2 * w, 2 * h):
+        traced_a.append(a.update(cam).rays)
+        r_hand.render_frame(scene, cam, gi=b.gpu_textures())
+        handed = r_hand.current_gbuffer_gpu(cam, stride=2)
+        assert handed.depth.shape == (h, w) and handed.camera.width == w
+        traced_b.append(b.update(cam, gbuffer=handed).rays)
+    assert a.stats.feedback_samples == b.stats.feedback_samples > 0
+    gb = r_own.render_gbuffer(scene, cam.with_size(w, h))
+    pts, nrm = gb.position[gb.mask][::7], gb.normal[gb.mask][::7]
+    ea, eb = a.irradiance(pts, nrm), b.irradiance(pts, nrm)
+    rel = float(np.abs(ea - eb).mean() / np.abs(ea).mean())
+    ta, tb = float(np.sum(traced_a)), float(np.sum(traced_b))
+    print(f"\nhanded at stride 2 vs own 320x180 g-buffer, 4 frames: irradiance mean relative difference {rel:.2e} at "
+          f"{len(pts)} points; probe rays {ta:.0f} vs {tb:.0f}")
+    assert rel < 0.05
+    assert abs(ta - tb) <= 0.1 * ta
+    a.close()
+    b.close()
+    r_own.release()
+    r_hand.release()

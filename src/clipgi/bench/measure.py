@@ -143,7 +143,9 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
     with half-resolution lighting (config.half_res_lighting), and its floor, the same frame without any GI
     (ambient fallback: shadows + g-buffer + direct light + compose + read-back, what the shader lighting
     cannot remove); and both GPU variants with the renderer's shadow cache (Renderer(shadow_cache=True), a
-    second renderer on the same context), with the share of frames that re-rendered any cascade."""
+    second renderer on the same context), with the share of frames that re-rendered any cascade. ``numpy_today``:
+    the NumPy pipeline with the raster as it was before culling, terrain LODs and the PCF early-out (all off on
+    the same renderer for that frame): the ``*_vs_today`` ratios are against it."""
     import clipgi
 
     scene = load_scene(scene_name)
@@ -151,9 +153,19 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
     cached = clipgi.Renderer(gi.renderer.ctx, shadow_cache=True)
     redrawn = []
     cams = fly_through(scene, scene_name, frames, *size)
-    ms = {"numpy": [], "gpu": [], "gpu_half": [], "no_gi": [], "gpu_cached": [], "gpu_half_cached": []}
+    ms = {"numpy": [], "numpy_today": [], "gpu": [], "gpu_half": [], "no_gi": [], "gpu_cached": [],
+          "gpu_half_cached": []}
+
+    def today(c):
+        r = gi.renderer
+        r.cull = r.terrain_lod = r._lighting.pcf_early_out = False
+        try:
+            return gi.render(c, pipeline="numpy")
+        finally:
+            r.cull = r.terrain_lod = r._lighting.pcf_early_out = True
+
     update, sync, sync_kib = [], [], []
-    renders = {"numpy": lambda c: gi.render(c, pipeline="numpy"), "gpu": lambda c: gi.render(c, pipeline="gpu"),
+    renders = {"numpy": lambda c: gi.render(c, pipeline="numpy"), "numpy_today": today, "gpu": lambda c: gi.render(c, pipeline="gpu"),
                "gpu_half": lambda c: gi.render(c, pipeline="gpu", half_res=True),
                "no_gi": lambda c: gi.renderer.render_frame(gi.scene, c, gi=None),
                "gpu_cached": lambda c: cached.render_frame(gi.scene, c, gi=gi.gpu_textures()),
@@ -187,6 +199,10 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
             **{f"{k}_ms": float(np.median(ms[k][1:])) for k in ("gpu_cached", "gpu_half_cached")},
             **{f"ratio_{k}_median": float(np.median(a / np.maximum(np.array(ms[k][1:]), 1e-9)))
                for k in ("gpu_cached", "gpu_half_cached")},
+            "numpy_today_ms": float(np.median(ms["numpy_today"][1:])),
+            **{f"ratio_{k}_vs_today": float(np.median(np.array(ms["numpy_today"][1:])
+                                                      / np.maximum(np.array(ms[k][1:]), 1e-9)))
+               for k in ("numpy", "gpu", "gpu_half", "gpu_cached", "gpu_half_cached")},
             "shadow_redraw_frames": float(np.mean(np.array(redrawn[1:]) > 0)) if len(redrawn) > 1 else None,
             "gpu_sync_ms": float(np.median(sync)), "gpu_sync_KiB": float(np.median(sync_kib)),
             "display_fps_gpu": 1e3 / float(np.median(b)), "display_fps_numpy": 1e3 / float(np.median(a)),

@@ -175,6 +175,16 @@ def markdown(res) -> str:
                          f"{1e3 / p['gpu_half_cached_ms']:.1f} frames/s | "
                          f"{p['gi_update_ms']:.1f} ms ({p['gi_update_fps']:.1f}/s) | "
                          f"{p['gpu_sync_ms']:.2f} ms, {p['gpu_sync_KiB']:.0f} KiB |")
+        lines.append("")
+        lines.append("| against the NumPy pipeline as before culling / terrain LOD / PCF early-out | that NumPy | "
+                     "NumPy now | GPU | GPU half-res | GPU + shadow cache | GPU half-res + shadow cache |")
+        lines.append("|---|---|---|---|---|---|---|")
+        for p in fp:
+            if "numpy_today_ms" not in p:
+                continue
+            lines.append(f"| {p['quality']} {p['size'][0]}x{p['size'][1]} | {p['numpy_today_ms']:.1f} ms | "
+                         + " | ".join(f"{p['ratio_' + k + '_vs_today']:.2f}x" for k in
+                                      ("numpy", "gpu", "gpu_half", "gpu_cached", "gpu_half_cached")) + " |")
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")

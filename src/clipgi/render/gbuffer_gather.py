@@ -17,12 +17,14 @@ DEPTH_SHADER = """
 layout(local_size_x = 64) in;
 uniform sampler2D g_position;
 uniform isampler2D g_id;
-uniform ivec2 size;
+uniform ivec2 size;      // the depth read back: every stride-th pixel of the targets
+uniform ivec2 full_size;  // the targets
+uniform int stride;
 layout(std430, binding = 0) writeonly buffer Depth { float depth[]; };  // row 0 = top of the image
 void main() {
     int i = int(gl_GlobalInvocationID.x);
     if (i >= size.x * size.y) return;
-    ivec2 px = ivec2(i % size.x, size.y - 1 - i / size.x);
+    ivec2 px = ivec2((i % size.x) * stride, full_size.y - 1 - (i / size.x) * stride);
     depth[i] = texelFetch(g_id, px, 0).r == 0 ? uintBitsToFloat(0x7f800000u) : texelFetch(g_position, px, 0).w;
 }
 """
@@ -36,6 +38,8 @@ uniform sampler2D g_albedo;
 uniform sampler2D g_emission;
 uniform sampler2D g_direct;
 uniform ivec2 size;
+uniform ivec2 full_size;
+uniform int stride;
 uniform int count;
 layout(std430, binding = 0) readonly buffer Pick { int pick[]; };  // flat pixel index, row 0 = top
 layout(std430, binding = 1) writeonly buffer Rows { vec4 rows[]; };  // 5 per sample
@@ -43,7 +47,7 @@ void main() {
     int k = int(gl_GlobalInvocationID.x);
     if (k >= count) return;
     int i = pick[k];
-    ivec2 px = ivec2(i % size.x, size.y - 1 - i / size.x);
+    ivec2 px = ivec2((i % size.x) * stride, full_size.y - 1 - (i / size.x) * stride);
     rows[5 * k + 0] = texelFetch(g_position, px, 0);
     rows[5 * k + 1] = texelFetch(g_normal, px, 0);
     rows[5 * k + 2] = texelFetch(g_albedo, px, 0);
@@ -81,21 +85,28 @@ class _DepthView:
 class GpuGBuffer(_DepthView):
     """What ``Renderer.render_gbuffer_gpu`` returns: ``depth`` (H, W) float32 (inf = background), ``mask``,
     ``shape``, ``camera``, and ``gather(pick)`` -> dict of (N, 3) float32 rows (position, normal, albedo,
-    emission, direct) for flat pixel indices (row 0 = top). Valid until the renderer draws its next g-buffer."""
+    emission, direct) for flat pixel indices (row 0 = top). Valid until the renderer draws its next g-buffer.
+    stride: only every stride-th pixel of the targets along each axis (the top-left one of each block): a shown
+    frame handed to the GI at the GI's own g-buffer size (``camera`` is then the small one)."""
 
     direct_irradiance = "gpu"  # computed: GI._feedback gathers it with the rest
 
-    def __init__(self, programs: GatherPrograms, gbuffer_pass, lighting_pass, camera, generation: int, renderer):
+    def __init__(self, programs: GatherPrograms, gbuffer_pass, lighting_pass, camera, generation: int, renderer,
+                 stride: int = 1):
         self._programs, self._gb, self._light = programs, gbuffer_pass, lighting_pass
         self.camera = camera
         self._generation, self._renderer = generation, renderer
-        w, h = gbuffer_pass.size
+        self.stride = int(stride)
+        self._full = gbuffer_pass.size
+        w, h = self._full[0] // self.stride, self._full[1] // self.stride
         ctx = programs.ctx
         prog = programs.depth
         gbuffer_pass.targets[0].use(0)
         gbuffer_pass.targets[4].use(1)
         prog["g_position"].value, prog["g_id"].value = 0, 1
         prog["size"].value = (w, h)
+        prog["full_size"].value = self._full
+        prog["stride"].value = self.stride
         buf = ctx.buffer(reserve=w * h * 4)
         buf.bind_to_storage_buffer(0)
         prog.run((w * h + 63) // 64)
@@ -115,8 +126,10 @@ class GpuGBuffer(_DepthView):
             tex.use(unit)
         for unit, name in enumerate(("g_position", "g_normal", "g_albedo", "g_emission", "g_direct")):
             prog[name].value = unit
-        w, h = self._gb.size
-        prog["size"].value = (w, h)
+        w, h = self._full
+        prog["size"].value = (w // self.stride, h // self.stride)
+        prog["full_size"].value = (w, h)
+        prog["stride"].value = self.stride
         prog["count"].value = len(idx)
         src = ctx.buffer(idx.tobytes())
         dst = ctx.buffer(reserve=len(idx) * 80)

@@ -149,9 +149,10 @@ class Renderer:
             self._gather = GatherPrograms(self.ctx)
         return GpuGBuffer(self._gather, self._gbuffer, self._lighting, camera, self._gbuffer_generation, self)
 
-    def current_gbuffer_gpu(self, camera: Camera):
+    def current_gbuffer_gpu(self, camera: Camera, stride: int = 1):
         """The g-buffer the last render_frame / render_gbuffer_gpu drew, as a GpuGBuffer, drawn nothing again: hand
-        a shown frame's g-buffer to ``gi.update`` (the viewer). ``camera``: the one it was drawn with."""
+        a shown frame's g-buffer to ``gi.update`` (the viewer). ``camera``: the one it was drawn with. stride: every
+        stride-th pixel only (the GI at its own g-buffer size; the GpuGBuffer's camera is then that size)."""
         from .gbuffer_gather import GatherPrograms, GpuGBuffer
 
         if self._gbuffer.size != (camera.width, camera.height):
@@ -159,7 +160,9 @@ class Renderer:
                              f"{(camera.width, camera.height)}")
         if self._gather is None:
             self._gather = GatherPrograms(self.ctx)
-        return GpuGBuffer(self._gather, self._gbuffer, self._lighting, camera, self._gbuffer_generation, self)
+        s = max(1, int(stride))
+        small = camera if s == 1 else camera.with_size(camera.width // s, camera.height // s)
+        return GpuGBuffer(self._gather, self._gbuffer, self._lighting, small, self._gbuffer_generation, self, s)
 
     def render(self, scene: Scene, camera: Camera, indirect=None, return_gbuffer: bool = False):
         """Linear radiance (H, W, 3) float32 of ``scene`` from ``camera``.

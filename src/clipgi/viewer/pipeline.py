@@ -9,7 +9,8 @@
   image and the object ids (4 B a pixel: the auto exposure's mask, what is under the cursor) come back. The
   full g-buffer is rasterized again only when something asks for it (a click, a debug view). The shown frame's
   g-buffer, still on the GPU, is handed to ``gi.update`` (``Frame.gi_gbuffer``: Renderer.current_gbuffer_gpu,
-  the depth read back and the feedback's pixels gathered), so a shown frame rasterizes the scene once here too.
+  the depth read back and the feedback's pixels gathered, from every stride-th pixel so that the GI sees about
+  its own GIConfig.gbuffer_size), so a shown frame rasterizes the scene once here too.
 
 Which one runs follows the GI's ``config.frame_pipeline`` (:func:`pipeline_for`).
 """
@@ -84,7 +85,10 @@ class GpuFramePipeline(FramePipeline):
         w, h = targets.size
         raw = targets.fbo.read(attachment=4, components=1, dtype="i4")
         oid = np.frombuffer(raw, np.int32).reshape(h, w)[::-1] - 1
-        handed = r.current_gbuffer_gpu(camera) if gi_on else None  # the depth read now, before another draw
+        handed = None
+        if gi_on:  # read now, before another draw; every stride-th pixel: the GI's g-buffer at its own size
+            stride = max(1, int(round(w / gi.config.gbuffer_size[0])))
+            handed = r.current_gbuffer_gpu(camera, stride)
         return Frame(
             image,
             (time.perf_counter() - t) * 1e3,
