@@ -131,7 +131,7 @@ def test_shown_frames_gpu_gbuffer_handed_to_the_update(gl_context, async_update)
 
     scene = clipgi.scenes.village()
     r_own, r_hand = clipgi.Renderer(gl_context), clipgi.Renderer(gl_context)
-    kw = dict(seed=4, frame_pipeline="gpu", async_update=async_update)
+    kw = {"seed": 4, "frame_pipeline": "gpu", "async_update": async_update}
     a = clipgi.GI(scene, "low", renderer=r_own, **kw)
     b = clipgi.GI(scene, "low", renderer=r_hand, **kw)
     w, h = a.config.gbuffer_size

@@ -7,6 +7,7 @@ Sample (i, j) -- row i along +Z, column j along +X -- sits at world
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -175,8 +176,8 @@ def terrain_lods(hm: Heightmap, chunk_cells: int = 32, strides=(1, 2, 4), normal
 
     parts, first, count, lo, hi = [], [], [], [], []
     offset = 0
-    for i0, i1 in zip(ci[:-1], ci[1:]):
-        for j0, j1 in zip(cj[:-1], cj[1:]):
+    for i0, i1 in pairwise(ci):
+        for j0, j1 in pairwise(cj):
             f_row, c_row = [], []
             for st in strides:
                 ii = list(range(i0, i1, st)) + [i1]

@@ -87,7 +87,7 @@ class GpuFramePipeline(FramePipeline):
         oid = np.frombuffer(raw, np.int32).reshape(h, w)[::-1] - 1
         handed = None
         if gi_on:  # read now, before another draw; every stride-th pixel: the GI's g-buffer at its own size
-            stride = max(1, int(round(w / gi.config.gbuffer_size[0])))
+            stride = max(1, round(w / gi.config.gbuffer_size[0]))
             handed = r.current_gbuffer_gpu(camera, stride)
         return Frame(
             image,
