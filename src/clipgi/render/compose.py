@@ -37,17 +37,22 @@ uniform sampler2D g_position;
 uniform sampler2D g_normal;
 uniform isampler2D g_id;
 uniform ivec2 full_size;
-layout(location = 0) out vec4 o_irradiance;  // rgb, a = 1 on a surface pixel, 0 on the background
+layout(location = 0) out vec4 o_irradiance;  // rgb, a = the even pixel's view depth (> 0), 0 on the background
+layout(location = 1) out vec4 o_normal;      // the even pixel's normal (the upsample reads these, not the targets)
 {sampler}
 void main() {
     ivec2 q = min(ivec2(gl_FragCoord.xy) * 2, full_size - 1);
-    if (texelFetch(g_id, q, 0).r == 0) { o_irradiance = vec4(0.0); return; }
-    o_irradiance = vec4(gi_irradiance(texelFetch(g_position, q, 0).xyz, texelFetch(g_normal, q, 0).xyz), 1.0);
+    if (texelFetch(g_id, q, 0).r == 0) { o_irradiance = vec4(0.0); o_normal = vec4(0.0); return; }
+    vec4 pd = texelFetch(g_position, q, 0);
+    vec3 n = texelFetch(g_normal, q, 0).xyz;
+    o_irradiance = vec4(gi_irradiance(pd.xyz, n), max(pd.w, 1e-30));
+    o_normal = vec4(n, 0.0);
 }
 """
 
 UPSAMPLE_GLSL = """
 uniform sampler2D g_half;
+uniform sampler2D g_half_normal;
 uniform ivec2 half_size;
 vec3 indirect_upsampled(ivec2 px, vec3 p, vec3 n, float depth) {
     vec2 f = vec2(px) * 0.5;
@@ -55,7 +60,6 @@ vec3 indirect_upsampled(ivec2 px, vec3 p, vec3 n, float depth) {
     vec2 fr = f - vec2(i0);
     vec3 acc = vec3(0.0);
     float wsum = 0.0;
-    ivec2 full = textureSize(g_position, 0);
     for (int k = 0; k < 4; ++k) {
         ivec2 d = ivec2(k & 1, k >> 1);
         float wb = (d.x == 1 ? fr.x : 1.0 - fr.x) * (d.y == 1 ? fr.y : 1.0 - fr.y);
@@ -63,10 +67,8 @@ vec3 indirect_upsampled(ivec2 px, vec3 p, vec3 n, float depth) {
         if (wb <= 0.0 || any(greaterThanEqual(i, half_size))) continue;
         vec4 e = texelFetch(g_half, i, 0);
         if (e.a == 0.0) continue;
-        ivec2 q = min(i * 2, full - 1);
-        float dq = texelFetch(g_position, q, 0).w;
-        if (abs(dq - depth) > HALF_DEPTH_TOLERANCE * depth) continue;
-        if (dot(texelFetch(g_normal, q, 0).xyz, n) < HALF_NORMAL_COS) continue;
+        if (abs(e.a - depth) > HALF_DEPTH_TOLERANCE * depth) continue;
+        if (dot(texelFetch(g_half_normal, i, 0).xyz, n) < HALF_NORMAL_COS) continue;
         acc += wb * e.rgb;
         wsum += wb;
     }
@@ -154,9 +156,12 @@ class ComposePass:
             if self.half_fbo is not None:
                 self.half_fbo.release()
                 self.half_target.release()
+                self.half_normal.release()
             self.half_target = self.ctx.texture(size, 4, dtype="f4")
-            self.half_target.filter = (moderngl.NEAREST, moderngl.NEAREST)
-            self.half_fbo = self.ctx.framebuffer([self.half_target])
+            self.half_normal = self.ctx.texture(size, 4, dtype="f4")
+            for t in (self.half_target, self.half_normal):
+                t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            self.half_fbo = self.ctx.framebuffer([self.half_target, self.half_normal])
             self.half_size = size
         prog, vao = self._program(gi.glsl, "half")
         self.half_fbo.use()
@@ -228,7 +233,9 @@ class ComposePass:
             gi.bind(prog, 8)
         if half:
             self.half_target.use(11)
+            self.half_normal.use(12)
             prog["g_half"].value = 11
+            prog["g_half_normal"].value = 12
             prog["half_size"].value = half_size
         vao.render(moderngl.TRIANGLES, vertices=3)
         if not read:
@@ -244,3 +251,5 @@ class ComposePass:
             if fbo is not None:
                 fbo.release()
                 tex.release()
+        if self.half_fbo is not None:
+            self.half_normal.release()
