@@ -120,3 +120,68 @@ def test_async_gpu_pipeline_gathers_feedback_pixels_on_the_caller_thread(gl_cont
         image = agi.render(cam)
         assert np.all(np.isfinite(image)) and image.mean() > 0
     renderer.release()
+
+
+@pytest.mark.parametrize("async_update", [False, True])
+def test_shown_frames_gpu_gbuffer_handed_to_the_update(gl_context, async_update):
+    """The viewer hands the shown frame's g-buffer, still on the GPU (Renderer.current_gbuffer_gpu after
+    render_frame), to gi.update instead of the update rasterizing its own: at the same resolution the GI state
+    after a few frames is bit for bit the same (sync and async)."""
+    from clipgi.bench.scenes import fly_through
+
+    scene = clipgi.scenes.village()
+    r_own, r_hand = clipgi.Renderer(gl_context), clipgi.Renderer(gl_context)
+    kw = {"seed": 4, "frame_pipeline": "gpu", "async_update": async_update}
+    a = clipgi.GI(scene, "low", renderer=r_own, **kw)
+    b = clipgi.GI(scene, "low", renderer=r_hand, **kw)
+    w, h = a.config.gbuffer_size
+    for cam in fly_through(scene, "village", 3, w, h):
+        a.update(cam)
+        r_hand.render_frame(scene, cam, gi=b.gpu_textures())  # the shown frame
+        b.update(cam, gbuffer=r_hand.current_gbuffer_gpu(cam))
+        if async_update:
+            assert a.wait(timeout=300) and b.wait(timeout=300)
+    assert a.stats.feedback_samples == b.stats.feedback_samples > 0
+    assert np.array_equal(a.voxels.alpha, b.voxels.alpha) and np.array_equal(a.voxels.radiance, b.voxels.radiance)
+    assert np.array_equal(a.probes.faces, b.probes.faces)
+    with pytest.raises(ValueError, match="current_gbuffer_gpu"):
+        r_hand.current_gbuffer_gpu(cam.with_size(w + 2, h))
+    a.close()
+    b.close()
+    r_own.release()
+    r_hand.release()
+
+
+def test_shown_frame_handed_at_a_stride_is_statistically_the_own_gbuffer(gl_context):
+    """The viewer's frame is larger than GIConfig.gbuffer_size: it hands every stride-th pixel (a 640x360 frame at
+    stride 2 for the 320x180 the GI draws itself at low). Pixel centres sit half a frame pixel apart from the GI's
+    own raster, so the state is not bit for bit the same; the probes traced and the irradiance are the same
+    within a few per cent."""
+    from clipgi.bench.scenes import fly_through
+
+    scene = clipgi.scenes.village()
+    r_own, r_hand = clipgi.Renderer(gl_context), clipgi.Renderer(gl_context)
+    a = clipgi.GI(scene, "low", seed=4, renderer=r_own, frame_pipeline="gpu")
+    b = clipgi.GI(scene, "low", seed=4, renderer=r_hand, frame_pipeline="gpu")
+    w, h = a.config.gbuffer_size
+    traced_a, traced_b = [], []
+    for cam in fly_through(scene, "village", 4, 2 * w, 2 * h):
+        traced_a.append(a.update(cam).rays)
+        r_hand.render_frame(scene, cam, gi=b.gpu_textures())
+        handed = r_hand.current_gbuffer_gpu(cam, stride=2)
+        assert handed.depth.shape == (h, w) and handed.camera.width == w
+        traced_b.append(b.update(cam, gbuffer=handed).rays)
+    assert a.stats.feedback_samples == b.stats.feedback_samples > 0
+    gb = r_own.render_gbuffer(scene, cam.with_size(w, h))
+    pts, nrm = gb.position[gb.mask][::7], gb.normal[gb.mask][::7]
+    ea, eb = a.irradiance(pts, nrm), b.irradiance(pts, nrm)
+    rel = float(np.abs(ea - eb).mean() / np.abs(ea).mean())
+    ta, tb = float(np.sum(traced_a)), float(np.sum(traced_b))
+    print(f"\nhanded at stride 2 vs own 320x180 g-buffer, 4 frames: irradiance mean relative difference {rel:.2e} at "
+          f"{len(pts)} points; probe rays {ta:.0f} vs {tb:.0f}")
+    assert rel < 0.05
+    assert abs(ta - tb) <= 0.1 * ta
+    a.close()
+    b.close()
+    r_own.release()
+    r_hand.release()
