@@ -122,7 +122,8 @@ def test_async_gpu_pipeline_gathers_feedback_pixels_on_the_caller_thread(gl_cont
     renderer.release()
 
 
-@pytest.mark.parametrize("async_update", [False, True])
+# the async variant and the strided hand-over are in the slow suite (pytest -m slow): the fast suite's 10 minutes
+@pytest.mark.parametrize("async_update", [False, pytest.param(True, marks=pytest.mark.slow)])
 def test_shown_frames_gpu_gbuffer_handed_to_the_update(gl_context, async_update):
     """The viewer hands the shown frame's g-buffer, still on the GPU (Renderer.current_gbuffer_gpu after
     render_frame), to gi.update instead of the update rasterizing its own: at the same resolution the GI state
@@ -152,6 +153,7 @@ def test_shown_frames_gpu_gbuffer_handed_to_the_update(gl_context, async_update)
     r_hand.release()
 
 
+@pytest.mark.slow
 def test_shown_frame_handed_at_a_stride_is_statistically_the_own_gbuffer(gl_context):
     """The viewer's frame is larger than GIConfig.gbuffer_size: it hands every stride-th pixel (a 640x360 frame at
     stride 2 for the 320x180 the GI draws itself at low). Pixel centres sit half a frame pixel apart from the GI's
