@@ -460,6 +460,26 @@ class IrradianceTextures:
             n += a.nbytes
         return n
 
+    def _upload_alpha_full(self, voxels) -> int:
+        self.alpha.write(np.ascontiguousarray(voxels.alpha))
+        return voxels.alpha.nbytes
+
+    @staticmethod
+    def _apply_changes(st, log, new, volume, full, box, scatter, keys) -> None:
+        """One volume's change log into its texture: everything (or a new volume object) as a full upload, else
+        its boxes and scattered cells; counts into ``st`` under ``keys`` (full, boxes, scattered)."""
+        everything, flat, boxes = log.take()
+        if everything or new:
+            st["bytes"] += full(volume)
+            st[keys[0]] = True
+            return
+        for c, lo, hi in boxes:
+            st["bytes"] += box(volume, c, lo, hi)
+        st[keys[1]] = len(boxes)
+        if len(flat):
+            st["bytes"] += scatter(volume, flat)
+            st[keys[2]] = len(flat)
+
     def sync(self, probes, voxels, sky_cube, indoor=None) -> dict:
         """Upload what changed in ``probes`` (IrradianceVolume) and ``voxels`` (VoxelVolume) since the last
         sync, from their change logs; returns (and keeps in ``last_sync``) bytes, cells and milliseconds.
@@ -480,29 +500,10 @@ class IrradianceTextures:
         st = {"probe_full": False, "alpha_full": False, "probes_scattered": 0, "probe_boxes": 0,
               "voxels_scattered": 0, "alpha_boxes": 0, "bytes": 0}
         new_p, new_v = probes is not self._synced[0], voxels is not self._synced[1]
-        everything, flat, boxes = probes.changes.take()
-        if everything or new_p:
-            st["bytes"] += self._upload_probes_full(probes)
-            st["probe_full"] = True
-        else:
-            for c, lo, hi in boxes:
-                st["bytes"] += self._upload_probe_box(probes, c, lo, hi)
-            st["probe_boxes"] = len(boxes)
-            if len(flat):
-                st["bytes"] += self._scatter_probes(probes, flat)
-                st["probes_scattered"] = len(flat)
-        everything, flat, boxes = voxels.alpha_changes.take()
-        if everything or new_v:
-            self.alpha.write(np.ascontiguousarray(voxels.alpha))
-            st["bytes"] += voxels.alpha.nbytes
-            st["alpha_full"] = True
-        else:
-            for c, lo, hi in boxes:
-                st["bytes"] += self._upload_alpha_box(voxels, c, lo, hi)
-            st["alpha_boxes"] = len(boxes)
-            if len(flat):
-                st["bytes"] += self._scatter_alpha(voxels, flat)
-                st["voxels_scattered"] = len(flat)
+        self._apply_changes(st, probes.changes, new_p, probes, self._upload_probes_full, self._upload_probe_box,
+                            self._scatter_probes, ("probe_full", "probe_boxes", "probes_scattered"))
+        self._apply_changes(st, voxels.alpha_changes, new_v, voxels, self._upload_alpha_full, self._upload_alpha_box,
+                            self._scatter_alpha, ("alpha_full", "alpha_boxes", "voxels_scattered"))
         self._synced = (probes, voxels)
         self._sky_cube = np.asarray(sky_cube, np.float32).reshape(6, 3)
         self._origins = (probes.clipmap.origins.astype(np.int32).copy(), probes.clipmap.cell_sizes.astype(np.float32),
