@@ -15,6 +15,15 @@ pytestmark = pytest.mark.gl
 CORNELL = {"voxel_cell_size": 0.025, "probe_cell_size": 0.05}
 
 
+
+def _picture_difference(img, ref):
+    """(mean relative difference of the whole image, per-pixel relative difference of the summed RGB over the
+    pixels brighter than 1e-3 of the reference's brightest)."""
+    mean_rel = np.abs(img - ref).mean() / np.abs(ref).mean()
+    lum_r, lum_i = ref.sum(-1), img.sum(-1)
+    lit = lum_r > 1e-3 * lum_r.max()
+    return mean_rel, np.abs(lum_i - lum_r)[lit] / lum_r[lit]
+
 def _both(gl_context, name, scene, camera, overrides, frames=3):
     renderer = clipgi.Renderer(gl_context)
     gi = clipgi.GI(scene, "low", seed=2, renderer=renderer, **overrides)
@@ -23,10 +32,7 @@ def _both(gl_context, name, scene, camera, overrides, frames=3):
     a = gi.render(camera, pipeline="numpy")
     b = gi.render(camera, pipeline="gpu")
     assert a.shape == b.shape and np.all(np.isfinite(b))
-    mean_rel = np.abs(b - a).mean() / np.abs(a).mean()
-    lum_a, lum_b = a.sum(-1), b.sum(-1)
-    lit = lum_a > 1e-3 * lum_a.max()
-    per_pixel = np.abs(lum_b - lum_a)[lit] / lum_a[lit]
+    mean_rel, per_pixel = _picture_difference(b, a)
     print(f"\n{name} {camera.width}x{camera.height}: gpu vs numpy pipeline, mean relative difference "
           f"{mean_rel:.2e}, per-pixel median {np.median(per_pixel):.2e}, p99 {np.percentile(per_pixel, 99):.2e}, "
           f"max {per_pixel.max():.2e}; sync {gi.gpu_textures().last_sync}")
@@ -92,10 +98,7 @@ def test_half_resolution_lighting_against_full_resolution(gl_context):
             half_img = img
         else:
             full_img = img
-    mean_rel = np.abs(half_img - full_img).mean() / np.abs(full_img).mean()
-    lum_f, lum_h = full_img.sum(-1), half_img.sum(-1)
-    lit = lum_f > 1e-3 * lum_f.max()
-    per_pixel = np.abs(lum_h - lum_f)[lit] / lum_f[lit]
+    mean_rel, per_pixel = _picture_difference(half_img, full_img)
     print(f"\nvillage 640x360, half vs full resolution lighting: mean relative difference {mean_rel:.2e}, "
           f"per-pixel p50 {np.median(per_pixel):.2e}, p99 {np.percentile(per_pixel, 99):.2e}, max "
           f"{per_pixel.max():.2e}; frame {min(ms[False]):.0f} -> {min(ms[True]):.0f} ms (best of 2, busy host)")

@@ -58,20 +58,13 @@ def display():
         proc.wait(10)
 
 
+def _python(args, env):
+    """Run ``python *args`` in a fresh interpreter (captured text, no raise on failure)."""
+    return subprocess.run([sys.executable, *args], check=False, capture_output=True, text=True, env=env, timeout=120)
+
+
 def _cli(args, env):
-    return subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            "import sys; from clipgi.cli import main; sys.exit(main(sys.argv[1:]))",
-            *args,
-        ],
-        check=False,
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=120,
-    )
+    return _python(["-c", "import sys; from clipgi.cli import main; sys.exit(main(sys.argv[1:]))", *args], env)
 
 
 def _env(**changes):
@@ -160,14 +153,7 @@ def test_cli_view_without_opengl_33_says_so_in_one_line(display):
         "import sys, glfw; glfw.create_window = lambda *a, **k: None; from clipgi.cli import main; "
         "sys.exit(main(['view', '--builtin', 'village']))"
     )
-    r = subprocess.run(
-        [sys.executable, "-c", code],
-        check=False,
-        capture_output=True,
-        text=True,
-        env=_env(DISPLAY=display),
-        timeout=120,
-    )
+    r = _python(["-c", code], _env(DISPLAY=display))
     print(r.stderr)
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert r.returncode == 2 and "Traceback" not in r.stderr
@@ -216,14 +202,7 @@ def test_a_process_holding_an_egl_context_gets_a_clear_error_not_an_abort(displa
         "except ViewerUnavailable as e:\n"
         "    print('unavailable:', e)\n"
     )
-    r = subprocess.run(
-        [sys.executable, "-c", code],
-        check=False,
-        capture_output=True,
-        text=True,
-        env=_env(DISPLAY=None),
-        timeout=120,
-    )
+    r = _python(["-c", code], _env(DISPLAY=None))
     if "EGL" in r.stderr and "unavailable" not in r.stdout:
         pytest.skip(f"no EGL here: {r.stderr[-300:]}")
     assert r.returncode == 0, r.stderr[-2000:]

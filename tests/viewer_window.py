@@ -179,6 +179,7 @@ def test_scripted_session_flies_changes_the_hour_blows_up_a_wall_and_shows_every
     ui = np.asarray(Image.open(tmp_path / "ui.png").convert("RGB"))
     assert ui.shape == (SIZE[1], SIZE[0], 3)
     _check_image(ui, "ui")
+    # counts, not timings: every wait_gi step above installs one GI update
     assert len(v.history["frame_ms"]) > 20 and v.gi_updates_seen > 10
     print(f"{len(shots)} screenshots; GI updates shown {v.gi_updates_seen}, frames {v.frames}")
 
