@@ -12,7 +12,7 @@ import pytest
 
 import clipgi
 from clipgi.clipmap import Clipmap
-from clipgi.packing import encode_albedo565_array, encode_rgb9e5_array
+from clipgi.packing import encode_albedo_array, encode_rgb9e5_array
 from clipgi.probes import bounce as bounce_mod
 from clipgi.probes import hits as hits_mod
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
@@ -148,9 +148,21 @@ def bounce_cache_args():
     return (*bounce_cache(1), 0)
 
 
-def _albedo565(v):
+def _albedo(v):
+    """The voxels' albedo word: top bit 0: sqrt-curve r5 g5 b5; 1: a sheet's face (3 bits) and r4 g4 b4."""
     v = int(v)
-    return np.array([((v >> 11) & 31) / 31.0, ((v >> 5) & 63) / 63.0, (v & 31) / 31.0]) ** 2
+    if v >> 15:
+        return np.array([(v >> 8) & 15, (v >> 4) & 15, v & 15], np.float64) ** 2 / 15.0**2
+    return np.array([(v >> 10) & 31, (v >> 5) & 31, v & 31], np.float64) ** 2 / 31.0**2
+
+
+FACE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64)
+
+
+def _sheet_face(v):
+    """The face (0..5: +x, -x, +y, -y, +z, -z) a sheet voxel's radiance belongs to; -1: a plain voxel."""
+    v = int(v)
+    return (v >> 12) & 7 if v >> 15 else -1
 
 
 def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
@@ -178,6 +190,8 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
     if s is None:
         return np.zeros(3)
     direct = _rgb9e5(radiance[s]) / (alpha[s] / 255.0)
+    if _sheet_face(albedo[s]) >= 0 and np.dot(FACE_NORMALS[_sheet_face(albedo[s])], n) <= 0:
+        direct = np.zeros(3)  # a sheet seen from the side its radiance does not belong to
     e = np.zeros(3)
     for a in range(3):
         if n[a] ** 2 < 1e-6:
@@ -185,7 +199,7 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
         e += n[a] ** 2 * face_irradiance(*p, 2 * a + (0 if n[a] >= 0 else 1), faces, weight, nudge, p_origins,
                                          p_cell_sizes, p_res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes,
                                          v_res, nudge_min, nudge_dirs)
-    return direct + _albedo565(albedo[s]) / math.pi * e
+    return direct + _albedo(albedo[s]) / math.pi * e
 
 
 # ---- worlds ------------------------------------------------------------------------------------------------
@@ -484,7 +498,9 @@ def surface_world(seed):
     partial = (a > 0) & (rng.random(a.shape) < 0.3)
     a[partial] = rng.choice([1, 40, 128], partial.sum())
     wd.radiance[:] = encode_rgb9e5_array(rng.uniform(0, 3, a.shape + (3,)) * (a[..., None] / 255.0))
-    wd.albedo[:] = encode_albedo565_array(rng.uniform(0, 1, a.shape + (3,)))
+    # a third of the voxels sheets, their radiance one random face's
+    faces = np.where(rng.random(a.shape) < 0.33, rng.integers(0, 6, a.shape), -1)
+    wd.albedo[:] = encode_albedo_array(rng.uniform(0, 1, a.shape + (3,)), faces)
     return wd, rng, y0, cx
 
 
@@ -521,7 +537,8 @@ def random_hits(wd, rng, y0, cx, n):
 def test_hit_radiance_matches_reference_on_voxelized_surfaces(seed):
     """Random hits on the floor and the tilted surface from both sides, any normal length, both voxel cascades,
     and misses into free space: kernel = twin to float rounding (the direct light is RGB9E5 / alpha, the albedo
-    the sqrt-curve RGB565 decode, the bounce three face reads)."""
+    the sqrt-curve 5-5-5 / sheet 4-4-4 decode, a sheet's direct light only on its face's side, the bounce three
+    face reads)."""
     wd, rng, y0, cx = surface_world(seed)
     pts, d, ng = random_hits(wd, rng, y0, cx, 150)
     args = hit_args(wd)
@@ -545,8 +562,8 @@ def test_hit_radiance_of_a_known_voxel():
     s = (0, *np.mod(np.floor(np.array([0.1, -0.05, 0.1]) / 0.125).astype(int), wd.vcm.resolution))
     wd.alpha[s] = 128
     wd.radiance[s] = encode_rgb9e5_array(np.array([1.0, 0.5, 0.25]) * (128 / 255.0))
-    wd.albedo[s] = encode_albedo565_array(np.array([0.25, 0.5, 1.0]))
-    rho = _albedo565(wd.albedo[s])
+    wd.albedo[s] = encode_albedo_array(np.array([0.25, 0.5, 1.0]))
+    rho = _albedo(wd.albedo[s])
     direct = _rgb9e5(wd.radiance[s]) / (128 / 255.0)
     for g in ([0, 1, 0], [0.3, 1, -0.2], [0, -2, 0]):  # the ray comes from above: the normal turns up
         got = np.array(hits_mod.hit_radiance(0.1, 0.0, 0.1, 0.0, -1.0, 0.0, *g, 0, *hit_args(wd)))

@@ -549,3 +549,19 @@ def test_shapes_geometry_and_errors():
         shapes.wall_with_openings(5, 3, 0.2, [(4, 1, 6, 2)])
     with pytest.raises(ValueError, match="hi must exceed lo"):
         shapes.box((0, 0, 0), (1, 0, 1))
+
+
+def test_thin_wall_room_declares_its_window_a_window_volume():
+    """window=True declares the opening a window volume (as a scene author would: conservative voxels close a
+    voxel around its edges), reaching WINDOW_VOLUME_MARGIN beyond the wall on each side; window_volume=False
+    and the closed room declare none."""
+    from clipgi.scenes.thin_wall_room import WINDOW_VOLUME_MARGIN
+
+    s = thin_wall_room(window=True)
+    (vol,) = s.window_volumes.values()
+    lo, hi = s.metadata["window"]
+    grow = np.array([0.0, 0.0, WINDOW_VOLUME_MARGIN])
+    np.testing.assert_allclose(vol.lo, lo - grow)
+    np.testing.assert_allclose(vol.hi, hi + grow)
+    assert not thin_wall_room(window=True, window_volume=False).window_volumes
+    assert not thin_wall_room().window_volumes

@@ -112,8 +112,10 @@ def emitter_box(size=2.0, emission=5.0, rho=0.7):
 
 
 def test_feedback_brings_multiple_bounces():
-    """With feedback off the walls keep fill-time light (one bounce of the emitter reaches the probes); with
-    it on, bounces accumulate and the room is measurably brighter."""
+    """Without the bounce at the hit (bounce_at_hit False) and with feedback off, the walls keep fill-time
+    light (one bounce of the emitter reaches the probes); with it on, bounces accumulate and the room is
+    measurably brighter. (With the bounce at the hit, the default, the probes carry the bounces whether the
+    camera sees a wall or not: tests/test_bounce.py.)"""
     s = emitter_box()
     # points on the floor (up) and on the four walls (facing in), where shading happens
     pts = np.array([[-0.8, 0.01, 0.5], [0.6, 0.01, -0.7], [-1.99, 1.2, 0.3], [1.99, 1.0, -0.4], [0.2, 1.4, -1.99],
@@ -121,7 +123,7 @@ def test_feedback_brings_multiple_bounces():
     nrm = np.array([[0, 1, 0], [0, 1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
     results = {}
     for fb in (False, True):
-        gi = converge(clipgi.GI(s, "low", feedback=fb, **SMALL), s.camera, 30)
+        gi = converge(clipgi.GI(s, "low", feedback=fb, bounce_at_hit=False, **SMALL), s.camera, 30)
         results[fb] = gi.irradiance(pts, nrm).mean()
     print("mean interior irradiance: feedback off", results[False], "on", results[True])
     assert results[True] > 1.15 * results[False]
@@ -193,10 +195,10 @@ def test_unknown_quality_lists_presets():
 def test_time_of_day_change_relights_over_a_few_frames():
     """A new sun re-voxelizes the clipmaps spread over frames (bounded cost per frame), after which the ground
     voxels carry the new sun. The voxels keep direct light and albedo apart (config.bounce_at_hit): their
-    radiance is rho / pi E sin(theta_new), exact up to RGB9E5 rounding, and rho their albedo (one RGB565 code);
+    radiance is rho / pi E sin(theta_new), exact up to RGB9E5 rounding, and rho their albedo (one sqrt-curve code);
     the sky comes with the bounce at each probe ray's hit. Without bounce_at_hit the voxel radiance is the whole
     lit colour, rho / pi (E sin(theta_new) + pi L_sky)."""
-    from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array
+    from clipgi.packing import decode_albedo_array, decode_rgb9e5_array
 
     rho, L, E = 0.4, 0.8, 3.0
     s = open_ground(rho, L, 60.0, E)
@@ -210,7 +212,7 @@ def test_time_of_day_change_relights_over_a_few_frames():
         direct = E * math.sin(math.radians(elevation))
         if gi.voxels.has_albedo:
             np.testing.assert_allclose(got, rho / math.pi * direct, rtol=5e-3)
-            np.testing.assert_allclose(np.sqrt(decode_albedo565_array(gi.voxels.albedo[q])), math.sqrt(rho),
+            np.testing.assert_allclose(np.sqrt(decode_albedo_array(gi.voxels.albedo[q])), math.sqrt(rho),
                                        atol=1.01 / 31)
         else:
             np.testing.assert_allclose(got, rho / math.pi * (direct + math.pi * L), rtol=5e-3)

@@ -6,7 +6,7 @@ exactly 0 (no path gets into a closed room).
 
 With the room declared an indoor volume (scene.add_indoor_volume) the leak must stay <= 0.5 %: the sampler
 blends only the room's probes inside it, and the feedback lets only the room's own pixels light its walls.
-Without a volume the same walks leak at both presets today (see LEAKS_WITHOUT_A_VOLUME)."""
+Without a volume they must stay <= 1 %; one room at low does not yet (LEAK_AT_LOW_IN_THE_FLOORS_VOXEL)."""
 
 from __future__ import annotations
 
@@ -92,18 +92,30 @@ def test_indoor_rooms_do_not_leak_over_sizes_offsets_and_walks_in(quality, size,
     assert leak <= LEAK_MAX_INDOOR
 
 
-# measured on main (north walk, rooms in ROOMS' order): low 153 / 7.1 / 13.7 %, medium 106 / 0.1 / 82 %. The cause is
-# the g-buffer feedback (0 % with feedback off): pixels of the sunlit outer face blend into the wall's voxels,
-# whose one radiance the room's probes then see. The fix (a sheet code per voxel, the face it is lit for) is in
-# docs/pending/leak-low.patch, not merged: it needs a byte a voxel that medium's 31 MiB does not have.
-LEAKS_WITHOUT_A_VOLUME = "closed rooms walked into leak without an indoor volume (docs/interiors-log.md)"
+# Without a volume the sheet face keeps them dark (clipgi.packing.encode_albedo: a wall voxel's radiance is its
+# sunlit outer face's, seen from outside only, and the feedback blends only samples of that face into it).
+# Measured on the north walk, rooms in ROOMS' order: low 0.033 / 7.1 / 0.31 %, medium 0.004 / 0.09 / 0.045 %;
+# before the sheet face 153 / 7.1 / 13.7 % and 106 / 0.1 / 82 %. The second room at low still leaks: its interior
+# points 30 cm above the floor share the floor's 50 cm voxel, and their visibility walk along the normal
+# leaves through the floor (docs/interiors-log.md).
+LEAK_AT_LOW_IN_THE_FLOORS_VOXEL = "interior points share the floor's 50 cm voxel at low (docs/interiors-log.md)"
+NO_VOLUME_CASES = [pytest.param(q, size, offset, marks=pytest.mark.xfail(reason=LEAK_AT_LOW_IN_THE_FLOORS_VOXEL,
+                                                                         strict=True))
+                   if (q, k) == ("low", 1) else (q, size, offset)
+                   for k, (size, offset) in enumerate(ROOMS) for q in ("low", "medium")]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason=LEAKS_WITHOUT_A_VOLUME, strict=False)
-@pytest.mark.parametrize("quality", ["low", "medium"])
-@pytest.mark.parametrize("size,offset", ROOMS)
+@pytest.mark.parametrize("quality,size,offset", NO_VOLUME_CASES)
 def test_closed_rooms_do_not_leak_without_a_volume(quality, size, offset):
     leak, _ = room_leak(quality, size, offset)
     print(f"{quality} room {size} offset {offset} voxels: leak {100 * leak:.3f} %")
     assert leak <= LEAK_MAX
+
+
+def test_a_closed_room_walked_into_does_not_leak_without_a_volume():
+    """The fast suite's share of the above: the first room at medium, no volume declared."""
+    size, offset = ROOMS[0]
+    leak, outside = room_leak("medium", size, offset)
+    print(f"medium room {size}, no volume: leak {100 * leak:.3f} % (exterior mean Y {outside:.2f})")
+    assert outside > 1.0 and leak <= LEAK_MAX

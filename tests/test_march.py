@@ -378,3 +378,42 @@ def test_bad_input_is_rejected():
     with pytest.raises(ValueError, match="sky_map"):
         trace_rays(v, np.zeros((1, 3)), np.ones((1, 3)), np.ones(3))
     assert trace_rays(v, np.zeros((0, 3)), np.zeros((0, 3)), SKY).shape == (0, 5)
+
+
+def test_a_sheets_radiance_is_seen_from_its_own_face_only():
+    """A sheet voxel (both faces of a wall thinner than it, clipgi.packing.encode_albedo) holds the radiance of
+    one face, +z here: the bounce march (march_ray_bounce, config.bounce_at_hit) adds it for rays that reach the
+    voxel from +z, none for rays from -z or along the sheet's plane; alpha, albedo and the hit face are the same
+    from every side. A plain voxel is seen from everywhere."""
+    from clipgi.packing import decode_albedo_array, encode_albedo_array
+    from clipgi.trace.voxel_march import march_ray_bounce, occupied_bounds
+
+    cfg = preset("medium", voxel_resolution=(16, 8, 16), voxel_cascades=2, transmittance_cutoff=CUTOFF)
+    v = VoxelVolume(cfg)
+    v.clipmap.recenter((0.3, 0.2, -0.4))
+    h = v.clipmap.cell_sizes[0]
+    w = v.clipmap.origins[0] + np.array([8, 4, 8])
+    q = (0, *np.mod(w, v.resolution))
+    v.alpha[q] = 255
+    v.radiance[q] = encode_rgb9e5_array([2.0, 1.0, 0.5])
+    rad, alpha, origins, cell_sizes, res = v.kernel_args()
+    occ = occupied_bounds(alpha, origins, res)
+    centre = (w + 0.5) * h
+
+    def march(o, d):
+        out = march_ray_bounce(*o, *d, 10.0, rad, alpha, occ, origins, cell_sizes, res, 0.0, 0.0, 0.0, CUTOFF, 0,
+                               math.inf, v.albedo, True)
+        return np.array(out[:3]), np.array(out[6:9]), out[10]
+
+    for face in (4, -1):
+        v.albedo[q] = encode_albedo_array([0.5, 0.5, 0.5], face)
+        rho = decode_albedo_array(v.albedo[q]).reshape(3)
+        for o, d, front in (((0, 0, 3 * h), (0, 0, -1), True), ((0, 0, -3 * h), (0, 0, 1), False),
+                            ((0.05 * h, 0.1 * h, 3 * h), (0.02, -0.01, -1), True),
+                            ((-3 * h, 0.1 * h, 0), (1, 0, 0), False)):
+            d = np.array(d, float) / np.linalg.norm(d)
+            L, A, hit_face = march(centre + np.array(o), d)
+            expect = [2.0, 1.0, 0.5] if (front or face < 0) else [0.0, 0.0, 0.0]
+            np.testing.assert_allclose(L, expect, rtol=2e-3, err_msg=f"face {face}, ray {o} -> {d}")
+            np.testing.assert_allclose(A, rho, rtol=1e-6)  # the albedo composites from every side
+            assert hit_face >= 0

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from clipgi.config import preset
-from clipgi.packing import decode_albedo565_array, decode_rgb9e5_array, encode_albedo565_array, encode_rgb9e5_array
+from clipgi.packing import decode_albedo_array, decode_rgb9e5_array, encode_albedo_array, encode_rgb9e5_array
 from clipgi.probes.volume import WEIGHT_VALID, IrradianceVolume
 from clipgi.scene import Heightmap, Scene, Sun
 from clipgi.scene.lights import UniformSky
@@ -29,6 +29,7 @@ from clipgi.voxels.voxelize import SlabBuffers, finalize
 CFG = preset("medium", voxel_resolution=(16, 8, 16), voxel_cascades=2, probe_resolution=(8, 4, 8),
              probe_cascades=2)
 
+FACE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], np.float64)
 FEEDBACK_ALBEDO = (0.5, 0.5, 0.5)  # the feedback samples' albedo (the voxels keep it: config.bounce_at_hit)
 
 
@@ -298,7 +299,8 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
                     out_cascade, created, albedo_in, vox_albedo, with_albedo, win_planes, win_spans, win_boxes,
                     in_planes, in_spans, in_boxes):
     """NumPy reference of clipgi.voxels.feedback.feedback_kernel: samples blended one after the other, in order
-    (the module docstring's moving averages, RGB9E5 and the albedo's sqrt-curve RGB565 with the given dither;
+    (the module docstring's moving averages, RGB9E5 and the albedo's sqrt-curve 5-5-5 / sheet 4-4-4 with the given
+    dither; a sheet voxel takes samples from its own face's side only;
     a voxel overlapping an indoor volume takes samples from inside that volume only)."""
     from clipgi.packing import RGB9E5_EXP_BIAS, RGB9E5_MANTISSA_BITS, RGB9E5_MAX
     from clipgi.voxels.feedback import INDOOR_REGION_PUSH_VOXELS, LUMA, MIN_LUMA, SURFACE_HAIR_CELLS
@@ -361,9 +363,12 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         vlo, vhi = w * cell_sizes[c], (w + 1) * cell_sizes[c]
         if any(v != region and np.all(vlo <= box[3:]) and np.all(vhi >= box[:3]) for v, box in enumerate(in_boxes)):
             continue  # another room's wall: only that room's samples light it
-        out_cascade[i] = c
         q = (c, *np.mod(w, res))
         a8 = int(vox_alpha[q])
+        face = ((int(vox_albedo[q]) >> 12) & 7) if with_albedo and a8 and int(vox_albedo[q]) >> 15 else -1
+        if face >= 0 and np.dot(FACE_NORMALS[face], n) <= 0:
+            continue  # a sheet whose radiance is its other face's
+        out_cascade[i] = c
         s = radiance_in[i].astype(np.float64)
         wb = 1.0
         if a8 == 0:
@@ -380,10 +385,14 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         vox_alpha[q] = n8
         vox_radiance[q] = encode(L * (n8 / 255), dither[i])
         if with_albedo:
-            A = decode_albedo565_array(vox_albedo[q]).reshape(3).astype(np.float64)
+            A = decode_albedo_array(vox_albedo[q]).reshape(3).astype(np.float64)
             A = albedo_in[i].copy() if a8 == 0 else A + wb * (albedo_in[i] - A)
-            qa = [min(int(math.sqrt(min(max(x, 0.0), 1.0)) * m + dither[i]), m) for x, m in zip(A, (31, 63, 31))]
-            vox_albedo[q] = (qa[0] << 11) | (qa[1] << 5) | qa[2]
+            m = 31 if face < 0 else 15
+            qa = [min(int(math.sqrt(min(max(x, 0.0), 1.0)) * m + dither[i]), m) for x in A]
+            if face < 0:
+                vox_albedo[q] = (qa[0] << 10) | (qa[1] << 5) | qa[2]
+            else:
+                vox_albedo[q] = (1 << 15) | (face << 12) | (qa[0] << 8) | (qa[1] << 4) | qa[2]
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -414,7 +423,8 @@ def test_feedback_kernel_matches_reference_in_order(seed):
     o, h, r = v.clipmap.kernel_args()
     args = (float(cfg.feedback_coarse_fraction), float(cfg.feedback_push_cells), float(cfg.feedback_alpha_blend),
             float(cfg.feedback_color_blend), float(cfg.feedback_color_blend_extra), float(cfg.alpha_transparent_cap))
-    v.albedo[:] = encode_albedo565_array(rng.uniform(0, 1, v.albedo.shape + (3,)))
+    sheets = np.where(rng.random(v.albedo.shape) < 0.3, rng.integers(0, 6, v.albedo.shape), -1)
+    v.albedo[:] = encode_albedo_array(rng.uniform(0, 1, v.albedo.shape + (3,)), sheets)
     alb = rng.uniform(0, 1, (n, 3))
     got_r, got_a, got_alb = v.radiance.copy(), v.alpha.copy(), v.albedo.copy()
     want_r, want_a, want_alb = v.radiance.copy(), v.alpha.copy(), v.albedo.copy()
@@ -445,9 +455,11 @@ def test_feedback_kernel_matches_reference_in_order(seed):
     assert (got_c >= 0).sum() > 200 and got_new.sum() > 0  # (the window and the room's walls drop ~60 of 300) and len(np.unique(got_c[got_c >= 0])) == 2
     assert np.abs(got_a.astype(int) - want_a).max() <= 1
     np.testing.assert_allclose(decode_rgb9e5_array(got_r), decode_rgb9e5_array(want_r), rtol=1e-2, atol=1e-3)
-    # albedo: one sqrt-curve code (<= 2 / 31 of sqrt(albedo)) where float rounding moved an earlier blend
-    np.testing.assert_allclose(np.sqrt(decode_albedo565_array(got_alb)), np.sqrt(decode_albedo565_array(want_alb)),
-                               atol=1.01 / 31)
+    # albedo: one sqrt-curve code (1 / 31, a sheet's 1 / 15, of sqrt(albedo)) where float rounding moved an
+    # earlier blend; a sheet keeps its face
+    np.testing.assert_allclose(np.sqrt(decode_albedo_array(got_alb)), np.sqrt(decode_albedo_array(want_alb)),
+                               atol=1.01 / 15)
+    np.testing.assert_array_equal(got_alb >> 12, want_alb >> 12)
 
 
 def store_slab(coverage, lo, c, alpha, radiance, res):

@@ -31,7 +31,7 @@ UP = (0.0, 1.0, 0.0)
 
 def window_room(with_volume: bool):
     s = thin_wall_room(wall_thickness=WALL, size=(4.0, 3.0, 4.0), window=True, window_size=(HOLE, HOLE),
-                       window_sill=0.95, window_offset=0.25, resolution=(160, 90))
+                       window_sill=0.95, window_offset=0.25, resolution=(160, 90), window_volume=False)
     lo, hi = s.metadata["window"]
     if with_volume:
         s.add_window_volume(lo - [0, 0, WALL], hi + [0, 0, WALL])

@@ -32,7 +32,7 @@ UPDATE_VIEW = clipgi.Camera((0.0, 1.6, 1.6), (0.0, 0.3, -1.5), fov_deg=70.0, wid
 
 def render(with_volume: bool) -> tuple[np.ndarray, float]:
     scene = thin_wall_room(wall_thickness=WALL, size=(4.0, 3.0, 4.0), window=True, window_size=(HOLE, HOLE),
-                           window_sill=0.95, window_offset=0.25)
+                           window_sill=0.95, window_offset=0.25, window_volume=False)
     lo, hi = scene.metadata["window"]
     if with_volume:
         scene.add_window_volume(lo - [0, 0, WALL], hi + [0, 0, WALL])

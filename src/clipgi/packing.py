@@ -3,7 +3,8 @@
 - RGB9E5 (shared exponent, as GL's EXT_texture_shared_exponent): three non-negative floats in one uint32,
   9-bit mantissas with a common 5-bit exponent; relative precision 2^-9 of the largest channel, range up to
   65408. Used for lit voxel radiance and ambient-cube faces.
-- Albedo RGB565 on a square-root curve (uint16): the voxels' diffuse albedo (config.bounce_at_hit).
+- Albedo on a square-root curve (uint16, 5-5-5 bits, or 4-4-4 plus the face of a sheet voxel): the voxels'
+  diffuse albedo (config.bounce_at_hit).
 - Alpha / weights in uint8 (value / 255).
 
 ``encode_*`` / ``decode_*`` are scalar kernels (for use inside other kernels); the ``*_array`` functions
@@ -112,64 +113,124 @@ def decode_rgb9e5_array(v) -> np.ndarray:
     return _decode_array(v, _decode_rgb9e5_flat, np.uint32)
 
 
-# -- albedo: RGB565 on a square-root curve -------------------------------------------------------------
-# The voxels' diffuse albedo (config.bounce_at_hit) in 16 bits: 5-6-5 bits of sqrt(albedo), the gamma-2 curve
-# that spends the codes where albedo is small (linear 565 steps 1/31 = 0.032, a 60 % error at albedo 0.05;
-# on the curve 0.05 -> 0.051 and 0.8 -> 0.816). Decoding is a table read per channel.
-ALBEDO_BITS = (5, 6, 5)
+# -- albedo (+ the sheet face): 16 bits on a square-root curve ----------------------------------------------
+# The voxels' diffuse albedo (config.bounce_at_hit), on the gamma-2 curve that spends the codes where albedo is
+# small (linear 5-bit steps 1/31 = 0.032, a 60 % error at albedo 0.05; on the curve 0.05 -> 0.051). Two layouts,
+# told apart by the top bit:
+#   0 | r5 g5 b5                    a plain voxel;
+#   1 | face3 | r4 g4 b4            a SHEET (both faces of a wall thinner than the voxel in it): ``face`` is the
+#                                   face its radiance belongs to (outward normal +x, -x, +y, -y, +z, -z: 0..5,
+#                                   clipgi.voxels.lighting); rays reaching it from the other side see no radiance.
+# The fill and the feedback round with a dither (unbiased on average over voxels), so the coarser steps cost
+# precision per voxel only, not mean albedo.
+ALBEDO_SHEET_FLAG = 1 << 15
+ALBEDO_NO_FACE = -1
+ALBEDO_TABLE4 = np.array([(q / 15.0) ** 2 for q in range(16)])
 ALBEDO_TABLE5 = np.array([(q / 31.0) ** 2 for q in range(32)])
-ALBEDO_TABLE6 = np.array([(q / 63.0) ** 2 for q in range(64)])
 
 
 @jit
-def encode_albedo565(r, g, b):
-    """Pack albedo (r, g, b) in [0, 1] (clamped; NaN -> 0) into a uint16: sqrt-curve 5-6-5 bits."""
+def cell_dither(c, wx, wy, wz):
+    """A fixed pseudo-random number in [0, 1) for world cell (wx, wy, wz) of cascade c (a 64-bit mix of its
+    coordinates, splitmix64's finaliser): the same cell always gets the same value."""
+    h = np.uint64((c * 0x9E3779B1 + wx * 0x85EBCA77 + wy * 0xC2B2AE3D + wz * 0x27D4EB2F) & 0xFFFFFFFFFFFF)
+    h ^= h >> np.uint64(30)
+    h *= np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(27)
+    h *= np.uint64(0x94D049BB133111EB)
+    h ^= h >> np.uint64(31)
+    return float(h >> np.uint64(40)) * (1.0 / 16777216.0)
+
+
+@jit
+def _albedo_codes(r, g, b, face, u):
+    """Quantised sqrt-curve codes of (r, g, b) (clamped to [0, 1]; NaN -> 0), rounded floor(q + u)."""
     r = min(max(r, 0.0), 1.0) if r == r else 0.0
     g = min(max(g, 0.0), 1.0) if g == g else 0.0
     b = min(max(b, 0.0), 1.0) if b == b else 0.0
-    qr = int(math.sqrt(r) * 31.0 + 0.5)
-    qg = int(math.sqrt(g) * 63.0 + 0.5)
-    qb = int(math.sqrt(b) * 31.0 + 0.5)
-    return np.uint16((qr << 11) | (qg << 5) | qb)
+    top = 31.0 if face < 0 else 15.0
+    qmax = int(top)
+    return (min(int(math.sqrt(r) * top + u), qmax), min(int(math.sqrt(g) * top + u), qmax),
+            min(int(math.sqrt(b) * top + u), qmax))
 
 
 @jit
-def encode_albedo565_dither(r, g, b, u):
-    """encode_albedo565 rounding floor(q + u) instead of floor(q + 0.5) (stochastic for u ~ U[0, 1)): the
-    feedback's moving averages, whose small steps would otherwise round away (clipgi.voxels.feedback)."""
-    r = min(max(r, 0.0), 1.0) if r == r else 0.0
-    g = min(max(g, 0.0), 1.0) if g == g else 0.0
-    b = min(max(b, 0.0), 1.0) if b == b else 0.0
-    qr = min(int(math.sqrt(r) * 31.0 + u), 31)
-    qg = min(int(math.sqrt(g) * 63.0 + u), 63)
-    qb = min(int(math.sqrt(b) * 31.0 + u), 31)
-    return np.uint16((qr << 11) | (qg << 5) | qb)
+def encode_albedo(r, g, b, face):
+    """Pack albedo (r, g, b) in [0, 1] into a uint16, rounded to nearest; ``face`` 0..5 marks a sheet whose
+    radiance belongs to that face, ALBEDO_NO_FACE (-1) a plain voxel."""
+    return encode_albedo_dither(r, g, b, face, 0.5)
 
 
 @jit
-def decode_albedo565(v):
-    """Unpack a uint16 written by encode_albedo565 -> (r, g, b) float64."""
+def encode_albedo_dither(r, g, b, face, u):
+    """encode_albedo rounding floor(q + u) instead of floor(q + 0.5) (stochastic for u ~ U[0, 1)): the fill's
+    fixed per-cell dither, the feedback's moving averages whose small steps would otherwise round away."""
+    qr, qg, qb = _albedo_codes(r, g, b, face, u)
+    if face < 0:
+        return np.uint16((qr << 10) | (qg << 5) | qb)
+    return np.uint16(ALBEDO_SHEET_FLAG | ((face & 7) << 12) | (qr << 8) | (qg << 4) | qb)
+
+
+@jit
+def decode_albedo(v):
+    """Unpack a uint16 written by encode_albedo -> (r, g, b) float64."""
     v = int(v)
-    return ALBEDO_TABLE5[(v >> 11) & 31], ALBEDO_TABLE6[(v >> 5) & 63], ALBEDO_TABLE5[v & 31]
+    if v & ALBEDO_SHEET_FLAG:
+        return ALBEDO_TABLE4[(v >> 8) & 15], ALBEDO_TABLE4[(v >> 4) & 15], ALBEDO_TABLE4[v & 15]
+    return ALBEDO_TABLE5[(v >> 10) & 31], ALBEDO_TABLE5[(v >> 5) & 31], ALBEDO_TABLE5[v & 31]
 
 
 @jit
-def _encode_albedo_flat(rgb, out):
+def albedo_sheet_face(v):
+    """The face (0..5) a sheet voxel's radiance belongs to, or ALBEDO_NO_FACE (-1) for a plain voxel."""
+    v = int(v)
+    if v & ALBEDO_SHEET_FLAG:
+        return (v >> 12) & 7
+    return ALBEDO_NO_FACE
+
+
+@jit
+def _encode_albedo_flat(rgb, face, out):
     for i in range(out.shape[0]):
-        out[i] = encode_albedo565(rgb[i, 0], rgb[i, 1], rgb[i, 2])
+        out[i] = encode_albedo(rgb[i, 0], rgb[i, 1], rgb[i, 2], face[i])
 
 
 @jit
 def _decode_albedo_flat(v, out):
     for i in range(v.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2] = decode_albedo565(v[i])
+        out[i, 0], out[i, 1], out[i, 2] = decode_albedo(v[i])
 
 
-def encode_albedo565_array(rgb) -> np.ndarray:
-    """(..., 3) float albedo -> (...) uint16."""
-    return _encode_array(rgb, _encode_albedo_flat, np.uint16)
+def encode_albedo_array(rgb, face=None) -> np.ndarray:
+    """(..., 3) float albedo [and (...) int faces, ALBEDO_NO_FACE for plain voxels] -> (...) uint16."""
+    a = np.ascontiguousarray(np.asarray(rgb, dtype=np.float64))
+    if a.shape[-1] != 3:
+        raise ValueError(f"rgb must have a last axis of 3, got {a.shape}")
+    faces = np.full(a.shape[:-1], ALBEDO_NO_FACE, np.int64) if face is None else np.broadcast_to(
+        np.asarray(face, np.int64), a.shape[:-1])
+    out = np.empty(a.size // 3, np.uint16)
+    _encode_albedo_flat(a.reshape(-1, 3), np.ascontiguousarray(faces).reshape(-1), out)
+    return out.reshape(a.shape[:-1])
 
 
-def decode_albedo565_array(v) -> np.ndarray:
+def decode_albedo_array(v) -> np.ndarray:
     """(...) uint16 -> (..., 3) float32 albedo."""
     return _decode_array(v, _decode_albedo_flat, np.uint16)
+
+
+@jit
+def along_face(face, x, y, z):
+    """(x, y, z) . the outward normal of face 0..5 (+x, -x, +y, -y, +z, -z): > 0 on that face's side."""
+    v = x if face < 2 else (y if face < 4 else z)
+    return v if (face & 1) == 0 else -v
+
+
+@jit
+def sheet_face(nx, ny, nz):
+    """The face 0..5 (+x, -x, +y, -y, +z, -z) whose outward normal is nearest to n (its largest axis)."""
+    ax, ay, az = abs(nx), abs(ny), abs(nz)
+    if ax >= ay and ax >= az:
+        return 0 if nx > 0.0 else 1
+    if ay >= az:
+        return 2 if ny > 0.0 else 3
+    return 4 if nz > 0.0 else 5

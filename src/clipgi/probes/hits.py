@@ -10,7 +10,8 @@ door ajar or a gap between blinds that the conservative voxels close stays open.
 - x: the hit point, n: the triangle's geometric normal turned toward the ray (the side the probe sees);
 - v: the voxel holding the surface there (x moved a hair against n, where the voxelizer binned the face, or
   SURFACE_PUSH_CELLS deeper when that voxel is empty); L_direct(v) = R / alpha, the voxel's direct light
-  (sun, punctual and area lights with their shadows, computed at fill and refined by the g-buffer feedback);
+  (sun, punctual and area lights with their shadows, computed at fill and refined by the g-buffer feedback;
+  none when v is a sheet whose radiance is its other face's, clipgi.packing.encode_albedo);
   rho(v) its albedo (clipgi.voxels.volume, config.bounce_at_hit);
 - E: the ambient cube of the irradiance volume at x for the hit's own normal, each of its three faces read as
   the bounce reads one (clipgi.probes.bounce.face_irradiance: plane and cross tests keep probes across walls
@@ -27,7 +28,7 @@ import math
 
 from .._jit import jit
 from ..clipmap import wrap
-from ..packing import decode_albedo565, decode_rgb9e5
+from ..packing import albedo_sheet_face, along_face, decode_albedo, decode_rgb9e5
 from .addressing import voxel_cascade_at
 from .bounce import face_irradiance
 
@@ -75,7 +76,10 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
     a = alpha.flat[k] * (1.0 / 255.0)
     lr, lg, lb = decode_rgb9e5(radiance.flat[k])
     lr, lg, lb = lr / a, lg / a, lb / a
-    rr, rg, rb = decode_albedo565(albedo.flat[k])
+    sheet = albedo_sheet_face(albedo.flat[k])
+    if sheet >= 0 and along_face(sheet, nx, ny, nz) <= 0.0:  # a sheet's radiance is its other face's
+        lr = lg = lb = 0.0
+    rr, rg, rb = decode_albedo(albedo.flat[k])
     er = eg = eb = 0.0
     for axis in range(3):
         na = nx if axis == 0 else (ny if axis == 1 else nz)

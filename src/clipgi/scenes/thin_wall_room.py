@@ -33,6 +33,7 @@ GROUND_ALBEDO = (0.20, 0.24, 0.12)  # dry grass
 SUN_IRRADIANCE = (100.0, 95.0, 85.0)  # W/m^2 facing the sun, slightly warm
 SKY_RADIANCE = (5.0, 6.3, 8.5)  # W/(m^2 sr): pi L ~ 20.3 W/m^2 on average, ~21 % of the sun's irradiance
 MIN_WALL_THICKNESS = 0.01  # m
+WINDOW_VOLUME_MARGIN = 0.25  # m: the window volume reaches this far beyond the wall on each side (half a 50 cm voxel)
 
 
 def thin_wall_room(
@@ -45,6 +46,7 @@ def thin_wall_room(
     window_size=(1.2, 1.2),
     window_sill: float = 0.9,
     window_offset: float = 0.0,
+    window_volume: bool = True,
     sun_irradiance=SUN_IRRADIANCE,
     sky_radiance=SKY_RADIANCE,
     resolution=(640, 360),
@@ -58,6 +60,11 @@ def thin_wall_room(
     size : (W, H, D) interior clear size in metres (x, y, z).
     window : cut a ``window_size`` (width, height) opening, ``window_sill`` m above the interior floor,
         in the north (+z) wall, its centre ``window_offset`` m along +x from the wall's middle.
+    window_volume : declare the opening a window volume (scene.add_window_volume, named "window"), as a scene
+        author would: the conservative voxelization otherwise closes about a voxel around its edges (a 1 x 1.4 m
+        window in 25 cm voxels lets through a third of its light). The box is the opening, grown
+        WINDOW_VOLUME_MARGIN m along the wall's normal each side, so that the voxels holding the wall have
+        their centres in it at every voxel size up to 50 cm.
     sun_elevation_deg, sun_azimuth_deg : the sun's direction (azimuth from +Z toward +X, so the default
         sun stands in the north-north-east and shines through the north window onto the floor).
     sun_irradiance : W/m^2 facing the sun (RGB); sky_radiance : uniform sky radiance W/(m^2 sr) (RGB).
@@ -117,6 +124,9 @@ def thin_wall_room(
     else:
         north = shapes.box((-hw - t, y_floor, hd), (hw + t, y_ceil, hd + t))
     add(north, "wall_north", PLASTER_ALBEDO)
+    if window_box is not None and window_volume:
+        grow = np.array([0.0, 0.0, WINDOW_VOLUME_MARGIN])
+        scene.add_window_volume(window_box[0] - grow + off, window_box[1] + grow + off, name="window")
 
     scene.sun = Sun.from_angles(sun_elevation_deg, sun_azimuth_deg, sun_irradiance)
     scene.sky = UniformSky(sky_radiance)

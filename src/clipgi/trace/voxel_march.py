@@ -52,7 +52,7 @@ import numpy as np
 
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
-from ..packing import decode_albedo565, decode_rgb9e5
+from ..packing import albedo_sheet_face, along_face, decode_albedo, decode_rgb9e5
 from ..validation import check_points_directions
 from .sky import sky_radiance
 
@@ -95,6 +95,14 @@ def _box_exit(ox, oy, oz, dx, dy, dz, t, c, origins, h, res):
     if dz != 0.0:
         t_exit = min(t_exit, ((origins[c, 2] + (res[2] if dz > 0.0 else 0)) * h - oz) / dz)
     return max(t_exit, t)
+
+
+@jit
+def _other_side(albedo_word, dx, dy, dz):
+    """Does a ray along d reach this voxel from the side opposite the face its radiance belongs to (a sheet,
+    clipgi.packing.encode_albedo)? A ray along the sheet's plane (d . n = 0) counts as the other side."""
+    face = albedo_sheet_face(albedo_word)
+    return face >= 0 and along_face(face, -dx, -dy, -dz) <= 0.0
 
 
 @jit
@@ -174,13 +182,14 @@ def _march(ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, use_occupied, occupie
                 break  # hop: the coarser cascade goes on from the cell that holds o + t d
             a8 = alpha_flat[idx]
             if a8 != 0:
-                if with_radiance:
+                # a sheet's radiance (clipgi.packing.encode_albedo) is seen from its own face's side only
+                if with_radiance and not (with_albedo and _other_side(albedo_flat[idx], dx, dy, dz)):
                     lr, lg, lb = decode_rgb9e5(radiance_flat[idx])
                     r += T * lr
                     g += T * lg
                     b += T * lb
                 if with_albedo:
-                    pr, pg, pb = decode_albedo565(albedo_flat[idx])
+                    pr, pg, pb = decode_albedo(albedo_flat[idx])
                     wa = T * a8 * (1.0 / 255.0)
                     ar += wa * pr
                     ag += wa * pg

@@ -56,9 +56,12 @@ from ..packing import (
     RGB9E5_EXP_BIAS,
     RGB9E5_MANTISSA_BITS,
     RGB9E5_MAX,
-    decode_albedo565,
+    decode_albedo,
     decode_rgb9e5,
-    encode_albedo565_dither,
+    ALBEDO_NO_FACE,
+    albedo_sheet_face,
+    along_face,
+    encode_albedo_dither,
 )
 
 LUMA = (0.2126, 0.7152, 0.0722)
@@ -162,9 +165,14 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
             region = containing_volume(px + nx * push, py + ny * push, pz + nz * push, in_planes, in_spans, in_boxes)
             if foreign_room_voxel(wx, wy, wz, cell_sizes[c], region, in_boxes):
                 continue
-        out_cascade[i] = c
         qx, qy, qz = wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])
         a8 = vox_alpha[c, qx, qy, qz]
+        face = ALBEDO_NO_FACE
+        if with_albedo and a8 != 0:
+            face = albedo_sheet_face(vox_albedo[c, qx, qy, qz])
+            if face >= 0 and along_face(face, nx, ny, nz) <= 0.0:
+                continue  # a sheet's radiance is its other face's: this side is lit by the bounce at the hit
+        out_cascade[i] = c
         sr, sg, sb = radiance_in[i, 0], radiance_in[i, 1], radiance_in[i, 2]
         w = 1.0  # an empty voxel takes the sample at once
         if a8 == 0:
@@ -191,14 +199,14 @@ def feedback_kernel(positions, normals, radiance_in, draws, dither, coarse_fract
         vox_alpha[c, qx, qy, qz] = np.uint8(n8)
         vox_radiance[c, qx, qy, qz] = encode_rgb9e5_dither(lr * a_stored, lg * a_stored, lb * a_stored, dither[i])
         if with_albedo:  # the same moving average, not premultiplied (clipgi.voxels.volume)
-            pr, pg, pb = decode_albedo565(vox_albedo[c, qx, qy, qz])
+            pr, pg, pb = decode_albedo(vox_albedo[c, qx, qy, qz])
             if a8 == 0:
                 pr, pg, pb = albedo_in[i, 0], albedo_in[i, 1], albedo_in[i, 2]
             else:
                 pr += w * (albedo_in[i, 0] - pr)
                 pg += w * (albedo_in[i, 1] - pg)
                 pb += w * (albedo_in[i, 2] - pb)
-            vox_albedo[c, qx, qy, qz] = encode_albedo565_dither(pr, pg, pb, dither[i])
+            vox_albedo[c, qx, qy, qz] = encode_albedo_dither(pr, pg, pb, face, dither[i])
 
 
 def _rows(name, a, n=None):

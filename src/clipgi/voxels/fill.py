@@ -20,7 +20,7 @@ import numpy as np
 
 from .._jit import jit
 from ..clipmap import Slab, wrap
-from ..packing import encode_albedo565_dither
+from ..packing import ALBEDO_NO_FACE, cell_dither, encode_albedo_dither
 from .geometry import SceneGeometry
 from .heightmap_fill import fill_heightmap
 from .lighting import LightingArgs, add_emission, light_box  # noqa: F401  (re-exported)
@@ -57,22 +57,9 @@ def store_slab_kernel(coverage, lo, c, alpha, radiance, res):
 
 
 @jit
-def cell_dither(c, wx, wy, wz):
-    """A fixed pseudo-random number in [0, 1) for world cell (wx, wy, wz) of cascade c (a 64-bit mix of its
-    coordinates, splitmix64's finaliser): the same cell always gets the same value."""
-    h = np.uint64((c * 0x9E3779B1 + wx * 0x85EBCA77 + wy * 0xC2B2AE3D + wz * 0x27D4EB2F) & 0xFFFFFFFFFFFF)
-    h ^= h >> np.uint64(30)
-    h *= np.uint64(0xBF58476D1CE4E5B9)
-    h ^= h >> np.uint64(27)
-    h *= np.uint64(0x94D049BB133111EB)
-    h ^= h >> np.uint64(31)
-    return float(h >> np.uint64(40)) * (1.0 / 16777216.0)
-
-
-@jit
 def store_albedo_kernel(albedo, coverage, lo, c, albedo_out, res):
-    """Write a voxelized slab's albedo (sx, sy, sz, 3) into cascade c's RGB565 storage (0 where no coverage),
-    world cell lo + (i, j, k) at storage (lo + (i, j, k)) mod res (config.bounce_at_hit). Rounded with a fixed
+    """Write a voxelized slab's albedo (sx, sy, sz, 3) into cascade c's 16-bit albedo storage (0 where no
+    coverage; plain voxels: the lighting marks the sheets, clipgi.voxels.lighting), world cell lo + (i, j, k) at storage (lo + (i, j, k)) mod res (config.bounce_at_hit). Rounded with a fixed
     dither per cell (cell_dither): a wall of one albedo then stores it unbiased on average over its voxels.
     Rounded to nearest, the Cornell box's white 0.735 stored 0.759 in red and blue everywhere (+3 %), which
     its many bounces multiply (mean irradiance ratio to Mitsuba 1.04)."""
@@ -84,8 +71,8 @@ def store_albedo_kernel(albedo, coverage, lo, c, albedo_out, res):
                 qz = wrap(lo[2] + k, res[2])
                 if coverage[i, j, k] > 0.0:
                     u = cell_dither(c, lo[0] + i, lo[1] + j, lo[2] + k)
-                    albedo_out[c, qx, qy, qz] = encode_albedo565_dither(albedo[i, j, k, 0], albedo[i, j, k, 1],
-                                                                        albedo[i, j, k, 2], u)
+                    albedo_out[c, qx, qy, qz] = encode_albedo_dither(albedo[i, j, k, 0], albedo[i, j, k, 1],
+                                                                     albedo[i, j, k, 2], ALBEDO_NO_FACE, u)
                 else:
                     albedo_out[c, qx, qy, qz] = 0
 

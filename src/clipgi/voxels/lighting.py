@@ -48,7 +48,7 @@ import numpy as np
 
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
-from ..packing import decode_rgb9e5, encode_rgb9e5
+from ..packing import ALBEDO_NO_FACE, cell_dither, decode_rgb9e5, encode_albedo_dither, encode_rgb9e5, sheet_face
 from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import VIS_VOXELS, sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
@@ -301,20 +301,26 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                      light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff):
-    """Irradiance for a voxel by normal kind: one-sided, sheet (darker of +-n), two-sided (mean of +-n) or isotropic (6 axes)."""
+                       area_backoff, brighter):
+    """Irradiance for a voxel by normal kind: one-sided, sheet (the darker of +-n, or with ``brighter`` the
+    brighter), two-sided (mean of +-n) or isotropic (6 axes). Returns (r, g, b, side): side +1 / -1 when a sheet
+    kept n / -n, else 0."""
     if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
-        return surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
+        er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                                   spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                   shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True,
                                   VIS_VOXELS)
+        return er, eg, eb, 0.0
     if kind == NORMAL_SHEET:
-        # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance: keep the
-        # darker face. Averaging would let the sunlit outside shine into a closed room (the "thin walls bleed
-        # light" problem of voxel GI); the darker choice at worst under-lights the bright side, which the
-        # g-buffer feedback repairs wherever the camera looks.
+        # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance. With
+        # ``brighter`` (the voxels keep albedo and the face: config.bounce_at_hit) it keeps the brighter face and
+        # returns which (+1: n, -1: -n); rays from the other side then see none of it and get the bounce at their
+        # hit, so the sunlit outside does not shine into a closed room, nor is a lamp-lit inside dark to its
+        # probes. Without the face it keeps the darker: averaging would let the sunlit outside shine in (the
+        # "thin walls bleed light" problem of voxel GI); the darker choice under-lights the bright side, which
+        # the g-buffer feedback repairs only where the camera looks.
         r1, g1, b1 = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                                         spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
@@ -327,9 +333,12 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                                   area_backoff, True, VIS_VOXELS)
-        if 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2:
-            return r1, g1, b1
-        return r2, g2, b2
+        first = 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2
+        if brighter:
+            first = not first
+        if first:
+            return r1, g1, b1, 1.0
+        return r2, g2, b2, -1.0
     er = eg = eb = 0.0
     n_dirs = 2 if kind == NORMAL_TWO_SIDED else 6
     for q in range(n_dirs):
@@ -349,7 +358,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
         er += r
         eg += g
         eb += b
-    return er / n_dirs, eg / n_dirs, eb / n_dirs
+    return er / n_dirs, eg / n_dirs, eb / n_dirs, 0.0
 
 
 @pjit
@@ -357,9 +366,11 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff):
+                       area_backoff, vox_albedo, with_albedo):
     """Light every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``, reads
-    alpha; each iteration owns its voxels: no races). albedo: (sx,sy,sz,3) per voxel of the box; normals:
+    alpha; each iteration owns its voxels: no races). ``with_albedo``: the volume keeps albedo (vox_albedo,
+    config.bounce_at_hit); a sheet then keeps its brighter face, whose index goes into its albedo word
+    (clipgi.packing.encode_albedo). albedo: (sx,sy,sz,3) per voxel of the box; normals:
     (sx,sy,sz,3) given normals when use_normals (zero rows fall back to the alpha estimate)."""
     h = cell_sizes[c]
     for i in prange(box_shape[0]):
@@ -388,13 +399,17 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                 if kind == NORMAL_UNKNOWN:  # no triangle normal: estimate from the neighbours
                     nx, ny, nz, kind = alpha_normal(c, wx, wy, wz, alpha, origins, res)
                 px, py, pz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
-                er, eg, eb = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res,
-                                              sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
-                                              spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
-                                              probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
-                                              normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff)
+                er, eg, eb, side = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes,
+                                                    res, sun_dir, sun_e, light_pos, light_intensity, light_range,
+                                                    light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx,
+                                                    faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
+                                                    sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
+                                                    shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
+                                                    area_backoff, with_albedo)
                 ar, ag, ab = albedo[i, j, k, 0], albedo[i, j, k, 1], albedo[i, j, k, 2]
+                if with_albedo:  # the face a sheet kept (else a plain voxel), in the same dither as the fill's
+                    face = ALBEDO_NO_FACE if side == 0.0 else sheet_face(side * nx, side * ny, side * nz)
+                    vox_albedo[c, qx, qy, qz] = encode_albedo_dither(ar, ag, ab, face, cell_dither(c, wx, wy, wz))
                 s = a8 * (1.0 / 255.0) * INV_PI
                 radiance[c, qx, qy, qz] = encode_rgb9e5(s * ar * er, s * ag * eg, s * ab * eb)
 
@@ -447,7 +462,7 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
                      a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, idx, a.faces, a.weight, a.nudge, a.probe_origins,
                      a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias, a.fade_xz, a.fade_y,
                      a.transmittance_cutoff, a.shadow_bias, a.nudge_min, a.area_v, a.area_n, a.area_l, a.area_rays,
-                     a.area_backoff)
+                     a.area_backoff, volume.albedo, volume.has_albedo)
     add_emission(volume, cascade, clo, chi)
 
 
