@@ -17,6 +17,7 @@ AREA_LIGHT_SHADOWS = ("triangles", "voxels")
 FEEDBACK_VISIBILITY = ("voxels", "plane")  # clipgi.probes.sampling.VISIBILITY_MODES
 FRAME_PIPELINES = ("numpy", "gpu")  # GIConfig.frame_pipeline
 TRACE_MODES = ("voxels", "triangles")  # what probe rays hit (GIConfig.trace)
+RENDER_BACKENDS = ("auto", "gl", "embree")  # GIConfig.render_backend (clipgi.render.context.RENDER_BACKENDS)
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,13 @@ class GIConfig:
     teleport_distance: float | None = None
     # --- g-buffer the GI renders for itself when none is handed in
     gbuffer_size: tuple[int, int] = (320, 180)
+    # --- the renderer the GI makes for itself (its g-buffers, GI.render) when none is handed in: "auto" -- OpenGL
+    # (moderngl, EGL headless) where a context can be made, else -- said once, with the packages to install -- the
+    # CPU renderer, which ray-casts the g-buffer with Embree and shadows the sun with shadow rays
+    # (clipgi.render.embree_renderer); CLIPGI_NO_GL=1 in the environment makes "auto" choose the CPU without
+    # trying OpenGL. "gl": OpenGL or an error; "embree": always the CPU renderer. Measured against the GL
+    # g-buffer in tests/test_no_gl.py (README "No OpenGL")
+    render_backend: str = "auto"
     # --- how GI.render composes the displayed frame: "numpy" reads the float g-buffers back and samples the
     # irradiance with numba (clipgi.render.shading); "gpu" samples it in the fragment shader from 3-D textures
     # updated in place (clipgi.render.irradiance_textures, clipgi.render.compose) and reads back the image only
@@ -182,6 +190,8 @@ class GIConfig:
                              f"got {self.feedback_visibility!r}")
         if self.frame_pipeline not in FRAME_PIPELINES:
             raise ValueError(f"frame_pipeline must be one of {FRAME_PIPELINES}, got {self.frame_pipeline!r}")
+        if self.render_backend not in RENDER_BACKENDS:
+            raise ValueError(f"render_backend must be one of {RENDER_BACKENDS}, got {self.render_backend!r}")
         if self.trace not in TRACE_MODES:
             raise ValueError(f"trace must be one of {TRACE_MODES}, got {self.trace!r}")
         if self.trace == "triangles" and not self.bounce_at_hit:

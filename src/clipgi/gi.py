@@ -79,7 +79,8 @@ class GI:
 
     quality: "low", "medium" or "high" (clipgi.config presets); overrides: any GIConfig field, e.g.
     ``GI(scene, "medium", voxel_cell_size=0.01, probe_cell_size=0.02, feedback=False)``.
-    renderer: a clipgi.Renderer to share (one is created on first need otherwise).
+    renderer: a clipgi.Renderer to share (one is created on first need otherwise, as config.render_backend says:
+    OpenGL, or the CPU ray-cast g-buffer where there is none).
     async_update: run the GI update in a worker thread at its own rate (clipgi.async_update); ``update``
     then only hands over the frame and installs the newest finished state. ``close()`` or ``with`` ends it.
     """
@@ -125,7 +126,7 @@ class GI:
         if self._renderer is None:
             from .render import Renderer
 
-            self._renderer = Renderer()
+            self._renderer = Renderer(backend=self.config.render_backend)
         return self._renderer
 
     @property
@@ -549,6 +550,8 @@ class GI:
         pipeline = self.config.frame_pipeline if pipeline is None else pipeline
         if pipeline not in ("numpy", "gpu"):
             raise ValueError(f"pipeline must be 'numpy' or 'gpu', got {pipeline!r}")
+        if pipeline == "gpu" and self.renderer.backend != "gl":
+            pipeline = "numpy"  # no OpenGL (clipgi.render.embree_renderer): no irradiance textures to sample
         t = time.perf_counter()
         if pipeline == "gpu":
             extra = None
@@ -569,6 +572,9 @@ class GI:
         (clipgi.render.irradiance_textures), synced with the current GI state (in place: what changed)."""
         from .render.irradiance_textures import IrradianceTextures
 
+        if self.renderer.backend != "gl":
+            raise RuntimeError("gpu_textures needs the OpenGL renderer; this GI renders on the CPU "
+                               "(config.render_backend, CLIPGI_NO_GL or no OpenGL context)")
         tex = self._gpu_tex
         if tex is None or tex.ctx is not self.renderer.ctx:
             tex = self._gpu_tex = IrradianceTextures(self.renderer.ctx, self.config)

@@ -1,24 +1,67 @@
-"""The OpenGL context the renderer draws with (moderngl, GL 3.3 core or newer)."""
+"""The OpenGL context the renderer draws with (moderngl, GL 3.3 core or newer), and the decision to do without.
+
+Where no context can be made (no GPU driver, no Mesa EGL) -- or ``CLIPGI_NO_GL=1`` says not to try -- the
+renderer falls back to the CPU (clipgi.render.embree_renderer: the g-buffer ray-cast with Embree). That is said
+once per process, as a warning on the ``clipgi`` logger (stderr unless logging is configured), with the
+packages that would give OpenGL back. :func:`gl_context_or_none` makes the decision; a failure is remembered,
+so later renderers do not try again.
+"""
 
 from __future__ import annotations
 
+import logging
 import os
 
 import moderngl
 
+from ..config import RENDER_BACKENDS  # noqa: F401 -- Renderer(backend=...), GIConfig.render_backend
+
 MIN_GL_VERSION = 330  # GLSL 330: MRT with explicit locations, integer targets, instancing
+NO_GL_ENV = "CLIPGI_NO_GL"  # "1" (any value but "" / "0"): never try OpenGL, render on the CPU with Embree
+GL_FIX = ("for the GPU rasterizer install OpenGL: Mesa's EGL and drivers (Debian / Ubuntu: apt-get install libegl1 "
+          "libegl-mesa0 libgl1-mesa-dri; Fedora: dnf install mesa-libEGL mesa-dri-drivers) or your GPU's driver")
+
+log = logging.getLogger("clipgi")
+_gl_failure: str | None = None  # why the last context creation failed (then not tried again)
+_said: set = set()  # the one-time messages already given
+
+
+def gl_disabled() -> bool:
+    """True when the environment says not to use OpenGL (``CLIPGI_NO_GL`` set to anything but "" or "0")."""
+    return os.environ.get(NO_GL_ENV, "").strip() not in ("", "0")
+
+
+def _say_once(key: str, message: str) -> None:
+    if key not in _said:
+        _said.add(key)
+        log.warning(message)
+
+
+def gl_context_or_none() -> moderngl.Context | None:
+    """A context as :func:`create_context` makes it, or None -- said once per process -- when ``CLIPGI_NO_GL`` is set
+    or no context can be created (the failure is remembered: later calls return None at once)."""
+    global _gl_failure
+    if gl_disabled():
+        _say_once("disabled", f"clipgi: OpenGL off ({NO_GL_ENV}={os.environ.get(NO_GL_ENV)}): g-buffers are "
+                              "ray-cast on the CPU with Embree (sun shadows by shadow rays)")
+        return None
+    if _gl_failure is None:
+        ctx, errors = _try_contexts()
+        if ctx is not None:
+            return ctx
+        _gl_failure = "; ".join(errors)
+    _say_once("failed", f"clipgi: no OpenGL 3.3 context ({_gl_failure}) -- falling back to the CPU: g-buffers ray-cast with "
+                        f"Embree, sun shadows by shadow rays (slower). To fix: {GL_FIX}. {NO_GL_ENV}=1 chooses "
+                        "the CPU path without trying OpenGL.")
+    return None
 
 
 def _headless() -> bool:
     return os.environ.get("CLIPGI_HEADLESS", "") == "1" or not os.environ.get("DISPLAY")
 
 
-def create_context() -> moderngl.Context:
-    """A standalone moderngl context.
-
-    Headless (no ``DISPLAY`` or ``CLIPGI_HEADLESS=1``): EGL. Otherwise the platform's ordinary standalone
-    context, falling back to EGL. Raises RuntimeError naming both failures when neither works.
-    """
+def _try_contexts() -> tuple[moderngl.Context | None, list[str]]:
+    """(a context, []) or (None, why each attempt failed)."""
     os.environ.setdefault("MESA_SHADER_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "clipgi-mesa"))
     attempts = [{"backend": "egl"}] if _headless() else [{}, {"backend": "egl"}]
     errors = []
@@ -28,9 +71,21 @@ def create_context() -> moderngl.Context:
         except Exception as e:  # noqa: BLE001 -- moderngl raises plain Exception per backend
             errors.append(f"{kwargs.get('backend', 'default')}: {e}")
             continue
-        return ctx
-    raise RuntimeError("clipgi could not create an OpenGL >= 3.3 context (" + "; ".join(errors) + "). "
-                       "Headless machines need EGL (Mesa's libEGL, e.g. apt-get install libegl1 libgl1-mesa-dri).")
+        return ctx, []
+    return None, errors
+
+
+def create_context() -> moderngl.Context:
+    """A standalone moderngl context.
+
+    Headless (no ``DISPLAY`` or ``CLIPGI_HEADLESS=1``): EGL. Otherwise the platform's ordinary standalone
+    context, falling back to EGL. Raises RuntimeError naming both failures, and the fix, when neither works.
+    """
+    ctx, errors = _try_contexts()
+    if ctx is None:
+        raise RuntimeError("clipgi could not create an OpenGL >= 3.3 context (" + "; ".join(errors) + "); "
+                           + GL_FIX + f" -- or use the CPU renderer (Renderer(backend='embree') or {NO_GL_ENV}=1)")
+    return ctx
 
 
 def ensure_color_target(owner, size, dtype: str) -> None:

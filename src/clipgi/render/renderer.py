@@ -16,7 +16,7 @@ from ..gbuffer import GBuffer
 from ..scene.camera import Camera
 from ..scene.scene import Scene
 from .compose import ComposePass
-from .context import create_context
+from .context import RENDER_BACKENDS, create_context, gl_context_or_none
 from .gpu_scene import GpuScene
 from .lighting import LightingPass
 from .rasterizer import GBufferPass
@@ -29,20 +29,48 @@ NEAR_FAR_MARGIN = 1.01  # the depth range ends just beyond the scene box (tight 
 
 class Renderer:
     """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3, shadow_cache=False, cull=True,
-    terrain_lod=True).
+    terrain_lod=True, backend="auto").
 
     context: a moderngl context (None = :func:`create_context`). The renderer releases only contexts
-    it created itself (``release()`` or use it as a context manager). shadow_cache: keep each shadow cascade
+    it created itself (``release()`` or use it as a context manager). backend (with no context): "auto" -- OpenGL
+    where a context can be made, else (said once, with the packages to install; or ``CLIPGI_NO_GL=1``) the CPU
+    renderer, which ray-casts the g-buffer with Embree: ``Renderer()`` is then a
+    clipgi.render.embree_renderer.EmbreeRenderer (``backend`` attribute "embree", ``ctx`` None); "gl" -- OpenGL
+    or RuntimeError; "embree" -- always the CPU renderer. shadow_cache: keep each shadow cascade
     while sun, scene and the camera's slice allow, re-rendering only the cascades it outgrew (shadows.py;
     texels 1.4x larger). cull: draw only the instances and terrain chunks in each pass's frustum (the view, each
     shadow cascade); terrain_lod: heightmap chunks at distance LODs (clipgi.render.culling). Both False: every
     batch whole, the full terrain grid. ``last_drawset`` counts the triangles and draws of the last frame.
     """
 
+    backend = "gl"
+
+    def __new__(cls, context=None, *args, backend: str = "auto", **kwargs):
+        """With no context, pick the backend (see the class docstring): an EmbreeRenderer instead of a GL one
+        when OpenGL is off or cannot be had. A context made here to find out is kept for __init__."""
+        if cls is not Renderer or context is not None:
+            return super().__new__(cls)
+        if backend not in RENDER_BACKENDS:
+            raise ValueError(f"backend must be one of {RENDER_BACKENDS}, got {backend!r}")
+        ctx = None
+        if backend == "auto":
+            ctx = gl_context_or_none()
+            if ctx is None:
+                backend = "embree"
+        if backend == "embree":
+            from .embree_renderer import EmbreeRenderer
+
+            return super().__new__(EmbreeRenderer)
+        obj = super().__new__(cls)
+        obj._made_context = ctx
+        return obj
+
     def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3,
-                 shadow_cache: bool = False, cull: bool = True, terrain_lod: bool = True):
+                 shadow_cache: bool = False, cull: bool = True, terrain_lod: bool = True, backend: str = "auto"):
         self._own_context = context is None
-        self.ctx = create_context() if context is None else context
+        if context is None:
+            context = self.__dict__.pop("_made_context", None) or create_context()
+        self.ctx = context
         try:
             size, count = int(shadow_map_size), int(shadow_cascades)
         except (TypeError, ValueError):
