@@ -60,18 +60,23 @@ DIRECT_TOL = 0.02  # of the sun's irradiance: PCF shadow edges (GL) against one 
 EDGE_DEPTH_JUMP = 0.02  # a pixel whose 3x3 neighbourhood spans more than this relative depth is a depth edge
 
 
-def _python(tmp_path: Path, code: str, *, disable_env: bool, args=()) -> subprocess.CompletedProcess:
+def _python(tmp_path: Path, code: str, *, disable_env: bool, args=(), env_extra=None,
+            patch_moderngl: bool = True) -> subprocess.CompletedProcess:
     """Run ``code`` (or, with args, ``python -m clipgi.cli args``) in a fresh Python where moderngl cannot create a
-    context, with this checkout's clipgi; ``disable_env``: with CLIPGI_NO_GL=1 too."""
-    site = tmp_path / "no_gl_site"
-    site.mkdir(exist_ok=True)
-    (site / "sitecustomize.py").write_text(NO_GL_SITE)
+    context (``patch_moderngl``), with this checkout's clipgi; ``disable_env``: with CLIPGI_NO_GL=1 too."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(site), str(SRC), env.get("PYTHONPATH", "")])
+    path = [str(SRC), env.get("PYTHONPATH", "")]
+    if patch_moderngl:
+        site = tmp_path / "no_gl_site"
+        site.mkdir(exist_ok=True)
+        (site / "sitecustomize.py").write_text(NO_GL_SITE)
+        path.insert(0, str(site))
+    env["PYTHONPATH"] = os.pathsep.join(path)
     env["CLIPGI_QUIET"] = "1"
     env.pop("CLIPGI_NO_GL", None)
     if disable_env:
         env["CLIPGI_NO_GL"] = "1"
+    env.update(env_extra or {})
     cmd = [sys.executable, "-m", "clipgi.cli", *args] if args else [sys.executable, "-c", textwrap.dedent(code)]
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path, check=False)
 
@@ -132,6 +137,29 @@ def test_clipgi_no_gl_env_chooses_the_cpu_without_trying_opengl(tmp_path):
     assert r.stderr.count(DISABLED_SAID) == 1
     assert FALLBACK_SAID not in r.stderr
     assert ATTEMPT_SAID not in r.stderr
+
+
+def test_an_egl_without_any_driver_falls_back(tmp_path):
+    """The real failure, moderngl untouched: libglvnd's EGL pointed at no vendor library (what a machine without
+    Mesa or a GPU driver has) raises in moderngl, and clipgi falls back with its one message."""
+    code = """
+        import numpy as np
+        import clipgi
+        from clipgi.scenes.shapes import box
+        s = clipgi.Scene("one box")
+        b = box((-1, -1, -1), (1, 1, 1)); s.add_mesh(b.vertices, b.faces)
+        r = clipgi.Renderer()
+        gb = r.render_gbuffer(s, clipgi.Camera((0, 0, 4), (0, 0, 0), width=32, height=32))
+        print(type(r).__name__, int(gb.mask.sum()), float(np.nanmax(gb.depth[gb.mask])))
+    """
+    r = _python(tmp_path, code, disable_env=False, patch_moderngl=False,
+                env_extra={"__EGL_VENDOR_LIBRARY_FILENAMES": str(tmp_path / "no-such-vendor.json"),
+                           "CLIPGI_HEADLESS": "1"})
+    print(r.stdout, r.stderr[-2000:])
+    assert r.returncode == 0, r.stderr[-3000:]
+    kind, hits, far = r.stdout.split()
+    assert kind == "EmbreeRenderer" and int(hits) > 100 and 2.9 < float(far) < 4.0
+    assert r.stderr.count(FALLBACK_SAID) == 1 and FIX_NAMED in r.stderr
 
 
 def _write_obj(path: Path) -> Path:

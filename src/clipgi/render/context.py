@@ -18,8 +18,8 @@ from ..config import RENDER_BACKENDS  # noqa: F401 -- Renderer(backend=...), GIC
 
 MIN_GL_VERSION = 330  # GLSL 330: MRT with explicit locations, integer targets, instancing
 NO_GL_ENV = "CLIPGI_NO_GL"  # "1" (any value but "" / "0"): never try OpenGL, render on the CPU with Embree
-GL_FIX = ("for the GPU rasterizer install OpenGL: Mesa's EGL and drivers (Debian / Ubuntu: apt-get install libegl1 "
-          "libegl-mesa0 libgl1-mesa-dri; Fedora: dnf install mesa-libEGL mesa-dri-drivers) or your GPU's driver")
+GL_FIX = ("install Mesa's EGL and drivers (Debian / Ubuntu: apt-get install libegl1 libegl-mesa0 libgl1-mesa-dri; "
+          "Fedora: dnf install mesa-libEGL mesa-dri-drivers) or your GPU's driver")
 
 log = logging.getLogger("clipgi")
 _gl_failure: str | None = None  # why the last context creation failed (then not tried again)
@@ -50,9 +50,9 @@ def gl_context_or_none() -> moderngl.Context | None:
         if ctx is not None:
             return ctx
         _gl_failure = "; ".join(errors)
-    _say_once("failed", f"clipgi: no OpenGL 3.3 context ({_gl_failure}) -- falling back to the CPU: g-buffers ray-cast with "
-                        f"Embree, sun shadows by shadow rays (slower). To fix: {GL_FIX}. {NO_GL_ENV}=1 chooses "
-                        "the CPU path without trying OpenGL.")
+    _say_once("failed", f"clipgi: no OpenGL 3.3 context ({_gl_failure}) -- rendering on the CPU instead: g-buffers "
+                        "ray-cast with Embree, sun shadows by shadow rays (slower). For the GPU rasterizer "
+                        f"{GL_FIX}; {NO_GL_ENV}=1 chooses the CPU without trying OpenGL.")
     return None
 
 
@@ -83,8 +83,8 @@ def create_context() -> moderngl.Context:
     """
     ctx, errors = _try_contexts()
     if ctx is None:
-        raise RuntimeError("clipgi could not create an OpenGL >= 3.3 context (" + "; ".join(errors) + "); "
-                           + GL_FIX + f" -- or use the CPU renderer (Renderer(backend='embree') or {NO_GL_ENV}=1)")
+        raise RuntimeError("clipgi could not create an OpenGL >= 3.3 context (" + "; ".join(errors) + "): "
+                           + GL_FIX + f"; or use the CPU renderer (Renderer(backend='embree') or {NO_GL_ENV}=1)")
     return ctx
 
 
