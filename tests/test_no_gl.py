@@ -31,7 +31,7 @@ import pytest
 import clipgi
 from clipgi.render import Renderer
 from clipgi.render.embree_renderer import EmbreeRenderer
-from clipgi.scenes.shapes import box, rotate_y, scale, translate
+from clipgi.scenes.shapes import box, cylinder, rotate_y, scale, translate
 
 SRC = Path(clipgi.__file__).resolve().parents[1]
 # the message of clipgi.render.context.gl_context_or_none, and what it must name
@@ -321,6 +321,9 @@ def comparison_scene():
     s.add_mesh(floor, [[0, 1, 2], [0, 2, 3]], albedo=1.0, uvs=uv, texture=tex, name="textured floor")
     wall = np.array([[-5, 0, -4], [-5, 1.5, -4], [-5, 1.5, -1], [-5, 0, -1]], np.float32)
     s.add_mesh(wall, [[0, 1, 2], [0, 2, 3]], albedo=0.7, double_sided=False, name="single-sided")
+    c = cylinder(0.3, 1.5, 12)
+    s.add_mesh(c.vertices, c.faces, albedo=0.6, normals=c.normals, emission=(0.5, 0.4, 0.1),
+               transform=translate((-1.5, 0, 3.5)), name="emitter")
     hz, hx = np.meshgrid(np.linspace(0, 1, 17), np.linspace(0, 1, 17), indexing="ij")
     s.add_heightmap(0.3 * np.sin(3 * hx) * np.cos(2 * hz) + 0.05, cell_size=0.25, origin=(-5.5, 2.0),
                     albedo=(0.6, 0.8, 0.5), color_map=_smooth_texture(16))
