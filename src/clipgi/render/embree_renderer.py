@@ -39,6 +39,7 @@ from ..scene.camera import Camera
 from ..scene.scene import Scene
 from .lighting import MIN_DISTANCE
 from .renderer import NEAR_FAR_MARGIN, Renderer
+from .scene_cache import synced_resources
 
 MAX_LAYERS = 8  # surfaces a primary or shadow ray may pass (cut-out texels, culled back faces) before it stops
 # the mip level's footprint: max(major / MAX_ANISOTROPY, minor) texels (EXT_texture_filter_anisotropic). The GL
@@ -49,7 +50,6 @@ SHADOW_OFFSET_M = 1e-4  # shadow rays start this far off the surface (plus SHADO
 SHADOW_OFFSET_ULPS = 8.0
 SKIP_ULPS = 16.0  # a ray passing a surface starts again this many float32 ulps of its coordinates beyond it
 DEGENERATE_NORMAL2 = 1e-20  # |interpolated normal|^2 below this: the face normal (the rasterizer's threshold)
-MAX_CACHED_SCENES = 4
 _F32_EPS = float(np.finfo(np.float32).eps)
 
 
@@ -249,17 +249,7 @@ class EmbreeRenderer(Renderer):
     # -- scene ----------------------------------------------------------------------------------------
     def cpu_scene(self, scene: Scene) -> _CpuScene:
         """The synced ray-casting copy of ``scene`` (for tests and tools)."""
-        for key in [k for k, g in self._scenes.items() if g.scene_ref() is None]:
-            self._scenes.pop(key).release()
-        g = self._scenes.get(id(scene))
-        if g is None or g.scene_ref() is not scene:
-            if g is not None:
-                g.release()
-            while len(self._scenes) >= MAX_CACHED_SCENES:
-                self._scenes.pop(next(iter(self._scenes))).release()
-            g = self._scenes[id(scene)] = _CpuScene(scene)
-        g.sync(scene)
-        return g
+        return synced_resources(self._scenes, scene, _CpuScene)
 
     def gpu_scene(self, scene: Scene):
         raise RuntimeError("EmbreeRenderer has no GPU scene (no OpenGL): use cpu_scene")

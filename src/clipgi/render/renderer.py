@@ -20,10 +20,10 @@ from .context import RENDER_BACKENDS, create_context, gl_context_or_none
 from .gpu_scene import GpuScene
 from .lighting import LightingPass
 from .rasterizer import GBufferPass
+from .scene_cache import synced_resources
 from .shading import shade
 from .shadows import ShadowPass
 
-MAX_CACHED_SCENES = 4
 NEAR_FAR_MARGIN = 1.01  # the depth range ends just beyond the scene box (tight far plane = depth precision)
 
 
@@ -90,16 +90,7 @@ class Renderer:
 
     # -- scene resources ------------------------------------------------------------------------------
     def _gpu_scene(self, scene: Scene) -> GpuScene:
-        for key in [k for k, g in self._scenes.items() if g.scene_ref() is None]:
-            self._scenes.pop(key).release()
-        g = self._scenes.get(id(scene))
-        if g is None or g.scene_ref() is not scene:
-            if g is not None:
-                g.release()
-            while len(self._scenes) >= MAX_CACHED_SCENES:
-                self._scenes.pop(next(iter(self._scenes))).release()
-            g = self._scenes[id(scene)] = GpuScene(self.ctx, scene)
-        g.sync(scene)
+        g = synced_resources(self._scenes, scene, lambda sc: GpuScene(self.ctx, sc))
         g.refresh_materials()
         return g
 

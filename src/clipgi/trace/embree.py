@@ -88,59 +88,46 @@ class TriangleOccluder:
         """Closest hits along o + t d, 0 < t < t_max (unit directions; t_max a scalar or (N,)): (t (N,) float32,
         inf where nothing is hit; Ng (N, 3) float32 the hit triangle's geometric normal, not normalised, either
         side; zeros where nothing is hit). Probe rays of the exact-hit mode (config.trace "triangles")."""
+        n = len(origins)
+        t_out = np.full(n, np.inf, np.float32)
+        ng = np.zeros((n, 3), np.float32)
+        for idx, r in self._closest(origins, directions, t_max):
+            hit = r["primID"] >= 0
+            t_out[idx] = np.where(hit, r["tfar"], np.inf)
+            ng[idx] = np.where(hit[:, None], r["Ng"], 0.0)
+        return t_out, ng
+
+    def _closest(self, origins, directions, t_max) -> list:
+        """Embree's closest-hit query over the rays, in chunks on the thread pool: [(slice, result dict)]
+        (empty when there is no geometry or no ray)."""
         o = np.ascontiguousarray(origins, np.float32)
         d = np.ascontiguousarray(directions, np.float32)
         n = len(o)
         t = np.array(np.broadcast_to(np.asarray(t_max, np.float32), (n,)))  # a writable copy (embreex)
         if o.shape != (n, 3) or d.shape != (n, 3):
             raise ValueError(f"origins, directions must be (N, 3), got {o.shape}, {d.shape}")
-        t_out = np.full(n, np.inf, np.float32)
-        ng = np.zeros((n, 3), np.float32)
         if self._scene is None or n == 0:
-            return t_out, ng
+            return []
 
         def run(idx):
-            r = self._scene.run(o[idx], d[idx], dists=t[idx], output=1)
-            return idx, r["primID"], r["tfar"], r["Ng"]
+            return idx, self._scene.run(o[idx], d[idx], dists=t[idx], output=1)
 
         if self._pool is None or n < 2 * MIN_CHUNK:
-            parts = [run(slice(None))]
-        else:
-            cuts = np.linspace(0, n, min(self.threads * CHUNKS_PER_THREAD, n // MIN_CHUNK) + 1).astype(int)
-            parts = list(self._pool.map(run, [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:])]))
-        for idx, prim, tfar, g in parts:
-            hit = prim >= 0
-            t_out[idx] = np.where(hit, tfar, np.inf)
-            ng[idx] = np.where(hit[:, None], g, 0.0)
-        return t_out, ng
+            return [run(slice(None))]
+        cuts = np.linspace(0, n, min(self.threads * CHUNKS_PER_THREAD, n // MIN_CHUNK) + 1).astype(int)
+        return list(self._pool.map(run, [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:])]))
 
     def closest_hits(self, origins, directions, t_max) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Closest hits along o + t d, 0 < t < t_max (t_max a scalar or (N,)): (t (N,) float32, inf where nothing
         is hit; prim (N,) int32 the hit triangle's index in the ``triangles`` given, -1 where nothing is hit;
         u, v (N,) float32 its barycentrics: the hit is (1 - u - v) v0 + u v1 + v v2). Primary rays of the CPU
         g-buffer (clipgi.render.embree_renderer)."""
-        o = np.ascontiguousarray(origins, np.float32)
-        d = np.ascontiguousarray(directions, np.float32)
-        n = len(o)
-        t = np.array(np.broadcast_to(np.asarray(t_max, np.float32), (n,)))  # a writable copy (embreex)
-        if o.shape != (n, 3) or d.shape != (n, 3):
-            raise ValueError(f"origins, directions must be (N, 3), got {o.shape}, {d.shape}")
+        n = len(origins)
         t_out = np.full(n, np.inf, np.float32)
         prim = np.full(n, -1, np.int32)
         u = np.zeros(n, np.float32)
         v = np.zeros(n, np.float32)
-        if self._scene is None or n == 0:
-            return t_out, prim, u, v
-
-        def run(idx):
-            return idx, self._scene.run(o[idx], d[idx], dists=t[idx], output=1)
-
-        if self._pool is None or n < 2 * MIN_CHUNK:
-            parts = [run(slice(None))]
-        else:
-            cuts = np.linspace(0, n, min(self.threads * CHUNKS_PER_THREAD, n // MIN_CHUNK) + 1).astype(int)
-            parts = list(self._pool.map(run, [slice(a, b) for a, b in zip(cuts[:-1], cuts[1:])]))
-        for idx, r in parts:
+        for idx, r in self._closest(origins, directions, t_max):
             hit = r["primID"] >= 0
             prim[idx] = r["primID"]
             t_out[idx] = np.where(hit, r["tfar"], np.inf)
