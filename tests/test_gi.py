@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import clipgi
+from clipgi.fidelity.scenes import COMPACT_CLIPMAPS
 from clipgi.scenes.shapes import box
 
 pytestmark = pytest.mark.gl  # GI.update renders its own g-buffer
@@ -127,6 +128,25 @@ def test_feedback_brings_multiple_bounces():
         results[fb] = gi.irradiance(pts, nrm).mean()
     print("mean interior irradiance: feedback off", results[False], "on", results[True])
     assert results[True] > 1.15 * results[False]
+
+
+def test_a_lamp_lit_closed_room_is_lit_for_its_own_probes():
+    """A closed room of 10 cm walls (thinner than medium's 25 cm voxels) lit only by a lamp under its ceiling,
+    the camera in a corner: after the teleport alone every interior point reads light on all six faces, and the
+    ceiling (up, lit straight from below) reads more than the floor's down side. The walls' sheet voxels keep
+    their lit inner face (clipgi.packing.encode_albedo); with the darker face kept, 75 % of the room's probes
+    read exactly 0 here and the room stood at 50 % of the path tracer's irradiance after 60 frames."""
+    s = clipgi.scenes.thin_wall_room(wall_thickness=0.10, size=(5.0, 2.7, 4.0), sun_irradiance=(0.0, 0.0, 0.0),
+                                     sky_radiance=(0.0, 0.0, 0.0), resolution=(160, 90))
+    m = s.metadata
+    c = 0.5 * (m["interior_lo"] + m["interior_hi"])
+    s.add_point_light((c[0], m["interior_hi"][1] - 0.3, c[2]), intensity=(40.0, 38.0, 34.0))
+    gi = converge(clipgi.GI(s, "medium", seed=0, **COMPACT_CLIPMAPS), s.camera, 1)
+    pts = m["interior_points"]
+    e = np.stack([gi.irradiance(pts, np.tile(n, (len(pts), 1))).mean(axis=1) for n in AXES])  # (6, points)
+    print("interior irradiance per face (rows +y -y +x -x +z -z):\n", np.round(e, 3))
+    assert np.all(e > 0.02 * e.mean())
+    assert e[0].mean() > e[1].mean()  # facing up sees the lit ceiling
 
 
 def test_user_gbuffer_without_direct_light():
