@@ -31,6 +31,7 @@ from .scene import (
     SunSky,
     Texture,
     UniformSky,
+    Weather,
 )
 
 __version__ = "0.1.0"
@@ -58,6 +59,7 @@ __all__ = [
     "SunSky",
     "Texture",
     "UniformSky",
+    "Weather",
     "load",
     "preset",
     "scenes",

@@ -195,16 +195,32 @@ def scale_to_scene(scene, quality: str) -> dict:
     return cells
 
 
+def weather_from_args(args):
+    """A clipgi.Weather from --clouds (0 clear .. 1 overcast), or None; ValueError names the option."""
+    import clipgi
+
+    clouds = getattr(args, "clouds", None)
+    if clouds is None:
+        return None
+    try:
+        return clipgi.Weather(cloud_cover=clouds)
+    except ValueError as e:
+        raise ValueError(f"--clouds: {e}") from None
+
+
 def cmd_render(args) -> int:
     from clipgi.render import write_image
 
     sunsky = sunsky_from_args(args)  # bad values fail before the scene loads
+    weather = weather_from_args(args)
     scene = _load_scene(args)
     if sunsky is not None:
         scene.set_sunsky(sunsky)
         print(f"clipgi: {sunsky}", file=sys.stderr)
     _default_lights(scene, args)
     _apply_sun(scene, args)
+    if weather is not None:
+        scene.set_weather(weather)
     camera = _camera_for(scene, args)
     if args.debug is not None and not str(args.output).lower().endswith(".png"):
         raise ValueError(f"--debug {args.debug} draws over the tone-mapped image: write a .png, not {args.output}")
@@ -330,6 +346,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--when", metavar="ISO8601", help="date and time with a UTC offset, e.g. 2024-06-21T12:00-07:00")
     r.add_argument("--turbidity", type=float, default=3.0, help="with --place: haze, 1-10 (default 3)")
     r.add_argument("--ground-albedo", type=float, default=0.3, help="with --place: 0-1 (default 0.3)")
+    r.add_argument("--clouds", type=float, metavar="C", help="cloud cover 0 (clear) .. 1 (overcast): a dimmer, "
+                   "softer sun and a greyer sky (clipgi.Weather)")
     r.add_argument("--gi", action="store_true", help="add clipgi's global illumination")
     r.add_argument("--frames", type=int, default=30, help="GI frames to converge before writing (with --gi)")
     r.add_argument("--quality", default="medium", help="GI preset: low, medium, high")

@@ -9,8 +9,10 @@ from .scene import Change, DrawItem, Scene, Sky
 from .sunsky import HosekWilkieSky, SunSky
 from .texture import Texture, linear_to_srgb, srgb_to_linear
 from .volumes import ConvexVolume
+from .weather import Weather
 
 __all__ = [
+    "Weather",
            "Camera",
            "Change",
            "ConvexVolume",

@@ -20,6 +20,7 @@ from .mesh import Instance, Mesh, transform_bounds
 from .sunsky import HosekWilkieSky, SunSky
 from .texture import Texture
 from .volumes import ConvexVolume, convex_volume, volume_arrays
+from .weather import Weather
 
 Sky = UniformSky | EnvironmentSky | HosekWilkieSky
 
@@ -272,6 +273,28 @@ class Scene:
             raise TypeError(f"set_sunsky needs a clipgi.SunSky, got {type(sunsky).__name__}")
         self.sun = sunsky.light if moon else sunsky.sun
         self.sky = sunsky.sky
+        if self.weather is not None:
+            self.set_weather(self.weather)
+
+    @property
+    def weather(self) -> Weather | None:
+        """The weather set_weather applied (None: the sun and sky as given)."""
+        return getattr(self, "_weather", None)
+
+    def set_weather(self, weather: Weather | None) -> None:
+        """Weather over the scene's clear sun and sky (clipgi.scene.weather): clouds dim the sun and move its
+        light into a greyer sky. The clear pair is the one set before the first call, or set since the last
+        one (scene.sun / scene.sky / set_sunsky); ``None`` brings it back."""
+        if weather is not None and not isinstance(weather, Weather):
+            raise TypeError(f"set_weather needs a clipgi.Weather or None, got {type(weather).__name__}")
+        weathered = getattr(self, "_weathered", None)
+        if weathered is None or weathered[0] is not self._sun or weathered[1] is not self._sky:
+            self._clear_light = (self._sun, self._sky)  # the user set sun or sky since: that is the clear pair
+        sun, sky = self._clear_light
+        if weather is not None:
+            sun, sky = weather.apply(sun, sky)
+        self.sun, self.sky = sun, sky
+        self._weather, self._weathered = weather, (self._sun, self._sky)
 
     # -- queries --------------------------------------------------------------------------------
     def draw_items(self) -> Iterator[DrawItem]:
