@@ -9,10 +9,42 @@ e.g. ``GI(scene, "medium", voxel_cell_size=0.01, probe_cell_size=0.02)``.
 from __future__ import annotations
 
 import math
-
 from dataclasses import asdict, dataclass, fields, replace
 
+import numpy as np
+
+from .validation import check_int, check_number
+
 PRESETS = ("low", "medium", "high")
+MAX_RESOLUTION = 1024  # cells per axis of a clipmap cascade (1024^3 is already 1 G cells: more is a typo)
+MAX_GBUFFER_SIDE = 16384  # pixels (clipgi.scene.camera.MAX_SIDE)
+MAX_CASCADES = 8
+UNIT = (0.0, 1.0, False, False)  # [0, 1]
+POSITIVE = (0.0, None, True, False)  # > 0
+NONNEGATIVE = (0.0, None, False, False)  # >= 0
+AT_LEAST_ONE = (1, None, False, False)
+# The valid range of each numeric field, (lo, hi, lo_open, may_be_inf); GIConfig checks every field's type
+# (int / float / bool) and, for the fields named here, its range.
+FIELD_RANGES = {
+    **{n: (1, MAX_CASCADES, False, False) for n in ("voxel_cascades", "probe_cascades")},
+    **{n: AT_LEAST_ONE for n in ("voxel_ratio", "probe_ratio", "ray_group_size", "bounce_ray_stride", "rays_initial",
+                                 "rays_intersecting", "rays_free", "rays_new_probe", "rays_teleport_first",
+                                 "refill_chunks_per_cascade", "voxel_texture_max_size")},
+    **{n: NONNEGATIVE for n in ("voxel_scroll_cells", "probe_scroll_cells", "queue_initial", "queue_intersecting",
+                                "queue_free", "teleport_bounce_passes", "ray_budget", "feedback_pixels",
+                                "fill_point_lights", "area_light_max_triangles", "area_light_shadow_rays",
+                                "refill_chunks_per_frame", "background_probes_per_frame", "background_voxel_slabs",
+                                "voxel_geometry_cache_triangles", "area_light_backoff_cells",
+                                "area_light_shadow_offset", "border_fade_cells_xz", "border_fade_cells_y",
+                                "normal_bias_cells", "edit_reach", "probe_nudge_min_voxels", "probe_nudge_max_voxels",
+                                "probe_buried_voxels", "probe_brightness_floor", "probe_intersect_margin_cells",
+                                "probe_occlusion_cells", "voxel_shadow_bias_cells", "feedback_push_cells")},
+    **{n: POSITIVE for n in ("voxel_cell_size", "probe_cell_size", "max_distance", "teleport_distance")},
+    "probe_ray_hop_cells": (0.0, None, True, True),  # > 0, inf = never hop
+    **{n: UNIT for n in ("transmittance_cutoff", "probe_blend_min", "probe_blend_extra", "feedback_coarse_fraction",
+                         "feedback_alpha_blend", "feedback_color_blend", "feedback_color_blend_extra",
+                         "alpha_transparent_cap", "probe_nudge_alpha", "probe_buried_fraction")},
+}
 AREA_LIGHT_SHADOWS = ("triangles", "voxels")
 FEEDBACK_VISIBILITY = ("voxels", "plane")  # clipgi.probes.sampling.VISIBILITY_MODES
 FRAME_PIPELINES = ("numpy", "gpu")  # GIConfig.frame_pipeline
@@ -169,14 +201,27 @@ class GIConfig:
     feedback_push_cells: float = 0.25  # feedback: the pixel is pushed this far (voxels) inside its surface
 
     def __post_init__(self):
+        self._check_types_and_ranges()
         for name in ("voxel_resolution", "probe_resolution"):
-            r = tuple(int(x) for x in getattr(self, name))
-            if len(r) != 3 or min(r) < 4 or any(x % 2 for x in r):
-                raise ValueError(f"{name} must be 3 even integers >= 4, got {getattr(self, name)}")
+            v = getattr(self, name)
+            try:
+                r = tuple(check_int(x, name, lo=4, hi=MAX_RESOLUTION) for x in v)
+            except (TypeError, ValueError):
+                r = ()
+            if len(r) != 3 or any(x % 2 for x in r):
+                raise ValueError(f"{name} must be 3 even integers in [4, {MAX_RESOLUTION}], got {v!r}")
             object.__setattr__(self, name, r)
-        for name in ("voxel_cell_size", "probe_cell_size", "max_distance", "probe_ray_hop_cells"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        try:
+            g = tuple(check_int(x, "gbuffer_size", lo=1, hi=MAX_GBUFFER_SIDE) for x in self.gbuffer_size)
+        except (TypeError, ValueError):
+            g = ()
+        if len(g) != 2:
+            raise ValueError(f"gbuffer_size must be (width, height), 2 integers in [1, {MAX_GBUFFER_SIDE}], "
+                             f"got {self.gbuffer_size!r}")
+        object.__setattr__(self, "gbuffer_size", g)
+        if self.probe_nudge_max_voxels < self.probe_nudge_min_voxels:
+            raise ValueError(f"probe_nudge_max_voxels ({self.probe_nudge_max_voxels:g}) must be >= "
+                             f"probe_nudge_min_voxels ({self.probe_nudge_min_voxels:g})")
         if self.feedback_visibility not in FEEDBACK_VISIBILITY:
             raise ValueError(f"feedback_visibility must be one of {FEEDBACK_VISIBILITY}, "
                              f"got {self.feedback_visibility!r}")
@@ -193,6 +238,30 @@ class GIConfig:
                      "bounce_ray_stride"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+
+    def _check_types_and_ranges(self):
+        """Every field by its declared type -- int: an integer, float: a finite number (inf where FIELD_RANGES
+        allows it), bool: True / False, ``X | None``: also None -- and, where FIELD_RANGES lists it, its range.
+        Integral floats given for int fields are stored as ints."""
+        for f in fields(self):
+            v = getattr(self, f.name)
+            kind = str(f.type).replace(" ", "")
+            optional = kind.endswith("|None")
+            kind = kind.removesuffix("|None")
+            if v is None and optional:
+                continue
+            lo, hi, lo_open, may_be_inf = FIELD_RANGES.get(f.name, (None, None, False, False))
+            if kind == "int":
+                object.__setattr__(self, f.name, check_int(v, f.name, lo=lo, hi=hi))
+            elif kind == "float":
+                object.__setattr__(self, f.name, check_number(v, f.name, lo=lo, hi=hi, lo_open=lo_open,
+                                                              finite=not may_be_inf))
+            elif kind == "bool":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"{f.name} must be True or False, got {v!r}")
+                object.__setattr__(self, f.name, bool(v))
+            elif kind == "str" and not isinstance(v, str):
+                raise ValueError(f"{f.name} must be a string, got {v!r}")
 
     def with_overrides(self, **overrides) -> GIConfig:
         known = {f.name for f in fields(self)}

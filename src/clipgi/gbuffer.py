@@ -11,6 +11,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from .validation import check_type
+
 _RGB = ("position", "normal", "albedo", "emission")
 
 
@@ -29,8 +31,11 @@ class GBuffer:
     camera: object | None = None  # the clipgi.Camera it was rendered with, if known
 
     def __post_init__(self):
-        p = np.asarray(self.position)
-        if p.ndim != 3 or p.shape[2] != 3:
+        try:
+            p = np.asarray(self.position, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise ValueError("GBuffer position must be numbers of shape (H, W, 3)") from None
+        if p.ndim != 3 or p.shape[2] != 3 or p.shape[0] < 1 or p.shape[1] < 1:
             raise ValueError(f"GBuffer position must be (H, W, 3), got {p.shape}")
         h, w = p.shape[:2]
         for f in fields(self):
@@ -38,16 +43,51 @@ class GBuffer:
             if v is None or f.name == "camera":
                 continue
             dtype = np.int32 if f.name == "object_id" else np.float32
-            a = np.ascontiguousarray(np.asarray(v, dtype=dtype))
+            try:
+                a = np.ascontiguousarray(np.asarray(v, dtype=dtype))
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"GBuffer {f.name} must be numbers, got {type(v).__name__}") from None
             want = (h, w, 3) if f.name in _RGB or f.name == "direct_irradiance" else (h, w)
             if a.shape != want:
                 raise ValueError(f"GBuffer {f.name} must be {want}, got {a.shape}")
             setattr(self, f.name, a)
+        if self.camera is not None:
+            from .scene.camera import Camera
+
+            check_type(self.camera, "GBuffer camera", Camera, "a clipgi.Camera or None")
         if self.object_id is None:
             finite = np.all(np.isfinite(self.position), axis=2)
             self.object_id = np.where(finite, 0, -1).astype(np.int32)
         if self.emission is None:
             self.emission = np.zeros((h, w, 3), np.float32)
+        self._check_values()
+
+    def _check_values(self):
+        """Surface pixels (object_id >= 0) must hold finite values, albedo / emission / direct light >= 0 and a
+        finite depth, so that no NaN reaches the voxels through the feedback (whole arrays first: the cheap
+        case of a clean buffer costs one pass each)."""
+        hit, clean = None, set()
+        for name in (*_RGB, "direct_irradiance", "roughness", "metalness", "sun_visibility", "depth"):
+            a = getattr(self, name)
+            if a is None or np.isfinite(a).all():
+                clean.add(name)
+                continue
+            if hit is None:
+                hit = self.object_id >= 0
+            bad = ~np.isfinite(a) if a.ndim == 2 else ~np.isfinite(a).all(axis=2)
+            bad &= hit
+            if bad.any():
+                y, x = (int(i) for i in np.argwhere(bad)[0])
+                raise ValueError(f"GBuffer {name} is NaN or Inf at surface pixel (row {y}, column {x}) of "
+                                 f"{int(bad.sum())}: give finite values where object_id >= 0 (-1 = background)")
+        for name in ("albedo", "emission", "direct_irradiance"):
+            a = getattr(self, name)
+            low = None if a is None else (a.min() if name in clean else np.nanmin(a))
+            if low is not None and low < 0:
+                raise ValueError(f"GBuffer {name} must be >= 0 (found {float(low):g})")
+        v = self.sun_visibility
+        if v is not None and not (0.0 <= np.nanmin(v) and np.nanmax(v) <= 1.0):
+            raise ValueError("GBuffer sun_visibility must be in [0, 1]")
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -26,13 +26,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .config import GIConfig, preset
+from .config import PRESETS, GIConfig, preset
+from .errors import InputTypeError
 from .gbuffer import GBuffer
 from .probes import IrradianceVolume
 from .probes.sampling import irradiance_at
 from .scene.camera import Camera
 from .scene.scene import Scene
 from .trace.sky import sky_arrays
+from .validation import check_choice, check_int, check_type
 from .voxels.volume import VoxelVolume
 
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
@@ -86,8 +88,12 @@ class GI:
 
     def __init__(self, scene: Scene, quality: str = "medium", seed: int = 0, *, renderer=None,
                  async_update: bool = False, **overrides):
-        if not isinstance(scene, Scene):
-            raise ValueError(f"scene must be a clipgi.Scene, got {type(scene).__name__}")
+        check_type(scene, "scene", Scene, "a clipgi.Scene")
+        check_choice(quality, "quality", PRESETS)
+        if seed is not None:
+            seed = check_int(seed, "seed", lo=0)
+        if renderer is not None and not hasattr(renderer, "render_gbuffer"):
+            raise InputTypeError(f"renderer must be a clipgi.Renderer or None, got {type(renderer).__name__}")
         self.config: GIConfig = preset(quality, **overrides)
         self.quality = quality
         self.scene = scene
@@ -195,10 +201,9 @@ class GI:
     def update(self, camera: Camera, gbuffer: GBuffer | None = None) -> FrameStats:
         """One frame of GI work around ``camera``. ``gbuffer``: the frame's g-buffer from your renderer
         (a clipgi.GBuffer); None renders one at ``config.gbuffer_size`` with clipgi's renderer."""
-        if not isinstance(camera, Camera):
-            raise ValueError(f"camera must be a clipgi.Camera, got {type(camera).__name__}")
+        check_type(camera, "camera", Camera, "a clipgi.Camera")
         if gbuffer is not None and not isinstance(gbuffer, GBuffer) and not hasattr(gbuffer, "gather"):
-            raise ValueError(f"gbuffer must be a clipgi.GBuffer or None, got {type(gbuffer).__name__}")
+            raise InputTypeError(f"gbuffer must be a clipgi.GBuffer or None, got {type(gbuffer).__name__}")
         if self._async is not None:
             return self._async.submit(camera, gbuffer)
         st = FrameStats(frame=self.frame)
@@ -502,6 +507,9 @@ class GI:
         else:
             direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
             pos, nrm, alb, emission = rows(gb.position), rows(gb.normal), rows(gb.albedo), rows(gb.emission)
+            if np.any(np.einsum("ij,ij->i", nrm, nrm) < 1e-24):  # a unit normal is needed to relight the pixel
+                raise ValueError("gbuffer normal is the zero vector at a surface pixel (object_id >= 0): give unit "
+                                 "normals there, or object_id -1 for background")
         if self.area_lights.count:  # area lights' emission is direct light (added where it lands), not voxel
             emission = np.zeros((n, 3), np.float32)  # radiance: leave it out
         args = self._lighting()
@@ -546,6 +554,7 @@ class GI:
         """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``.
         pipeline: "numpy" or "gpu" (None: config.frame_pipeline, which says what each does); half_res: with
         "gpu", the irradiance at half resolution (None: config.half_res_lighting)."""
+        check_type(camera, "camera", Camera, "a clipgi.Camera")
         pipeline = self.config.frame_pipeline if pipeline is None else pipeline
         if pipeline not in ("numpy", "gpu"):
             raise ValueError(f"pipeline must be 'numpy' or 'gpu', got {pipeline!r}")

@@ -6,12 +6,13 @@ import math
 
 import numpy as np
 
+from ..validation import check_int, check_number, check_vector
+
+MAX_SIDE = 16384  # pixels: the largest image side (GL_MAX_TEXTURE_SIZE of common drivers); more is a typo
+
 
 def _vec3(v, name):
-    a = np.asarray(v, dtype=np.float64).reshape(-1)
-    if a.size != 3 or not np.all(np.isfinite(a)):
-        raise ValueError(f"Camera {name} must be 3 finite numbers, got {v!r}")
-    return a
+    return check_vector(v, f"Camera {name}")
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -38,18 +39,18 @@ class Camera:
         self.up = _vec3(up, "up")
         if np.linalg.norm(self.target - self.position) < 1e-9:
             raise ValueError("Camera target must differ from position")
+        if np.linalg.norm(self.up) < 1e-12:
+            raise ValueError("Camera up must not be the zero vector")
         f = self.target - self.position
-        if np.linalg.norm(np.cross(f / np.linalg.norm(f), self.up / max(np.linalg.norm(self.up), 1e-12))) < 1e-6:
+        if np.linalg.norm(np.cross(f / np.linalg.norm(f), self.up / np.linalg.norm(self.up))) < 1e-6:
             raise ValueError("Camera up must not be parallel to the view direction")
-        if not (0.0 < float(fov_deg) < 180.0):
-            raise ValueError(f"Camera fov_deg must be in (0, 180), got {fov_deg}")
-        self.fov_deg = float(fov_deg)
-        self.width, self.height = int(width), int(height)
-        if self.width < 1 or self.height < 1:
-            raise ValueError(f"Camera size must be positive, got {width}x{height}")
-        if not (0 < near < far):
-            raise ValueError("Camera needs 0 < near < far")
-        self.near, self.far = float(near), float(far)
+        self.fov_deg = check_number(fov_deg, "Camera fov_deg", lo=0.0, hi=180.0, lo_open=True, hi_open=True)
+        self.width = check_int(width, "Camera width", lo=1, hi=MAX_SIDE)
+        self.height = check_int(height, "Camera height", lo=1, hi=MAX_SIDE)
+        self.near = check_number(near, "Camera near", lo=0.0, lo_open=True)
+        self.far = check_number(far, "Camera far", lo=0.0, lo_open=True)
+        if not self.near < self.far:
+            raise ValueError(f"Camera needs 0 < near < far, got near {self.near:g}, far {self.far:g}")
 
     # -- frame ----------------------------------------------------------------------------------
     @property

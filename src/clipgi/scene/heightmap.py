@@ -11,7 +11,8 @@ from itertools import pairwise
 
 import numpy as np
 
-from .material import Material, as_rgb
+from ..validation import check_array, check_number, check_rgb, check_type, check_vector
+from .material import Material
 from .texture import Texture
 
 
@@ -25,20 +26,16 @@ class Heightmap:
     name: str = "terrain"
 
     def __post_init__(self):
-        h = np.asarray(self.heights, dtype=np.float32)
-        if h.ndim != 2 or h.shape[0] < 2 or h.shape[1] < 2:
-            raise ValueError(f"heightmap heights must be (H, W) with H, W >= 2, got {np.shape(self.heights)}")
-        if not np.all(np.isfinite(h)):
-            raise ValueError("heightmap heights contain NaN or Inf")
-        self.heights = np.ascontiguousarray(h)
-        self.cell_size = float(self.cell_size)
-        if not (self.cell_size > 0 and np.isfinite(self.cell_size)):
-            raise ValueError(f"heightmap cell_size must be > 0, got {self.cell_size}")
-        o = np.asarray(self.origin, np.float64).reshape(-1)
-        if o.size != 2 or not np.all(np.isfinite(o)):
-            raise ValueError("heightmap origin must be (x0, z0)")
+        h = check_array(self.heights, "heights", (None, None), dtype=np.float32)
+        if h.shape[0] < 2 or h.shape[1] < 2:
+            raise ValueError(f"heights must be (H, W) with H, W >= 2, got {h.shape}")
+        self.heights = h
+        self.cell_size = check_number(self.cell_size, "cell_size", lo=0.0, lo_open=True)
+        o = check_vector(self.origin, "origin (x0, z0)", 2)
         self.origin = (float(o[0]), float(o[1]))
-        self.albedo = as_rgb(self.albedo, "heightmap albedo")
+        self.albedo = check_rgb(self.albedo, "albedo", hi=1.0)
+        if self.color_map is not None:
+            check_type(self.color_map, "color_map", Texture, "a clipgi.Texture or None")
 
     @property
     def shape(self) -> tuple[int, int]:

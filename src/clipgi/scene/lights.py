@@ -12,26 +12,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..validation import check_array, check_number, check_type, check_vector
 from .material import as_rgb
 from .texture import Texture
 
 
 def _unit(v, name: str) -> tuple[float, float, float]:
-    a = np.asarray(v, dtype=np.float64).reshape(-1)
-    if a.size != 3 or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
-    n = float(np.linalg.norm(a))
-    if n < 1e-12:
-        raise ValueError(f"{name} must not be the zero vector")
-    a = a / n
+    a = check_vector(v, name, nonzero=True)
+    a = a / float(np.linalg.norm(a))
     return (float(a[0]), float(a[1]), float(a[2]))
 
 
 def _point(v, name: str) -> tuple[float, float, float]:
-    a = np.asarray(v, dtype=np.float64).reshape(-1)
-    if a.size != 3 or not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be 3 finite numbers, got {v!r}")
+    a = check_vector(v, name)
     return (float(a[0]), float(a[1]), float(a[2]))
+
+
+def _range(value, name: str) -> float | None:
+    """A light's cut-off distance: None (unlimited) or a finite number > 0."""
+    return None if value is None else check_number(value, name, lo=0.0, lo_open=True)
 
 
 def direction_from_angles(elevation_deg: float, azimuth_deg: float) -> tuple[float, float, float]:
@@ -52,10 +51,13 @@ class Sun:
     def __post_init__(self):
         self.direction = _unit(self.direction, "Sun.direction")
         self.irradiance = as_rgb(self.irradiance, "Sun.irradiance")
+        self.angular_radius_deg = check_number(self.angular_radius_deg, "Sun.angular_radius_deg", lo=0.0, hi=90.0)
 
     @classmethod
     def from_angles(cls, elevation_deg: float, azimuth_deg: float, irradiance=(1.0, 1.0, 1.0)) -> Sun:
-        return cls(direction_from_angles(elevation_deg, azimuth_deg), irradiance)
+        el = check_number(elevation_deg, "Sun.from_angles elevation_deg", lo=-90.0, hi=90.0)
+        az = check_number(azimuth_deg, "Sun.from_angles azimuth_deg")
+        return cls(direction_from_angles(el, az), irradiance)
 
     @property
     def elevation_deg(self) -> float:
@@ -95,11 +97,10 @@ class EnvironmentSky:
     world_from_env: np.ndarray | None = None
 
     def __post_init__(self):
+        check_type(self.texture, "EnvironmentSky.texture", Texture, "a clipgi.Texture (an equirectangular map)")
         self.scale = as_rgb(self.scale, "EnvironmentSky.scale")
-        m = np.eye(3) if self.world_from_env is None else np.asarray(self.world_from_env, np.float64)
-        if m.shape != (3, 3) or not np.all(np.isfinite(m)):
-            raise ValueError("EnvironmentSky.world_from_env must be a finite 3x3 matrix")
-        self.world_from_env = m
+        self.world_from_env = (np.eye(3) if self.world_from_env is None
+                               else check_array(self.world_from_env, "EnvironmentSky.world_from_env", (3, 3)))
 
     @property
     def mean_radiance(self) -> np.ndarray:
@@ -138,13 +139,8 @@ class PointLight:
     def __post_init__(self):
         self.position = _point(self.position, "PointLight.position")
         self.intensity = as_rgb(self.intensity, "PointLight.intensity")
-        self.radius = float(self.radius)
-        if not (self.radius >= 0.0 and math.isfinite(self.radius)):
-            raise ValueError(f"PointLight.radius must be >= 0, got {self.radius}")
-        if self.range is not None:
-            self.range = float(self.range)
-            if not self.range > 0:
-                raise ValueError(f"PointLight.range must be > 0, got {self.range}")
+        self.radius = check_number(self.radius, "PointLight.radius", lo=0.0)
+        self.range = _range(self.range, "PointLight.range")
 
 
 @dataclass(eq=False)
@@ -164,13 +160,13 @@ class SpotLight:
         self.position = _point(self.position, "SpotLight.position")
         self.direction = _unit(self.direction, "SpotLight.direction")
         self.intensity = as_rgb(self.intensity, "SpotLight.intensity")
-        self.inner_angle_deg = float(self.inner_angle_deg)
-        self.outer_angle_deg = float(self.outer_angle_deg)
-        if not (0.0 <= self.inner_angle_deg <= self.outer_angle_deg <= 180.0):
-            raise ValueError("SpotLight angles must satisfy 0 <= inner <= outer <= 180 degrees")
-        self.radius = float(self.radius)
-        if self.range is not None:
-            self.range = float(self.range)
+        self.inner_angle_deg = check_number(self.inner_angle_deg, "SpotLight.inner_angle_deg", lo=0.0, hi=180.0)
+        self.outer_angle_deg = check_number(self.outer_angle_deg, "SpotLight.outer_angle_deg", lo=0.0, hi=180.0)
+        if self.inner_angle_deg > self.outer_angle_deg:
+            raise ValueError(f"SpotLight.inner_angle_deg ({self.inner_angle_deg:g}) must be <= outer_angle_deg "
+                             f"({self.outer_angle_deg:g})")
+        self.radius = check_number(self.radius, "SpotLight.radius", lo=0.0)
+        self.range = _range(self.range, "SpotLight.range")
 
     def falloff(self, cos_angle: np.ndarray) -> np.ndarray:
         """Angular factor in [0, 1] for the cosine of the angle to the axis (smoothstep in cos)."""

@@ -10,21 +10,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..validation import check_number, check_rgb, check_type
 from .texture import Texture
 
 
 def as_rgb(value, name: str, *, nonnegative: bool = True) -> tuple[float, float, float]:
-    """A colour given as a scalar or 3 numbers, as a tuple of 3 finite floats."""
-    a = np.asarray(value, dtype=np.float64).reshape(-1)
-    if a.size == 1:
-        a = np.repeat(a, 3)
-    if a.size != 3:
-        raise ValueError(f"{name} must be a number or 3 numbers (r, g, b), got {value!r}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if nonnegative and np.any(a < 0):
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return (float(a[0]), float(a[1]), float(a[2]))
+    """A colour given as a scalar or 3 numbers, as a tuple of 3 finite floats (clipgi.validation.check_rgb)."""
+    return check_rgb(value, name, nonnegative=nonnegative)
 
 
 @dataclass(eq=False)
@@ -50,17 +42,16 @@ class Material:
     extra: dict = field(default_factory=dict)  # loader-specific facts (e.g. the pbrt material type)
 
     def __post_init__(self):
-        self.base_color = as_rgb(self.base_color, "base_color")
-        if max(self.base_color) > 1.0:
-            raise ValueError(f"material {self.name!r}: base_color must be <= 1, got {self.base_color}")
-        self.emission = as_rgb(self.emission, "emission")
+        what = f"material {self.name!r}"
+        self.base_color = check_rgb(self.base_color, f"{what}: base_color", hi=1.0)
+        if self.base_color_texture is not None:
+            check_type(self.base_color_texture, f"{what}: base_color_texture", Texture, "a clipgi.Texture or None")
+        self.emission = check_rgb(self.emission, f"{what}: emission")
         for attr in ("roughness", "metalness", "opacity"):
-            v = float(getattr(self, attr))
-            if not (0.0 <= v <= 1.0):
-                raise ValueError(f"material {self.name!r}: {attr} must be in [0, 1], got {v}")
-            setattr(self, attr, v)
+            setattr(self, attr, check_number(getattr(self, attr), f"{what}: {attr}", lo=0.0, hi=1.0))
         if self.alpha_cutoff is not None:
-            self.alpha_cutoff = float(self.alpha_cutoff)
+            self.alpha_cutoff = check_number(self.alpha_cutoff, f"{what}: alpha_cutoff", lo=0.0, hi=1.0)
+        self.double_sided = bool(self.double_sided)
 
     @property
     def diffuse_albedo(self) -> np.ndarray:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SceneError
+from ..validation import check_int
 from .material import Material
 
 
@@ -29,8 +30,14 @@ class Mesh:
     transform: np.ndarray | None = None
 
     def __post_init__(self):
-        v = np.asarray(self.vertices, dtype=np.float32)
-        f = np.asarray(self.faces)
+        try:
+            v = np.asarray(self.vertices, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise SceneError(f"mesh {self.name!r}: vertices must be numbers of shape (N, 3)") from None
+        try:
+            f = np.asarray(self.faces)
+        except (TypeError, ValueError):
+            raise SceneError(f"mesh {self.name!r}: faces must be integers of shape (M, 3)") from None
         if v.ndim != 2 or v.shape[1] != 3:
             raise SceneError(f"mesh {self.name!r}: vertices must be (N, 3), got {np.shape(self.vertices)}")
         if f.size == 0:
@@ -38,16 +45,18 @@ class Mesh:
         if f.ndim != 2 or f.shape[1] != 3:
             raise SceneError(f"mesh {self.name!r}: faces must be (M, 3), got {np.shape(self.faces)}")
         if not np.issubdtype(f.dtype, np.integer):
-            if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
+            if f.dtype.kind not in "fb" or not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
                 raise SceneError(f"mesh {self.name!r}: faces must be integer vertex indices")
         f = f.astype(np.int64)
+        if f.size and f.max() >= np.iinfo(np.int32).max:
+            raise SceneError(f"mesh {self.name!r}: faces hold vertex index {int(f.max())}, beyond int32")
         if not np.all(np.isfinite(v)):
             bad = int(np.argwhere(~np.isfinite(v).all(axis=1))[0, 0])
-            raise SceneError(f"mesh {self.name!r}: vertex {bad} is not finite (NaN or Inf)")
+            raise SceneError(f"mesh {self.name!r}: vertices: vertex {bad} is not finite (NaN or Inf)")
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             k = int(np.argwhere((f < 0) | (f >= len(v)))[0, 0])
             raise SceneError(
-                f"mesh {self.name!r}: face {k} refers to vertex {int(f[k][(f[k] < 0) | (f[k] >= len(v))][0])}, "
+                f"mesh {self.name!r}: faces: face {k} refers to vertex {int(f[k][(f[k] < 0) | (f[k] >= len(v))][0])}, "
                 f"but there are {len(v)} vertices")
         self.vertices = np.ascontiguousarray(v)
         self.faces = np.ascontiguousarray(f.astype(np.int32))
@@ -107,4 +116,5 @@ class Instance:
     transform: np.ndarray
 
     def __post_init__(self):
+        self.mesh_id = check_int(self.mesh_id, "mesh_id", lo=0)
         self.transform = check_transform(self.transform, f"instance of mesh {self.mesh_id}")

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import InputTypeError, SceneError, UnknownObjectError
+from ..validation import check_rgb, check_type, shown
 from .heightmap import Heightmap
 from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
 from .material import Material
@@ -96,8 +97,14 @@ class Scene:
                  transform=None, name: str = "mesh", **material_args) -> int:
         """Add a triangle mesh and return its id. ``material_args`` go to :class:`Material`
         (roughness, metalness, opacity, alpha_cutoff, double_sided). Pass ``material`` to share one."""
-        if material is None:
+        if material is not None:
+            check_type(material, f"mesh {name!r}: material", Material, "a clipgi.Material or None")
+        else:
+            if texture is not None:
+                check_type(texture, f"mesh {name!r}: texture", Texture, "a clipgi.Texture or None")
             try:
+                albedo = check_rgb(albedo, "albedo", hi=1.0)
+                emission = check_rgb(emission, "emission")
                 material = Material(name=name, base_color=albedo, base_color_texture=texture,
                                     emission=emission, **material_args)
             except (TypeError, ValueError) as e:
@@ -113,7 +120,8 @@ class Scene:
             self._record(i, "geometry", self._item_bounds(obj, obj.transform))
         elif isinstance(obj, Instance):
             if obj.mesh_id not in self.meshes:
-                raise SceneError(f"instance refers to mesh id {obj.mesh_id}, which is not in the scene")
+                raise UnknownObjectError(f"mesh_id {obj.mesh_id} is not a mesh of the scene (its meshes: "
+                                         f"{shown(sorted(self.meshes))}); add the mesh first")
             self.instances[i] = obj
             self._record(i, "geometry", self._item_bounds(self.meshes[obj.mesh_id], obj.transform))
         elif isinstance(obj, Heightmap):
@@ -130,19 +138,24 @@ class Scene:
             (self.window_volumes if obj.kind == "window" else self.indoor_volumes)[i] = obj
             self._record(i, "geometry", obj.bounds)
         else:
-            raise TypeError(f"cannot add {type(obj).__name__} to a Scene")
+            raise InputTypeError(f"cannot add {type(obj).__name__} to a Scene: give a Mesh, Instance, Heightmap, "
+                                 "PointLight, SpotLight or ConvexVolume")
         return i
 
     def add_instance(self, mesh_id: int, transform) -> int:
         """Place another copy of mesh ``mesh_id`` with a 4x4 world_from_object transform."""
-        return self.add(Instance(mesh_id, transform))
+        try:
+            inst = Instance(mesh_id, transform)
+        except ValueError as e:
+            raise SceneError(str(e)) from None
+        return self.add(inst)
 
     def add_heightmap(self, heights, cell_size: float = 1.0, origin=(0.0, 0.0), albedo=(0.3, 0.3, 0.3),
                       color_map: Texture | None = None, name: str = "terrain") -> int:
         try:
             hm = Heightmap(heights, cell_size, origin, albedo, color_map, name)
         except ValueError as e:
-            raise SceneError(str(e)) from None
+            raise SceneError(f"heightmap {name!r}: {e}") from None
         return self.add(hm)
 
     def add_point_light(self, position, intensity=(1.0, 1.0, 1.0), radius: float = 0.0, range=None) -> int:
@@ -225,7 +238,7 @@ class Scene:
             vol = (self.window_volumes if object_id in self.window_volumes else self.indoor_volumes).pop(object_id)
             self._record(object_id, "geometry", vol.bounds)
         else:
-            raise KeyError(f"no object with id {object_id} in the scene")
+            raise UnknownObjectError(f"object_id {object_id!r}: no object with this id in the scene")
 
     def mark_moved(self, object_id: int, old_transform=None) -> None:
         """Tell the scene that an object's transform was edited in place (records both boxes)."""
@@ -235,7 +248,7 @@ class Scene:
         elif object_id in self.meshes:
             inst = mesh = self.meshes[object_id]
         else:
-            raise KeyError(f"no mesh or instance with id {object_id}")
+            raise UnknownObjectError(f"object_id {object_id!r}: no mesh or instance with this id in the scene")
         if old_transform is not None:
             self._record(object_id, "geometry", self._item_bounds(mesh, np.asarray(old_transform, float)))
         self._record(object_id, "geometry", self._item_bounds(mesh, inst.transform))
@@ -248,7 +261,7 @@ class Scene:
     @sun.setter
     def sun(self, value: Sun | None):
         if value is not None and not isinstance(value, Sun):
-            raise TypeError("scene.sun must be a clipgi.Sun or None")
+            raise InputTypeError(f"scene.sun must be a clipgi.Sun or None, got {type(value).__name__}")
         self._sun = value
         self._record(None, "lighting")
 
@@ -261,7 +274,8 @@ class Scene:
         if value is None:
             value = UniformSky((0.0, 0.0, 0.0))
         if not isinstance(value, (UniformSky, EnvironmentSky, HosekWilkieSky)):
-            raise TypeError("scene.sky must be a clipgi.UniformSky, clipgi.EnvironmentSky or clipgi.HosekWilkieSky")
+            raise InputTypeError("scene.sky must be a clipgi.UniformSky, clipgi.EnvironmentSky or clipgi.HosekWilkieSky, "
+                                 f"got {type(value).__name__}")
         self._sky = value
         self._record(None, "lighting")
 
@@ -269,7 +283,7 @@ class Scene:
         """Set ``sun`` and ``sky`` from a ``clipgi.SunSky`` (place, time, turbidity, ground albedo). ``moon``:
         while the sun is below the horizon and the moon above it, ``sun`` is the moon (``sunsky.light``)."""
         if not isinstance(sunsky, SunSky):
-            raise TypeError(f"set_sunsky needs a clipgi.SunSky, got {type(sunsky).__name__}")
+            raise InputTypeError(f"set_sunsky needs a clipgi.SunSky, got {type(sunsky).__name__}")
         self.sun = sunsky.light if moon else sunsky.sun
         self.sky = sunsky.sky
 

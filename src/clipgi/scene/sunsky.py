@@ -42,6 +42,7 @@ from functools import cache
 
 import numpy as np
 
+from ..validation import check_int
 from .lights import Sun
 
 DATA_FILE = os.path.join(os.path.dirname(__file__), "data", "hosek_wilkie_rgb.npz")
@@ -80,7 +81,10 @@ def _check_range(name: str, value, lo: float, hi: float, what: str = "") -> floa
 
 
 def _check_albedo(value) -> tuple[float, float, float]:
-    a = np.asarray(value, np.float64).reshape(-1)
+    try:
+        a = np.asarray(value, np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        a = np.zeros(0)
     if a.size == 1:
         a = np.repeat(a, 3)
     if a.size != 3 or not np.all(np.isfinite(a)) or np.any(a < 0.0) or np.any(a > 1.0):
@@ -182,13 +186,17 @@ class HosekWilkieSky:
     map_supersample: int = 4
 
     def __post_init__(self):
-        d = np.asarray(self.sun_direction, np.float64).reshape(-1)
+        try:
+            d = np.asarray(self.sun_direction, np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            d = np.zeros(0)
         if d.size != 3 or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-12:
             raise ValueError(f"HosekWilkieSky.sun_direction must be 3 finite numbers, not zero, got {self.sun_direction!r}")
         d = d / np.linalg.norm(d)
         self.sun_direction = (float(d[0]), float(d[1]), float(d[2]))
         self.turbidity = _check_range("turbidity", self.turbidity, *TURBIDITY_RANGE, " (the Hosek-Wilkie model's range)")
         self.ground_albedo = _check_albedo(self.ground_albedo)
+        self.map_supersample = check_int(self.map_supersample, "HosekWilkieSky.map_supersample", lo=1, hi=16)
         self._params, self._rad = sky_coefficients(self.sun_elevation_deg, self.turbidity, self.ground_albedo)
         self._scale = twilight_factor(self.sun_elevation_deg)
         self._mean = None

@@ -36,7 +36,10 @@ class Texture:
     path: str | None = None
 
     def __post_init__(self):
-        p = np.asarray(self.pixels, dtype=np.float32)
+        try:
+            p = np.asarray(self.pixels, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise ValueError(f"texture pixels must be numbers of shape (H, W, 1|3|4), got {type(self.pixels).__name__}") from None
         if p.ndim == 2:
             p = p[:, :, None]
         if p.ndim != 3 or p.shape[2] not in (1, 3, 4) or p.shape[0] < 1 or p.shape[1] < 1:

@@ -54,7 +54,10 @@ class ConvexVolume:
 
 
 def _vector3(v, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=np.float64)
+    try:
+        a = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be 3 numbers (x, y, z), got {v!r}") from None
     if a.shape != (3,):
         raise ValueError(f"{name} must be 3 numbers (x, y, z), got shape {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -91,7 +94,10 @@ def oriented_box_volume(kind: str, center, half_extents, rotation, name: str = "
     e = _vector3(half_extents, "half_extents")
     if np.any(e <= 0):
         raise ValueError(f"half_extents must be > 0 on every axis, got {e.tolist()}")
-    r = np.asarray(rotation, np.float64)
+    try:
+        r = np.asarray(rotation, np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"rotation must be a 3x3 matrix of numbers, got {rotation!r}") from None
     if r.shape != (3, 3):
         raise ValueError(f"rotation must be a 3x3 matrix, got shape {r.shape}")
     if not np.all(np.isfinite(r)):
@@ -112,7 +118,10 @@ def hull_planes(points, strict: bool = True) -> tuple[np.ndarray, np.ndarray]:
     HULL_TOLERANCE x extent); a point is a vertex when the faces it lies on have normals spanning 3D (a
     corner). ``strict``: every point must be a vertex (ValueError naming ``points`` otherwise); else the
     others are dropped."""
-    p = np.asarray(points, np.float64)
+    try:
+        p = np.asarray(points, np.float64)
+    except (TypeError, ValueError):
+        raise ValueError("points must be numbers of shape (N, 3)") from None
     if p.ndim != 2 or p.shape[1] != 3:
         raise ValueError(f"points must have shape (N, 3), got {p.shape}")
     if not np.all(np.isfinite(p)):

@@ -8,9 +8,10 @@ Options (all formats): ``name`` overrides ``scene.name`` (default: the file stem
 from __future__ import annotations
 
 import inspect
+import os
 from pathlib import Path
 
-from ...errors import SceneError
+from ...errors import InputTypeError, SceneError
 from ..scene import Scene
 from .common import LoaderWarning, fail
 
@@ -41,6 +42,10 @@ def load(path, **options) -> Scene:
     """Load a scene file into a new :class:`Scene` (``scene.source`` = the path, ``scene.name`` = the
     stem unless ``name=`` is given). Raises SceneError on a missing file, an unsupported extension or
     bad content; third-party parser errors are wrapped into SceneError too."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputTypeError(f"path must be a file name (str or os.PathLike), got {type(path).__name__}")
+    if not str(path).strip():
+        raise SceneError("path is empty: give a scene file (.gltf .glb .obj .ply .pbrt)")
     p = Path(path)
     if not p.exists():
         raise fail(p, "file does not exist")

@@ -66,6 +66,14 @@ MAX_ACCESSOR_VALUES = 1 << 28  # guards zero-filled (bufferView-less) accessors 
 DEFAULT_CAMERA_HEIGHT = 720
 
 
+def _count(path, value, what: str) -> int:
+    """A required non-negative integer of the document (byte lengths, offsets, counts); SceneError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 \
+            or value != int(value):
+        raise fail(path, f"{what} must be a non-negative integer, got {value!r}")
+    return int(value)
+
+
 # -- container ------------------------------------------------------------------------------------
 def read_glb(path: Path, data: bytes) -> tuple[dict, bytes | None]:
     """Split a GLB into (JSON document, BIN chunk or None). Header: magic, version 2, total length;
@@ -105,7 +113,13 @@ def _parse_json(path, raw: bytes) -> dict:
         raise fail(path, f"invalid glTF JSON: {e}") from None
     if not isinstance(doc, dict):
         raise fail(path, "glTF JSON must be an object")
-    ver = str(doc.get("asset", {}).get("version", "2.0")) if isinstance(doc.get("asset"), dict) else "2.0"
+    asset = doc.get("asset")
+    if not isinstance(asset, dict):  # required by the spec: without it this is not a glTF file
+        raise fail(path, "not a glTF 2.0 file: the required 'asset' object is missing "
+                         "(a glTF needs at least {\"asset\": {\"version\": \"2.0\"}})")
+    ver = asset.get("version")
+    if not isinstance(ver, str):
+        raise fail(path, "glTF 'asset' has no 'version' string (it must be \"2.0\")")
     if not ver.startswith("2"):
         raise fail(path, f"glTF version {ver} is not supported (only 2.0)")
     return doc
@@ -145,9 +159,11 @@ class _Doc:
             data = self.binary
         else:
             data = self._read_uri(uri, f"buffer {i}")
-        n = int(b.get("byteLength", len(data)))
+        n = _count(self.path, b.get("byteLength"), f"buffer {i} byteLength")
         if len(data) < n:
             raise fail(self.path, f"buffer {i} is truncated: byteLength {n}, {len(data)} bytes present")
+        if len(data) > n:  # padding (a GLB chunk is padded to 4 bytes): views must lie within byteLength
+            data = data[:n]
         self._buffers[i] = data
         return data
 
@@ -172,14 +188,17 @@ class _Doc:
     def buffer_view(self, i: int) -> tuple[bytes, int, int, int | None]:
         bv = self.item("bufferViews", i)
         data = self.buffer(bv.get("buffer", -1))
-        off, n = int(bv.get("byteOffset", 0)), int(bv.get("byteLength", -1))
-        if off < 0 or n < 0 or off + n > len(data):
+        off = _count(self.path, bv.get("byteOffset", 0), f"bufferView {i} byteOffset")
+        n = _count(self.path, bv.get("byteLength"), f"bufferView {i} byteLength")
+        if off + n > len(data):
             raise fail(
                 self.path,
                 f"bufferView {i} (offset {off}, length {n}) lies outside its buffer of {len(data)} bytes",
             )
         stride = bv.get("byteStride")
-        return data, off, n, (int(stride) if stride else None)
+        if stride is not None:
+            stride = _count(self.path, stride, f"bufferView {i} byteStride")
+        return data, off, n, (stride if stride else None)
 
     def accessor(self, i: int) -> np.ndarray:
         """Decode accessor i into an (count, components) array (float32 for normalized ints)."""
@@ -188,17 +207,17 @@ class _Doc:
         if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES:
             raise fail(self.path, f"accessor {i}: unsupported componentType {ctype!r} / type {atype!r}")
         dt = np.dtype(COMPONENT_DTYPES[ctype]).newbyteorder("<")
-        k, count = TYPE_SIZES[atype], int(a.get("count", -1))
-        if count < 0 or count * k > MAX_ACCESSOR_VALUES:
+        k, count = TYPE_SIZES[atype], _count(self.path, a.get("count"), f"accessor {i} count")
+        if count * k > MAX_ACCESSOR_VALUES:
             raise fail(self.path, f"accessor {i}: count {count} is negative or absurdly large")
         elem = dt.itemsize * k
         if "bufferView" in a:
             data, off, n, stride = self.buffer_view(a["bufferView"])
-            rel = int(a.get("byteOffset", 0))  # the accessor's offset inside its bufferView
+            rel = _count(self.path, a.get("byteOffset", 0), f"accessor {i} byteOffset")  # inside its bufferView
             off += rel
             stride = stride or elem
             need = (count - 1) * stride + elem if count else 0
-            if rel < 0 or rel + need > n:
+            if rel + need > n:
                 raise fail(self.path, f"accessor {i} ({count} x {atype}) runs past the end of its bufferView")
             if stride == elem:
                 out = np.frombuffer(data, dtype=dt, count=count * k, offset=off).reshape(count, k)
