@@ -31,9 +31,76 @@ def _parse_camera(text: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
         v = [float(x) for x in text.split(",")]
     except ValueError:
         v = []
-    if len(v) != 6:
-        raise argparse.ArgumentTypeError(f"camera must be px,py,pz,tx,ty,tz (6 numbers), got {text!r}")
+    if len(v) != 6 or not all(np.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"camera must be px,py,pz,tx,ty,tz (6 finite numbers), got {text!r}")
+    if v[:3] == v[3:]:
+        raise argparse.ArgumentTypeError(f"camera position and target must differ, got {text!r}")
     return tuple(v[:3]), tuple(v[3:])
+
+
+def _number(lo=None, hi=None, *, lo_open: bool = False):
+    """An argparse type: a finite number in the range (clipgi.validation.check_number's message)."""
+    from clipgi.validation import check_number
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+        try:
+            return check_number(v, "value", lo=lo, hi=hi, lo_open=lo_open)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e).removeprefix("value ")) from None
+
+    return parse
+
+
+def _integer(lo: int, hi: int | None = None):
+    """An argparse type: an integer in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if v < lo or (hi is not None and v > hi):
+            want = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+            raise argparse.ArgumentTypeError(f"must be an integer {want}, got {v}")
+        return v
+
+    return parse
+
+
+def _quality(text: str) -> str:
+    from clipgi.config import PRESETS
+
+    if text not in PRESETS:
+        raise argparse.ArgumentTypeError(f"unknown quality {text!r}; choose one of {', '.join(PRESETS)}")
+    return text
+
+
+def _output_image(text: str) -> str:
+    """An argparse type: an image path (.png or .exr) in a folder that exists -- checked before any work."""
+    p = Path(text)
+    if p.suffix.lower() not in (".png", ".exr"):
+        raise argparse.ArgumentTypeError(f"{text!r}: the image must be .png (tone-mapped) or .exr (linear)")
+    if not p.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: folder {str(p.parent)!r} does not exist")
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder: give an image file name")
+    return text
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse that reports a bad flag as one line ("clipgi render: error: argument --size: ...") and raises
+    _BadArguments (main returns exit code 2) instead of printing the usage block and calling sys.exit."""
+
+    def error(self, message):
+        raise _BadArguments(f"{self.prog}: error: {message} (see {self.prog} --help)")
+
+
+class _BadArguments(Exception):
+    pass
 
 
 def _add_scene_args(p: argparse.ArgumentParser):
@@ -45,6 +112,8 @@ def _load_scene(args):
     import clipgi
     from clipgi.progress import progress
 
+    if args.scene is not None and not str(args.scene).strip():
+        raise clipgi.SceneError("the scene file name is empty")
     if bool(args.scene) == bool(args.builtin):
         raise clipgi.SceneError("give either a scene file or --builtin NAME (not both)")
     if args.builtin:
@@ -273,7 +342,34 @@ def cmd_info(args) -> int:
 def cmd_bench(args) -> int:
     from clipgi.bench import main as bench_main
 
+    _check_bench_args(args)
     return bench_main(args)
+
+
+def _check_bench_args(args) -> None:
+    """bench's flags (declared in clipgi.bench.add_arguments), checked before any work; ValueError naming the flag."""
+    from clipgi.config import PRESETS
+
+    try:
+        args.size = "x".join(str(v) for v in _parse_size(str(args.size)))
+    except argparse.ArgumentTypeError as e:
+        raise ValueError(f"--size: {e}") from None
+    bad = [q for q in args.quality if q not in PRESETS]
+    if bad:
+        raise ValueError(f"--quality: unknown {', '.join(map(repr, bad))}; choose from {', '.join(PRESETS)}")
+    for flag in ("frames", "threads", "render_every"):
+        v = getattr(args, flag, None)
+        if v is not None and v < 1:
+            raise ValueError(f"--{flag.replace('_', '-')} must be >= 1, got {v}")
+    src = getattr(args, "from_json", None)
+    if src and not Path(src).is_file():
+        raise ValueError(f"--from-json {src}: no such file")
+    for flag in ("json", "plot", "readme"):
+        v = getattr(args, flag, None)
+        if v and not Path(v).resolve().parent.is_dir():
+            raise ValueError(f"--{flag} {v}: folder {str(Path(v).parent)!r} does not exist")
+    if getattr(args, "readme", None) and not Path(args.readme).is_file():
+        raise ValueError(f"--readme {args.readme}: no such file")
 
 
 def cmd_compare(args) -> int:
@@ -316,24 +412,24 @@ def cmd_view(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="clipgi", description="Real-time dynamic global illumination.")
+    parser = _OneLineParser(prog="clipgi", description="Real-time dynamic global illumination.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("render", help="render a scene to an image (.png sRGB, .exr linear)")
     _add_scene_args(r)
     r.add_argument("--camera", type=_parse_camera, help="px,py,pz,tx,ty,tz (default: the file's camera)")
     r.add_argument("--size", type=_parse_size, help="WIDTHxHEIGHT, e.g. 1280x720")
-    r.add_argument("--sun-elevation", type=float, metavar="DEG")
-    r.add_argument("--sun-azimuth", type=float, metavar="DEG", help="from +Z toward +X")
+    r.add_argument("--sun-elevation", type=_number(-90.0, 90.0), metavar="DEG")
+    r.add_argument("--sun-azimuth", type=_number(), metavar="DEG", help="from +Z toward +X")
     r.add_argument("--place", metavar="LAT,LON", help="sun and Hosek-Wilkie sky for this place (degrees, "
                    "north and east positive; north is -Z) at --when")
     r.add_argument("--when", metavar="ISO8601", help="date and time with a UTC offset, e.g. 2024-06-21T12:00-07:00")
-    r.add_argument("--turbidity", type=float, default=3.0, help="with --place: haze, 1-10 (default 3)")
-    r.add_argument("--ground-albedo", type=float, default=0.3, help="with --place: 0-1 (default 0.3)")
+    r.add_argument("--turbidity", type=_number(1.0, 10.0), default=3.0, help="with --place: haze, 1-10 (default 3)")
+    r.add_argument("--ground-albedo", type=_number(0.0, 1.0), default=0.3, help="with --place: 0-1 (default 0.3)")
     r.add_argument("--gi", action="store_true", help="add clipgi's global illumination")
-    r.add_argument("--frames", type=int, default=30, help="GI frames to converge before writing (with --gi)")
-    r.add_argument("--quality", default="medium", help="GI preset: low, medium, high")
-    r.add_argument("--exposure", type=float, help="exposure in stops for PNG (default: automatic)")
+    r.add_argument("--frames", type=_integer(1), default=30, help="GI frames to converge before writing (with --gi)")
+    r.add_argument("--quality", type=_quality, default="medium", help="GI preset: low, medium, high")
+    r.add_argument("--exposure", type=_number(-64.0, 64.0), help="exposure in stops for PNG (default: automatic)")
     r.add_argument("--no-default-lights", action="store_true",
                    help="render a scene without lights as it is (black) instead of adding a sun and sky")
     from clipgi.render.debug import DEBUG_VIEWS
@@ -341,16 +437,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--debug", choices=sorted(DEBUG_VIEWS),
                    help="draw a debug view over the image (.png): indoor / window volumes (tinted surfaces inside, "
                         "edges), or both (volumes)")
-    r.add_argument("-o", "--output", required=True)
+    r.add_argument("-o", "--output", required=True, type=_output_image, help="image file: .png or .exr")
     r.set_defaults(func=cmd_render)
 
     d = sub.add_parser("demo", help="render the built-in village with GI to demo.png")
-    d.add_argument("-o", "--output", default="demo.png")
+    d.add_argument("-o", "--output", default="demo.png", type=_output_image)
     d.add_argument("--size", type=_parse_size)
-    d.add_argument("--frames", type=int, default=30)
-    d.add_argument("--quality", default="medium")
+    d.add_argument("--frames", type=_integer(1), default=30)
+    d.add_argument("--quality", type=_quality, default="medium")
     d.add_argument("--no-gi", action="store_true", help="direct light and constant ambient only")
-    d.add_argument("--exposure", type=float)
+    d.add_argument("--exposure", type=_number(-64.0, 64.0))
     d.set_defaults(func=cmd_demo)
 
     i = sub.add_parser("info", help="print triangles, materials, lights and bounds of a scene")
@@ -361,15 +457,15 @@ def build_parser() -> argparse.ArgumentParser:
                                     "display)")
     _add_scene_args(v)
     v.add_argument("--size", type=_parse_size, default=(1280, 720), help="window WIDTHxHEIGHT (default 1280x720)")
-    v.add_argument("--quality", default="low", help="GI preset: low (default), medium, high")
-    v.add_argument("--render-scale", type=float, default=0.5,
+    v.add_argument("--quality", type=_quality, default="low", help="GI preset: low (default), medium, high")
+    v.add_argument("--render-scale", type=_number(0.0, 1.0, lo_open=True), default=0.5,
                    help="render at this fraction of the window, scaled up (default 0.5)")
-    v.add_argument("--hour", type=float, help="start time of day, 0-24 (default: the scene's own sun)")
+    v.add_argument("--hour", type=_number(0.0, 24.0), help="start time of day, 0-24 (default: the scene's own sun)")
     v.add_argument("--no-async", action="store_true", help="run the GI update on the render thread")
     v.add_argument("--pipeline", choices=("gpu", "numpy"), default="gpu",
                    help="frame pipeline: gpu (lighting in the shader, default) or numpy")
     v.add_argument("--record", metavar="OUT.mp4", help="record the shown frames as video (imageio-ffmpeg)")
-    v.add_argument("--frames", type=int, default=0, help="run this many frames, then close (0: until closed)")
+    v.add_argument("--frames", type=_integer(0), default=0, help="run this many frames, then close (0: until closed)")
     v.add_argument("--screenshot", metavar="PNG", help="save the last frame (with panels) on exit")
     v.add_argument("--no-default-lights", action="store_true", help="a scene without lights stays dark")
     v.set_defaults(func=cmd_view, gi=True)
@@ -393,15 +489,24 @@ def main(argv=None) -> int:
     from clipgi.errors import SceneError
 
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except _BadArguments as e:  # a bad flag: one line, no usage block
+        print(e, file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         return args.func(args)
-    except SceneError as e:
-        print(f"clipgi: error: {e}", file=sys.stderr)
+    except (SceneError, ValueError) as e:  # bad input (ValueError includes InputTypeError), file or value
+        print(f"clipgi: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except ValueError as e:  # bad option values that argparse could not catch (e.g. unknown quality)
-        print(f"clipgi: error: {e}", file=sys.stderr)
+    except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as e:
+        print(f"clipgi: error: {_one_line(e)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def _one_line(e: BaseException) -> str:
+    """The exception's message on one line (a multi-line message is joined with ' / ')."""
+    return " / ".join(line.strip() for line in str(e).splitlines() if line.strip()) or type(e).__name__
 
 
 if __name__ == "__main__":
