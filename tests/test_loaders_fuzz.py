@@ -1,21 +1,20 @@
-"""Fuzzing the loaders: random bytes and mutated valid files must give a Scene or a SceneError,
-never another exception (and never hang). Examples are capped so the whole file runs in seconds."""
+"""Fuzzing (issue 17): random bytes and mutated or truncated valid GLB / glTF / OBJ / PLY / pbrt files must give a
+Scene or a SceneError, and random valid scenes built through the API must go through a tiny GI (two frames and
+an irradiance query) with finite results or a ValueError -- never another exception, never a hang (a time limit
+per case), never a runaway allocation (a tracemalloc peak bound per case). The cases live in fuzz_cases.py,
+shared with the long run, ``python tools/fuzz.py``. Examples are capped so the whole file runs in seconds."""
 
 from __future__ import annotations
 
+import json
 import os
-import tempfile
-import warnings
-from pathlib import Path
+import time
 
+import fuzz_cases as fc
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from test_loaders import TINY_PBRT, _gltf_doc, _png_bytes, _write_glb, _write_gltf
-
-import clipgi
-from clipgi import SceneError
 
 # CLIPGI_FUZZ_EXAMPLES raises the count for a long local hunt; the default keeps the file fast.
 FUZZ = settings(
@@ -26,67 +25,17 @@ FUZZ = settings(
 )
 
 
-def _seeds() -> dict[str, bytes]:
-    """One valid file per format (bytes), built in a scratch folder."""
-    out = {}
-    with tempfile.TemporaryDirectory() as d:
-        d = Path(d)
-        doc, blob = _gltf_doc()
-        _write_glb(d / "a.glb", doc, blob)
-        _write_gltf(d / "a.gltf", doc, blob)
-        out[".glb"] = (d / "a.glb").read_bytes()
-        out[".gltf"] = (d / "a.gltf").read_bytes()
-    out[".obj"] = (
-        b"mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvn 0 0 1\n"
-        b"usemtl a\nf 1/1/1 2/2/1 3/3/1 4/3/1\nf -4 -3 -2\n"
-    )
-    out[".ply"] = (
-        b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-        b"property float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\n"
-        b"element face 2\nproperty list uchar int vertex_indices\nend_header\n"
-        b"0 0 0 255 0 0\n1 0 0 255 0 0\n1 1 0 0 0 255\n0 1 0 0 0 255\n3 0 1 2\n3 0 2 3\n"
-    )
-    verts = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], "<f4")
-    out[".binply"] = (
-        b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
-        b"property float y\nproperty float z\nelement face 1\n"
-        b"property list uchar int vertex_indices\nend_header\n"
-        + verts.tobytes()
-        + b"\x03"
-        + np.array([0, 1, 2], "<i4").tobytes()
-    )
-    out[".pbrt"] = TINY_PBRT.encode()
+SEEDS = fc.seeds()
+SIDE_FILES = fc.side_files()
+
+
+def _load_or_scene_error(name: str, data: bytes, extra: dict[str, bytes] | None = None, gi_frames: int = 0):
+    """Load under the per-case time and memory limits (fuzz_cases.run_case): a Scene with finite bounds or a
+    SceneError naming the file; anything else (another exception, a SceneError wrapping an internal error, a
+    hang, a runaway allocation) fails with what happened."""
+    out = fc.run_case(lambda: fc.load_bytes(name, data, extra, gi_frames=gi_frames))
+    assert not out.crashed, f"{name} ({len(data)} bytes): {out.detail}"
     return out
-
-
-SEEDS = _seeds()
-
-
-def _load_or_scene_error(name: str, data: bytes, extra: dict[str, bytes] | None = None):
-    ext = ".ply" if name == ".binply" else name
-    with tempfile.TemporaryDirectory() as d:
-        d = Path(d)
-        for fname, content in (extra or {}).items():
-            (d / fname).write_bytes(content)
-        p = d / f"fuzz{ext}"
-        p.write_bytes(data)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                s = clipgi.load(p)
-            except SceneError as e:
-                assert str(p) in str(e), f"message does not name the file: {e}"
-                return None
-        assert isinstance(s, clipgi.Scene)
-        lo, hi = s.bounds
-        assert np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))
-        return s
-
-
-SIDE_FILES = {
-    "m.mtl": b"newmtl a\nKd 0.5 0.5 0.5\nmap_Kd t.png\nKe 1 1 1\n",
-    "t.png": _png_bytes([[[10, 20, 30]]]),
-}
 
 
 @FUZZ
@@ -129,7 +78,7 @@ def mutated(draw, name):
 
 @pytest.mark.parametrize("name", sorted(SEEDS))
 def test_mutated_valid_files(name):
-    assert _load_or_scene_error(name, SEEDS[name], SIDE_FILES) is not None  # the seed itself loads
+    assert _load_or_scene_error(name, SEEDS[name], SIDE_FILES).kind == "ok"  # the seed itself loads
 
     @FUZZ
     @given(data=mutated(name))
@@ -137,3 +86,69 @@ def test_mutated_valid_files(name):
         _load_or_scene_error(name, data, SIDE_FILES)
 
     run()
+
+
+@pytest.mark.parametrize("name", sorted(SEEDS))
+def test_truncated_files(name):
+    """Every format cut at 48 places, from nothing to one byte short of the whole file."""
+    data = SEEDS[name]
+    for cut in sorted({int(c) for c in np.linspace(0, len(data) - 1, 48)}):
+        _load_or_scene_error(name, data[:cut], SIDE_FILES)
+
+
+@pytest.mark.parametrize("name", [".gltf", ".glb"])
+def test_gltf_json_mutations(name):
+    """Structural edits of the glTF document (values replaced by other types or extreme numbers, keys deleted,
+    items repeated), written as .gltf and as .glb."""
+
+    @FUZZ
+    @given(rng=st.randoms(use_true_random=False))
+    def run(rng):
+        doc, blob = fc.gltf_doc()
+        doc = fc.mutate_json(rng, doc)
+        data = fc.glb_bytes(doc, blob) if name == ".glb" else json.dumps(doc).encode()
+        _load_or_scene_error(name, data, SIDE_FILES)
+
+    run()
+
+
+@pytest.mark.parametrize("name", [".obj", ".ply", ".pbrt"])
+def test_text_token_mutations(name):
+    """Numbers of the text formats replaced by NaN, Inf, -1, 1e30, 2^31 ...; tokens and lines deleted, repeated."""
+
+    @FUZZ
+    @given(rng=st.randoms(use_true_random=False))
+    def run(rng):
+        _load_or_scene_error(name, fc.mutate_text(rng, SEEDS[name]), SIDE_FILES)
+
+    run()
+
+
+@pytest.fixture(scope="module")
+def warm_gi():
+    """Compile / load the GI kernels once, outside the per-case time limit."""
+    fc.warm_up()
+
+
+@pytest.mark.parametrize("name", sorted(SEEDS))
+def test_every_seed_goes_through_the_gi(name, warm_gi):
+    assert _load_or_scene_error(name, SEEDS[name], SIDE_FILES, gi_frames=1).kind == "ok"
+
+
+@settings(max_examples=int(os.environ.get("CLIPGI_FUZZ_SCENES", "6")), deadline=None, database=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_random_valid_scenes_through_the_gi(seed, warm_gi):
+    out = fc.run_case(lambda: fc.scene_case(seed))
+    assert not out.crashed, f"random scene {seed}: {out.detail}"
+
+
+def test_limits_catch_a_hang_and_a_runaway_allocation():
+    """The harness itself: a case past its time limit and one past its memory bound are crashes."""
+    hang = fc.run_case(lambda: time.sleep(5), seconds=0.2)
+    assert hang.crashed and "hang" in hang.detail and hang.seconds < 2
+    hog = fc.run_case(lambda: np.ones(2**23).sum() and None, memory=32 * 2**20)  # 64 MiB
+    assert hog.crashed and "memory" in hog.detail
+    assert fc.run_case(lambda: np.ones(2**10).sum() and None).kind == "ok"
+    wrapped = fc.run_case(lambda: fc.load_bytes(".gltf", b"{}"))
+    assert wrapped.kind == "rejected" and "asset" in wrapped.detail

@@ -242,7 +242,8 @@ class GIConfig:
     def _check_types_and_ranges(self):
         """Every field by its declared type -- int: an integer, float: a finite number (inf where FIELD_RANGES
         allows it), bool: True / False, ``X | None``: also None -- and, where FIELD_RANGES lists it, its range.
-        Integral floats given for int fields are stored as ints."""
+        Integral floats given for int fields are stored as ints. (String fields are checked against their
+        choices in __post_init__.)"""
         for f in fields(self):
             v = getattr(self, f.name)
             kind = str(f.type).replace(" ", "")
@@ -260,8 +261,6 @@ class GIConfig:
                 if not isinstance(v, (bool, np.bool_)):
                     raise ValueError(f"{f.name} must be True or False, got {v!r}")
                 object.__setattr__(self, f.name, bool(v))
-            elif kind == "str" and not isinstance(v, str):
-                raise ValueError(f"{f.name} must be a string, got {v!r}")
 
     def with_overrides(self, **overrides) -> GIConfig:
         known = {f.name for f in fields(self)}

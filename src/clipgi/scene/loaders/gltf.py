@@ -66,6 +66,44 @@ MAX_ACCESSOR_VALUES = 1 << 28  # guards zero-filled (bufferView-less) accessors 
 DEFAULT_CAMERA_HEIGHT = 720
 
 
+def _obj(path, value, what: str) -> dict:
+    """A JSON object of the document ({} when absent); SceneError naming it when it is something else."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise fail(path, f"{what} must be an object, got {type(value).__name__}")
+    return value
+
+
+def _list(path, value, what: str) -> list:
+    """A JSON array of the document ([] when absent)."""
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise fail(path, f"{what} must be an array, got {type(value).__name__}")
+    return value
+
+
+def _num(path, value, what: str, default: float) -> float:
+    """A finite JSON number (``default`` when absent)."""
+    if value is None:
+        return float(default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise fail(path, f"{what} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _vec(path, value, what: str, n: int, default) -> np.ndarray:
+    """n finite JSON numbers (``default`` when absent) as float64."""
+    v = _list(path, default if value is None else value, what)
+    if len(v) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise fail(path, f"{what} must be {n} numbers, got {v!r:.80}")
+    a = np.asarray(v, np.float64)
+    if not np.all(np.isfinite(a)):
+        raise fail(path, f"{what} must be finite, got {v!r:.80}")
+    return a
+
+
 def _count(path, value, what: str) -> int:
     """A required non-negative integer of the document (byte lengths, offsets, counts); SceneError otherwise."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 \
@@ -149,9 +187,9 @@ class _Doc:
         return v
 
     def buffer(self, i: int) -> bytes:
+        b = self.item("buffers", i)  # first: checks that i is an index
         if i in self._buffers:
             return self._buffers[i]
-        b = self.item("buffers", i)
         uri = b.get("uri")
         if uri is None:
             if i != 0 or self.binary is None:
@@ -187,7 +225,7 @@ class _Doc:
 
     def buffer_view(self, i: int) -> tuple[bytes, int, int, int | None]:
         bv = self.item("bufferViews", i)
-        data = self.buffer(bv.get("buffer", -1))
+        data = self.buffer(bv.get("buffer"))
         off = _count(self.path, bv.get("byteOffset", 0), f"bufferView {i} byteOffset")
         n = _count(self.path, bv.get("byteLength"), f"bufferView {i} byteLength")
         if off + n > len(data):
@@ -204,7 +242,8 @@ class _Doc:
         """Decode accessor i into an (count, components) array (float32 for normalized ints)."""
         a = self.item("accessors", i)
         ctype, atype = a.get("componentType"), a.get("type")
-        if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES:
+        if not isinstance(ctype, int) or not isinstance(atype, str) or ctype not in COMPONENT_DTYPES \
+                or atype not in TYPE_SIZES:
             raise fail(self.path, f"accessor {i}: unsupported componentType {ctype!r} / type {atype!r}")
         dt = np.dtype(COMPONENT_DTYPES[ctype]).newbyteorder("<")
         k, count = TYPE_SIZES[atype], _count(self.path, a.get("count"), f"accessor {i} count")
@@ -229,25 +268,31 @@ class _Doc:
         else:
             out = np.zeros((count, k), dt)
         sparse = a.get("sparse")
-        if isinstance(sparse, dict):
-            out = self._apply_sparse(i, out, sparse, dt, k)
+        if sparse is not None:
+            out = self._apply_sparse(i, out, _obj(self.path, sparse, f"accessor {i} sparse"), dt, k)
         if a.get("normalized") and dt.kind in "iu":
             info = np.iinfo(dt)
             out = np.maximum(out.astype(np.float32) / info.max, -1.0)
         return out
 
     def _apply_sparse(self, i, out, sparse, dt, k):
-        n = int(sparse.get("count", 0))
-        ind, val = sparse.get("indices", {}), sparse.get("values", {})
-        idt = np.dtype(COMPONENT_DTYPES.get(ind.get("componentType"), np.uint32)).newbyteorder("<")
-        d, off, ln, _ = self.buffer_view(ind.get("bufferView", -1))
-        rel = int(ind.get("byteOffset", 0))
+        n = _count(self.path, sparse.get("count"), f"accessor {i} sparse count")
+        if n > len(out):
+            raise fail(self.path, f"accessor {i}: sparse count {n} exceeds the accessor's count {len(out)}")
+        ind = _obj(self.path, sparse.get("indices"), f"accessor {i} sparse indices")
+        val = _obj(self.path, sparse.get("values"), f"accessor {i} sparse values")
+        if ind.get("componentType") not in (5121, 5123, 5125):
+            raise fail(self.path, f"accessor {i}: sparse indices componentType {ind.get('componentType')!r} "
+                                  "must be 5121, 5123 or 5125")
+        idt = np.dtype(COMPONENT_DTYPES[ind["componentType"]]).newbyteorder("<")
+        d, off, ln, _ = self.buffer_view(ind.get("bufferView"))
+        rel = _count(self.path, ind.get("byteOffset", 0), f"accessor {i} sparse indices byteOffset")
         off += rel
         if n < 0 or rel < 0 or rel + n * idt.itemsize > ln:
             raise fail(self.path, f"accessor {i}: sparse indices run past their bufferView")
         idx = np.frombuffer(d, dtype=idt, count=n, offset=off).astype(np.int64)
-        d, off, ln, _ = self.buffer_view(val.get("bufferView", -1))
-        rel = int(val.get("byteOffset", 0))
+        d, off, ln, _ = self.buffer_view(val.get("bufferView"))
+        rel = _count(self.path, val.get("byteOffset", 0), f"accessor {i} sparse values byteOffset")
         off += rel
         if rel < 0 or rel + n * k * dt.itemsize > ln:
             raise fail(self.path, f"accessor {i}: sparse values run past their bufferView")
@@ -258,12 +303,12 @@ class _Doc:
         return out
 
     def texture(self, tex_index: int):
+        t = self.item("textures", tex_index)  # first: checks that tex_index is an index
         if tex_index in self._textures:
             return self._textures[tex_index]
-        t = self.item("textures", tex_index)
         src = t.get("source")
         if src is None:  # e.g. only an extension image (KHR_texture_basisu / EXT_texture_webp)
-            ext = t.get("extensions", {}) or {}
+            ext = _obj(self.path, t.get("extensions"), f"texture {tex_index} extensions")
             src = next((v.get("source") for v in ext.values() if isinstance(v, dict) and "source" in v), None)
         tex = None
         if src is not None:
@@ -308,17 +353,13 @@ def quat_to_matrix(q) -> np.ndarray:
 
 def node_local_matrix(path, node: dict) -> np.ndarray:
     """parent_from_node: 'matrix' (column-major 16) or T * R * S."""
+    what = f"node {str(node.get('name', ''))!r:.60}"
     if "matrix" in node:
-        m = np.asarray(node["matrix"], np.float64)
-        if m.shape != (16,):
-            raise fail(path, f"node {node.get('name', '')!r}: matrix must have 16 numbers")
-        return m.reshape(4, 4).T  # column-major
+        return _vec(path, node["matrix"], f"{what}: matrix", 16, None).reshape(4, 4).T  # column-major
     m = np.eye(4)
-    t = np.asarray(node.get("translation", [0, 0, 0]), np.float64)
-    r = np.asarray(node.get("rotation", [0, 0, 0, 1]), np.float64)
-    s = np.asarray(node.get("scale", [1, 1, 1]), np.float64)
-    if t.shape != (3,) or r.shape != (4,) or s.shape != (3,):
-        raise fail(path, f"node {node.get('name', '')!r}: bad translation/rotation/scale")
+    t = _vec(path, node.get("translation"), f"{what}: translation", 3, [0, 0, 0])
+    r = _vec(path, node.get("rotation"), f"{what}: rotation", 4, [0, 0, 0, 1])
+    s = _vec(path, node.get("scale"), f"{what}: scale", 3, [1, 1, 1])
     m[:3, :3] = quat_to_matrix(r) * s[None, :]
     m[:3, 3] = t
     return m
@@ -347,6 +388,8 @@ def _triangles(path, mode: int, idx: np.ndarray, name: str) -> np.ndarray | None
 
 
 def _material(d: _Doc, index, cache: dict) -> Material:
+    if index is not None:
+        d.item("materials", index)  # first: checks that index is an index
     if index in cache:
         return cache[index]
     if index is None:
@@ -361,29 +404,31 @@ def _material(d: _Doc, index, cache: dict) -> Material:
         return m
     g = d.item("materials", index)
     name = str(g.get("name", f"material{index}"))
-    pbr = g.get("pbrMetallicRoughness", {}) or {}
-    factor = np.asarray(pbr.get("baseColorFactor", [1, 1, 1, 1]), np.float64).reshape(-1)
-    if factor.size != 4 or not np.all(np.isfinite(factor)):
-        raise fail(d.path, f"material {name!r}: baseColorFactor must be 4 finite numbers")
+    what = f"material {name!r:.60}"
+    pbr = _obj(d.path, g.get("pbrMetallicRoughness"), f"{what}: pbrMetallicRoughness")
+    factor = _vec(d.path, pbr.get("baseColorFactor"), f"{what}: baseColorFactor", 4, [1, 1, 1, 1])
     tex = None
-    bct = pbr.get("baseColorTexture")
-    if isinstance(bct, dict) and "index" in bct:
+    bct = _obj(d.path, pbr.get("baseColorTexture"), f"{what}: baseColorTexture")
+    if "index" in bct:
         tex = d.texture(bct["index"])
-        if int(bct.get("texCoord", 0)) != 0:
+        if bct.get("texCoord", 0) != 0:
             warn(
                 d.path,
                 f"material {name!r}: baseColorTexture uses TEXCOORD_{bct.get('texCoord')}; "
                 "only TEXCOORD_0 is read",
             )
-        if "KHR_texture_transform" in (bct.get("extensions") or {}):
+        if "KHR_texture_transform" in _obj(d.path, bct.get("extensions"), f"{what}: baseColorTexture extensions"):
             warn(d.path, f"material {name!r}: KHR_texture_transform is ignored")
-    ext = g.get("extensions", {}) or {}
-    strength = float((ext.get("KHR_materials_emissive_strength") or {}).get("emissiveStrength", 1.0))
-    emission = np.asarray(g.get("emissiveFactor", [0, 0, 0]), np.float64) * strength
+    ext = _obj(d.path, g.get("extensions"), f"{what}: extensions")
+    strength_ext = _obj(d.path, ext.get("KHR_materials_emissive_strength"), f"{what}: KHR_materials_emissive_strength")
+    strength = _num(d.path, strength_ext.get("emissiveStrength"), f"{what}: emissiveStrength", 1.0)
+    emission = _vec(d.path, g.get("emissiveFactor"), f"{what}: emissiveFactor", 3, [0, 0, 0]) * strength
+    if not np.all(np.isfinite(emission)):
+        raise fail(d.path, f"{what}: emissiveFactor x emissiveStrength is not finite")
     mode = g.get("alphaMode", "OPAQUE")
     opacity, cutoff = 1.0, None
     if mode == "MASK":
-        cutoff = float(g.get("alphaCutoff", 0.5))
+        cutoff = float(np.clip(_num(d.path, g.get("alphaCutoff"), f"{what}: alphaCutoff", 0.5), 0.0, 1.0))
     elif mode == "BLEND":
         opacity = float(np.clip(factor[3], 0.0, 1.0))
     elif mode != "OPAQUE":
@@ -394,8 +439,8 @@ def _material(d: _Doc, index, cache: dict) -> Material:
             base_color=np.clip(factor[:3], 0.0, 1.0),
             base_color_texture=tex,
             emission=np.maximum(emission, 0.0),
-            roughness=float(np.clip(pbr.get("roughnessFactor", 1.0), 0.0, 1.0)),
-            metalness=float(np.clip(pbr.get("metallicFactor", 1.0), 0.0, 1.0)),
+            roughness=float(np.clip(_num(d.path, pbr.get("roughnessFactor"), f"{what}: roughnessFactor", 1.0), 0, 1)),
+            metalness=float(np.clip(_num(d.path, pbr.get("metallicFactor"), f"{what}: metallicFactor", 1.0), 0, 1)),
             opacity=opacity,
             alpha_cutoff=cutoff,
             double_sided=bool(g.get("doubleSided", False)),
@@ -411,13 +456,11 @@ def _primitive_meshes(d: _Doc, mesh_index: int, mat_cache: dict) -> list[Mesh]:
     gm = d.item("meshes", mesh_index)
     mname = str(gm.get("name", f"mesh{mesh_index}"))
     out = []
-    prims = gm.get("primitives", [])
-    if not isinstance(prims, list):
-        raise fail(d.path, f"mesh {mname!r}: primitives must be a list")
+    prims = _list(d.path, gm.get("primitives"), f"mesh {mname!r:.60}: primitives")
     for k, prim in enumerate(prims):
         if not isinstance(prim, dict):
             raise fail(d.path, f"mesh {mname!r}: primitive {k} must be an object")
-        attrs = prim.get("attributes", {}) or {}
+        attrs = _obj(d.path, prim.get("attributes"), f"mesh {mname!r:.60}: primitive {k} attributes")
         if "POSITION" not in attrs:
             warn(d.path, f"mesh {mname!r} primitive {k} has no POSITION; skipped")
             continue
@@ -429,7 +472,10 @@ def _primitive_meshes(d: _Doc, mesh_index: int, mat_cache: dict) -> list[Mesh]:
             idx = d.accessor(prim["indices"]).reshape(-1).astype(np.int64)
         else:
             idx = np.arange(len(pos), dtype=np.int64)
-        faces = _triangles(d.path, int(prim.get("mode", MODE_TRIANGLES)), idx, name)
+        mode = prim.get("mode", MODE_TRIANGLES)
+        if mode not in range(7) or isinstance(mode, bool):
+            raise fail(d.path, f"mesh {name!r}: primitive mode must be 0-6, got {mode!r}")
+        faces = _triangles(d.path, mode, idx, name)
         if faces is None:
             continue
         if len(faces) and (faces.min() < 0 or faces.max() >= len(pos)):
@@ -457,25 +503,34 @@ def _primitive_meshes(d: _Doc, mesh_index: int, mat_cache: dict) -> list[Mesh]:
 
 # -- lights and cameras ----------------------------------------------------------------------------
 def _light(d: _Doc, scene: Scene, index, world: np.ndarray, suns: list):
-    lights = ((d.doc.get("extensions") or {}).get("KHR_lights_punctual") or {}).get("lights", [])
-    if not isinstance(index, int) or not (0 <= index < len(lights)) or not isinstance(lights[index], dict):
-        raise fail(d.path, f"KHR_lights_punctual light index {index!r} out of range")
+    ext = _obj(d.path, d.doc.get("extensions"), "extensions")
+    lights = _list(d.path, _obj(d.path, ext.get("KHR_lights_punctual"), "KHR_lights_punctual").get("lights"),
+                   "KHR_lights_punctual lights")
+    if not isinstance(index, int) or isinstance(index, bool) or not (0 <= index < len(lights)) \
+            or not isinstance(lights[index], dict):
+        raise fail(d.path, f"KHR_lights_punctual light index {index!r:.40} out of range")
     li = lights[index]
-    color = np.clip(np.asarray(li.get("color", [1, 1, 1]), np.float64), 0.0, None)
-    value = color * float(li.get("intensity", 1.0))  # candela -> W/sr, lux -> W/m^2 (1:1)
+    what = f"light {index}"
+    color = np.clip(_vec(d.path, li.get("color"), f"{what}: color", 3, [1, 1, 1]), 0.0, None)
+    value = color * _num(d.path, li.get("intensity"), f"{what}: intensity", 1.0)  # cd -> W/sr, lux -> W/m^2 (1:1)
+    if not np.all(np.isfinite(value)):
+        raise fail(d.path, f"{what}: color x intensity is not finite")
     pos = world[:3, 3]
     forward = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))  # glTF lights shine along local -Z
     kind = li.get("type")
     rng = li.get("range")
-    rng = float(rng) if rng is not None and float(rng) > 0 else None
+    rng = _num(d.path, rng, f"{what}: range", 0.0) if rng is not None else None
+    rng = rng if rng is not None and rng > 0 else None
     if kind == "directional":
         suns.append(Sun(direction=-forward, irradiance=value))
     elif kind == "point":
         scene.add(PointLight(pos, value, 0.0, rng))
     elif kind == "spot":
-        spot = li.get("spot", {}) or {}
-        inner = math.degrees(float(spot.get("innerConeAngle", 0.0)))
-        outer = math.degrees(float(spot.get("outerConeAngle", math.pi / 4)))
+        spot = _obj(d.path, li.get("spot"), f"{what}: spot")
+        inner = math.degrees(_num(d.path, spot.get("innerConeAngle"), f"{what}: innerConeAngle", 0.0))
+        outer = math.degrees(_num(d.path, spot.get("outerConeAngle"), f"{what}: outerConeAngle", math.pi / 4))
+        outer = min(max(outer, 0.0), 180.0)
+        inner = min(max(inner, 0.0), outer)
         scene.add(SpotLight(pos, forward, value, min(inner, outer), outer, 0.0, rng))
     else:
         warn(d.path, f"light {index}: unknown type {kind!r} skipped")
@@ -486,16 +541,19 @@ def _camera(d: _Doc, index, world: np.ndarray) -> Camera | None:
     if c.get("type") != "perspective":
         warn(d.path, f"camera {index}: type {c.get('type')!r} is not supported (only perspective); skipped")
         return None
-    p = c.get("perspective", {}) or {}
-    yfov = math.degrees(float(p.get("yfov", math.radians(60))))
+    p = _obj(d.path, c.get("perspective"), f"camera {index} perspective")
+    yfov = math.degrees(_num(d.path, p.get("yfov"), f"camera {index} yfov", math.radians(60)))
     aspect = p.get("aspectRatio")
+    aspect = _num(d.path, aspect, f"camera {index} aspectRatio", 1.0) if aspect is not None else None
+    if aspect is not None and not 1e-3 <= aspect <= 1e3:
+        raise fail(d.path, f"camera {index} aspectRatio must be in [0.001, 1000], got {aspect:g}")
     h = DEFAULT_CAMERA_HEIGHT
     w = max(1, round(h * float(aspect))) if aspect else 1280
     pos = world[:3, 3]
     fwd = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))
     up = unit(world[:3, :3] @ np.array([0.0, 1.0, 0.0]))
-    near = float(p.get("znear", 0.05))
-    far = float(p.get("zfar", 5000.0)) if p.get("zfar") else max(5000.0, near * 10)
+    near = _num(d.path, p.get("znear"), f"camera {index} znear", 0.05)
+    far = _num(d.path, p.get("zfar"), f"camera {index} zfar", max(5000.0, near * 10))
     return Camera(pos, pos + fwd, up, yfov, w, h, near, far)
 
 
@@ -546,9 +604,10 @@ def load_gltf(path: Path) -> Scene:
     scenes = d.items("scenes")
     if scenes:
         si = doc.get("scene", 0)
-        roots = d.item("scenes", si).get("nodes", [])
+        roots = _list(path, d.item("scenes", si).get("nodes"), f"scene {si} nodes")
     else:  # no scene: every node that is nobody's child is a root
-        children = {c for n in d.items("nodes") if isinstance(n, dict) for c in n.get("children", [])}
+        children = {c for n in d.items("nodes") if isinstance(n, dict)
+                    for c in _list(path, n.get("children"), "node children") if isinstance(c, int)}
         roots = [i for i in range(len(d.items("nodes"))) if i not in children]
     placed: dict[int, list[int]] = {}  # glTF mesh index -> our mesh ids (one per primitive)
     mat_cache: dict = {}
@@ -570,6 +629,7 @@ def load_gltf(path: Path) -> Scene:
             scene.add(_volume(d, node, kind, world, mat_cache))
         elif "mesh" in node:
             mi = node["mesh"]
+            d.item("meshes", mi)  # checks that mi is an index
             if mi in placed:
                 for mid in placed[mi]:
                     scene.add_instance(mid, world)
@@ -581,12 +641,13 @@ def load_gltf(path: Path) -> Scene:
                     m.transform = world
                     ids.append(scene.add(m))
                 placed[mi] = ids
-        ext = node.get("extensions") or {}
+        ext = _obj(path, node.get("extensions"), f"node {ni} extensions")
         if "KHR_lights_punctual" in ext:
-            _light(d, scene, (ext["KHR_lights_punctual"] or {}).get("light"), world, suns)
+            _light(d, scene, _obj(path, ext["KHR_lights_punctual"], f"node {ni} KHR_lights_punctual").get("light"),
+                   world, suns)
         if "camera" in node and camera is None:
             camera = _camera(d, node["camera"], world)
-        for c in reversed(node.get("children", [])):
+        for c in reversed(_list(path, node.get("children"), f"node {ni} children")):
             stack.append((c, world, depth + 1))
     if suns:
         suns.sort(key=lambda s: -luminance(s.irradiance))
