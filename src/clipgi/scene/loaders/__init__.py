@@ -58,7 +58,13 @@ def load(path, **options) -> Scene:
             p, f"unsupported extension {ext or '(none)'!r}; supported: {', '.join(SUPPORTED_EXTENSIONS)}"
         )
     name = options.pop("name", None)
-    inspect.signature(loader).bind(p, **options)  # TypeError for an option this format does not take
+    sig = inspect.signature(loader)
+    try:  # an option this format does not take: InputTypeError (a TypeError, as Python's own, and a ValueError)
+        sig.bind(p, **options)
+    except TypeError:
+        takes = [n for n in list(sig.parameters)[1:]] + ["name"]
+        raise InputTypeError(f"{p}: unknown option(s) {sorted(options)} for {ext} files; it takes: "
+                             f"{', '.join(takes)}") from None
     try:
         scene = loader(p, **options)
     except SceneError as e:
