@@ -424,8 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--place", metavar="LAT,LON", help="sun and Hosek-Wilkie sky for this place (degrees, "
                    "north and east positive; north is -Z) at --when")
     r.add_argument("--when", metavar="ISO8601", help="date and time with a UTC offset, e.g. 2024-06-21T12:00-07:00")
-    r.add_argument("--turbidity", type=_number(1.0, 10.0), default=3.0, help="with --place: haze, 1-10 (default 3)")
-    r.add_argument("--ground-albedo", type=_number(0.0, 1.0), default=0.3, help="with --place: 0-1 (default 0.3)")
+    # finite here; their ranges are SunSky's (its message names turbidity / ground_albedo and the range)
+    r.add_argument("--turbidity", type=_number(), default=3.0, help="with --place: haze, 1-10 (default 3)")
+    r.add_argument("--ground-albedo", type=_number(), default=0.3, help="with --place: 0-1 (default 0.3)")
     r.add_argument("--gi", action="store_true", help="add clipgi's global illumination")
     r.add_argument("--frames", type=_integer(1), default=30, help="GI frames to converge before writing (with --gi)")
     r.add_argument("--quality", type=_quality, default="medium", help="GI preset: low, medium, high")
