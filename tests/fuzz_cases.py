@@ -321,8 +321,12 @@ def run_case(fn, *, seconds: float = TIME_LIMIT_S, memory: int = MEMORY_LIMIT_BY
         else:
             kind, detail = "rejected", str(e)
         extra = {}
+    except np.linalg.LinAlgError as e:  # a ValueError, but NumPy's, from inside clipgi: a bug, not a rejection
+        import traceback
+
+        kind, detail, extra = "crash", f"LinAlgError: {e}\n{traceback.format_exc()}", {}
     except ValueError as e:
-        kind, detail, extra = "rejected", f"ValueError: {e}", {}
+        kind, detail, extra = "rejected", f"{type(e).__name__}: {e}", {}
     except Exception as e:  # noqa: BLE001 - every other exception is what the fuzzer looks for
         import traceback
 

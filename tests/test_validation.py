@@ -421,3 +421,17 @@ def test_cli_subprocess_one_line_exit_2(tmp_path):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "asset" in lines[0] and "Traceback" not in r.stderr, r.stderr
+
+
+def test_zero_scale_emitter_with_normals_is_valid():
+    """Found by tools/fuzz.py (random scenes): a mesh scaled to 0 on an axis (a way to hide it) that emits and has
+    vertex normals made the area-light gather invert a singular matrix (LinAlgError inside gi.update)."""
+    from clipgi.scene.area_lights import area_lights
+
+    s = clipgi.Scene()
+    m = np.diag([1.0, 1.0, 0.0, 1.0])  # z scaled to 0: the triangle is a segment
+    s.add_mesh(TRI_V, TRI_F, emission=5.0, normals=np.tile([0.0, 1.0, 0.0], (3, 1)), transform=m)
+    s.add_mesh(TRI_V, TRI_F, emission=5.0, normals=np.tile([0.0, 1.0, 0.0], (3, 1)),
+               transform=np.diag([1.0, -1.0, 1.0, 1.0]))  # a mirror: the emitting side follows the normals
+    lights = area_lights(s, 64)
+    assert lights.count == 1 and np.allclose(lights.normal[0], [0, -1, 0])

@@ -84,6 +84,7 @@ def run_random(args) -> int:
     names = sorted(seeds)
     counts = collections.Counter()
     crashes: list[dict] = []
+    scene_rejections: list[str] = []  # a valid scene the GI refused (allowed, but worth a look)
     slowest = (0.0, "")
     peak = (0, "")
     t0 = time.perf_counter()
@@ -107,6 +108,8 @@ def run_random(args) -> int:
                                       **limits)
                 what = f"file case {name}, {len(data)} bytes, gi_frames {frames}"
             counts[f"{kind} {outcome.kind}"] += 1
+            if kind == "scene" and outcome.kind == "rejected" and len(scene_rejections) < 20:
+                scene_rejections.append(f"{what}: {outcome.detail.splitlines()[0][:200]}")
             if outcome.seconds > slowest[0]:
                 slowest = (outcome.seconds, what)
             if outcome.peak_bytes > peak[0]:
@@ -121,13 +124,15 @@ def run_random(args) -> int:
                "outcomes": dict(sorted(counts.items())), "slowest_case_s": round(slowest[0], 3),
                "slowest_case": slowest[1], "peak_case_mib": round(peak[0] / 2**20, 1), "peak_case": peak[1],
                "time_limit_s": limits["seconds"], "memory_limit_mib": limits["memory"] / 2**20,
-               "crash_list": crashes}
+               "crash_list": crashes, "scene_rejections": scene_rejections}
     out.mkdir(parents=True, exist_ok=True)
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     print(f"fuzz: {args.cases} cases, {len(crashes)} crashes in {wall:.0f} s (seed {args.seed})")
     for k, v in sorted(counts.items()):
         print(f"  {k:16s} {v}")
     print(f"  slowest case {slowest[0]:.2f} s ({slowest[1]}); largest peak {peak[0] / 2**20:.1f} MiB ({peak[1]})")
+    for r in scene_rejections[:5]:
+        print(f"  a random scene rejected: {r}")
     print(f"  summary: {out / 'summary.json'}")
     return 1 if crashes else 0
 

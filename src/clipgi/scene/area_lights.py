@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .mesh import normal_matrix
+
 MIN_AREA = 1e-12  # m^2: degenerate emissive triangles are dropped
 
 
@@ -72,7 +74,7 @@ def area_lights(scene, max_triangles: int) -> AreaLights:
         tri = p[f]  # (M, 3, 3)
         n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         if d.mesh.normals is not None:  # the front is where the shading normals point
-            nm = np.linalg.inv(m[:3, :3]).T
+            nm = normal_matrix(m[:3, :3])  # the inverse transpose (up to a positive factor), also when singular
             vn = (d.mesh.normals.astype(np.float64) @ nm.T)[f].sum(axis=1)
             flip = np.einsum("ij,ij->i", n, vn) < 0.0
             n[flip] *= -1.0

@@ -101,6 +101,15 @@ def check_transform(m, what: str) -> np.ndarray:
     return a
 
 
+def normal_matrix(linear) -> np.ndarray:
+    """The matrix that carries normals under the 3x3 ``linear``: its inverse transpose up to a positive factor,
+    i.e. the cofactor matrix times sign(det). Finite for a singular matrix too (a mesh scaled to 0 on an axis,
+    e.g. to hide it, where the inverse does not exist; its triangles are degenerate then)."""
+    a = np.asarray(linear, np.float64)
+    cof = np.stack([np.cross(a[1], a[2]), np.cross(a[2], a[0]), np.cross(a[0], a[1])])
+    return -cof if np.linalg.det(a) < 0 else cof
+
+
 def transform_bounds(lo: np.ndarray, hi: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World AABB of an object AABB under the affine transform m."""
     corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])

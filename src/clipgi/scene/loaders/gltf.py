@@ -40,6 +40,7 @@ from urllib.parse import unquote
 
 import numpy as np
 
+from ..camera import MAX_SIDE as CAMERA_MAX_SIDE
 from ..camera import Camera
 from ..lights import PointLight, SpotLight, Sun
 from ..material import Material
@@ -62,7 +63,8 @@ COMPONENT_DTYPES = {
 TYPE_SIZES = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 MODE_TRIANGLES, MODE_STRIP, MODE_FAN = 4, 5, 6
 MAX_NODE_DEPTH = 256
-MAX_ACCESSOR_VALUES = 1 << 28  # guards zero-filled (bufferView-less) accessors in corrupt files
+MAX_ACCESSOR_VALUES = 1 << 28  # guards absurd counts in corrupt files
+MAX_ZERO_ACCESSOR_VALUES = 1 << 24  # a bufferView-less accessor is zeros: 64 MiB of float32 at most
 DEFAULT_CAMERA_HEIGHT = 720
 
 
@@ -262,10 +264,13 @@ class _Doc:
                 out = np.frombuffer(data, dtype=dt, count=count * k, offset=off).reshape(count, k)
             else:
                 rows = np.frombuffer(data, dtype=np.uint8, count=need, offset=off)
-                idx = np.arange(count)[:, None] * stride + np.arange(elem)[None, :]
-                out = rows[idx].copy().view(dt).reshape(count, k)
+                # a strided view of the bytes, copied: count x elem bytes (an index array would be 8x that)
+                out = np.lib.stride_tricks.as_strided(rows, (count, elem), (stride, 1)).copy().view(dt).reshape(count, k)
             out = out.copy()
-        else:
+        else:  # zeros (a sparse accessor's base): no data bounds its size, so MAX_ZERO_ACCESSOR_VALUES does
+            if count * k > MAX_ZERO_ACCESSOR_VALUES:
+                raise fail(self.path, f"accessor {i}: {count} x {atype} without a bufferView is more than "
+                                      f"{MAX_ZERO_ACCESSOR_VALUES} zeros")
             out = np.zeros((count, k), dt)
         sparse = a.get("sparse")
         if sparse is not None:
@@ -545,10 +550,10 @@ def _camera(d: _Doc, index, world: np.ndarray) -> Camera | None:
     yfov = math.degrees(_num(d.path, p.get("yfov"), f"camera {index} yfov", math.radians(60)))
     aspect = p.get("aspectRatio")
     aspect = _num(d.path, aspect, f"camera {index} aspectRatio", 1.0) if aspect is not None else None
-    if aspect is not None and not 1e-3 <= aspect <= 1e3:
-        raise fail(d.path, f"camera {index} aspectRatio must be in [0.001, 1000], got {aspect:g}")
+    if aspect is not None and not aspect > 0:
+        raise fail(d.path, f"camera {index} aspectRatio must be > 0, got {aspect:g}")
     h = DEFAULT_CAMERA_HEIGHT
-    w = max(1, round(h * float(aspect))) if aspect else 1280
+    w = min(max(1, round(h * float(aspect))), CAMERA_MAX_SIDE) if aspect else 1280
     pos = world[:3, 3]
     fwd = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))
     up = unit(world[:3, :3] @ np.array([0.0, 1.0, 0.0]))
