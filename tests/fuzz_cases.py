@@ -46,18 +46,18 @@ MEMORY_LIMIT_BYTES = 512 * 2**20  # per case, tracemalloc peak: far above any se
 EXPECTED_CAUSES = (ValueError, OSError, UnicodeError, EOFError, OverflowError, struct.error, RecursionError,
                    MemoryError, SyntaxError)
 PACKAGE_DIR = str(Path(clipgi.__file__).resolve().parent)
-GI_TINY = dict(voxel_resolution=(8, 8, 8), probe_resolution=(8, 8, 8), voxel_cascades=2, probe_cascades=2,
-               gbuffer_size=(8, 8), feedback_pixels=16, queue_initial=16, queue_intersecting=8, queue_free=4,
-               rays_intersecting=64, rays_free=64, background_probes_per_frame=4, background_voxel_slabs=2,
-               refill_chunks_per_frame=0)
+GI_TINY = {"voxel_resolution": (8, 8, 8), "probe_resolution": (8, 8, 8), "voxel_cascades": 2, "probe_cascades": 2,
+           "gbuffer_size": (8, 8), "feedback_pixels": 16, "queue_initial": 16, "queue_intersecting": 8,
+           "queue_free": 4, "rays_intersecting": 64, "rays_free": 64, "background_probes_per_frame": 4,
+           "background_voxel_slabs": 2, "refill_chunks_per_frame": 0}
 TEXT_TOKENS = [b"nan", b"inf", b"-inf", b"-1", b"0", b"-0", b"1e30", b"-1e30", b"1e-30", b"2147483648",
                b"4294967296", b"999999999", b"0.5", b"3", b"x", b'""', b"[", b"]"]
 BYTE_TOKENS = [b"[", b"]", b'"', b"-", b"1e308", b"nan", b"\n", b"0", b"{", b",", b"999999999", b"#", b"\0", b"\xff"]
 JSON_VALUES = [-1, 0, 1, 3, 2**31, 2**53, 1e308, -1e308, 0.5, "x", "", None, True, [], {}, [0, 0, 0], {"a": 1}]
 
 
-class CaseTimeout(BaseException):  # noqa: N818 - BaseException: a loader's `except Exception` must not wrap it
-    """A case ran past its time limit."""
+class CaseTimeout(BaseException):
+    """A case ran past its time limit (a BaseException: a loader's ``except Exception`` must not wrap it)."""
 
 
 @dataclass

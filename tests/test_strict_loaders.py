@@ -130,9 +130,9 @@ def test_data_uri_short(tmp_path):
 
 
 def test_glb_without_its_bin_chunk_or_with_a_short_one(tmp_path):
-    doc, blob = _doc()
+    doc, _ = _doc()
     p = tmp_path / "s.glb"
-    _write_glb(p, doc, b"")  # the document still says byteLength 92
+    _write_glb(p, doc, b"")  # the document still says the blob's byteLength
     with pytest.raises(SceneError, match="truncated"):
         clipgi.load(p)
     js = json.dumps(doc).encode()

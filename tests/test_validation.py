@@ -20,7 +20,15 @@ import clipgi
 from clipgi import SceneError
 from clipgi.cli import main
 from clipgi.errors import InputTypeError, UnknownObjectError
-from clipgi.scene import ConvexVolume, EnvironmentSky, HosekWilkieSky, Material, PointLight, SpotLight, Texture
+from clipgi.scene import (
+    ConvexVolume,
+    EnvironmentSky,
+    HosekWilkieSky,
+    Material,
+    PointLight,
+    SpotLight,
+    Texture,
+)
 
 NAN, INF = float("nan"), float("inf")
 TRI_V = [[0, 0, 0], [1, 0, 0], [0, 0, 1]]
@@ -44,7 +52,8 @@ def _cam(**kw):
 
 def _gbuffer(**kw):
     h, w = 4, 5
-    base = dict(position=np.zeros((h, w, 3)), normal=np.tile([0.0, 1.0, 0.0], (h, w, 1)), albedo=np.full((h, w, 3), 0.5))
+    base = {"position": np.zeros((h, w, 3)), "normal": np.tile([0.0, 1.0, 0.0], (h, w, 1)),
+            "albedo": np.full((h, w, 3), 0.5)}
     base.update(kw)
     return clipgi.GBuffer(**base)
 
@@ -55,7 +64,7 @@ def _nan_at(shape, index):
     return a
 
 
-SMALL_GI = dict(voxel_resolution=(8, 8, 8), probe_resolution=(8, 8, 8), voxel_cascades=1, probe_cascades=1)
+SMALL_GI = {"voxel_resolution": (8, 8, 8), "probe_resolution": (8, 8, 8), "voxel_cascades": 1, "probe_cascades": 1}
 
 
 @pytest.fixture(scope="module")
@@ -417,7 +426,7 @@ def test_cli_subprocess_one_line_exit_2(tmp_path):
     """As a user runs it: a separate process, the real exit code and stderr (no traceback)."""
     (tmp_path / "empty.gltf").write_text("{}")
     r = subprocess.run([sys.executable, "-m", "clipgi.cli", "render", str(tmp_path / "empty.gltf"), "-o",
-                        str(tmp_path / "a.png")], capture_output=True, text=True, timeout=120)
+                        str(tmp_path / "a.png")], capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "asset" in lines[0] and "Traceback" not in r.stderr, r.stderr

@@ -70,12 +70,18 @@ def _save(out: Path, i: int, name: str | None, data: bytes | None, detail: str, 
 def run_random(args) -> int:
     import fuzz_cases as fc
     from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
-        TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
 
     console = Console(stderr=True)
-    limits = dict(seconds=args.time_limit or fc.TIME_LIMIT_S,
-                  memory=int(args.memory_limit_mb * 2**20) if args.memory_limit_mb else fc.MEMORY_LIMIT_BYTES)
+    limits = {"seconds": args.time_limit or fc.TIME_LIMIT_S,
+              "memory": int(args.memory_limit_mb * 2**20) if args.memory_limit_mb else fc.MEMORY_LIMIT_BYTES}
     out = Path(args.out)
     console.print(f"fuzz: warming up (kernels), seed {args.seed}, {args.cases} cases, limits {limits['seconds']:g} s "
                   f"and {limits['memory'] / 2**20:.0f} MiB a case")
@@ -147,10 +153,10 @@ def run_atheris(args) -> int:
               file=sys.stderr)
         return 2
     with atheris.instrument_imports():
-        import clipgi.scene.loaders  # noqa: F401
-        import clipgi.scene.loaders.gltf  # noqa: F401
-        import clipgi.scene.loaders.obj  # noqa: F401
-        import clipgi.scene.loaders.pbrt  # noqa: F401
+        import clipgi.scene.loaders
+        import clipgi.scene.loaders.gltf
+        import clipgi.scene.loaders.obj
+        import clipgi.scene.loaders.pbrt
         import clipgi.scene.loaders.ply  # noqa: F401
     import fuzz_cases as fc
 
@@ -184,11 +190,11 @@ def replay(args) -> int:
     import fuzz_cases as fc
 
     if args.replay_scene is not None:
-        fn = lambda: fc.scene_case(args.replay_scene)  # noqa: E731
+        fn = lambda: fc.scene_case(args.replay_scene)
     else:
         p = Path(args.replay)
         name = p.suffix.lower()
-        fn = lambda: fc.load_bytes(name, p.read_bytes(), fc.side_files(), gi_frames=2)  # noqa: E731
+        fn = lambda: fc.load_bytes(name, p.read_bytes(), fc.side_files(), gi_frames=2)
     try:
         print(fn())
     except Exception:  # noqa: BLE001 - show it whole

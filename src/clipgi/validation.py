@@ -70,11 +70,11 @@ def check_number(value, name: str, *, lo=None, hi=None, lo_open: bool = False, h
 def check_int(value, name: str, *, lo=None, hi=None) -> int:
     """An integer (a Python / NumPy int, or a float with an integral value) in [lo, hi], as an int."""
     if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
+        raise ValueError(f"{name} must be an integer, got {value!r}")  # noqa: TRY004 - bad input is a ValueError
     if isinstance(value, numbers.Integral):
         v = int(value)
     elif isinstance(value, numbers.Real) and math.isfinite(float(value)) and float(value) == round(float(value)):
-        v = int(round(float(value)))
+        v = round(float(value))
     else:
         raise ValueError(f"{name} must be an integer, got {shown(value)}")
     if (lo is not None and v < lo) or (hi is not None and v > hi):

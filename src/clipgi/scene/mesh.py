@@ -44,9 +44,9 @@ class Mesh:
             f = f.reshape(0, 3)
         if f.ndim != 2 or f.shape[1] != 3:
             raise SceneError(f"mesh {self.name!r}: faces must be (M, 3), got {np.shape(self.faces)}")
-        if not np.issubdtype(f.dtype, np.integer):
-            if f.dtype.kind not in "fb" or not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
-                raise SceneError(f"mesh {self.name!r}: faces must be integer vertex indices")
+        if not np.issubdtype(f.dtype, np.integer) and (
+                f.dtype.kind not in "fb" or not np.all(np.isfinite(f)) or np.any(f != np.round(f))):
+            raise SceneError(f"mesh {self.name!r}: faces must be integer vertex indices")
         f = f.astype(np.int64)
         if f.size and f.max() >= np.iinfo(np.int32).max:
             raise SceneError(f"mesh {self.name!r}: faces hold vertex index {int(f.max())}, beyond int32")
