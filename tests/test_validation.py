@@ -444,3 +444,14 @@ def test_zero_scale_emitter_with_normals_is_valid():
                transform=np.diag([1.0, -1.0, 1.0, 1.0]))  # a mirror: the emitting side follows the normals
     lights = area_lights(s, 64)
     assert lights.count == 1 and np.allclose(lights.normal[0], [0, -1, 0])
+
+
+def test_cli_camera_straight_down_is_valid():
+    """--camera looking straight down (or up) gets another up vector instead of Camera's 'up parallel' error."""
+    import argparse
+
+    from clipgi.cli import _camera_for
+
+    args = argparse.Namespace(size=(16, 16), camera=((0.0, 5.0, 0.0), (0.0, 0.0, 0.0)))
+    cam = _camera_for(_scene(), args)
+    np.testing.assert_allclose(cam.forward, [0, -1, 0], atol=1e-12)

@@ -135,7 +135,9 @@ def _camera_for(scene, args):
         pos, tgt = args.camera
         base = scene.camera
         fov = base.fov_deg if base is not None else 60.0
-        return clipgi.Camera(pos, tgt, fov_deg=fov, width=w or 1280, height=h or 720)
+        d = np.subtract(tgt, pos)
+        up = (0.0, 0.0, -1.0) if abs(d[1]) > 0.9999 * np.linalg.norm(d) else (0.0, 1.0, 0.0)  # looking straight down / up
+        return clipgi.Camera(pos, tgt, up=up, fov_deg=fov, width=w or 1280, height=h or 720)
     if scene.camera is not None:
         cam = scene.camera
         return cam.with_size(w, h) if w else cam
