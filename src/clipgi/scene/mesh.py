@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SceneError
+from ..validation import check_int
 from .material import Material
 
 
@@ -29,25 +30,33 @@ class Mesh:
     transform: np.ndarray | None = None
 
     def __post_init__(self):
-        v = np.asarray(self.vertices, dtype=np.float32)
-        f = np.asarray(self.faces)
+        try:
+            v = np.asarray(self.vertices, dtype=np.float32)
+        except (TypeError, ValueError):
+            raise SceneError(f"mesh {self.name!r}: vertices must be numbers of shape (N, 3)") from None
+        try:
+            f = np.asarray(self.faces)
+        except (TypeError, ValueError):
+            raise SceneError(f"mesh {self.name!r}: faces must be integers of shape (M, 3)") from None
         if v.ndim != 2 or v.shape[1] != 3:
             raise SceneError(f"mesh {self.name!r}: vertices must be (N, 3), got {np.shape(self.vertices)}")
         if f.size == 0:
             f = f.reshape(0, 3)
         if f.ndim != 2 or f.shape[1] != 3:
             raise SceneError(f"mesh {self.name!r}: faces must be (M, 3), got {np.shape(self.faces)}")
-        if not np.issubdtype(f.dtype, np.integer):
-            if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
-                raise SceneError(f"mesh {self.name!r}: faces must be integer vertex indices")
+        if not np.issubdtype(f.dtype, np.integer) and (
+                f.dtype.kind not in "fb" or not np.all(np.isfinite(f)) or np.any(f != np.round(f))):
+            raise SceneError(f"mesh {self.name!r}: faces must be integer vertex indices")
         f = f.astype(np.int64)
+        if f.size and f.max() >= np.iinfo(np.int32).max:
+            raise SceneError(f"mesh {self.name!r}: faces hold vertex index {int(f.max())}, beyond int32")
         if not np.all(np.isfinite(v)):
             bad = int(np.argwhere(~np.isfinite(v).all(axis=1))[0, 0])
-            raise SceneError(f"mesh {self.name!r}: vertex {bad} is not finite (NaN or Inf)")
+            raise SceneError(f"mesh {self.name!r}: vertices: vertex {bad} is not finite (NaN or Inf)")
         if f.size and (f.min() < 0 or f.max() >= len(v)):
             k = int(np.argwhere((f < 0) | (f >= len(v)))[0, 0])
             raise SceneError(
-                f"mesh {self.name!r}: face {k} refers to vertex {int(f[k][(f[k] < 0) | (f[k] >= len(v))][0])}, "
+                f"mesh {self.name!r}: faces: face {k} refers to vertex {int(f[k][(f[k] < 0) | (f[k] >= len(v))][0])}, "
                 f"but there are {len(v)} vertices")
         self.vertices = np.ascontiguousarray(v)
         self.faces = np.ascontiguousarray(f.astype(np.int32))
@@ -92,6 +101,15 @@ def check_transform(m, what: str) -> np.ndarray:
     return a
 
 
+def normal_matrix(linear) -> np.ndarray:
+    """The matrix that carries normals under the 3x3 ``linear``: its inverse transpose up to a positive factor,
+    i.e. the cofactor matrix times sign(det). Finite for a singular matrix too (a mesh scaled to 0 on an axis,
+    e.g. to hide it, where the inverse does not exist; its triangles are degenerate then)."""
+    a = np.asarray(linear, np.float64)
+    cof = np.stack([np.cross(a[1], a[2]), np.cross(a[2], a[0]), np.cross(a[0], a[1])])
+    return -cof if np.linalg.det(a) < 0 else cof
+
+
 def transform_bounds(lo: np.ndarray, hi: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """World AABB of an object AABB under the affine transform m."""
     corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
@@ -107,4 +125,5 @@ class Instance:
     transform: np.ndarray
 
     def __post_init__(self):
+        self.mesh_id = check_int(self.mesh_id, "mesh_id", lo=0)
         self.transform = check_transform(self.transform, f"instance of mesh {self.mesh_id}")

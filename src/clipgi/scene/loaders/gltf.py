@@ -40,6 +40,7 @@ from urllib.parse import unquote
 
 import numpy as np
 
+from ..camera import MAX_SIDE as CAMERA_MAX_SIDE
 from ..camera import Camera
 from ..lights import PointLight, SpotLight, Sun
 from ..material import Material
@@ -62,8 +63,55 @@ COMPONENT_DTYPES = {
 TYPE_SIZES = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 MODE_TRIANGLES, MODE_STRIP, MODE_FAN = 4, 5, 6
 MAX_NODE_DEPTH = 256
-MAX_ACCESSOR_VALUES = 1 << 28  # guards zero-filled (bufferView-less) accessors in corrupt files
+MAX_ACCESSOR_VALUES = 1 << 28  # guards absurd counts in corrupt files
+MAX_ZERO_ACCESSOR_VALUES = 1 << 24  # a bufferView-less accessor is zeros: 64 MiB of float32 at most
 DEFAULT_CAMERA_HEIGHT = 720
+
+
+def _obj(path, value, what: str) -> dict:
+    """A JSON object of the document ({} when absent); SceneError naming it when it is something else."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise fail(path, f"{what} must be an object, got {type(value).__name__}")
+    return value
+
+
+def _list(path, value, what: str) -> list:
+    """A JSON array of the document ([] when absent)."""
+    if value is None:
+        return []
+    if not isinstance(value, list):
+        raise fail(path, f"{what} must be an array, got {type(value).__name__}")
+    return value
+
+
+def _num(path, value, what: str, default: float) -> float:
+    """A finite JSON number (``default`` when absent)."""
+    if value is None:
+        return float(default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise fail(path, f"{what} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _vec(path, value, what: str, n: int, default) -> np.ndarray:
+    """n finite JSON numbers (``default`` when absent) as float64."""
+    v = _list(path, default if value is None else value, what)
+    if len(v) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise fail(path, f"{what} must be {n} numbers, got {v!r:.80}")
+    a = np.asarray(v, np.float64)
+    if not np.all(np.isfinite(a)):
+        raise fail(path, f"{what} must be finite, got {v!r:.80}")
+    return a
+
+
+def _count(path, value, what: str) -> int:
+    """A required non-negative integer of the document (byte lengths, offsets, counts); SceneError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0 \
+            or value != int(value):
+        raise fail(path, f"{what} must be a non-negative integer, got {value!r}")
+    return int(value)
 
 
 # -- container ------------------------------------------------------------------------------------
@@ -105,7 +153,13 @@ def _parse_json(path, raw: bytes) -> dict:
         raise fail(path, f"invalid glTF JSON: {e}") from None
     if not isinstance(doc, dict):
         raise fail(path, "glTF JSON must be an object")
-    ver = str(doc.get("asset", {}).get("version", "2.0")) if isinstance(doc.get("asset"), dict) else "2.0"
+    asset = doc.get("asset")
+    if not isinstance(asset, dict):  # required by the spec: without it this is not a glTF file
+        raise fail(path, "not a glTF 2.0 file: the required 'asset' object is missing "
+                         "(a glTF needs at least {\"asset\": {\"version\": \"2.0\"}})")
+    ver = asset.get("version")
+    if not isinstance(ver, str):
+        raise fail(path, "glTF 'asset' has no 'version' string (it must be \"2.0\")")
     if not ver.startswith("2"):
         raise fail(path, f"glTF version {ver} is not supported (only 2.0)")
     return doc
@@ -135,9 +189,9 @@ class _Doc:
         return v
 
     def buffer(self, i: int) -> bytes:
+        b = self.item("buffers", i)  # first: checks that i is an index
         if i in self._buffers:
             return self._buffers[i]
-        b = self.item("buffers", i)
         uri = b.get("uri")
         if uri is None:
             if i != 0 or self.binary is None:
@@ -145,9 +199,11 @@ class _Doc:
             data = self.binary
         else:
             data = self._read_uri(uri, f"buffer {i}")
-        n = int(b.get("byteLength", len(data)))
+        n = _count(self.path, b.get("byteLength"), f"buffer {i} byteLength")
         if len(data) < n:
             raise fail(self.path, f"buffer {i} is truncated: byteLength {n}, {len(data)} bytes present")
+        if len(data) > n:  # padding (a GLB chunk is padded to 4 bytes): views must lie within byteLength
+            data = data[:n]
         self._buffers[i] = data
         return data
 
@@ -171,64 +227,77 @@ class _Doc:
 
     def buffer_view(self, i: int) -> tuple[bytes, int, int, int | None]:
         bv = self.item("bufferViews", i)
-        data = self.buffer(bv.get("buffer", -1))
-        off, n = int(bv.get("byteOffset", 0)), int(bv.get("byteLength", -1))
-        if off < 0 or n < 0 or off + n > len(data):
+        data = self.buffer(bv.get("buffer"))
+        off = _count(self.path, bv.get("byteOffset", 0), f"bufferView {i} byteOffset")
+        n = _count(self.path, bv.get("byteLength"), f"bufferView {i} byteLength")
+        if off + n > len(data):
             raise fail(
                 self.path,
                 f"bufferView {i} (offset {off}, length {n}) lies outside its buffer of {len(data)} bytes",
             )
         stride = bv.get("byteStride")
-        return data, off, n, (int(stride) if stride else None)
+        if stride is not None:
+            stride = _count(self.path, stride, f"bufferView {i} byteStride")
+        return data, off, n, (stride if stride else None)
 
     def accessor(self, i: int) -> np.ndarray:
         """Decode accessor i into an (count, components) array (float32 for normalized ints)."""
         a = self.item("accessors", i)
         ctype, atype = a.get("componentType"), a.get("type")
-        if ctype not in COMPONENT_DTYPES or atype not in TYPE_SIZES:
+        if not isinstance(ctype, int) or not isinstance(atype, str) or ctype not in COMPONENT_DTYPES \
+                or atype not in TYPE_SIZES:
             raise fail(self.path, f"accessor {i}: unsupported componentType {ctype!r} / type {atype!r}")
         dt = np.dtype(COMPONENT_DTYPES[ctype]).newbyteorder("<")
-        k, count = TYPE_SIZES[atype], int(a.get("count", -1))
-        if count < 0 or count * k > MAX_ACCESSOR_VALUES:
+        k, count = TYPE_SIZES[atype], _count(self.path, a.get("count"), f"accessor {i} count")
+        if count * k > MAX_ACCESSOR_VALUES:
             raise fail(self.path, f"accessor {i}: count {count} is negative or absurdly large")
         elem = dt.itemsize * k
         if "bufferView" in a:
             data, off, n, stride = self.buffer_view(a["bufferView"])
-            rel = int(a.get("byteOffset", 0))  # the accessor's offset inside its bufferView
+            rel = _count(self.path, a.get("byteOffset", 0), f"accessor {i} byteOffset")  # inside its bufferView
             off += rel
             stride = stride or elem
             need = (count - 1) * stride + elem if count else 0
-            if rel < 0 or rel + need > n:
+            if rel + need > n:
                 raise fail(self.path, f"accessor {i} ({count} x {atype}) runs past the end of its bufferView")
             if stride == elem:
                 out = np.frombuffer(data, dtype=dt, count=count * k, offset=off).reshape(count, k)
             else:
                 rows = np.frombuffer(data, dtype=np.uint8, count=need, offset=off)
-                idx = np.arange(count)[:, None] * stride + np.arange(elem)[None, :]
-                out = rows[idx].copy().view(dt).reshape(count, k)
+                # a strided view of the bytes, copied: count x elem bytes (an index array would be 8x that)
+                out = np.lib.stride_tricks.as_strided(rows, (count, elem), (stride, 1)).copy().view(dt).reshape(count, k)
             out = out.copy()
-        else:
+        else:  # zeros (a sparse accessor's base): no data bounds its size, so MAX_ZERO_ACCESSOR_VALUES does
+            if count * k > MAX_ZERO_ACCESSOR_VALUES:
+                raise fail(self.path, f"accessor {i}: {count} x {atype} without a bufferView is more than "
+                                      f"{MAX_ZERO_ACCESSOR_VALUES} zeros")
             out = np.zeros((count, k), dt)
         sparse = a.get("sparse")
-        if isinstance(sparse, dict):
-            out = self._apply_sparse(i, out, sparse, dt, k)
+        if sparse is not None:
+            out = self._apply_sparse(i, out, _obj(self.path, sparse, f"accessor {i} sparse"), dt, k)
         if a.get("normalized") and dt.kind in "iu":
             info = np.iinfo(dt)
             out = np.maximum(out.astype(np.float32) / info.max, -1.0)
         return out
 
     def _apply_sparse(self, i, out, sparse, dt, k):
-        n = int(sparse.get("count", 0))
-        ind, val = sparse.get("indices", {}), sparse.get("values", {})
-        idt = np.dtype(COMPONENT_DTYPES.get(ind.get("componentType"), np.uint32)).newbyteorder("<")
-        d, off, ln, _ = self.buffer_view(ind.get("bufferView", -1))
-        rel = int(ind.get("byteOffset", 0))
+        n = _count(self.path, sparse.get("count"), f"accessor {i} sparse count")
+        if n > len(out):
+            raise fail(self.path, f"accessor {i}: sparse count {n} exceeds the accessor's count {len(out)}")
+        ind = _obj(self.path, sparse.get("indices"), f"accessor {i} sparse indices")
+        val = _obj(self.path, sparse.get("values"), f"accessor {i} sparse values")
+        if ind.get("componentType") not in (5121, 5123, 5125):
+            raise fail(self.path, f"accessor {i}: sparse indices componentType {ind.get('componentType')!r} "
+                                  "must be 5121, 5123 or 5125")
+        idt = np.dtype(COMPONENT_DTYPES[ind["componentType"]]).newbyteorder("<")
+        d, off, ln, _ = self.buffer_view(ind.get("bufferView"))
+        rel = _count(self.path, ind.get("byteOffset", 0), f"accessor {i} sparse indices byteOffset")
         off += rel
         if n < 0 or rel < 0 or rel + n * idt.itemsize > ln:
             raise fail(self.path, f"accessor {i}: sparse indices run past their bufferView")
         idx = np.frombuffer(d, dtype=idt, count=n, offset=off).astype(np.int64)
-        d, off, ln, _ = self.buffer_view(val.get("bufferView", -1))
-        rel = int(val.get("byteOffset", 0))
+        d, off, ln, _ = self.buffer_view(val.get("bufferView"))
+        rel = _count(self.path, val.get("byteOffset", 0), f"accessor {i} sparse values byteOffset")
         off += rel
         if rel < 0 or rel + n * k * dt.itemsize > ln:
             raise fail(self.path, f"accessor {i}: sparse values run past their bufferView")
@@ -239,12 +308,12 @@ class _Doc:
         return out
 
     def texture(self, tex_index: int):
+        t = self.item("textures", tex_index)  # first: checks that tex_index is an index
         if tex_index in self._textures:
             return self._textures[tex_index]
-        t = self.item("textures", tex_index)
         src = t.get("source")
         if src is None:  # e.g. only an extension image (KHR_texture_basisu / EXT_texture_webp)
-            ext = t.get("extensions", {}) or {}
+            ext = _obj(self.path, t.get("extensions"), f"texture {tex_index} extensions")
             src = next((v.get("source") for v in ext.values() if isinstance(v, dict) and "source" in v), None)
         tex = None
         if src is not None:
@@ -289,17 +358,13 @@ def quat_to_matrix(q) -> np.ndarray:
 
 def node_local_matrix(path, node: dict) -> np.ndarray:
     """parent_from_node: 'matrix' (column-major 16) or T * R * S."""
+    what = f"node {str(node.get('name', ''))!r:.60}"
     if "matrix" in node:
-        m = np.asarray(node["matrix"], np.float64)
-        if m.shape != (16,):
-            raise fail(path, f"node {node.get('name', '')!r}: matrix must have 16 numbers")
-        return m.reshape(4, 4).T  # column-major
+        return _vec(path, node["matrix"], f"{what}: matrix", 16, None).reshape(4, 4).T  # column-major
     m = np.eye(4)
-    t = np.asarray(node.get("translation", [0, 0, 0]), np.float64)
-    r = np.asarray(node.get("rotation", [0, 0, 0, 1]), np.float64)
-    s = np.asarray(node.get("scale", [1, 1, 1]), np.float64)
-    if t.shape != (3,) or r.shape != (4,) or s.shape != (3,):
-        raise fail(path, f"node {node.get('name', '')!r}: bad translation/rotation/scale")
+    t = _vec(path, node.get("translation"), f"{what}: translation", 3, [0, 0, 0])
+    r = _vec(path, node.get("rotation"), f"{what}: rotation", 4, [0, 0, 0, 1])
+    s = _vec(path, node.get("scale"), f"{what}: scale", 3, [1, 1, 1])
     m[:3, :3] = quat_to_matrix(r) * s[None, :]
     m[:3, 3] = t
     return m
@@ -328,6 +393,8 @@ def _triangles(path, mode: int, idx: np.ndarray, name: str) -> np.ndarray | None
 
 
 def _material(d: _Doc, index, cache: dict) -> Material:
+    if index is not None:
+        d.item("materials", index)  # first: checks that index is an index
     if index in cache:
         return cache[index]
     if index is None:
@@ -342,29 +409,31 @@ def _material(d: _Doc, index, cache: dict) -> Material:
         return m
     g = d.item("materials", index)
     name = str(g.get("name", f"material{index}"))
-    pbr = g.get("pbrMetallicRoughness", {}) or {}
-    factor = np.asarray(pbr.get("baseColorFactor", [1, 1, 1, 1]), np.float64).reshape(-1)
-    if factor.size != 4 or not np.all(np.isfinite(factor)):
-        raise fail(d.path, f"material {name!r}: baseColorFactor must be 4 finite numbers")
+    what = f"material {name!r:.60}"
+    pbr = _obj(d.path, g.get("pbrMetallicRoughness"), f"{what}: pbrMetallicRoughness")
+    factor = _vec(d.path, pbr.get("baseColorFactor"), f"{what}: baseColorFactor", 4, [1, 1, 1, 1])
     tex = None
-    bct = pbr.get("baseColorTexture")
-    if isinstance(bct, dict) and "index" in bct:
+    bct = _obj(d.path, pbr.get("baseColorTexture"), f"{what}: baseColorTexture")
+    if "index" in bct:
         tex = d.texture(bct["index"])
-        if int(bct.get("texCoord", 0)) != 0:
+        if bct.get("texCoord", 0) != 0:
             warn(
                 d.path,
                 f"material {name!r}: baseColorTexture uses TEXCOORD_{bct.get('texCoord')}; "
                 "only TEXCOORD_0 is read",
             )
-        if "KHR_texture_transform" in (bct.get("extensions") or {}):
+        if "KHR_texture_transform" in _obj(d.path, bct.get("extensions"), f"{what}: baseColorTexture extensions"):
             warn(d.path, f"material {name!r}: KHR_texture_transform is ignored")
-    ext = g.get("extensions", {}) or {}
-    strength = float((ext.get("KHR_materials_emissive_strength") or {}).get("emissiveStrength", 1.0))
-    emission = np.asarray(g.get("emissiveFactor", [0, 0, 0]), np.float64) * strength
+    ext = _obj(d.path, g.get("extensions"), f"{what}: extensions")
+    strength_ext = _obj(d.path, ext.get("KHR_materials_emissive_strength"), f"{what}: KHR_materials_emissive_strength")
+    strength = _num(d.path, strength_ext.get("emissiveStrength"), f"{what}: emissiveStrength", 1.0)
+    emission = _vec(d.path, g.get("emissiveFactor"), f"{what}: emissiveFactor", 3, [0, 0, 0]) * strength
+    if not np.all(np.isfinite(emission)):
+        raise fail(d.path, f"{what}: emissiveFactor x emissiveStrength is not finite")
     mode = g.get("alphaMode", "OPAQUE")
     opacity, cutoff = 1.0, None
     if mode == "MASK":
-        cutoff = float(g.get("alphaCutoff", 0.5))
+        cutoff = float(np.clip(_num(d.path, g.get("alphaCutoff"), f"{what}: alphaCutoff", 0.5), 0.0, 1.0))
     elif mode == "BLEND":
         opacity = float(np.clip(factor[3], 0.0, 1.0))
     elif mode != "OPAQUE":
@@ -375,8 +444,8 @@ def _material(d: _Doc, index, cache: dict) -> Material:
             base_color=np.clip(factor[:3], 0.0, 1.0),
             base_color_texture=tex,
             emission=np.maximum(emission, 0.0),
-            roughness=float(np.clip(pbr.get("roughnessFactor", 1.0), 0.0, 1.0)),
-            metalness=float(np.clip(pbr.get("metallicFactor", 1.0), 0.0, 1.0)),
+            roughness=float(np.clip(_num(d.path, pbr.get("roughnessFactor"), f"{what}: roughnessFactor", 1.0), 0, 1)),
+            metalness=float(np.clip(_num(d.path, pbr.get("metallicFactor"), f"{what}: metallicFactor", 1.0), 0, 1)),
             opacity=opacity,
             alpha_cutoff=cutoff,
             double_sided=bool(g.get("doubleSided", False)),
@@ -392,13 +461,11 @@ def _primitive_meshes(d: _Doc, mesh_index: int, mat_cache: dict) -> list[Mesh]:
     gm = d.item("meshes", mesh_index)
     mname = str(gm.get("name", f"mesh{mesh_index}"))
     out = []
-    prims = gm.get("primitives", [])
-    if not isinstance(prims, list):
-        raise fail(d.path, f"mesh {mname!r}: primitives must be a list")
+    prims = _list(d.path, gm.get("primitives"), f"mesh {mname!r:.60}: primitives")
     for k, prim in enumerate(prims):
         if not isinstance(prim, dict):
             raise fail(d.path, f"mesh {mname!r}: primitive {k} must be an object")
-        attrs = prim.get("attributes", {}) or {}
+        attrs = _obj(d.path, prim.get("attributes"), f"mesh {mname!r:.60}: primitive {k} attributes")
         if "POSITION" not in attrs:
             warn(d.path, f"mesh {mname!r} primitive {k} has no POSITION; skipped")
             continue
@@ -410,7 +477,10 @@ def _primitive_meshes(d: _Doc, mesh_index: int, mat_cache: dict) -> list[Mesh]:
             idx = d.accessor(prim["indices"]).reshape(-1).astype(np.int64)
         else:
             idx = np.arange(len(pos), dtype=np.int64)
-        faces = _triangles(d.path, int(prim.get("mode", MODE_TRIANGLES)), idx, name)
+        mode = prim.get("mode", MODE_TRIANGLES)
+        if mode not in range(7) or isinstance(mode, bool):
+            raise fail(d.path, f"mesh {name!r}: primitive mode must be 0-6, got {mode!r}")
+        faces = _triangles(d.path, mode, idx, name)
         if faces is None:
             continue
         if len(faces) and (faces.min() < 0 or faces.max() >= len(pos)):
@@ -438,25 +508,34 @@ def _primitive_meshes(d: _Doc, mesh_index: int, mat_cache: dict) -> list[Mesh]:
 
 # -- lights and cameras ----------------------------------------------------------------------------
 def _light(d: _Doc, scene: Scene, index, world: np.ndarray, suns: list):
-    lights = ((d.doc.get("extensions") or {}).get("KHR_lights_punctual") or {}).get("lights", [])
-    if not isinstance(index, int) or not (0 <= index < len(lights)) or not isinstance(lights[index], dict):
-        raise fail(d.path, f"KHR_lights_punctual light index {index!r} out of range")
+    ext = _obj(d.path, d.doc.get("extensions"), "extensions")
+    lights = _list(d.path, _obj(d.path, ext.get("KHR_lights_punctual"), "KHR_lights_punctual").get("lights"),
+                   "KHR_lights_punctual lights")
+    if not isinstance(index, int) or isinstance(index, bool) or not (0 <= index < len(lights)) \
+            or not isinstance(lights[index], dict):
+        raise fail(d.path, f"KHR_lights_punctual light index {index!r:.40} out of range")
     li = lights[index]
-    color = np.clip(np.asarray(li.get("color", [1, 1, 1]), np.float64), 0.0, None)
-    value = color * float(li.get("intensity", 1.0))  # candela -> W/sr, lux -> W/m^2 (1:1)
+    what = f"light {index}"
+    color = np.clip(_vec(d.path, li.get("color"), f"{what}: color", 3, [1, 1, 1]), 0.0, None)
+    value = color * _num(d.path, li.get("intensity"), f"{what}: intensity", 1.0)  # cd -> W/sr, lux -> W/m^2 (1:1)
+    if not np.all(np.isfinite(value)):
+        raise fail(d.path, f"{what}: color x intensity is not finite")
     pos = world[:3, 3]
     forward = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))  # glTF lights shine along local -Z
     kind = li.get("type")
     rng = li.get("range")
-    rng = float(rng) if rng is not None and float(rng) > 0 else None
+    rng = _num(d.path, rng, f"{what}: range", 0.0) if rng is not None else None
+    rng = rng if rng is not None and rng > 0 else None
     if kind == "directional":
         suns.append(Sun(direction=-forward, irradiance=value))
     elif kind == "point":
         scene.add(PointLight(pos, value, 0.0, rng))
     elif kind == "spot":
-        spot = li.get("spot", {}) or {}
-        inner = math.degrees(float(spot.get("innerConeAngle", 0.0)))
-        outer = math.degrees(float(spot.get("outerConeAngle", math.pi / 4)))
+        spot = _obj(d.path, li.get("spot"), f"{what}: spot")
+        inner = math.degrees(_num(d.path, spot.get("innerConeAngle"), f"{what}: innerConeAngle", 0.0))
+        outer = math.degrees(_num(d.path, spot.get("outerConeAngle"), f"{what}: outerConeAngle", math.pi / 4))
+        outer = min(max(outer, 0.0), 180.0)
+        inner = min(max(inner, 0.0), outer)
         scene.add(SpotLight(pos, forward, value, min(inner, outer), outer, 0.0, rng))
     else:
         warn(d.path, f"light {index}: unknown type {kind!r} skipped")
@@ -467,16 +546,19 @@ def _camera(d: _Doc, index, world: np.ndarray) -> Camera | None:
     if c.get("type") != "perspective":
         warn(d.path, f"camera {index}: type {c.get('type')!r} is not supported (only perspective); skipped")
         return None
-    p = c.get("perspective", {}) or {}
-    yfov = math.degrees(float(p.get("yfov", math.radians(60))))
+    p = _obj(d.path, c.get("perspective"), f"camera {index} perspective")
+    yfov = math.degrees(_num(d.path, p.get("yfov"), f"camera {index} yfov", math.radians(60)))
     aspect = p.get("aspectRatio")
+    aspect = _num(d.path, aspect, f"camera {index} aspectRatio", 1.0) if aspect is not None else None
+    if aspect is not None and not aspect > 0:
+        raise fail(d.path, f"camera {index} aspectRatio must be > 0, got {aspect:g}")
     h = DEFAULT_CAMERA_HEIGHT
-    w = max(1, round(h * float(aspect))) if aspect else 1280
+    w = min(max(1, round(h * float(aspect))), CAMERA_MAX_SIDE) if aspect else 1280
     pos = world[:3, 3]
     fwd = unit(world[:3, :3] @ np.array([0.0, 0.0, -1.0]))
     up = unit(world[:3, :3] @ np.array([0.0, 1.0, 0.0]))
-    near = float(p.get("znear", 0.05))
-    far = float(p.get("zfar", 5000.0)) if p.get("zfar") else max(5000.0, near * 10)
+    near = _num(d.path, p.get("znear"), f"camera {index} znear", 0.05)
+    far = _num(d.path, p.get("zfar"), f"camera {index} zfar", max(5000.0, near * 10))
     return Camera(pos, pos + fwd, up, yfov, w, h, near, far)
 
 
@@ -527,9 +609,10 @@ def load_gltf(path: Path) -> Scene:
     scenes = d.items("scenes")
     if scenes:
         si = doc.get("scene", 0)
-        roots = d.item("scenes", si).get("nodes", [])
+        roots = _list(path, d.item("scenes", si).get("nodes"), f"scene {si} nodes")
     else:  # no scene: every node that is nobody's child is a root
-        children = {c for n in d.items("nodes") if isinstance(n, dict) for c in n.get("children", [])}
+        children = {c for n in d.items("nodes") if isinstance(n, dict)
+                    for c in _list(path, n.get("children"), "node children") if isinstance(c, int)}
         roots = [i for i in range(len(d.items("nodes"))) if i not in children]
     placed: dict[int, list[int]] = {}  # glTF mesh index -> our mesh ids (one per primitive)
     mat_cache: dict = {}
@@ -551,6 +634,7 @@ def load_gltf(path: Path) -> Scene:
             scene.add(_volume(d, node, kind, world, mat_cache))
         elif "mesh" in node:
             mi = node["mesh"]
+            d.item("meshes", mi)  # checks that mi is an index
             if mi in placed:
                 for mid in placed[mi]:
                     scene.add_instance(mid, world)
@@ -562,12 +646,13 @@ def load_gltf(path: Path) -> Scene:
                     m.transform = world
                     ids.append(scene.add(m))
                 placed[mi] = ids
-        ext = node.get("extensions") or {}
+        ext = _obj(path, node.get("extensions"), f"node {ni} extensions")
         if "KHR_lights_punctual" in ext:
-            _light(d, scene, (ext["KHR_lights_punctual"] or {}).get("light"), world, suns)
+            _light(d, scene, _obj(path, ext["KHR_lights_punctual"], f"node {ni} KHR_lights_punctual").get("light"),
+                   world, suns)
         if "camera" in node and camera is None:
             camera = _camera(d, node["camera"], world)
-        for c in reversed(node.get("children", [])):
+        for c in reversed(_list(path, node.get("children"), f"node {ni} children")):
             stack.append((c, world, depth + 1))
     if suns:
         suns.sort(key=lambda s: -luminance(s.irradiance))
