@@ -3,6 +3,11 @@
 Our renderer produces one (``Renderer.render_gbuffer``); users with their own renderer build one with
 ``GBuffer(...)`` and hand it to ``GI.update``. Row 0 is the top of the image. Background pixels have
 ``object_id == -1`` and ``depth == inf``.
+
+Far from the world origin a float32 world position is coarse (1e6 m: 6 cm steps). A g-buffer may then hold its
+positions relative to ``origin`` (float64 (3,) metres): world = origin + position. Our renderer does so once the
+camera is farther than clipgi.render.renderer.REBASE_DISTANCE from the world origin; ``world_position`` adds it
+back in float64. ``origin`` None (the default, and what user g-buffers give): positions are world positions.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ class GBuffer:
     direct_irradiance: np.ndarray | None = None  # (H, W, 3) float32 W/m^2 from sun + punctual lights, if known
     sun_visibility: np.ndarray | None = None  # (H, W) float32 in [0, 1] (shadow-map result), if known
     camera: object | None = None  # the clipgi.Camera it was rendered with, if known
+    origin: np.ndarray | None = None  # (3,) float64: position is relative to it (module docstring); None: world
 
     def __post_init__(self):
         p = np.asarray(self.position)
@@ -36,6 +42,12 @@ class GBuffer:
         for f in fields(self):
             v = getattr(self, f.name)
             if v is None or f.name == "camera":
+                continue
+            if f.name == "origin":
+                o = np.asarray(v, np.float64).reshape(-1)
+                if o.shape != (3,) or not np.all(np.isfinite(o)):
+                    raise ValueError(f"GBuffer origin must be 3 finite numbers (metres) or None, got {v!r}")
+                self.origin = o
                 continue
             dtype = np.int32 if f.name == "object_id" else np.float32
             a = np.ascontiguousarray(np.asarray(v, dtype=dtype))
@@ -52,6 +64,12 @@ class GBuffer:
     @property
     def shape(self) -> tuple[int, int]:
         return self.position.shape[:2]
+
+    def world_position(self, rows=None) -> np.ndarray:
+        """World positions, float64: all (H, W, 3), or the (N, 3) rows of flat pixel indices ``rows``."""
+        p = self.position if rows is None else np.take(self.position.reshape(-1, 3), rows, axis=0)
+        p = p.astype(np.float64)
+        return p if self.origin is None else p + self.origin
 
     @property
     def mask(self) -> np.ndarray:

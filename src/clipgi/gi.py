@@ -502,6 +502,8 @@ class GI:
         else:
             direct = None if gb.direct_irradiance is None else rows(gb.direct_irradiance)
             pos, nrm, alb, emission = rows(gb.position), rows(gb.normal), rows(gb.albedo), rows(gb.emission)
+            if getattr(gb, "origin", None) is not None:  # positions relative to it (far from the world origin)
+                pos = pos.astype(np.float64) + gb.origin
         if self.area_lights.count:  # area lights' emission is direct light (added where it lands), not voxel
             emission = np.zeros((n, 3), np.float32)  # radiance: leave it out
         args = self._lighting()

@@ -294,9 +294,9 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
             near = np.zeros(len(ids))
             probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res,
                                  *origin_args, float(cfg.probe_buried_voxels), origins_out, codes, near, status)
-            o = np.repeat(origins_out.astype(np.float32), n, axis=0)
+            o = np.repeat(triangles.local(origins_out), n, axis=0)  # relative to the occluder's origin, in float64
             d = np.tile(dirs.astype(np.float32), (len(ids), 1))
-            t_hit, ng = triangles.intersect(o, d, float(cfg.max_distance))
+            t_hit, ng = triangles.intersect(o, d, float(cfg.max_distance), local=True)
             del o, d
             shade_hits_kernel(ids, dirs, fw, t_hit, ng, origins_out, near, faces, weight, volume.nudge, p_origins,
                               p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_along,

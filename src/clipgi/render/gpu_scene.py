@@ -9,6 +9,11 @@ Syncing reads ``scene.changes_since(revision)``: geometry is uploaded only for m
 were added (or replaced); a moved or added / removed instance re-uploads only that mesh's small instance
 buffer. Transforms edited in place must be reported with ``scene.mark_moved(id)``; materials are plain
 uniforms read every frame, so editing them needs nothing.
+
+Far from the world origin the instance records hold ``translate(-origin) @ world_from_object`` (``set_origin``,
+the renderer's render origin, whole kilometres): the vertex shader's float32 positions are then relative to it and
+keep their millimetres, where float32 world positions at 1e6 m are 6 cm steps. Each change of the origin
+re-uploads the (small) instance buffers; frustum culling keeps the world boxes.
 """
 
 from __future__ import annotations
@@ -33,12 +38,15 @@ INSTANCE_DTYPE = np.dtype([("world_from_object", "<f4", 16), ("normal_matrix", "
 HALF_FLOAT_TEXELS = 1 << 20  # textures above this many texels are stored as 16-bit floats on the GPU
 
 
-def instance_records(items: list[tuple[int, np.ndarray]]) -> np.ndarray:
-    """Per-instance records for (object_id, world_from_object 4x4) pairs (vectorised over instances)."""
+def instance_records(items: list[tuple[int, np.ndarray]], origin=None) -> np.ndarray:
+    """Per-instance records for (object_id, world_from_object 4x4) pairs (vectorised over instances); origin:
+    (3,) metres subtracted from the translations in float64 (the render origin), None: world."""
     rec = np.zeros(len(items), INSTANCE_DTYPE)
     if not items:
         return rec
     m = np.stack([np.asarray(t, np.float64) for _, t in items])
+    if origin is not None:
+        m[:, :3, 3] -= np.asarray(origin, np.float64)
     a = m[:, :3, :3]
     det = np.linalg.det(a)
     ok = np.abs(det) > 1e-30
@@ -79,6 +87,7 @@ class Batch:
     lods: object = None  # heightmaps: clipgi.scene.heightmap.TerrainLods (chunks x LOD levels in the same buffers)
     inst_lo: np.ndarray | None = None  # (instances, 3) world boxes of the placed copies (frustum culling)
     inst_hi: np.ndarray | None = None
+    items: list | None = None  # the (object_id, world_from_object) copies uploaded (re-uploaded on set_origin)
 
     def vertex_array(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         if self.vaos is None:
@@ -115,7 +124,17 @@ class GpuScene:
         self.instance_owner: dict[int, int] = {}  # instance id -> mesh id, as of the last sync
         self.textures: dict[int, tuple[Texture, moderngl.Texture]] = {}
         self.uploads = 0  # geometry uploads so far (tests check that unchanged scenes upload nothing)
+        self.origin = np.zeros(3)  # the render origin the instance records are relative to (module docstring)
 
+    def set_origin(self, origin) -> None:
+        """Make the instance records relative to ``origin`` (3,) metres (None: the world origin)."""
+        o = np.zeros(3) if origin is None else np.asarray(origin, np.float64).reshape(3)
+        if np.array_equal(o, self.origin):
+            return
+        self.origin = o.copy()
+        for b in self.batches.values():
+            if b.items:
+                self._set_instances(b, b.items)
     # -- uploads ----------------------------------------------------------------------------------
     def _texture(self, tex: Texture | None) -> moderngl.Texture | None:
         if tex is None:
@@ -172,8 +191,10 @@ class GpuScene:
             batch.instances = None
         batch.instance_count = len(items)
         batch.inst_lo = batch.inst_hi = None
+        batch.items = list(items)
         if items:
-            batch.instances = self.ctx.buffer(instance_records(items).tobytes())
+            origin = self.origin if np.any(self.origin) else None
+            batch.instances = self.ctx.buffer(instance_records(items, origin).tobytes())
             src = batch.source
             if isinstance(src, Mesh) and len(src.vertices):
                 lo, hi = src.object_bounds()

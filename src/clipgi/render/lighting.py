@@ -22,6 +22,7 @@ import moderngl
 import numpy as np
 
 from .context import ensure_color_target
+from .rasterizer import local_matrix
 from .shadows import DEPTH_BIAS_TEXELS, MAX_CASCADES, NORMAL_OFFSET_TEXELS, PCF_RADIUS
 
 LIGHT_TEXELS = 4
@@ -129,15 +130,18 @@ for _name, _value in {"max_cascades": MAX_CASCADES, "pcf_radius": PCF_RADIUS, "n
     LIGHTING_FRAGMENT_SHADER = LIGHTING_FRAGMENT_SHADER.replace("{" + _name + "}", str(_value))
 
 
-def pack_lights(point_lights, spot_lights) -> np.ndarray:
-    """(N, LIGHT_TEXELS, 4) float32 rows as described in the module docstring."""
+def pack_lights(point_lights, spot_lights, origin=None) -> np.ndarray:
+    """(N, LIGHT_TEXELS, 4) float32 rows as described in the module docstring; positions relative to ``origin``
+    (the render origin, float64 before float32; None: world)."""
+    o = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
     rows = []
     for L in point_lights:
-        rows.append([[*L.position, -1.0 if L.range is None else L.range], [*L.intensity, 0.0],
+        rows.append([[*(np.asarray(L.position, np.float64) - o), -1.0 if L.range is None else L.range], [*L.intensity, 0.0],
                      [0.0, -1.0, 0.0, 1.0], [1.0, L.radius, 0.0, 0.0]])
     for L in spot_lights:
         ci, co = math.cos(math.radians(L.inner_angle_deg)), math.cos(math.radians(L.outer_angle_deg))
-        rows.append([[*L.position, -1.0 if L.range is None else L.range], [*L.intensity, 1.0],
+        rows.append([[*(np.asarray(L.position, np.float64) - o), -1.0 if L.range is None else L.range],
+                     [*L.intensity, 1.0],
                      [*L.direction, ci], [co, L.radius, 0.0, 0.0]])
     if not rows:
         return np.zeros((0, LIGHT_TEXELS, 4), np.float32)
@@ -177,7 +181,8 @@ class LightingPass:
         ``read=False``: leave the result in ``self.target`` (RGBA32F: direct rgb, visibility) and return None."""
         size = gbuffer_pass.size
         self._ensure_target(size)
-        lights = pack_lights(point_lights, spot_lights)
+        origin = gbuffer_pass.origin  # the g-buffer's positions are relative to it (None: world)
+        lights = pack_lights(point_lights, spot_lights, origin)
         self._upload_lights(lights)
         ctx, prog = self.ctx, self.program
         self.fbo.use()
@@ -203,7 +208,7 @@ class LightingPass:
             texel = np.ones(MAX_CASCADES, np.float32)
             rng = np.ones(MAX_CASCADES, np.float32)
             for c, cas in enumerate(cascades):
-                mats[c] = np.asarray(cas.ndc_from_world).T
+                mats[c] = local_matrix(cas.ndc_from_world, origin).T
                 texel[c], rng[c] = cas.texel_size, cas.depth_range
             prog["cascade_ndc_from_world"].write(mats.tobytes())
             prog["cascade_texel"].write(texel.tobytes())

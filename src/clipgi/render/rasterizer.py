@@ -146,6 +146,20 @@ def draw_batches(ctx: moderngl.Context, prog: moderngl.Program, batches, texture
         drawset.draws += 1
 
 
+def translation(offset) -> np.ndarray:
+    """4x4 float64 translation by ``offset`` (3,) metres."""
+    m = np.eye(4)
+    m[:3, 3] = np.asarray(offset, np.float64).reshape(3)
+    return m
+
+
+def local_matrix(m: np.ndarray, origin) -> np.ndarray:
+    """A pass's ``x_from_world`` matrix made to take positions relative to ``origin`` (the render origin,
+    clipgi.render.gpu_scene): m @ translate(origin), in float64 before the shader's float32 (None: m)."""
+    m = np.asarray(m, np.float64)
+    return m if origin is None else m @ translation(origin)
+
+
 def gl_matrix(m: np.ndarray) -> bytes:
     """A 4x4 matrix as GLSL (column-major) float32 bytes."""
     return np.ascontiguousarray(np.asarray(m, np.float64).T, np.float32).tobytes()
@@ -160,6 +174,7 @@ class GBufferPass:
         self.size = None
         self.targets: list[moderngl.Texture] = []
         self.fbo = None
+        self.origin = None  # the render origin of the last draw: positions are relative to it (None: world)
 
     def _ensure_targets(self, size):
         if self.size == size:
@@ -173,8 +188,11 @@ class GBufferPass:
         self.fbo = ctx.framebuffer(self.targets, self.depth)
         self.size = size
 
-    def draw(self, batches, camera, clip_from_world: np.ndarray, drawset=None) -> None:
-        """Rasterize into the g-buffer targets (left on the GPU for the lighting pass)."""
+    def draw(self, batches, camera, clip_from_world: np.ndarray, drawset=None, origin=None) -> None:
+        """Rasterize into the g-buffer targets (left on the GPU for the lighting pass). origin: the render origin
+        the instance records are relative to (clipgi.render.gpu_scene; None: world); positions come out relative
+        to it."""
+        self.origin = None if origin is None else np.asarray(origin, np.float64).reshape(3).copy()
         size = (camera.width, camera.height)
         self._ensure_targets(size)
         ctx, prog = self.ctx, self.program
@@ -183,8 +201,9 @@ class GBufferPass:
         self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable_only(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
-        prog["clip_from_world"].write(gl_matrix(clip_from_world))
-        prog["camera_position"].value = tuple(camera.position)
+        prog["clip_from_world"].write(gl_matrix(local_matrix(clip_from_world, self.origin)))
+        eye = camera.position if self.origin is None else camera.position - self.origin
+        prog["camera_position"].value = tuple(eye)
         prog["camera_forward"].value = tuple(camera.forward)
         draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=clip_from_world)
 
@@ -201,7 +220,8 @@ class GBufferPass:
         bg = oid < 0
         depth = np.where(bg, np.inf, pos[..., 3]).astype(np.float32)
         return GBuffer(position=pos[..., :3], normal=nrm[..., :3], albedo=alb[..., :3], emission=emi[..., :3],
-                       roughness=nrm[..., 3], metalness=alb[..., 3], object_id=oid, depth=depth, camera=camera)
+                       roughness=nrm[..., 3], metalness=alb[..., 3], object_id=oid, depth=depth, camera=camera,
+                       origin=self.origin)
 
     def release_targets(self):
         for t in self.targets:

@@ -25,6 +25,21 @@ from .shadows import ShadowPass
 
 MAX_CACHED_SCENES = 4
 NEAR_FAR_MARGIN = 1.01  # the depth range ends just beyond the scene box (tight far plane = depth precision)
+# Far from the world origin float32 world positions are coarse (4 km: 0.5 mm steps, 1e6 m: 6 cm, and the
+# rasterizer's matrices lose more): beyond REBASE_DISTANCE (metres, any axis) from it, render_gbuffer and
+# render draw relative to a render origin -- the camera position rounded to REBASE_GRID metres (exact in float32
+# and float64), so it moves rarely and each move re-uploads only the instance buffers -- and the g-buffer
+# carries it (GBuffer.origin). Nearer, nothing changes: positions are world positions, as they always were.
+REBASE_DISTANCE = 4096.0
+REBASE_GRID = 128.0
+
+
+def render_origin(position) -> np.ndarray | None:
+    """The render origin for a camera at ``position`` (see REBASE_DISTANCE): None near the world origin."""
+    p = np.asarray(position, np.float64).reshape(3)
+    if float(np.max(np.abs(p))) < REBASE_DISTANCE:
+        return None
+    return np.round(p / REBASE_GRID) * REBASE_GRID
 
 
 class Renderer:
@@ -110,10 +125,14 @@ class Renderer:
                     levels[b.key] = lod_levels(b.lods, b.source.cell_size, camera.position)
         return DrawSet(cull=self.cull, levels=levels, buffers=self._indirect)
 
-    def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool):
-        """Shadows, g-buffer and direct light on the GPU; (direct, visibility) read back when ``read``."""
+    def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool, rebase: bool = False):
+        """Shadows, g-buffer and direct light on the GPU; (direct, visibility) read back when ``read``. rebase:
+        draw relative to render_origin(camera.position) (REBASE_DISTANCE) -- the read-back paths; the GPU
+        composition's shaders (render_frame, render_gbuffer_gpu) take world positions."""
         self._gbuffer_generation += 1
+        origin = render_origin(camera.position) if rebase else None
         g = self._gpu_scene(scene)
+        g.set_origin(origin)
         batches = list(g.batches.values())
         bounds = scene.bounds
         raster_cam = self._depth_range_camera(camera, bounds)
@@ -122,16 +141,17 @@ class Renderer:
         cascades = []
         if sun is not None and batches:
             cascades = self._shadow.draw(batches, camera, bounds, sun.direction, key=(id(scene), scene.revision),
-                                         drawset=drawset)
-        self._gbuffer.draw(batches, camera, raster_cam.clip_from_world, drawset=drawset)
+                                         drawset=drawset, origin=origin)
+        self._gbuffer.draw(batches, camera, raster_cam.clip_from_world, drawset=drawset, origin=origin)
         self.last_drawset = drawset
         return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
                                    list(scene.spot_lights.values()), read=read)
 
     def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
-        """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included."""
+        """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included (far
+        from the world origin its positions are relative to ``gbuffer.origin``: REBASE_DISTANCE)."""
         self._check(scene, camera)
-        direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True)
+        direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True, rebase=True)
         gb = self._gbuffer.read(camera)
         gb.direct_irradiance = direct
         gb.sun_visibility = vis
@@ -177,7 +197,8 @@ class Renderer:
             mask = gb.mask
             e = np.zeros(gb.shape + (3,), np.float32)
             if np.any(mask):
-                vals = np.asarray(indirect(gb.position[mask], gb.normal[mask]), np.float32)
+                pts = gb.position[mask] if gb.origin is None else gb.world_position()[mask]
+                vals = np.asarray(indirect(pts, gb.normal[mask]), np.float32)
                 if vals.shape != (int(mask.sum()), 3):
                     raise ValueError(f"indirect callable must return ({int(mask.sum())}, 3) irradiance for "
                                      f"the surface points it was given, got {vals.shape}")

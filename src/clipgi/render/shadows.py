@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from .rasterizer import ALPHA_GLSL, VERTEX_SHADER, draw_batches, gl_matrix
+from .rasterizer import ALPHA_GLSL, VERTEX_SHADER, draw_batches, gl_matrix, local_matrix
 
 LAMBDA = 0.75  # log / uniform split blend
 PCF_RADIUS = 2  # (2r+1)^2 bilinear-compare taps
@@ -168,7 +168,7 @@ class ShadowPass:
         self._cached: list = [None] * self.count  # cached mode: per cascade (key, Cascade, light-space lo, hi)
         self.rendered: list[int] = []  # the cascades the last draw rendered
 
-    def _cached_draw(self, batches, camera, bounds, direction, key, drawset=None) -> list[Cascade]:
+    def _cached_draw(self, batches, camera, bounds, direction, key, drawset=None, origin=None) -> list[Cascade]:
         ctx, prog = self.ctx, self.program
         tight: list = []
         fresh = fit_cascades(camera, bounds, direction, self.count, self.size, CACHE_MARGIN, tight)
@@ -195,21 +195,22 @@ class ShadowPass:
             viewport = (c * self.size, 0, self.size, self.size)
             self.fbo.clear(depth=1.0, viewport=viewport)
             ctx.viewport = viewport
-            prog["clip_from_world"].write(gl_matrix(cas.ndc_from_world))
+            prog["clip_from_world"].write(gl_matrix(local_matrix(cas.ndc_from_world, origin)))
             draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=cas.ndc_from_world)
             self.rendered.append(c)
             out.append(cas)
         self.cascades = out
         return out
 
-    def draw(self, batches, camera, bounds, direction, key=None, drawset=None) -> list[Cascade]:
+    def draw(self, batches, camera, bounds, direction, key=None, drawset=None, origin=None) -> list[Cascade]:
         """Render the cascades for ``camera``; cached mode (and a ``key`` naming the scene state, e.g. its
         revision): only those the camera has outgrown (module docstring). drawset: clipgi.render.culling.DrawSet
-        (each cascade culls against its own box)."""
+        (each cascade culls against its own box). origin: the render origin of the instance records
+        (clipgi.render.gpu_scene); the cascades' matrices stay world ones."""
         if self.cache and key is not None:
             lo, hi = (np.asarray(b, float) for b in bounds)
             full = (key, tuple(np.round(np.asarray(direction, float), 9)), tuple(lo), tuple(hi))
-            return self._cached_draw(batches, camera, bounds, direction, full, drawset)
+            return self._cached_draw(batches, camera, bounds, direction, full, drawset, origin)
         ctx, prog = self.ctx, self.program
         self.rendered = list(range(self.count))
         self.cascades = fit_cascades(camera, bounds, direction, self.count, self.size)
@@ -220,7 +221,7 @@ class ShadowPass:
         ctx.depth_func = "<"
         for c, cas in enumerate(self.cascades):
             ctx.viewport = (c * self.size, 0, self.size, self.size)
-            prog["clip_from_world"].write(gl_matrix(cas.ndc_from_world))
+            prog["clip_from_world"].write(gl_matrix(local_matrix(cas.ndc_from_world, origin)))
             draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=cas.ndc_from_world)
         return self.cascades
 

@@ -28,15 +28,27 @@ def embree_available() -> str | None:
     return None
 
 
+ORIGIN_GRID = 16.0  # metres: the occluder's origin is its triangles' box centre rounded to this (exact in float32)
+
+
 class TriangleOccluder:
-    """Shadow-ray queries against a fixed set of world-space triangles (T, 3, 3)."""
+    """Shadow-ray queries against a fixed set of world-space triangles (T, 3, 3).
+
+    Embree works in float32, which far from the world origin is coarse (1e6 m: 6 cm steps): the triangles are
+    kept relative to ``origin`` -- their box centre rounded to ORIGIN_GRID metres, subtracted in float64 -- and
+    ray origins are moved the same way (give them as float64 to keep their precision)."""
 
     def __init__(self, triangles, threads: int | None = None):
-        tris = np.ascontiguousarray(triangles, np.float32)
-        if tris.ndim != 3 or tris.shape[1:] != (3, 3):
-            raise ValueError(f"triangles must have shape (T, 3, 3), got {tris.shape}")
-        if not np.all(np.isfinite(tris)):
+        t64 = np.asarray(triangles, np.float64)
+        if t64.ndim != 3 or t64.shape[1:] != (3, 3):
+            raise ValueError(f"triangles must have shape (T, 3, 3), got {t64.shape}")
+        if not np.all(np.isfinite(t64)):
             raise ValueError("triangles contain NaN or Inf")
+        self.origin = np.zeros(3)
+        if len(t64):
+            lo, hi = t64.min(axis=(0, 1)), t64.max(axis=(0, 1))
+            self.origin = np.round((lo + hi) / 2 / ORIGIN_GRID) * ORIGIN_GRID
+        tris = np.ascontiguousarray(t64 - self.origin, np.float32)
         self.triangle_count = len(tris)
         self._scene = None
         if len(tris):
@@ -58,7 +70,7 @@ class TriangleOccluder:
     def occluded(self, origins, directions, t_max) -> np.ndarray:
         """(N,) bool: does a triangle cross o + t d for 0 < t < t_max[i]? (directions need not be unit:
         t is in units of |d|). Rays with t_max <= 0 are never occluded."""
-        o = np.ascontiguousarray(origins, np.float32)
+        o = self.local(origins)
         d = np.ascontiguousarray(directions, np.float32)
         t = np.ascontiguousarray(t_max, np.float32).reshape(-1)
         n = len(o)
@@ -84,11 +96,12 @@ class TriangleOccluder:
         out[live] = hit >= 0  # embreex: 0 = occluded, -1 = free
         return out
 
-    def intersect(self, origins, directions, t_max) -> tuple[np.ndarray, np.ndarray]:
+    def intersect(self, origins, directions, t_max, local: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Closest hits along o + t d, 0 < t < t_max (unit directions; t_max a scalar or (N,)): (t (N,) float32,
         inf where nothing is hit; Ng (N, 3) float32 the hit triangle's geometric normal, not normalised, either
-        side; zeros where nothing is hit). Probe rays of the exact-hit mode (config.trace "triangles")."""
-        o = np.ascontiguousarray(origins, np.float32)
+        side; zeros where nothing is hit). Probe rays of the exact-hit mode (config.trace "triangles"). local: the
+        origins are already relative to self.origin (``local(origins)``)."""
+        o = np.ascontiguousarray(origins, np.float32) if local else self.local(origins)
         d = np.ascontiguousarray(directions, np.float32)
         n = len(o)
         t = np.ascontiguousarray(np.broadcast_to(np.asarray(t_max, np.float32), (n,)))
@@ -113,6 +126,14 @@ class TriangleOccluder:
             t_out[idx] = np.where(hit, tfar, np.inf)
             ng[idx] = np.where(hit[:, None], g, 0.0)
         return t_out, ng
+
+    def local(self, origins) -> np.ndarray:
+        """World ray origins (N, 3) made relative to self.origin, float32 (the subtraction in float64): what
+        ``intersect(..., local=True)`` takes."""
+        if not np.any(self.origin):
+            return np.ascontiguousarray(origins, np.float32)
+        o = np.asarray(origins, np.float64)
+        return np.ascontiguousarray(o - self.origin if o.ndim == 2 and o.shape[1] == 3 else o, np.float32)
 
     def close(self) -> None:
         if self._pool is not None:
