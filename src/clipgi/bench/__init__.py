@@ -2,6 +2,7 @@
 
     clipgi bench [--quality low medium] [--scene village] [--frames 120] [--json FILE] [--plot FILE]
                  [--readme README.md] [--quick]
+    clipgi bench --soak [--frames 10000] [--quality low] [--plot PNG] [--json FILE]   (clipgi.bench.soak)
 
 Sections (``--only`` picks some):
 
@@ -35,7 +36,7 @@ import platform
 import time
 from pathlib import Path
 
-from . import measure, report
+from . import measure, report, soak
 from .gauge import GAUGE_STEPS, host_gauge_ms
 from .scenes import SCENES, available
 
@@ -161,7 +162,8 @@ def add_arguments(p) -> None:
     p.add_argument("--quality", nargs="+", default=["low", "medium"], help="presets (default: low medium)")
     p.add_argument("--scene", nargs="+", default=list(SCENES), choices=list(SCENES),
                    help="fly-through scenes (default: all three)")
-    p.add_argument("--frames", type=int, default=120, help="frames per fly-through (default 120)")
+    p.add_argument("--frames", type=int, default=None,
+                   help=f"frames per fly-through (default 120; with --soak {soak.DEFAULT_FRAMES})")
     p.add_argument("--size", default="640x360", help="frame size of the lighting / shading passes")
     p.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS), help="sections to run")
     p.add_argument("--threads", type=int, default=2, help="threads for the voxel-vs-Embree rays/s (default 2)")
@@ -171,9 +173,40 @@ def add_arguments(p) -> None:
     p.add_argument("--readme", metavar="FILE", help="rewrite FILE's performance section (and its plot)")
     p.add_argument("--quick", action="store_true", help="a few tiny frames (tests; numbers meaningless)")
     p.add_argument("--from-json", metavar="FILE", help="no run: report (and --readme / --plot) a saved --json")
+    p.add_argument("--soak", action="store_true",
+                   help="the soak instead: the village fly-through for --frames frames (default "
+                        f"{soak.DEFAULT_FRAMES}) at the first --quality (default low) with sun moves, wall edits and "
+                        "teleports; NaN/Inf checks, memory growth, frame-time plot (--plot, default "
+                        f"{soak.PLOT_PATH})")
+
+
+def soak_main(args) -> int:
+    """``clipgi bench --soak`` (clipgi.bench.soak)."""
+    frames = soak.DEFAULT_FRAMES if args.frames is None else int(args.frames)
+    quality = "low" if args.quality == ["low", "medium"] else args.quality[0]  # the bench default: low
+    if args.from_json:
+        res = json.loads(Path(args.from_json).read_text())
+        res["summary"] = soak.summary(res)
+    else:
+        import sys
+
+        res = soak.run_soak(frames, quality, overrides=dict(QUICK_OVERRIDES) if args.quick else None,
+                            log_every=0 if sys.stderr.isatty() else 10)
+    print(soak.text(res))
+    if args.json:
+        Path(args.json).write_text(json.dumps(res, indent=1, default=float))
+        print(f"wrote {args.json}")
+    plot = args.plot or soak.PLOT_PATH
+    soak.plot(res, plot)
+    print(f"wrote {plot}")
+    return 0
 
 
 def main(args) -> int:
+    if getattr(args, "soak", False):
+        return soak_main(args)
+    if args.frames is None:
+        args.frames = 120
     w, h = (int(v) for v in str(args.size).lower().split("x"))
     if args.from_json:
         res = json.loads(Path(args.from_json).read_text())
