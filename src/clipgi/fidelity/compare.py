@@ -118,7 +118,7 @@ def pick_points(gbuffer, count: int, seed: int = 0) -> tuple[np.ndarray, np.ndar
         raise ValueError("no visible surface in the view to sample irradiance at")
     rng = np.random.default_rng(seed)
     pick = np.sort(rng.choice(idx, min(count, len(idx)), replace=False))
-    p = gbuffer.position.reshape(-1, 3)[pick].astype(np.float64)
+    p = gbuffer.world_position(pick)
     nn = gbuffer.normal.reshape(-1, 3)[pick].astype(np.float64)
     return p, nn / np.linalg.norm(nn, axis=1, keepdims=True), pick
 

@@ -99,7 +99,7 @@ def draw_volumes(rgb: np.ndarray, camera: Camera, gbuffer: GBuffer, scene, kinds
         vols = list((scene.indoor_volumes if kind == "indoor" else scene.window_volumes).values())
         for vol in vols:  # surfaces inside: tinted
             inside = np.zeros(mask.shape, bool)
-            inside[mask] = vol.contains(gbuffer.position[mask] + SURFACE_PUSH * gbuffer.normal[mask])
+            inside[mask] = vol.contains(gbuffer.world_position()[mask] + SURFACE_PUSH * gbuffer.normal[mask])
             out[inside] += SURFACE_TINT * (colour - out[inside])
         for vol in vols:  # edges: in front full colour, hidden faded
             verts, edges = polytope_edges(vol.planes)

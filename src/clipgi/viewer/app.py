@@ -368,7 +368,7 @@ class Viewer:
         oid = int(gb.object_id[py, px])
         if oid < 0:
             return None
-        return oid, gb.position[py, px].astype(np.float64), gb.normal[py, px].astype(np.float64)
+        return oid, gb.world_position([py * w + px])[0], gb.normal[py, px].astype(np.float64)
 
     def click(self, x: float, y: float, tool: str | None = None):
         """Apply a tool (default: the selected one) at window pixel (x, y). Returns what it did, or None."""

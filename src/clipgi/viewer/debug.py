@@ -147,7 +147,7 @@ def cascade_view(gi, base: np.ndarray, gbuffer) -> np.ndarray:
     h, w = gbuffer.shape
     idx = np.full((h, w), -1, np.int64)
     mask = gbuffer.mask
-    p = gbuffer.position[mask]
+    p = gbuffer.world_position()[mask]
     level = np.full(len(p), cm.cascades, np.int64)
     for c in reversed(range(cm.cascades)):
         lo, hi = cm.bounds(c)
@@ -191,7 +191,7 @@ def gbuffer_view(gi, gbuffer, channel: str, exposure: float) -> np.ndarray:
         )
         return np.round(np.repeat(t[..., None], 3, axis=2) * 255).astype(np.uint8)
     if channel == "position":
-        p = gb.position
+        p = gb.world_position()
         return np.round(np.where(mask[..., None], np.mod(p, 4.0) / 4.0, 0) * 255).astype(np.uint8)
     if channel == "direct":
         e = gb.direct_irradiance if gb.direct_irradiance is not None else np.zeros((h, w, 3), np.float32)
@@ -199,7 +199,7 @@ def gbuffer_view(gi, gbuffer, channel: str, exposure: float) -> np.ndarray:
     if channel == "indirect":
         e = np.zeros((h, w, 3), np.float32)
         if np.any(mask):
-            e[mask] = gi.irradiance(gb.position[mask], gb.normal[mask])
+            e[mask] = gi.irradiance(gb.world_position()[mask], gb.normal[mask])
         return tonemap(e * np.float32(0.5 / np.pi), exposure + 0.5)  # half a stop brighter: it is dimmer
     if channel == "object_id":
         oid = gb.object_id.astype(np.uint64)
