@@ -179,36 +179,38 @@ def run_soak(frames: int = DEFAULT_FRAMES, quality: str = "low", check_every: in
     t_start = time.perf_counter()
     done, interrupted = 0, False
     try:
-        with progress(f"Soak: village / {quality}, {frames} frames", total=frames, enabled=show_progress) as advance:
-            for k, cam in enumerate(cams):
-                done = k
-                world.step(k)
-                t = time.perf_counter()
-                st = gi.update(cam)
-                ms[k] = (time.perf_counter() - t) * 1e3
-                if st.teleported and k:
-                    world.events["teleports"] += 1
-                if (k + 1) % check_every == 0 or k + 1 == frames:
-                    gc.collect()
-                    c = state_check(gi, cam.position) | {"frame": k + 1, "rss": resident_bytes(),
-                                                         "elapsed_s": time.perf_counter() - t_start}
-                    checks.append(c)
-                    if c["bad"]:
-                        log(f"soak: frame {k + 1}: {c['bad']} bad values in the GI state "
-                            f"({c['nonfinite']} NaN/Inf, {c['negative']} negative, {c['saturated']} saturated)")
-                    elif log_every and len(checks) % log_every == 0:
-                        log(f"soak: frame {k + 1}/{frames}: state finite, resident {c['rss'] / 2**20:.0f} MB, "
-                            f"median {np.median(ms[max(0, k - check_every):k + 1]):.0f} ms over the last "
-                            f"{check_every} frames, {c['elapsed_s'] / 60:.1f} min")
-                advance()
-                done = k + 1
-    except KeyboardInterrupt:  # Ctrl-C: stop early, check the state once more and report the frames run
-        interrupted = True
-        log(f"soak: interrupted after {done} frames")
-        if done and (not checks or checks[-1]["frame"] != done):
-            gc.collect()
-            checks.append(state_check(gi, cams[done - 1].position) | {"frame": done, "rss": resident_bytes(),
-                                                                      "elapsed_s": time.perf_counter() - t_start})
+        try:
+            with progress(f"Soak: village / {quality}, {frames} frames", total=frames, enabled=show_progress) as advance:
+                for k, cam in enumerate(cams):
+                    done = k
+                    world.step(k)
+                    t = time.perf_counter()
+                    st = gi.update(cam)
+                    ms[k] = (time.perf_counter() - t) * 1e3
+                    if st.teleported and k:
+                        world.events["teleports"] += 1
+                    if (k + 1) % check_every == 0 or k + 1 == frames:
+                        gc.collect()
+                        c = state_check(gi, cam.position) | {"frame": k + 1, "rss": resident_bytes(),
+                                                             "elapsed_s": time.perf_counter() - t_start}
+                        checks.append(c)
+                        if c["bad"]:
+                            log(f"soak: frame {k + 1}: {c['bad']} bad values in the GI state "
+                                f"({c['nonfinite']} NaN/Inf, {c['negative']} negative, {c['saturated']} saturated)")
+                        elif log_every and len(checks) % log_every == 0:
+                            log(f"soak: frame {k + 1}/{frames}: state finite, resident {c['rss'] / 2**20:.0f} MB, "
+                                f"median {np.median(ms[max(0, k - check_every):k + 1]):.0f} ms over the last "
+                                f"{check_every} frames, {c['elapsed_s'] / 60:.1f} min")
+                    advance()
+                    done = k + 1
+        except KeyboardInterrupt:  # Ctrl-C: stop early, check the state once more and report the frames run
+            interrupted = True
+        if interrupted:  # out of the except block: the traceback, and the interrupted frame's temporaries, are gone
+            log(f"soak: interrupted after {done} frames")
+            if done and (not checks or checks[-1]["frame"] != done):
+                gc.collect()
+                checks.append(state_check(gi, cams[done - 1].position) | {"frame": done, "rss": resident_bytes(),
+                                                                          "elapsed_s": time.perf_counter() - t_start})
     finally:
         gi.close()
     if interrupted:
