@@ -11,7 +11,7 @@ buffer. Transforms edited in place must be reported with ``scene.mark_moved(id)`
 uniforms read every frame, so editing them needs nothing.
 
 Far from the world origin the instance records hold ``translate(-origin) @ world_from_object`` (``set_origin``,
-the renderer's render origin, whole kilometres): the vertex shader's float32 positions are then relative to it and
+the renderer's render origin, on a 128 m grid): the vertex shader's float32 positions are then relative to it and
 keep their millimetres, where float32 world positions at 1e6 m are 6 cm steps. Each change of the origin
 re-uploads the (small) instance buffers; frustum culling keeps the world boxes.
 """
@@ -135,6 +135,7 @@ class GpuScene:
         for b in self.batches.values():
             if b.items:
                 self._set_instances(b, b.items)
+
     # -- uploads ----------------------------------------------------------------------------------
     def _texture(self, tex: Texture | None) -> moderngl.Texture | None:
         if tex is None:

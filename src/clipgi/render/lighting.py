@@ -136,8 +136,8 @@ def pack_lights(point_lights, spot_lights, origin=None) -> np.ndarray:
     o = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
     rows = []
     for L in point_lights:
-        rows.append([[*(np.asarray(L.position, np.float64) - o), -1.0 if L.range is None else L.range], [*L.intensity, 0.0],
-                     [0.0, -1.0, 0.0, 1.0], [1.0, L.radius, 0.0, 0.0]])
+        rows.append([[*(np.asarray(L.position, np.float64) - o), -1.0 if L.range is None else L.range],
+                     [*L.intensity, 0.0], [0.0, -1.0, 0.0, 1.0], [1.0, L.radius, 0.0, 0.0]])
     for L in spot_lights:
         ci, co = math.cos(math.radians(L.inner_angle_deg)), math.cos(math.radians(L.outer_angle_deg))
         rows.append([[*(np.asarray(L.position, np.float64) - o), -1.0 if L.range is None else L.range],
