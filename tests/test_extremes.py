@@ -1,9 +1,10 @@
 """Extremes stay finite and sensible (issue 17): a sun of 1e6 W/m^2, zero albedo, an albedo-1.0 furnace, a
 camera inside a wall, a teleport of 100 km, a scene of one triangle, an empty scene, a 1-pixel camera.
 
-Each case runs a few GI frames on compact clipmaps and checks that the whole GI state is finite
-(clipgi.bench.soak.state_check: float buffers free of NaN / Inf, packed radiance below the RGB9E5 ceiling,
-gi.irradiance finite and >= 0), then one physical statement about the answer, with its tolerance:
+Each case runs a few GI frames on small clipmaps and checks that the whole GI state is finite
+(clipgi.bench.soak.state_check: float buffers free of NaN / Inf, gi.irradiance finite and >= 0; values at the
+RGB9E5 ceiling are counted, and must be none in the first sun case), then one physical statement about the
+answer, with its tolerance:
 
 - sun 1e6 W/m^2 over ground of albedo 0.05: the ground's upward bounce E_down = rho (E sin(theta) + pi L) =
   43,000 W/m^2 within 5 %, as at 3 W/m^2 (tests/test_gi.py: light is linear). The probes and voxels store light
