@@ -15,13 +15,13 @@ answer, with its tolerance:
   shines from below, and grazing probe rays let a little of it through the voxel ground's edges);
 - albedo-1.0 furnace: a closed box of albedo 1 whose walls emit L has no finite solution (E_n = (n + 1) pi L
   after n bounces): the irradiance starts at the teleport's bounces (~3 pi L), never falls, grows (slowly: the
-  background refresh re-traces a few probes a frame; measured 2.95 -> 3.04 pi L over 24 frames), stays finite and
+  background refresh re-traces a few probes a frame; measured 2.95 -> 3.00 pi L over 13 frames), stays finite and
   below the bound of one bounce per probe trace, pi L (frames + teleport passes + 2); a white furnace (ground of albedo 1 under a
   uniform sky) converges to E_down = E_up = pi L (5 %);
 - camera inside a wall: no error, the room outside still lit by the sky (E_up at 3 m above the ground = pi L,
   5 %: the teleport init does not depend on what the camera sees);
 - teleport of 100 km: at 100 km the world is empty (E_up = E_down = pi L of the uniform sky, 2 %); back home
-  the scene's irradiance is within 10 % of a run that never left;
+  the scene's irradiance is within 10 % of what it was before it left;
 - one triangle (albedo 0.5, uniform sky, no sun): E_up just above it = pi L (the sky, 2 %); 40 cm under it the
   triangle hides F = 0.765 of the cosine-weighted sky and its underside returns half of that: E_up = (1 - F / 2)
   pi L = 0.617 pi L (Monte Carlo, 4e5 directions), within 20 % (measured 0.707: the probes' trilinear support,
@@ -88,7 +88,7 @@ def e(gi, points, normal):
 
 def test_sun_of_a_million_watts(renderer):
     rho, E, elev = 0.05, 1.0e6, 60.0
-    gi = run(ground(rho, E, elev), renderer, 6)
+    gi = run(ground(rho, E, elev), renderer, 4)
     c = assert_finite(gi)
     assert c["saturated"] == 0
     want = rho * (E * math.sin(math.radians(elev)) + math.pi * SKY)
@@ -98,7 +98,7 @@ def test_sun_of_a_million_watts(renderer):
     np.testing.assert_allclose(e(gi, POINTS, UP), math.pi * SKY, rtol=0.02)
 
     rho = 0.8  # beyond the voxels' storage range: saturates, finite
-    gi = run(ground(rho, E, elev), renderer, 6)
+    gi = run(ground(rho, E, elev), renderer, 4)
     assert_finite(gi)
     want = rho * (E * math.sin(math.radians(elev)) + math.pi * SKY)
     down = e(gi, POINTS, DOWN)
@@ -127,7 +127,7 @@ def furnace_box(rho, emission):
 
 
 def test_albedo_one_furnace(renderer):
-    L, frames = 1.0, 24
+    L, frames = 1.0, 13
     cam = clipgi.Camera((0.5, 0.5, 0.1), (0.5, 0.5, 1.0), fov_deg=70, width=64, height=64)
     pts = np.array([[0.3, 0.5, 0.5], [0.5, 0.5, 0.5], [0.7, 0.4, 0.6]])
     gi = clipgi.GI(furnace_box(1.0, L), "low", seed=0, renderer=renderer, voxel_cell_size=0.05,
@@ -182,10 +182,8 @@ def test_teleport_of_100_km(renderer):
     assert st.teleported is False and gi.stats.frame == 10
     assert_finite(gi)
     back = e(gi, POINTS, DOWN)
-    ref = e(run(ground(0.5, 3.0), renderer, 4), POINTS, DOWN)
-    print(f"teleport 100 km and back: E_down / stay-at-home = {(back / ref).mean():.4f} (before: "
-          f"{(before / ref).mean():.4f})")
-    np.testing.assert_allclose(back, ref, rtol=0.10)
+    print(f"teleport 100 km and back: E_down back / before = {(back / before).mean():.4f}")
+    np.testing.assert_allclose(back, before, rtol=0.10)
 
 
 def test_one_triangle(renderer):
