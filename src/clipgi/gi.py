@@ -511,6 +511,8 @@ class GI:
             if np.any(np.einsum("ij,ij->i", nrm, nrm) < 1e-24):  # a unit normal is needed to relight the pixel
                 raise ValueError("gbuffer normal is the zero vector at a surface pixel (object_id >= 0): give unit "
                                  "normals there, or object_id -1 for background")
+            if getattr(gb, "origin", None) is not None:  # positions relative to it (far from the world origin)
+                pos = pos.astype(np.float64) + gb.origin
         if self.area_lights.count:  # area lights' emission is direct light (added where it lands), not voxel
             emission = np.zeros((n, 3), np.float32)  # radiance: leave it out
         args = self._lighting()
