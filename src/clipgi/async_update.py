@@ -79,10 +79,8 @@ class AsyncUpdater:
     """The worker behind ``GI(..., async_update=True)`` (see the module docstring)."""
 
     def __init__(self, gi, seed: int, overrides: dict):
-        from .gi import GI
-
         self.gi = gi
-        self.engine = GI(gi.scene, gi.quality, seed, **overrides)  # private, synchronous
+        self.engine = type(gi)(gi.scene, gi.quality, seed, **overrides)  # private, synchronous
         # frame_pipeline "gpu": the feedback's pixels are picked here, on the thread that owns the GL context
         self._pick_rng = np.random.default_rng([seed, 1])
         self._cv = threading.Condition()

@@ -7,13 +7,18 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from .config import scale_to_scene
+from .scene.defaults import (  # noqa: F401  (the defaults live beside the scene model: the CLI is a leaf)
+    DEFAULT_SKY_RADIANCE,
+    DEFAULT_SUN_AZIMUTH,
+    DEFAULT_SUN_ELEVATION,
+    DEFAULT_SUN_IRRADIANCE,
+    add_default_lights,
+    default_camera,
+)
+from .scene.defaults import has_lights as _has_lights
 
 EXIT_BAD_INPUT = 2
-# default lights for scene files that have none (relative magnitudes as in the built-in village)
-DEFAULT_SUN_ELEVATION, DEFAULT_SUN_AZIMUTH = 50.0, 135.0
-DEFAULT_SUN_IRRADIANCE = (100.0, 96.0, 88.0)  # W/m^2
-DEFAULT_SKY_RADIANCE = (5.0, 6.3, 8.5)  # W/(m^2 sr): pi L ~ 20 % of the sun
 
 
 def _parse_size(text: str) -> tuple[int, int]:
@@ -71,20 +76,6 @@ def _camera_for(scene, args):
         cam = scene.camera
         return cam.with_size(w, h) if w else cam
     return default_camera(scene, w or 1280, h or 720)
-
-
-def default_camera(scene, width: int, height: int):
-    """Look at the scene's bounds from the front-right, above, far enough to see it all."""
-    import numpy as np
-
-    import clipgi
-
-    lo, hi = scene.bounds
-    centre = (lo + hi) / 2
-    radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.1)
-    direction = np.array([0.6, 0.45, 1.0])
-    direction /= np.linalg.norm(direction)
-    return clipgi.Camera(centre + direction * radius * 2.2, centre, fov_deg=50.0, width=width, height=height)
 
 
 def _apply_sun(scene, args):
@@ -154,18 +145,8 @@ def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: in
     return (image, engine.renderer.last_gbuffer) if return_gbuffer else image
 
 
-def _has_lights(scene) -> tuple[bool, bool]:
-    """(punctual / sun / sky light present, emissive surfaces present)."""
-    sky = scene.sky
-    sky_lit = float(np.max(sky.mean_radiance)) > 0.0
-    lit = scene.sun is not None or sky_lit or bool(scene.point_lights) or bool(scene.spot_lights)
-    return lit, any(m.is_emissive for m in scene.materials)
-
-
 def _default_lights(scene, args) -> None:
     """A scene file with no light at all would render black: give it a default sun and sky (and say so)."""
-    import clipgi
-
     lit, emissive = _has_lights(scene)
     if lit or args.no_default_lights:
         if not lit and not emissive:
@@ -176,23 +157,9 @@ def _default_lights(scene, args) -> None:
             print("clipgi: note: the scene is lit only by emissive surfaces; direct rendering shows just the "
                   "emitters -- add --gi to see the light they cast", file=sys.stderr)
         return
-    scene.sun = clipgi.Sun.from_angles(DEFAULT_SUN_ELEVATION, DEFAULT_SUN_AZIMUTH, DEFAULT_SUN_IRRADIANCE)
-    scene.sky = clipgi.UniformSky(DEFAULT_SKY_RADIANCE)
+    add_default_lights(scene)
     print("clipgi: note: the scene has no lights; added a default sun and sky (--no-default-lights: none)",
           file=sys.stderr)
-
-
-def scale_to_scene(scene, quality: str) -> dict:
-    """clipgi.config.small_scene_cells for the scene's bounds, with a note on stderr when it applies."""
-    from clipgi.config import preset, small_scene_cells
-
-    lo, hi = scene.bounds
-    extent = float(np.max(hi - lo))
-    cells = small_scene_cells(extent, quality)
-    if cells:
-        print(f"clipgi: note: small scene ({extent:.2f} m): voxel cell {cells['voxel_cell_size']:.3g} m instead of "
-              f"{preset(quality).voxel_cell_size:g} m", file=sys.stderr)
-    return cells
 
 
 def cmd_render(args) -> int:

@@ -243,3 +243,17 @@ def small_scene_cells(extent: float, quality: str = "medium") -> dict:
         return {}
     voxel = extent / SMALL_SCENE_VOXELS
     return {"voxel_cell_size": voxel, "probe_cell_size": voxel * cfg.probe_cell_size / cfg.voxel_cell_size}
+
+
+def scale_to_scene(scene, quality: str, note: bool = True) -> dict:
+    """small_scene_cells for the scene's bounds (the rule of ``clipgi render`` / ``view`` / ``bench``), with a
+    note on stderr when it applies (``note``)."""
+    import sys
+
+    lo, hi = scene.bounds
+    extent = max(float(v) for v in (hi - lo))
+    cells = small_scene_cells(extent, quality)
+    if cells and note:
+        print(f"clipgi: note: small scene ({extent:.2f} m): voxel cell {cells['voxel_cell_size']:.3g} m instead of "
+              f"{preset(quality).voxel_cell_size:g} m", file=sys.stderr)
+    return cells

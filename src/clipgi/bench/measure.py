@@ -68,7 +68,7 @@ PAIRED_VARIANTS = {"seed layout (bounce_at_hit=False)": {"bounce_at_hit": False}
 def make_gi(scene, quality: str, async_update: bool = False, **overrides):
     import clipgi
 
-    from ..cli import scale_to_scene
+    from ..config import scale_to_scene
 
     quality, settings = VARIANTS.get(quality, (quality, {}))
     kw = dict(scale_to_scene(scene, quality)) | settings

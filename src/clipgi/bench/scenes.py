@@ -54,18 +54,11 @@ def load_scene(name: str):
     if name == "village":
         return clipgi.scenes.village()
     scene = clipgi.load(str(scene_path(name)))
-    from ..cli import (
-        DEFAULT_SKY_RADIANCE,
-        DEFAULT_SUN_AZIMUTH,
-        DEFAULT_SUN_ELEVATION,
-        DEFAULT_SUN_IRRADIANCE,
-        _has_lights,
-    )
+    from ..scene.defaults import add_default_lights, has_lights
 
-    lit, _ = _has_lights(scene)
+    lit, _ = has_lights(scene)
     if not lit:
-        scene.sun = clipgi.Sun.from_angles(DEFAULT_SUN_ELEVATION, DEFAULT_SUN_AZIMUTH, DEFAULT_SUN_IRRADIANCE)
-        scene.sky = clipgi.UniformSky(DEFAULT_SKY_RADIANCE)
+        add_default_lights(scene)
     return scene
 
 

@@ -87,19 +87,18 @@ def scaled_cells(scene: Scene, quality: str) -> dict:
 
 
 def default_camera(scene: Scene) -> Camera:
-    from ..cli import default_camera as cli_camera
+    """clipgi.scene.defaults.default_camera (the CLI's) at 160 x 90."""
+    from ..scene.defaults import default_camera as scene_camera
 
-    return cli_camera(scene, 160, 90)
+    return scene_camera(scene, 160, 90)
 
 
 def add_default_lights(scene: Scene) -> Scene:
-    """The CLI's default sun and sky for a file without lights (the same numbers as ``clipgi render``)."""
-    from .. import cli
-    from ..scene import Sun, UniformSky
+    """The default sun and sky for a file without lights (clipgi.scene.defaults: the numbers ``clipgi render``
+    uses)."""
+    from ..scene.defaults import add_default_lights as add
 
-    scene.sun = Sun.from_angles(cli.DEFAULT_SUN_ELEVATION, cli.DEFAULT_SUN_AZIMUTH, cli.DEFAULT_SUN_IRRADIANCE)
-    scene.sky = UniformSky(cli.DEFAULT_SKY_RADIANCE)
-    return scene
+    return add(scene)
 
 
 def load_shared(rel: str, default_lights: bool = False) -> Scene:
@@ -161,11 +160,11 @@ def _living_room():
     """The CLI's default sky and sun irradiance, with the sun where the Godot demo puts it: its
     DirectionalLight3D basis Z column (0.060, 0.866, 0.496) points toward the sun (elevation 60 deg, azimuth
     6.9 deg), so the sun shines in through the windows of the z = 2.2 wall."""
-    from .. import cli
     from ..scene import Sun
+    from ..scene.defaults import DEFAULT_SUN_IRRADIANCE
 
     scene = load_shared(LIVING_ROOM, True)
-    scene.sun = Sun.from_angles(60.0, 6.9, cli.DEFAULT_SUN_IRRADIANCE)
+    scene.sun = Sun.from_angles(60.0, 6.9, DEFAULT_SUN_IRRADIANCE)
     return scene
 
 

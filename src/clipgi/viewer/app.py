@@ -216,7 +216,7 @@ class Viewer:
         if scene.camera is not None:
             self.fly = FlyCamera.from_camera(scene.camera)
         else:
-            from ..cli import default_camera
+            from ..scene.defaults import default_camera
 
             self.fly = FlyCamera.from_camera(default_camera(scene, o.width, o.height))
         lo, hi = scene.bounds
