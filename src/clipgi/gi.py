@@ -595,20 +595,28 @@ class GI:
         return True if self._async is None else self._async.wait(timeout)
 
     def close(self) -> None:
-        """Stop the async worker (if any); re-raises an error it met that was not raised yet."""
-        if self._occluder is not None:
-            self._occluder.close()
-        if self._gpu_tex is not None and self._renderer is not None and self._renderer.ctx is not None:
-            self._gpu_tex.release()
-            self._gpu_tex = None
-        if self._async is not None:
-            self._async.close()
+        """Release the Embree occluder and GPU textures and stop and join the async worker (if any; always,
+        even when a release fails; calling close again is harmless); re-raises an error the worker met that
+        was not raised yet."""
+        self._close(raise_worker_error=True)
+
+    def _close(self, raise_worker_error: bool) -> None:
+        try:
+            if self._occluder is not None:
+                self._occluder.close()
+            if self._gpu_tex is not None and self._renderer is not None and self._renderer.ctx is not None:
+                self._gpu_tex.release()
+                self._gpu_tex = None
+        finally:
+            if self._async is not None:
+                self._async.close(raise_error=raise_worker_error)
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, exc, tb):
+        # leaving on an exception: the worker is joined but its own error (if any) does not replace that one
+        self._close(raise_worker_error=exc_type is None)
 
     def __repr__(self) -> str:
         return f"GI({self.scene.name!r}, quality={self.quality!r}, frame={self.frame})"
