@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import io
 import os
+import select
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,7 @@ import clipgi
 from clipgi.viewer.camera import FlyCamera
 
 HERE = Path(__file__).resolve().parent
+XVFB_START_LIMIT_S = 120  # a liveness bound for Xvfb to say it is ready (it takes well under a second)
 
 
 def _viewer_deps():
@@ -40,15 +41,23 @@ def display():
     xvfb = shutil.which("Xvfb")
     if xvfb is None:
         pytest.skip("no DISPLAY and no Xvfb (apt-get install xvfb)")
-    num = f":{150 + os.getpid() % 400}"
+    # -displayfd: Xvfb picks a free display itself and writes its number once it accepts connections (no
+    # guessed number that another Xvfb may hold, no sleep that a busy host may outlast)
+    read_fd, write_fd = os.pipe()
     proc = subprocess.Popen(
-        [xvfb, num, "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+        [xvfb, "-displayfd", str(write_fd), "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        pass_fds=(write_fd,),
     )
-    time.sleep(1.0)
-    if proc.poll() is not None:
-        pytest.skip(f"Xvfb {num} did not start")
+    os.close(write_fd)
+    with os.fdopen(read_fd) as ready:  # until Xvfb is ready ("" when it exits without starting)
+        line = ready.readline().strip() if select.select([ready], [], [], XVFB_START_LIMIT_S)[0] else ""
+    if not line.isdigit():
+        proc.kill()
+        proc.wait(10)
+        pytest.skip("Xvfb did not start")
+    num = f":{line}"
     os.environ["DISPLAY"] = num
     try:
         yield num
