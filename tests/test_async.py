@@ -483,9 +483,10 @@ def test_close_and_with_join_the_worker_and_a_second_close_is_harmless():
 def test_close_during_an_update_lets_it_finish_then_joins():
     gi = clipgi.GI(_room(), "low", async_update=True, **SMALL)
     w = gi._async._worker
-    finished = []
+    entered, finished = threading.Event(), []
 
     def held(camera, gbuffer=None):
+        entered.set()
         with w.cv:
             assert w.cv.wait_for(lambda: w.closed, WAIT_S)  # held until close() asks the worker to stop
         finished.append(True)
@@ -493,6 +494,7 @@ def test_close_during_an_update_lets_it_finish_then_joins():
 
     gi._async.engine.update = held
     gi.update(_camera(), gbuffer=_flat_gbuffer())
+    assert entered.wait(WAIT_S)  # the worker is inside the update (closing before it took it would drop it)
     gi.update(_camera(), gbuffer=_flat_gbuffer())  # pending: dropped by close
     gi.close()
     assert finished == [True] and not w.thread.is_alive()
