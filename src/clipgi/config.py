@@ -143,6 +143,16 @@ class GIConfig:
     background_voxel_slabs: int = 32
     # --- scene edits: probes this far (metres) around an edited box are re-traced soon (light floods in / out)
     edit_reach: float = 10.0
+    # ... of which those this close (metres) lose their history at once and wait in the initial ("fast") queue;
+    # the rest keep their values at the least converged blended weight (WEIGHT_VALID: favoured, blended fastest).
+    # All 10 m at once sent ~21 k village probes to a queue of ~100 a frame (low), the ones at the edit among them.
+    edit_fast_reach: float = 3.0
+    # ... and the sun's light on the voxels changes in the edit's shadow: the edited box swept away from the sun
+    # down to the scene's floor, at most this many metres (0 = the box only), is re-voxelized with it (and its
+    # probes re-traced). Without it a wall blown out left the floor behind it shadowed in the voxels until the
+    # feedback and the background refresh found it: the closed thin-wall room opened read 3.3 W/m^2 inside
+    # after 3 frames and 7.5 after 60, still rising.
+    edit_shadow_reach: float = 30.0
     # --- teleport: camera jumps farther than this (metres; None = the finest voxel cascade's half extent)
     teleport_distance: float | None = None
     # --- g-buffer the GI renders for itself when none is handed in

@@ -56,7 +56,9 @@ class FrameStats:
     feedback_samples: int = 0
     teleported: bool = False
     relit: bool = False
-    edits: int = 0
+    edits: int = 0  # geometry changes picked up this frame
+    voxels_edited: int = 0  # voxels re-voxelized for them (every cascade, config.edit_shadow_reach)
+    probes_unsettled: int = 0  # probes sent to the initial (fast) queue for them (GI._unsettle_probes)
     # for debug views (the viewer): per queue the (N, 4) storage ids (cascade, sx, sy, sz) of the probes traced
     # this frame, and the world positions (N, 3) float32 of this frame's feedback samples; not in as_dict
     traced: dict = field(default_factory=dict)
@@ -71,7 +73,8 @@ class FrameStats:
                 "rays": self.rays, "voxel_slabs": self.voxel_slabs, "voxels_filled": self.voxels_filled,
                 "voxels_refilled": self.voxels_refilled, "voxels_refreshed": self.voxels_refreshed,
                 "probes_initialized": self.probes_initialized, "feedback_samples": self.feedback_samples,
-                "teleported": self.teleported, "relit": self.relit, "edits": self.edits}
+                "teleported": self.teleported, "relit": self.relit, "edits": self.edits,
+                "voxels_edited": self.voxels_edited, "probes_unsettled": self.probes_unsettled}
 
 
 class GI:
@@ -250,7 +253,7 @@ class GI:
 
     def _move(self, pos, st: FrameStats):
         from .probes.init import init_new_probes, reset_after_sky_change
-        from .voxels.fill import fill_slabs, revoxelize_changes
+        from .voxels.fill import edit_boxes, fill_slabs, revoxelize_changes
 
         changes = self.scene.changes_since(self._revision)
         lighting_changed = any(c.kind == "lighting" for c in changes)
@@ -267,11 +270,16 @@ class GI:
         if v_slabs:
             fill_slabs(self.voxels, self.scene, v_slabs, args)
         if any(c.kind == "geometry" for c in changes):
-            revoxelize_changes(self.voxels, self.scene, self._revision, args)
+            # every cascade's voxels in each edited box and its sun shadow (config.edit_shadow_reach) are rebuilt
+            reach = float(self.config.edit_shadow_reach)
+            slabs = revoxelize_changes(self.voxels, self.scene, self._revision, args, shadow_reach=reach)
             st.edits = sum(c.kind == "geometry" for c in changes)
-            for c in changes:
-                if c.kind == "geometry" and c.bounds is not None:
-                    self._unsettle_probes(c.bounds)
+            st.voxels_edited = sum(x.cell_count for x in slabs)
+            sun_dir = args.sun_dir if np.any(np.asarray(args.sun_irradiance) > 0.0) else np.zeros(3)
+            for c, shadow in zip([c for c in changes if c.kind == "geometry" and c.bounds is not None],
+                                 edit_boxes(self.scene, changes, sun_dir, reach)):
+                st.probes_unsettled += self._unsettle_probes(c.bounds)
+                st.probes_unsettled += self._unsettle_probes(shadow, reach=0.0)  # what now sees (no) sun
         if lighting_changed:
             # Re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
             # which cannot tell a thin wall's sunlit side from its dark one -- spread over frames (a sun that
@@ -336,9 +344,12 @@ class GI:
                          occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
         return int(len(ids))
 
-    def _unsettle_probes(self, box):
-        """After a geometry edit: probes within config.edit_reach metres of the edited box may see different
-        light now, so their history no longer describes what they see. Computed ones become WEIGHT_COPIED
+    def _unsettle_probes(self, box, reach: float | None = None) -> int:
+        """After a geometry edit: probes within ``reach`` (0: one probe cell in each cascade; given for an edit's
+        sun shadow, where buried probes stay buried) metres of the edited box may see different light now, so their history no longer describes what they see. None:
+        config.edit_reach, where the probes beyond config.edit_fast_reach only drop to WEIGHT_VALID (values
+        kept, the least converged blended weight: favoured in their queue and blended fastest) and those
+        within it are treated as follows, so that the fast queue is not flooded. Computed ones become WEIGHT_COPIED
         ("not really computed"): their values are kept for shading, the intersecting ones go to the initial
         queue (relit as soon as seen, with rays_initial rays) and the next trace of any of them replaces its
         values instead of blending into them. Buried ones inside the box itself become empty (the solid that
@@ -347,26 +358,38 @@ class GI:
         Why not WEIGHT_SKY_CHANGED, as a sky change does: kept values are then blended 0.29 a trace and the
         unsettled probes wait in the intersecting queue among ~10^5 others. In test_gi's room-opening test the
         floor read 0.27-0.45 of the open sky 6 frames after the wall and ceiling went (seeds 0-3, converged
-        ~0.77); this way it reads 0.27-0.68 after one frame and 0.69-0.70 after two."""
-        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY
+        ~0.77); this way it reads 0.27-0.68 after one frame and 0.69-0.70 after two.
+
+        This is the seed's fast queue for probes that need an update, in every cascade. Returns how many probes
+        were unsettled (made WEIGHT_COPIED or WEIGHT_VALID; buried ones emptied are not counted)."""
+        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
 
         cm = self.probes.clipmap
         lo, hi = np.asarray(box[0], float), np.asarray(box[1], float)
+        count = 0
         for c in range(cm.cascades):
             h = cm.cell_sizes[c]
-            for reach, buried_only in ((float(self.config.edit_reach), False), (h, True)):
-                a = np.maximum(np.floor((lo - reach) / h).astype(np.int64), cm.origins[c])
-                b = np.minimum(np.floor((hi + reach) / h).astype(np.int64) + 1, cm.origins[c] + cm.resolution)
+            if reach is None:  # the wide ring first, then the fast one inside it, then the buried in the box
+                tiers = ((float(self.config.edit_reach), WEIGHT_VALID),
+                         (max(float(self.config.edit_fast_reach), h), WEIGHT_COPIED), (h, WEIGHT_EMPTY))
+            else:  # an edit's sun shadow (GI._move): only the light changed there, what buried a probe did not
+                tiers = ((float(reach) if reach > 0 else h, WEIGHT_COPIED),)
+            for reach_c, state in tiers:
+                a = np.maximum(np.floor((lo - reach_c) / h).astype(np.int64), cm.origins[c])
+                b = np.minimum(np.floor((hi + reach_c) / h).astype(np.int64) + 1, cm.origins[c] + cm.resolution)
                 if np.any(b <= a):
                     continue
                 idx = np.ix_(*[np.mod(np.arange(a[k], b[k]), cm.resolution[k]) for k in range(3)])
                 w = self.probes.weight[c][idx]
-                if buried_only:
-                    w[w == WEIGHT_BURIED] = WEIGHT_EMPTY
+                if state == WEIGHT_EMPTY:
+                    pick = w == WEIGHT_BURIED
                 else:
-                    w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_COPIED
+                    pick = (w > state) & (w != WEIGHT_BURIED)
+                    count += int(pick.sum())
+                w[pick] = state
                 self.probes.weight[c][idx] = w
                 self.probes.changes.mark_box(c, a, b)
+        return count
 
     def _all_voxel_chunks(self) -> list:
         """Every voxel cascade cut into config.refill_chunks_per_cascade slabs along x, finest first."""

@@ -16,7 +16,7 @@ from ..errors import SceneError
 from .heightmap import Heightmap
 from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
 from .material import Material
-from .mesh import Instance, Mesh, transform_bounds
+from .mesh import Instance, Mesh, check_transform, transform_bounds
 from .sunsky import HosekWilkieSky, SunSky
 from .texture import Texture
 from .volumes import ConvexVolume, convex_volume, volume_arrays
@@ -226,6 +226,22 @@ class Scene:
             self._record(object_id, "geometry", vol.bounds)
         else:
             raise KeyError(f"no object with id {object_id} in the scene")
+
+    def move(self, object_id: int, world_from_object) -> None:
+        """Move a mesh or an instance: its 4x4 world_from_object transform becomes ``world_from_object``.
+        Recorded as a geometry change over its old box and its new one, so the GI re-voxelizes both (every
+        cascade) and re-traces the probes around them, as for remove + add."""
+        if object_id in self.instances:
+            obj, mesh = self.instances[object_id], self.meshes[self.instances[object_id].mesh_id]
+        elif object_id in self.meshes:
+            obj = mesh = self.meshes[object_id]
+        else:
+            raise KeyError(f"no mesh or instance with id {object_id} in the scene")
+        new = check_transform(world_from_object, f"move of object {object_id}")
+        old = obj.transform
+        obj.transform = new
+        self._record(object_id, "geometry", self._item_bounds(mesh, old))
+        self._record(object_id, "geometry", self._item_bounds(mesh, new))
 
     def mark_moved(self, object_id: int, old_transform=None) -> None:
         """Tell the scene that an object's transform was edited in place (records both boxes)."""

@@ -2,6 +2,7 @@
 
 - :func:`cornell_box`: the measured Cornell box (metres, Mitsuba cbox.xml colours converted to RGB);
 - :func:`village`: four houses, a fence and trees on rolling heightmap terrain in sun and sky;
+  :func:`village_demolition` blows a hole in a house's back wall, :func:`village_construction` builds a wall;
 - :func:`thin_wall_room`: a closed room of thin walls in full sun (light-leak tests), optional window.
 
 Each returns a :class:`clipgi.Scene` with a default ``scene.camera`` and a ``scene.metadata`` dict.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 from .cornell_box import cornell_box
 from .thin_wall_room import thin_wall_room
-from .village import village
+from .village import village, village_construction, village_demolition
 
 BUILTINS = {"cornell_box": cornell_box, "village": village, "thin_wall_room": thin_wall_room}
 
@@ -28,4 +29,4 @@ def builtin(name: str, **kwargs):
     return factory(**kwargs)
 
 
-__all__ = ["BUILTINS", "builtin", "cornell_box", "thin_wall_room", "village"]
+__all__ = ["BUILTINS", "builtin", "cornell_box", "thin_wall_room", "village", "village_construction", "village_demolition"]

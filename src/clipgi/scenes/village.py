@@ -12,8 +12,11 @@ instanced) are scattered around with ``seed``. Sun and uniform sky: sky irradian
 sun's irradiance.
 
 ``scene.metadata``: ``houses`` (a list of dicts: centre (x, z), yaw_deg, length, depth, base_y
-(floor-slab top), wall_height, interior partition flag, mesh ids), ``terrain_id``, ``tree_count``,
-``fence_post_count``.
+(floor-slab top), wall_height, interior partition flag, mesh ids -- house 0's west side wall is its own
+``side_wall`` mesh), ``terrain_id``, ``tree_count``, ``fence_post_count``, ``wall_thickness``.
+
+Scripted edits (tests and the demo): ``village_demolition(scene)`` blows a hole out of house 0's sunlit west
+side wall, ``village_construction(scene)`` builds a free-standing garden wall beside it.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import math
 import numpy as np
 
 from ..scene import Camera, Scene, Sun, UniformSky
+from ..scene.mesh import transform_bounds
 from . import shapes
 
 # -- materials (linear RGB albedo) ------------------------------------------------------------------
@@ -98,6 +102,17 @@ WINDOW_SIZE = (1.1, 1.2)  # width, height
 WINDOW_SILL = 0.9
 DOOR_SIZE = (1.0, 2.1)
 
+# -- scripted destruction and construction (village_demolition, village_construction) ------------------
+DEMOLITION_HOUSE = 0  # whose west side wall (local -x, its own mesh "side_wall", facing the default sun) is blown out
+BREACH_SIZE = (3.2, 2.4)  # width, height of the hole (m), centred along the back wall
+BREACH_SILL = 0.0  # m above the wall's foot: blown out down to the floor
+# the built wall: a free-standing garden wall beside house 0, in its local frame (x along its length)
+NEW_WALL_X = 9.5  # m from house 0's centre along its length (outside the fence, FENCE_OFFSET = 2.5 m)
+NEW_WALL_SPAN = (-4.0, 4.0)  # m along house 0's depth axis
+NEW_WALL_SIZE = (0.30, 2.4)  # thickness, height above the ground (m)
+NEW_WALL_SINK = 0.3  # m below the terrain, so slopes leave no gap
+NEW_WALL_ALBEDO = (0.50, 0.47, 0.42)  # limestone
+
 # -- fence and trees --------------------------------------------------------------------------------
 FENCE_OFFSET = 2.5  # m from the house walls to the fence line
 FENCE_SPACING = 2.0  # m between posts (at most)
@@ -161,8 +176,10 @@ def _terrain(size: float, cell: float, houses) -> tuple[np.ndarray, tuple[float,
     return h.astype(np.float32), origin, pads
 
 
-def _house_parts(house: dict, t: float) -> dict[str, list[shapes.Part]]:
-    """House-local parts (x along the length, z across, y = 0 at the pad) by material."""
+def _house_parts(house: dict, t: float, side_wall: bool = False, breach: bool = False) -> dict[str, list[shapes.Part]]:
+    """House-local parts (x along the length, z across, y = 0 at the pad) by material. ``side_wall``: the
+    west side wall (local -x) is a part of its own ("side_wall"), the wall village_demolition blows out;
+    ``breach``: it has BREACH_SIZE blown out of its middle (its window is gone with it)."""
     L, D, H = house["length"], house["depth"], house["wall_height"]
     y0 = FLOOR_SLAB[1]  # walls stand on the floor slab
     hl, hd = 0.5 * L, 0.5 * D
@@ -198,9 +215,15 @@ def _house_parts(house: dict, t: float) -> dict[str, list[shapes.Part]]:
     plaster.append(
         shapes.wall_segment((hl - 0.5 * t, hd - t), (hl - 0.5 * t, -hd + t), y0, H, t, windows(inner, 1))
     )
-    plaster.append(
-        shapes.wall_segment((-hl + 0.5 * t, -hd + t), (-hl + 0.5 * t, hd - t), y0, H, t, windows(inner, 1))
-    )
+    west_open = windows(inner, 1)
+    if breach:
+        bw, bh = min(BREACH_SIZE[0], inner - 1.0), min(BREACH_SIZE[1], H - 0.3)
+        hole = (0.5 * (inner - bw), BREACH_SILL, 0.5 * (inner + bw), BREACH_SILL + bh)
+        west_open = [o for o in west_open if o[2] + 0.2 < hole[0] or o[0] - 0.2 > hole[2]] + [hole]
+    west = shapes.wall_segment((-hl + 0.5 * t, -hd + t), (-hl + 0.5 * t, hd - t), y0, H, t, west_open)
+    side = [west] if side_wall or breach else []
+    if not side:
+        plaster.append(west)
     if house["partition"] is not None:  # interior wall across the depth, with a door: two rooms
         xp = -hl + house["partition"] * L
         pdoor = (0.5 * inner - 0.5 * dw, 0.0, 0.5 * inner + 0.5 * dw, dh)
@@ -225,7 +248,10 @@ def _house_parts(house: dict, t: float) -> dict[str, list[shapes.Part]]:
             shapes.box((-hl - e, yb, -hd - e + t), (-hl - e + t, yt, hd + e - t)),
             shapes.box((hl + e - t, yb, -hd - e + t), (hl + e, yt, hd + e - t)),
         ]
-    return {"walls": plaster, "floor": wood, "roof": roof}
+    parts = {"walls": plaster, "floor": wood, "roof": roof}
+    if side:
+        parts["side_wall"] = side
+    return parts
 
 
 def _fence_layout(house: dict) -> tuple[list[np.ndarray], list[tuple[np.ndarray, np.ndarray]]]:
@@ -328,11 +354,12 @@ def village(
         world_from_house = shapes.translate((house["centre"][0], pad, house["centre"][1])) @ shapes.rotate_y(
             house["yaw"]
         )
-        parts = _house_parts(house, t)
+        parts = _house_parts(house, t, side_wall=k == DEMOLITION_HOUSE)
         ids = {}
         for kind, plist in parts.items():
             p = shapes.merge(plist).transformed(world_from_house)
-            a = albedo.get(kind, ROOF_TILE_ALBEDO if house["roof"] == "gable" else FLAT_ROOF_ALBEDO)
+            a = albedo.get(kind, PLASTER_ALBEDO if kind == "side_wall" else
+                           ROOF_TILE_ALBEDO if house["roof"] == "gable" else FLAT_ROOF_ALBEDO)
             ids[kind] = scene.add_mesh(
                 p.vertices, p.faces, albedo=a, normals=p.normals, name=f"house{k}_{kind}"
             )
@@ -453,6 +480,7 @@ def village(
         far=1000.0,
     )
     scene.metadata = {
+        "wall_thickness": t,
         "houses": meta_houses,
         "terrain_id": terrain_id,
         "tree_count": len(placed),
@@ -460,3 +488,62 @@ def village(
         "camera_eye_height": CAMERA_EYE_HEIGHT,
     }
     return scene
+
+
+def _mesh_box(scene, mesh_id: int) -> tuple[np.ndarray, np.ndarray]:
+    """World AABB of a placed mesh."""
+    m = scene.meshes[mesh_id]
+    return transform_bounds(*m.object_bounds(), m.transform)
+
+
+def village_demolition(scene: Scene) -> dict:
+    """Blow a BREACH_SIZE hole out of the west side wall of house DEMOLITION_HOUSE (a village() scene; the wall
+    faces the default sun, so light floods the west room): that wall's mesh is removed and the same wall with the
+    breach is added -- an edit the GI picks up on its next update, like any scene.remove / add_mesh. Updates
+    ``scene.metadata["houses"][DEMOLITION_HOUSE]["mesh_ids"]["side_wall"]``. Returns {"removed": old wall id,
+    "added": new wall id, "box": (lo, hi) world box of the edit, "breach_centre": (3,) world point at the
+    middle of the hole, "outward": (3,) unit normal of the wall, out of the house}."""
+    info = _village_house(scene, DEMOLITION_HOUSE)
+    old = info["mesh_ids"]["side_wall"]
+    if scene.meshes[old].name.endswith("_breached"):
+        raise ValueError(f"village house {DEMOLITION_HOUSE}'s side wall is already breached")
+    box = _mesh_box(scene, old)
+    spec = HOUSES[DEMOLITION_HOUSE]
+    t = scene.metadata["wall_thickness"]
+    w = info["world_from_house"]
+    p = shapes.merge(_house_parts(spec, t, breach=True)["side_wall"]).transformed(w)
+    scene.remove(old)
+    new = scene.add_mesh(p.vertices, p.faces, albedo=PLASTER_ALBEDO, normals=p.normals,
+                         name=f"house{DEMOLITION_HOUSE}_side_wall_breached")
+    info["mesh_ids"]["side_wall"] = new
+    y = FLOOR_SLAB[1] + BREACH_SILL + 0.5 * min(BREACH_SIZE[1], spec["wall_height"] - 0.3)
+    centre = (w @ np.array([-0.5 * spec["length"] + 0.5 * t, y, 0.0, 1.0]))[:3]
+    return {"removed": old, "added": new, "box": box, "breach_centre": centre, "outward": -w[:3, 0]}
+
+
+def village_construction(scene: Scene) -> dict:
+    """Build a free-standing garden wall (NEW_WALL_SIZE, limestone) beside house 0 of a village() scene, its
+    foot NEW_WALL_SINK m in the terrain. Returns {"added": its mesh id, "box": (lo, hi) its world box}; it
+    is recorded in ``scene.metadata["built"]``."""
+    info = _village_house(scene, 0)
+    hm = scene.heightmaps[scene.metadata["terrain_id"]]
+    th, height = NEW_WALL_SIZE
+    w = info["world_from_house"]
+    ends = [(w @ np.array([NEW_WALL_X, 0.0, z, 1.0]))[[0, 2]] for z in NEW_WALL_SPAN]
+    ground = min(float(hm.height_at(*e)) for e in ends)
+    top = max(float(hm.height_at(*e)) for e in ends) + height
+    part = shapes.wall_segment(tuple(ends[0]), tuple(ends[1]), ground - NEW_WALL_SINK, top - ground + NEW_WALL_SINK,
+                               th)
+    i = scene.add_mesh(part.vertices, part.faces, albedo=NEW_WALL_ALBEDO, normals=part.normals,
+                       name="garden_wall")
+    scene.metadata.setdefault("built", []).append(i)
+    return {"added": i, "box": _mesh_box(scene, i)}
+
+
+def _village_house(scene: Scene, house: int) -> dict:
+    meta = getattr(scene, "metadata", None)
+    if not isinstance(meta, dict) or "houses" not in meta or scene.name != "village":
+        raise ValueError("village_demolition / village_construction need a scene built by clipgi.scenes.village()")
+    if not (isinstance(house, (int, np.integer)) and 0 <= int(house) < len(meta["houses"])):
+        raise ValueError(f"house must be an index 0..{len(meta['houses']) - 1}, got {house!r}")
+    return meta["houses"][int(house)]

@@ -5,6 +5,7 @@
     revoxelize_box(volume, scene, box, args)    a scene edit: every cascade's cells touching the box (+1 cell)
                                                 are cleared and rebuilt from the current scene
     revoxelize_changes(volume, scene, since, args)   the same for every geometry change since a revision
+                                                (with shadow_reach: and the voxels in its sun shadow)
     light_slabs(volume, slabs, args, surfaces)  light slabs fill_slabs voxelized again (it returned their
                                                 albedo and normals; the volume stores neither)
 
@@ -161,13 +162,38 @@ def revoxelize_box(volume, scene, box, args: LightingArgs, geometry: SceneGeomet
     return slabs
 
 
+def shadow_box(box, sun_dir, floor_y: float, reach: float):
+    """The world AABB (lo, hi) whose sunlight an edit of ``box`` may change: the box swept away from the sun
+    (``sun_dir``, unit, toward the sun) until its top reaches ``floor_y`` (the scene's lowest point), at most
+    ``reach`` metres. A removed wall lets the sun onto the floor behind it, a built one shadows it: those voxels
+    hold direct light from their fill and must be lit again. The box itself when the sun is at or below the
+    horizon, or ``reach`` <= 0."""
+    lo = np.asarray(box[0], np.float64).reshape(3)
+    hi = np.asarray(box[1], np.float64).reshape(3)
+    d = np.asarray(sun_dir, np.float64).reshape(3)
+    if not (reach > 0.0 and d[1] > 1e-6 and np.all(np.isfinite(d))):
+        return lo.copy(), hi.copy()
+    t = min(float(reach), max(0.0, (hi[1] - float(floor_y)) / d[1]))
+    shift = -d * t
+    return np.minimum(lo, lo + shift), np.maximum(hi, hi + shift)
+
+
+def edit_boxes(scene, changes, sun_dir, reach: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The boxes to re-voxelize for the geometry changes in ``changes``: each change's box with its sun shadow
+    (shadow_box, ``reach`` metres at most; the scene has no sun or the sun is down: the boxes only)."""
+    floor_y = float(scene.bounds[0][1])
+    return [shadow_box(ch.bounds, sun_dir, floor_y, reach) for ch in changes
+            if ch.kind == "geometry" and ch.bounds is not None]
+
+
 def revoxelize_changes(volume, scene, since_revision: int, args: LightingArgs,
-                       geometry: SceneGeometry | None = None) -> list[Slab]:
-    """revoxelize_box for every geometry change recorded after ``since_revision`` (scene.changes_since)."""
+                       geometry: SceneGeometry | None = None, shadow_reach: float = 0.0) -> list[Slab]:
+    """revoxelize_box for every geometry change recorded after ``since_revision`` (scene.changes_since), in
+    every cascade; ``shadow_reach`` > 0: each box grown by its sun shadow (edit_boxes)."""
     slabs = []
-    for ch in scene.changes_since(since_revision):
-        if ch.kind == "geometry" and ch.bounds is not None:
-            slabs += box_slabs(volume, ch.bounds)
+    sun_dir = args.sun_dir if np.any(np.asarray(args.sun_irradiance) > 0.0) else np.zeros(3)
+    for box in edit_boxes(scene, scene.changes_since(since_revision), sun_dir, shadow_reach):
+        slabs += box_slabs(volume, box)
     if slabs:
         fill_slabs(volume, scene, slabs, args, geometry)
     return slabs

@@ -1,0 +1,230 @@
+"""Destruction and construction at frame rate (issue 16, item 4), and the GI's response time to edits and to a
+moving sun.
+
+An edit (scene.remove / add_mesh / add_instance / move) is a geometry change over the boxes it touches: the
+next update re-voxelizes every cascade's voxels in those boxes and in their sun shadow
+(config.edit_shadow_reach), and sends the probes around them to the initial ("fast") queue
+(GI._unsettle_probes). The fast tests check that machinery on the village's scripted demolition and
+construction; the measurements of how many frames the light takes (the issue's acceptance: 90 % of the new
+converged value within 30 frames at medium) are slow tests, their curves printed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import clipgi
+from clipgi.fidelity.scenes import COMPACT_CLIPMAPS
+from clipgi.probes import WEIGHT_COPIED
+from clipgi.scenes.shapes import box
+from clipgi.voxels.fill import box_slabs, shadow_box
+
+SIZE = (160, 90)  # camera and g-buffer: the response time does not depend on the pixel count
+FRAMES = 30  # the acceptance's budget: frames after the edit to reach 90 % of the new value
+SETTLED = 0.90
+AXES = np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
+
+
+def frames_to(curve, start, target, fraction=SETTLED) -> int | None:
+    """The first frame (1-based) from which ``curve`` stays within (1 - fraction) of |target - start| of
+    ``target``; None if it never does."""
+    tol = (1.0 - fraction) * abs(target - start)
+    ok = np.abs(np.asarray(curve) - target) <= tol
+    for i in range(len(ok)):
+        if ok[i:].all():
+            return i + 1
+    return None
+
+
+# -- the scene side -------------------------------------------------------------------------------------------
+def test_move_records_the_old_and_new_boxes():
+    s = clipgi.Scene()
+    b = box((0, 0, 0), (1, 1, 1))
+    m = s.add_mesh(b.vertices, b.faces)
+    i = s.add_instance(m, np.eye(4))
+    rev = s.revision
+    t = np.eye(4)
+    t[:3, 3] = (10.0, 0.0, 0.0)
+    s.move(i, t)
+    ch = s.changes_since(rev)
+    assert [c.kind for c in ch] == ["geometry", "geometry"] and all(c.object_id == i for c in ch)
+    np.testing.assert_allclose(ch[0].bounds[0], (0, 0, 0))
+    np.testing.assert_allclose(ch[1].bounds[0], (10, 0, 0))
+    np.testing.assert_array_equal(s.instances[i].transform, t)
+    s.move(m, t)  # the mesh itself moves too
+    np.testing.assert_array_equal(s.meshes[m].transform, t)
+    with pytest.raises(KeyError):
+        s.move(999, t)
+    with pytest.raises(clipgi.SceneError, match="4x4"):
+        s.move(i, np.eye(3))
+
+
+def test_shadow_box_sweeps_away_from_the_sun_to_the_floor():
+    lo, hi = np.array([0.0, 0.0, 0.0]), np.array([1.0, 3.0, 0.1])
+    d = np.array([0.0, math.sin(math.radians(45)), math.cos(math.radians(45))])  # sun in +z, 45 degrees up
+    slo, shi = shadow_box((lo, hi), d, 0.0, 100.0)
+    np.testing.assert_allclose(slo, [0.0, -3.0, -3.0], atol=1e-9)  # the top edge's shadow reaches z = -3 at y = 0
+    np.testing.assert_allclose(shi, hi)
+    slo, _ = shadow_box((lo, hi), d, 0.0, 1.0)  # at most reach metres
+    np.testing.assert_allclose(slo[2], -math.sqrt(0.5), atol=1e-9)
+    for down in (np.array([0.0, -1.0, 0.0]), np.zeros(3)):  # no sun: the box only
+        slo, shi = shadow_box((lo, hi), down, 0.0, 100.0)
+        np.testing.assert_array_equal(slo, lo)
+        np.testing.assert_array_equal(shi, hi)
+
+
+def test_village_scripts_are_edits():
+    s = clipgi.scenes.village(tree_count=0, resolution=SIZE)
+    walls = s.metadata["houses"][0]["mesh_ids"]["side_wall"]
+    rev = s.revision
+    d = clipgi.scenes.village_demolition(s)
+    assert d["removed"] == walls and walls not in s.meshes and d["added"] in s.meshes
+    assert s.metadata["houses"][0]["mesh_ids"]["side_wall"] == d["added"]
+    assert s.meshes[d["added"]].name == "house0_side_wall_breached"
+    assert np.all(d["box"][1] - d["box"][0] < 8.0)  # the edit is one wall, not the house
+    assert [c.kind for c in s.changes_since(rev)] == ["geometry", "geometry"]
+    lo, hi = d["box"]
+    assert np.all(lo <= d["breach_centre"]) and np.all(d["breach_centre"] <= hi)
+    with pytest.raises(ValueError, match="already breached"):
+        clipgi.scenes.village_demolition(s)
+    c = clipgi.scenes.village_construction(s)
+    assert c["added"] in s.meshes and s.metadata["built"] == [c["added"]]
+    with pytest.raises(ValueError, match="village"):
+        clipgi.scenes.village_demolition(clipgi.scenes.thin_wall_room())
+
+
+def occupancy(gi, box_, cascade) -> int:
+    """Sum of voxel alpha over the cells of ``box_`` in ``cascade`` (world cells wrap into storage)."""
+    cm = gi.voxels.clipmap
+    h = cm.cell_sizes[cascade]
+    a = np.maximum(np.floor(np.asarray(box_[0]) / h).astype(np.int64), cm.origins[cascade])
+    b = np.minimum(np.floor(np.asarray(box_[1]) / h).astype(np.int64) + 1, cm.origins[cascade] + cm.resolution)
+    idx = np.ix_(*[np.mod(np.arange(a[k], b[k]), cm.resolution[k]) for k in range(3)])
+    return int(gi.voxels.alpha[cascade][idx].astype(np.int64).sum())
+
+
+@pytest.mark.gl
+def test_village_demolition_and_construction_revoxelize_every_cascade_and_retrace_probes():
+    """The demolition's hole empties voxels in every cascade fine enough to resolve it, the built wall fills
+    them; both edits re-voxelize their box in every cascade and unsettle probes, which the initial (fast) queue
+    re-traces in the next frames (they leave WEIGHT_COPIED)."""
+    s = clipgi.scenes.village(tree_count=0, resolution=SIZE)
+    house = s.metadata["houses"][0]
+    west = -house["world_from_house"][:3, 0]  # the demolished wall faces the house's local -x: look at it
+    centre = np.array([house["centre"][0], house["base_y"] + 1.5, house["centre"][1]]) - 0.5 * house["length"] * west
+    cam = clipgi.Camera(centre + 6.0 * west, centre - 2.0 * west, width=SIZE[0], height=SIZE[1])
+    gi = clipgi.GI(s, "low", gbuffer_size=SIZE, **COMPACT_CLIPMAPS)
+    for _ in range(2):
+        gi.update(cam)
+    cascades = gi.voxels.cascades
+
+    d = clipgi.scenes.village_demolition(s)
+    across = np.abs(d["outward"])  # the hole's box: 0.3 m across the wall, 1.4 m along it, 1 m up and down
+    half = 0.3 * across + 1.4 * (1.0 - across)
+    half[1] = 1.0
+    hole = (d["breach_centre"] - half, d["breach_centre"] + half)
+    assert len(box_slabs(gi.voxels, d["box"])) == cascades  # the box lies in every cascade
+    before = [occupancy(gi, hole, c) for c in range(cascades)]
+    st = gi.update(cam)
+    after = [occupancy(gi, hole, c) for c in range(cascades)]
+    print("demolition: hole occupancy per cascade before", before, "after", after, "stats", st.edits,
+          st.voxels_edited, st.probes_unsettled, st.probes)
+    assert st.edits == 2 and st.voxels_edited > 0 and st.probes_unsettled > 0
+    assert after[0] < 0.5 * before[0]  # the finest cascade sees the hole
+    assert all(a <= b for a, b in zip(after, before))  # no cascade gained voxels there
+    assert st.probes["initial"] > 0
+
+    # the fast queue: what the initial queue traces in the frames after the edit are the unsettled probes
+    copied = [int(np.count_nonzero(gi.probes.weight == WEIGHT_COPIED))]
+    for _ in range(3):
+        w_before = gi.probes.weight.copy()
+        st = gi.update(cam)
+        ids = st.traced["initial"]
+        was = w_before[ids[:, 0], ids[:, 1], ids[:, 2], ids[:, 3]] == WEIGHT_COPIED
+        copied.append(int(np.count_nonzero(gi.probes.weight == WEIGHT_COPIED)))
+        print(f"initial queue traced {len(ids)}, {was.mean():.1%} of them unsettled; WEIGHT_COPIED left {copied}")
+        assert len(ids) > 0 and was.mean() >= 0.9
+    assert all(b < a for a, b in zip(copied, copied[1:]))
+
+    c = clipgi.scenes.village_construction(s)
+    before = [occupancy(gi, c["box"], k) for k in range(cascades)]
+    st = gi.update(cam)
+    after = [occupancy(gi, c["box"], k) for k in range(cascades)]
+    print("construction: wall box occupancy before", before, "after", after)
+    assert st.edits == 1 and st.voxels_edited > 0 and st.probes_unsettled > 0
+    assert after[0] > before[0] and after[1] > before[1]
+    assert all(a >= b for a, b in zip(after, before))
+
+
+# -- the measurements (slow) ----------------------------------------------------------------------------------
+def interior(gi, pts):
+    p = np.repeat(pts, len(AXES), axis=0)
+    n = np.tile(AXES, (len(pts), 1))
+    return float(gi.irradiance(p, n).mean())
+
+
+@pytest.mark.slow
+@pytest.mark.gl
+def test_blown_out_wall_lights_the_room_and_rebuilt_darkens_it_within_30_frames():
+    """The closed sunlit thin-wall room (10 cm walls, camera inside, medium at compact clipmaps): the
+    sun-facing wall removed, the mean interior irradiance (interior points x 5 normals) reaches 90 % of the
+    open room's converged value within 30 frames; the wall put back, it comes back within 10 % of the
+    difference of the closed room's value within 30 frames. Converged: a GI built on the open room and run
+    2 x FRAMES frames."""
+    s = clipgi.scenes.thin_wall_room(wall_thickness=0.10, resolution=SIZE)
+    m = s.metadata
+    cfg = dict(COMPACT_CLIPMAPS, gbuffer_size=SIZE)
+    gi = clipgi.GI(s, "medium", **cfg)
+    pts = m["interior_points"]
+    for _ in range(FRAMES):
+        gi.update(s.camera)
+    closed = interior(gi, pts)
+    wall_id = m["mesh_ids"]["wall_north"]  # the default sun stands in the north-north-east
+    wall = s.meshes[wall_id]
+    s.remove(wall_id)
+    opening = [interior(gi, pts) for _ in range(FRAMES) if gi.update(s.camera) is not None]
+    ref = clipgi.GI(s, "medium", **cfg)
+    for _ in range(2 * FRAMES):
+        ref.update(s.camera)
+    open_ = interior(ref, pts)
+    s.add(wall)
+    closing = [interior(gi, pts) for _ in range(FRAMES) if gi.update(s.camera) is not None]
+    n_open = frames_to(opening, closed, open_)
+    n_close = frames_to(closing, opening[-1], closed)
+    print(f"closed {closed:.3f}, open converged {open_:.3f} W/m^2")
+    print("opening:", np.round(opening, 3).tolist(), "-> frames to 90 %:", n_open)
+    print("closing:", np.round(closing, 3).tolist(), "-> frames to 90 %:", n_close)
+    assert n_open is not None and n_open <= FRAMES
+    assert n_close is not None and n_close <= FRAMES
+
+
+@pytest.mark.slow
+@pytest.mark.gl
+def test_sun_from_30_to_60_degrees_ground_follows_within_30_frames():
+    """Open ground of albedo rho under sun and uniform sky: the downward irradiance above it (the light the
+    ground bounces, rho (E sin(elevation) + pi L)) reaches 90 % of its new value within 30 frames after the sun
+    moves from 30 to 60 degrees; the value it settles at is within 5 % of the analytic one."""
+    rho, L, E = 0.4, 0.8, 3.0
+    s = clipgi.Scene("open ground")
+    b = box((-400, -2, -400), (400, 0, 400))
+    s.add_mesh(b.vertices, b.faces, albedo=rho)
+    s.sky = clipgi.UniformSky(L)
+    s.sun = clipgi.Sun.from_angles(30.0, 30.0, E)
+    cam = clipgi.Camera((0, 1.7, 0), (5, 0.5, 5), width=SIZE[0], height=SIZE[1])
+    pts = np.array([[x, y, z] for x in (1, 3, 5) for z in (2, 4) for y in (1.0, 2.0)])
+    down = np.tile([0.0, -1.0, 0.0], (len(pts), 1))
+    gi = clipgi.GI(s, "medium", gbuffer_size=SIZE, **COMPACT_CLIPMAPS)
+    for _ in range(10):
+        gi.update(cam)
+    before = float(gi.irradiance(pts, down).mean())
+    s.sun = clipgi.Sun.from_angles(60.0, 30.0, E)
+    curve = [float(gi.irradiance(pts, down).mean()) for _ in range(FRAMES) if gi.update(cam) is not None]
+    want = rho * (E * math.sin(math.radians(60.0)) + math.pi * L)
+    n = frames_to(curve, before, want)
+    print(f"E_down at 30 deg {before:.3f}, analytic at 60 deg {want:.3f}; curve", np.round(curve, 3).tolist(),
+          "-> frames to 90 %:", n)
+    assert n is not None and n <= FRAMES
+    assert abs(curve[-1] - want) <= 0.05 * want
