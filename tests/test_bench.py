@@ -91,7 +91,8 @@ def test_mitsuba_and_summary(report, tmp_path):
     update_readme(readme, report)
     s = readme.read_text()
     assert "old" not in s and s.count("<!-- performance:begin -->") == 1 and s.endswith("rest\n")
-    assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline"}
+    assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline",
+                             "dynamics"}
 
 
 def test_rel_mse():

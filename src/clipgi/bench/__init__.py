@@ -17,7 +17,9 @@ Sections (``--only`` picks some):
   the default and exact hits, frame by frame in one process: median ms and the median per-frame ratio;
 - ``frame_pipeline``: on the village at the frame size, the displayed frame (g-buffer + lighting + compose) of
   the NumPy pipeline and the GPU one (config.frame_pipeline), both every frame in one process: median ms, the
-  median per-frame ratio, the display rate and the GI update rate side by side.
+  median per-frame ratio, the display rate and the GI update rate side by side;
+- ``dynamics``: frames until the light follows a wall blown out of / built back into a sunlit room and a sun
+  moved from 30 to 60 degrees, and the GI update's cost in the edit frames (clipgi.bench.dynamics).
 
 Qualities are the presets, or ``medium_exact`` / ``low_exact`` (the preset with ``trace="triangles"``).
 
@@ -39,7 +41,7 @@ from . import measure, report
 from .gauge import GAUGE_STEPS, host_gauge_ms
 from .scenes import SCENES, available
 
-SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline")
+SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline", "dynamics")
 # the issue's targets
 # --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
 QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
@@ -129,6 +131,14 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
                           min(frames, 4) if quick else frames, size, overrides=dict(QUICK_OVERRIDES) if quick else None)
             if got is not None:
                 out["frame_pipeline"].append(got)
+        gauge()
+    if "dynamics" in only:
+        q = "medium" if "medium" in qualities else qualities[0]
+        log(f"bench: dynamics (wall removed and rebuilt, sun 30 -> 60 degrees), {q}")
+        from .dynamics import dynamics
+
+        out["dynamics"] = guarded("dynamics", dynamics, q, 3 if quick else 30,
+                                  overrides=QUICK_OVERRIDES if quick else None)
         gauge()
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]

@@ -185,6 +185,25 @@ def markdown(res) -> str:
             lines.append(f"| {p['quality']} {p['size'][0]}x{p['size'][1]} | {p['numpy_today_ms']:.1f} ms | "
                          + " | ".join(f"{p['ratio_' + k + '_vs_today']:.2f}x" for k in
                                       ("numpy", "gpu", "gpu_half", "gpu_cached", "gpu_half_cached")) + " |")
+    dyn = res.get("dynamics") or {}
+    if dyn.get("wall") and dyn.get("sun"):
+        w, su = dyn["wall"], dyn["sun"]
+
+        def n(x):
+            return f"> {w['frames']}" if x is None else str(x)
+
+        lines.append("")
+        lines.append(f"| dynamics ({w['quality']}, compact clipmaps) | frames to 90 % of the new value | at the "
+                     f"end of {w['frames']} frames | GI update ms: before / edit frames |")
+        lines.append("|---|---|---|---|")
+        lines.append(f"| sun-facing wall blown out of the closed sunlit room | {n(w['frames_to_open'])} | "
+                     f"{100 * (w['open_fraction_at_end'] or 0):.0f} % of {w['open_E']:.2f} W/m^2 | "
+                     f"{w['update_ms_before']:.0f} / {w['update_ms_edit_open']:.0f} |")
+        lines.append(f"| the wall built back | {n(w['frames_to_closed'])} | "
+                     f"{100 * w['closed_residual_at_end']:.0f} % of the step left | "
+                     f"{w['update_ms_before']:.0f} / {w['update_ms_edit_close']:.0f} |")
+        lines.append(f"| sun 30 -> 60 degrees, open ground (E down) | {n(su['frames_to_new'])} | "
+                     f"{100 * su['end_error']:+.1f} % from analytic | - / {su['update_ms_after']:.0f} |")
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")
