@@ -128,7 +128,8 @@ def test_village_demolition_and_construction_revoxelize_every_cascade_and_retrac
     assert all(a <= b for a, b in zip(after, before))  # no cascade gained voxels there
     assert st.probes["initial"] > 0
 
-    # the fast queue: what the initial queue traces in the frames after the edit are the unsettled probes
+    # the fast queue: what the initial queue traces in the frames after the edit are the unsettled probes, and
+    # the edit's own re-trace (config.edit_retrace_passes) goes over them too
     copied = [int(np.count_nonzero(gi.probes.weight == WEIGHT_COPIED))]
     for _ in range(3):
         w_before = gi.probes.weight.copy()
@@ -136,9 +137,11 @@ def test_village_demolition_and_construction_revoxelize_every_cascade_and_retrac
         ids = st.traced["initial"]
         was = w_before[ids[:, 0], ids[:, 1], ids[:, 2], ids[:, 3]] == WEIGHT_COPIED
         copied.append(int(np.count_nonzero(gi.probes.weight == WEIGHT_COPIED)))
-        print(f"initial queue traced {len(ids)}, {was.mean():.1%} of them unsettled; WEIGHT_COPIED left {copied}")
-        assert len(ids) > 0 and was.mean() >= 0.9
-    assert all(b < a for a, b in itertools.pairwise(copied))
+        print(f"initial queue traced {len(ids)}, {was.mean() if len(ids) else 1.0:.1%} of them unsettled, edit "
+              f"re-trace {st.probes['edit']}; WEIGHT_COPIED left {copied}")
+        assert len(ids) == 0 or was.mean() >= 0.9
+        assert st.probes["edit"] > 0
+    assert all(b < a or b == 0 for a, b in itertools.pairwise(copied)) and copied[-1] < 0.5 * copied[0]
 
     c = clipgi.scenes.village_construction(s)
     before = [occupancy(gi, c["box"], k) for k in range(cascades)]

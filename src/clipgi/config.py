@@ -147,6 +147,12 @@ class GIConfig:
     # the rest keep their values at the least converged blended weight (WEIGHT_VALID: favoured, blended fastest).
     # All 10 m at once sent ~21 k village probes to a queue of ~100 a frame (low), the ones at the edit among them.
     edit_fast_reach: float = 3.0
+    # ... and those (within edit_fast_reach or the edit's sun shadow) are then re-traced this many times more,
+    # this many a frame with rays_initial rays, outside the queues: with the bounce at the hit each pass adds a
+    # bounce, which the queues gave them only every few seconds (the opened sunlit room read 77 % of its new
+    # light after 30 frames). 0 = off
+    edit_retrace_passes: int = 4
+    edit_retrace_per_frame: int = 512
     # ... and the sun's light on the voxels changes in the edit's shadow: the edited box swept away from the sun
     # down to the scene's floor, at most this many metres (0 = the box only), is re-voxelized with it (and its
     # probes re-traced). Without it a wall blown out left the floor behind it shadowed in the voxels until the

@@ -36,6 +36,7 @@ from .trace.sky import sky_arrays
 from .voxels.volume import VoxelVolume
 
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
+EDIT_LIST_MAX = 32768  # probes an edit re-traces (GI._edit_probes): 1 MiB of ids at most, finest cascade first
 BACKGROUND_LIST_MAX = 16384  # background refresh: probes listed per pass (64 KB at most, in the 31 MiB budget)
 PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
 
@@ -110,6 +111,9 @@ class GI:
         self._bg_probe = 0
         self._bg_pass = 0
         self._bg_chunk = 0
+        self._edit_ids = np.zeros((0, 4), np.int64)  # probes an edit unsettled, re-traced config.edit_retrace_passes
+        self._edit_cursor = 0  # times (GI._edit_probes)
+        self._edit_passes = 0
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
         self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
@@ -245,6 +249,8 @@ class GI:
         st.rays += out["rays"]
         st.probes["background"] = self._background_probes(occupied)
         st.rays += st.probes["background"] * self.config.rays_initial
+        st.probes["edit"] = self._edit_probes(occupied)
+        st.rays += st.probes["edit"] * self.config.rays_initial
         st.ms["irradiance_update"] = (time.perf_counter() - t) * 1e3
 
         self.frame += 1
@@ -344,6 +350,26 @@ class GI:
                          occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
         return int(len(ids))
 
+    def _edit_probes(self, occupied) -> int:
+        """Re-trace the probes the last edits sent to the fast queue (GI._unsettle_probes), config.edit_retrace_per_frame
+        a frame with rays_initial rays, config.edit_retrace_passes times over the list (``occupied``: the voxels'
+        occupied_bounds). Returns how many were traced."""
+        from .probes.update import trace_probes
+
+        k = int(self.config.edit_retrace_per_frame)
+        if self._edit_passes <= 0 or k <= 0 or not len(self._edit_ids):
+            return 0
+        ids = self._edit_ids[self._edit_cursor:self._edit_cursor + k]
+        self._edit_cursor += k
+        if self._edit_cursor >= len(self._edit_ids):
+            self._edit_cursor = 0
+            self._edit_passes -= 1
+        if self._edit_passes <= 0:  # done: the list goes (its storage ids would go stale as the clipmap scrolls)
+            self._edit_ids = self._edit_ids[:0]
+        trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
+                     occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
+        return int(len(ids))
+
     def _unsettle_probes(self, box, reach: float | None = None) -> int:
         """After a geometry edit: probes within ``reach`` (0: one probe cell in each cascade; given for an edit's
         sun shadow, where buried probes stay buried) metres of the edited box may see different light now, so their history no longer describes what they see. None:
@@ -387,6 +413,13 @@ class GI:
                     pick = (w > state) & (w != WEIGHT_BURIED)
                     count += int(pick.sum())
                 w[pick] = state
+                if state == WEIGHT_COPIED and self.config.edit_retrace_passes > 0:
+                    loc = np.nonzero(pick)
+                    sid = np.stack([np.full(len(loc[0]), c)] + [idx[k].reshape(-1)[loc[k]] for k in range(3)], axis=1)
+                    self._edit_ids = np.unique(np.concatenate([self._edit_ids, sid.astype(np.int64)]),
+                                               axis=0)[:EDIT_LIST_MAX]
+                    self._edit_cursor = 0
+                    self._edit_passes = int(self.config.edit_retrace_passes)
                 self.probes.weight[c][idx] = w
                 self.probes.changes.mark_box(c, a, b)
         return count
@@ -447,6 +480,7 @@ class GI:
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
+        self._edit_ids, self._edit_passes = self._edit_ids[:0], 0  # and every probe traced
         self.probes.changes.mark_all()
         direct_only = self._lighting(indirect=False)
         surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
@@ -610,7 +644,7 @@ class GI:
 
     def _selection_bytes(self) -> int:
         """Temporal buffers: the selection state (incl. its intersect cache) and the background refresh's probe list."""
-        return int(self._selection.nbytes() + self._bg_list.nbytes)
+        return int(self._selection.nbytes() + self._bg_list.nbytes + self._edit_ids.nbytes)
 
     def memory_table(self) -> dict:
         """The seed's "Memory footprint" slide, in bytes."""

@@ -139,7 +139,6 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
 
         out["dynamics"] = guarded("dynamics", dynamics, q, 3 if quick else 30,
                                   overrides=QUICK_OVERRIDES if quick else None)
-        gauge()
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]
         log("bench: clipgi vs Mitsuba 3 time to the same image error (Cornell box)")
