@@ -172,10 +172,11 @@ def wall_edit():
 @pytest.mark.slow
 @pytest.mark.gl
 @pytest.mark.xfail(strict=True, reason=(
-    "measured (2026-12-17, medium, compact clipmaps, 160 x 90): 38 % of the open room's 8.67 W/m^2 after 1 "
-    "frame, 59 % after 2, then a slow climb to 83 % at 30 frames. The edit's voxels and their sun shadow are right "
+    "measured (2026-12-17, medium, compact clipmaps, 160 x 90): 42 % of the open room's 8.67 W/m^2 after 1 "
+    "frame, 62 % after 2, then a slow climb to 82 % at 30 frames. The edit's voxels and their sun shadow are right "
     "in the edit frame; what lags is the multi-bounce light in the room, one bounce per trace of each probe: the "
-    "edit's re-trace list (config.edit_retrace_passes) holds ~10^4 probes, a pass at 512 a frame takes ~20 frames"))
+    "edit's own re-trace (config.edit_retrace_passes over the edit_retrace_max probes nearest the camera) gives "
+    "the first bounces, the rest comes from the ordinary queues"))
 def test_blown_out_wall_lights_the_room_within_30_frames(wall_edit):
     """The sun-facing wall removed: the interior reaches 90 % of the open room's converged irradiance within
     FRAMES frames."""
@@ -187,7 +188,7 @@ def test_blown_out_wall_lights_the_room_within_30_frames(wall_edit):
 @pytest.mark.gl
 def test_rebuilt_wall_darkens_the_room_within_30_frames(wall_edit):
     """The wall put back: the interior comes back within 10 % of the step to the closed room's value within
-    FRAMES frames (measured: 25 frames)."""
+    FRAMES frames (measured: 20 frames)."""
     n = wall_edit["frames_to_closed"]
     assert n is not None and n <= FRAMES
 

@@ -151,8 +151,9 @@ class GIConfig:
     # this many a frame with rays_initial rays, outside the queues: with the bounce at the hit each pass adds a
     # bounce, which the queues gave them only every few seconds (the opened sunlit room read 77 % of its new
     # light after 30 frames). 0 = off
-    edit_retrace_passes: int = 4
+    edit_retrace_passes: int = 6
     edit_retrace_per_frame: int = 512
+    edit_retrace_max: int = 2048  # the nearest this many to the camera (a pass over all ~10^4 took ~20 frames)
     # ... and the sun's light on the voxels changes in the edit's shadow: the edited box swept away from the sun
     # down to the scene's floor, at most this many metres (0 = the box only), is re-voxelized with it (and its
     # probes re-traced). Without it a wall blown out left the floor behind it shadowed in the voxels until the

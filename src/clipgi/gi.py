@@ -286,6 +286,7 @@ class GI:
                                  edit_boxes(self.scene, changes, sun_dir, reach)):
                 st.probes_unsettled += self._unsettle_probes(c.bounds)
                 st.probes_unsettled += self._unsettle_probes(shadow, reach=0.0)  # what now sees (no) sun
+            self._nearest_edit_probes(pos)
         if lighting_changed:
             # Re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
             # which cannot tell a thin wall's sunlit side from its dark one -- spread over frames (a sun that
@@ -349,6 +350,20 @@ class GI:
             trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
                          occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
         return int(len(ids))
+
+    def _nearest_edit_probes(self, pos) -> None:
+        """Keep the config.edit_retrace_max probes of the edit re-trace list nearest to the camera at ``pos``,
+        nearest first: what the viewer sees settles first, and a pass stays a few frames long."""
+        ids = self._edit_ids
+        if not len(ids):
+            return
+        cm = self.probes.clipmap
+        o = cm.origins[ids[:, 0]]
+        cell = o + np.mod(ids[:, 1:] - o, cm.resolution)  # storage -> world cell
+        centre = (cell + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
+        order = np.argsort(np.linalg.norm(centre - np.asarray(pos, float), axis=1), kind="stable")
+        self._edit_ids = ids[order[:max(int(self.config.edit_retrace_max), 0)]]
+        self._edit_cursor = 0
 
     def _edit_probes(self, occupied) -> int:
         """Re-trace the probes the last edits sent to the fast queue (GI._unsettle_probes), config.edit_retrace_per_frame
