@@ -38,6 +38,7 @@ from .validation import check_choice, check_int, check_type
 from .voxels.volume import VoxelVolume
 
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
+EDIT_LIST_MAX = 32768  # probes an edit re-traces (GI._edit_probes): 1 MiB of ids at most, finest cascade first
 BACKGROUND_LIST_MAX = 16384  # background refresh: probes listed per pass (64 KB at most, in the 31 MiB budget)
 PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
 
@@ -58,7 +59,9 @@ class FrameStats:
     feedback_samples: int = 0
     teleported: bool = False
     relit: bool = False
-    edits: int = 0
+    edits: int = 0  # geometry changes picked up this frame
+    voxels_edited: int = 0  # voxels re-voxelized for them (every cascade, config.edit_shadow_reach)
+    probes_unsettled: int = 0  # probes sent to the initial (fast) queue for them (GI._unsettle_probes)
     # for debug views (the viewer): per queue the (N, 4) storage ids (cascade, sx, sy, sz) of the probes traced
     # this frame, and the world positions (N, 3) float32 of this frame's feedback samples; not in as_dict
     traced: dict = field(default_factory=dict)
@@ -73,7 +76,8 @@ class FrameStats:
                 "rays": self.rays, "voxel_slabs": self.voxel_slabs, "voxels_filled": self.voxels_filled,
                 "voxels_refilled": self.voxels_refilled, "voxels_refreshed": self.voxels_refreshed,
                 "probes_initialized": self.probes_initialized, "feedback_samples": self.feedback_samples,
-                "teleported": self.teleported, "relit": self.relit, "edits": self.edits}
+                "teleported": self.teleported, "relit": self.relit, "edits": self.edits,
+                "voxels_edited": self.voxels_edited, "probes_unsettled": self.probes_unsettled}
 
 
 class GI:
@@ -113,6 +117,9 @@ class GI:
         self._bg_probe = 0
         self._bg_pass = 0
         self._bg_chunk = 0
+        self._edit_ids = np.zeros((0, 4), np.int64)  # probes an edit unsettled, re-traced config.edit_retrace_passes
+        self._edit_cursor = 0  # times (GI._edit_probes)
+        self._edit_passes = 0
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
         self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
@@ -247,6 +254,8 @@ class GI:
         st.rays += out["rays"]
         st.probes["background"] = self._background_probes(occupied)
         st.rays += st.probes["background"] * self.config.rays_initial
+        st.probes["edit"] = self._edit_probes(occupied)
+        st.rays += st.probes["edit"] * self.config.rays_initial
         st.ms["irradiance_update"] = (time.perf_counter() - t) * 1e3
 
         self.frame += 1
@@ -255,7 +264,7 @@ class GI:
 
     def _move(self, pos, st: FrameStats):
         from .probes.init import init_new_probes, reset_after_sky_change
-        from .voxels.fill import fill_slabs, revoxelize_changes
+        from .voxels.fill import edit_boxes, fill_slabs, revoxelize_changes
 
         changes = self.scene.changes_since(self._revision)
         lighting_changed = any(c.kind == "lighting" for c in changes)
@@ -272,11 +281,17 @@ class GI:
         if v_slabs:
             fill_slabs(self.voxels, self.scene, v_slabs, args)
         if any(c.kind == "geometry" for c in changes):
-            revoxelize_changes(self.voxels, self.scene, self._revision, args)
+            # every cascade's voxels in each edited box and its sun shadow (config.edit_shadow_reach) are rebuilt
+            reach = float(self.config.edit_shadow_reach)
+            slabs = revoxelize_changes(self.voxels, self.scene, self._revision, args, shadow_reach=reach)
             st.edits = sum(c.kind == "geometry" for c in changes)
-            for c in changes:
-                if c.kind == "geometry" and c.bounds is not None:
-                    self._unsettle_probes(c.bounds)
+            st.voxels_edited = sum(x.cell_count for x in slabs)
+            sun_dir = args.sun_dir if np.any(np.asarray(args.sun_irradiance) > 0.0) else np.zeros(3)
+            for c, shadow in zip([c for c in changes if c.kind == "geometry" and c.bounds is not None],
+                                 edit_boxes(self.scene, changes, sun_dir, reach)):
+                st.probes_unsettled += self._unsettle_probes(c.bounds)
+                st.probes_unsettled += self._unsettle_probes(shadow, reach=0.0)  # what now sees (no) sun
+            self._nearest_edit_probes(pos)
         if lighting_changed:
             # Re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
             # which cannot tell a thin wall's sunlit side from its dark one -- spread over frames (a sun that
@@ -341,9 +356,46 @@ class GI:
                          occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
         return int(len(ids))
 
-    def _unsettle_probes(self, box):
-        """After a geometry edit: probes within config.edit_reach metres of the edited box may see different
-        light now, so their history no longer describes what they see. Computed ones become WEIGHT_COPIED
+    def _nearest_edit_probes(self, pos) -> None:
+        """Keep the config.edit_retrace_max probes of the edit re-trace list nearest to the camera at ``pos``,
+        nearest first: what the viewer sees settles first, and a pass stays a few frames long."""
+        ids = self._edit_ids
+        if not len(ids):
+            return
+        cm = self.probes.clipmap
+        o = cm.origins[ids[:, 0]]
+        cell = o + np.mod(ids[:, 1:] - o, cm.resolution)  # storage -> world cell
+        centre = (cell + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
+        order = np.argsort(np.linalg.norm(centre - np.asarray(pos, float), axis=1), kind="stable")
+        self._edit_ids = ids[order[:max(int(self.config.edit_retrace_max), 0)]]
+        self._edit_cursor = 0
+
+    def _edit_probes(self, occupied) -> int:
+        """Re-trace the probes the last edits sent to the fast queue (GI._unsettle_probes), config.edit_retrace_per_frame
+        a frame with rays_initial rays, config.edit_retrace_passes times over the list (``occupied``: the voxels'
+        occupied_bounds). Returns how many were traced."""
+        from .probes.update import trace_probes
+
+        k = int(self.config.edit_retrace_per_frame)
+        if self._edit_passes <= 0 or k <= 0 or not len(self._edit_ids):
+            return 0
+        ids = self._edit_ids[self._edit_cursor:self._edit_cursor + k]
+        self._edit_cursor += k
+        if self._edit_cursor >= len(self._edit_ids):
+            self._edit_cursor = 0
+            self._edit_passes -= 1
+        if self._edit_passes <= 0:  # done: the list goes (its storage ids would go stale as the clipmap scrolls)
+            self._edit_ids = self._edit_ids[:0]
+        trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
+                     occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
+        return int(len(ids))
+
+    def _unsettle_probes(self, box, reach: float | None = None) -> int:
+        """After a geometry edit: probes within ``reach`` (0: one probe cell in each cascade; given for an edit's
+        sun shadow, where buried probes stay buried) metres of the edited box may see different light now, so their history no longer describes what they see. None:
+        config.edit_reach, where the probes beyond config.edit_fast_reach only drop to WEIGHT_VALID (values
+        kept, the least converged blended weight: favoured in their queue and blended fastest) and those
+        within it are treated as follows, so that the fast queue is not flooded. Computed ones become WEIGHT_COPIED
         ("not really computed"): their values are kept for shading, the intersecting ones go to the initial
         queue (relit as soon as seen, with rays_initial rays) and the next trace of any of them replaces its
         values instead of blending into them. Buried ones inside the box itself become empty (the solid that
@@ -352,26 +404,45 @@ class GI:
         Why not WEIGHT_SKY_CHANGED, as a sky change does: kept values are then blended 0.29 a trace and the
         unsettled probes wait in the intersecting queue among ~10^5 others. In test_gi's room-opening test the
         floor read 0.27-0.45 of the open sky 6 frames after the wall and ceiling went (seeds 0-3, converged
-        ~0.77); this way it reads 0.27-0.68 after one frame and 0.69-0.70 after two."""
-        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY
+        ~0.77); this way it reads 0.27-0.68 after one frame and 0.69-0.70 after two.
+
+        This is the seed's fast queue for probes that need an update, in every cascade. Returns how many probes
+        were unsettled (made WEIGHT_COPIED or WEIGHT_VALID; buried ones emptied are not counted)."""
+        from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
 
         cm = self.probes.clipmap
         lo, hi = np.asarray(box[0], float), np.asarray(box[1], float)
+        count = 0
         for c in range(cm.cascades):
             h = cm.cell_sizes[c]
-            for reach, buried_only in ((float(self.config.edit_reach), False), (h, True)):
-                a = np.maximum(np.floor((lo - reach) / h).astype(np.int64), cm.origins[c])
-                b = np.minimum(np.floor((hi + reach) / h).astype(np.int64) + 1, cm.origins[c] + cm.resolution)
+            if reach is None:  # the wide ring first, then the fast one inside it, then the buried in the box
+                tiers = ((float(self.config.edit_reach), WEIGHT_VALID),
+                         (max(float(self.config.edit_fast_reach), h), WEIGHT_COPIED), (h, WEIGHT_EMPTY))
+            else:  # an edit's sun shadow (GI._move): only the light changed there, what buried a probe did not
+                tiers = ((float(reach) if reach > 0 else h, WEIGHT_COPIED),)
+            for reach_c, state in tiers:
+                a = np.maximum(np.floor((lo - reach_c) / h).astype(np.int64), cm.origins[c])
+                b = np.minimum(np.floor((hi + reach_c) / h).astype(np.int64) + 1, cm.origins[c] + cm.resolution)
                 if np.any(b <= a):
                     continue
                 idx = np.ix_(*[np.mod(np.arange(a[k], b[k]), cm.resolution[k]) for k in range(3)])
                 w = self.probes.weight[c][idx]
-                if buried_only:
-                    w[w == WEIGHT_BURIED] = WEIGHT_EMPTY
+                if state == WEIGHT_EMPTY:
+                    pick = w == WEIGHT_BURIED
                 else:
-                    w[(w > WEIGHT_COPIED) & (w != WEIGHT_BURIED)] = WEIGHT_COPIED
+                    pick = (w > state) & (w != WEIGHT_BURIED)
+                    count += int(pick.sum())
+                w[pick] = state
+                if state == WEIGHT_COPIED and self.config.edit_retrace_passes > 0:
+                    loc = np.nonzero(pick)
+                    sid = np.stack([np.full(len(loc[0]), c)] + [idx[k].reshape(-1)[loc[k]] for k in range(3)], axis=1)
+                    self._edit_ids = np.unique(np.concatenate([self._edit_ids, sid.astype(np.int64)]),
+                                               axis=0)[:EDIT_LIST_MAX]
+                    self._edit_cursor = 0
+                    self._edit_passes = int(self.config.edit_retrace_passes)
                 self.probes.weight[c][idx] = w
                 self.probes.changes.mark_box(c, a, b)
+        return count
 
     def _all_voxel_chunks(self) -> list:
         """Every voxel cascade cut into config.refill_chunks_per_cascade slabs along x, finest first."""
@@ -429,6 +500,7 @@ class GI:
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
+        self._edit_ids, self._edit_passes = self._edit_ids[:0], 0  # and every probe traced
         self.probes.changes.mark_all()
         direct_only = self._lighting(indirect=False)
         surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
@@ -598,7 +670,7 @@ class GI:
 
     def _selection_bytes(self) -> int:
         """Temporal buffers: the selection state (incl. its intersect cache) and the background refresh's probe list."""
-        return int(self._selection.nbytes() + self._bg_list.nbytes)
+        return int(self._selection.nbytes() + self._bg_list.nbytes + self._edit_ids.nbytes)
 
     def memory_table(self) -> dict:
         """The seed's "Memory footprint" slide, in bytes."""
