@@ -205,11 +205,7 @@ def test_sun_from_30_to_60_degrees_ground_follows_within_30_frames():
     ground bounces, rho (E sin(elevation) + pi L)) reaches 90 % of its new value within 30 frames after the sun
     moves from 30 to 60 degrees; the value it settles at is within 5 % of the analytic one."""
     rho, L, E = 0.4, 0.8, 3.0
-    s = clipgi.Scene("open ground")
-    b = box((-400, -2, -400), (400, 0, 400))
-    s.add_mesh(b.vertices, b.faces, albedo=rho)
-    s.sky = clipgi.UniformSky(L)
-    s.sun = clipgi.Sun.from_angles(30.0, 30.0, E)
+    s = clipgi.scenes.open_ground(rho, L, 30.0, E)
     cam = clipgi.Camera((0, 1.7, 0), (5, 0.5, 5), width=SIZE[0], height=SIZE[1])
     pts = np.array([[x, y, z] for x in (1, 3, 5) for z in (2, 4) for y in (1.0, 2.0)])
     down = np.tile([0.0, -1.0, 0.0], (len(pts), 1))

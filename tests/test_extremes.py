@@ -60,13 +60,7 @@ def renderer(gl_context):
 
 
 def ground(rho, sun=None, elevation=60.0, sky=SKY):
-    s = clipgi.Scene("ground")
-    b = box((-400, -2, -400), (400, 0, 400))
-    s.add_mesh(b.vertices, b.faces, albedo=rho)
-    s.sky = clipgi.UniformSky(sky)
-    if sun is not None:
-        s.sun = clipgi.Sun.from_angles(elevation, 30.0, sun)
-    return s
+    return clipgi.scenes.open_ground(rho, sky, None if sun is None else elevation, sun)
 
 
 def run(scene, renderer, frames, camera=CAM, **overrides):

@@ -10,6 +10,7 @@ import pytest
 
 import clipgi
 from clipgi.fidelity.scenes import COMPACT_CLIPMAPS
+from clipgi.scenes import open_ground
 from clipgi.scenes.shapes import box
 
 pytestmark = pytest.mark.gl  # GI.update renders its own g-buffer
@@ -17,16 +18,6 @@ pytestmark = pytest.mark.gl  # GI.update renders its own g-buffer
 # Small clipmaps keep these tests fast; the physics does not depend on the resolution.
 SMALL = dict(voxel_resolution=(64, 32, 64), probe_resolution=(32, 16, 32))
 AXES = np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
-
-
-def open_ground(rho=0.5, sky=1.0, sun_elevation=None, sun_irradiance=3.0):
-    s = clipgi.Scene("open ground")
-    b = box((-400, -2, -400), (400, 0, 400))
-    s.add_mesh(b.vertices, b.faces, albedo=rho)
-    s.sky = clipgi.UniformSky(sky)
-    if sun_elevation is not None:
-        s.sun = clipgi.Sun.from_angles(sun_elevation, 30.0, sun_irradiance)
-    return s
 
 
 def converge(gi, camera, frames):

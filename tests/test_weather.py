@@ -9,10 +9,11 @@ import math
 
 import numpy as np
 import pytest
-from test_gi import GROUND_CAM, GROUND_POINTS, SMALL, converge, open_ground
+from test_gi import GROUND_CAM, GROUND_POINTS, SMALL, converge
 
 import clipgi
 from clipgi.scene.weather import horizontal_irradiance, lat_long_directions
+from clipgi.scenes import open_ground
 
 DIRS, SOLID = lat_long_directions()
 UP = DIRS[..., 1:2] > 0.0

@@ -81,14 +81,10 @@ def wall_edit(quality: str = "medium", frames: int = 30, size=(160, 90), overrid
 def sun_move(quality: str = "medium", frames: int = 30, size=(160, 90), overrides=None) -> dict:
     import clipgi
 
-    from ..scenes.shapes import box
+    from ..scenes import open_ground
 
     rho, sky, e_sun = 0.4, 0.8, 3.0
-    s = clipgi.Scene("open ground")
-    b = box((-400, -2, -400), (400, 0, 400))
-    s.add_mesh(b.vertices, b.faces, albedo=rho)
-    s.sky = clipgi.UniformSky(sky)
-    s.sun = clipgi.Sun.from_angles(30.0, 30.0, e_sun)
+    s = open_ground(rho, sky, 30.0, e_sun)
     cam = clipgi.Camera((0, 1.7, 0), (5, 0.5, 5), width=size[0], height=size[1])
     pts = np.array([[x, y, z] for x in (1, 3, 5) for z in (2, 4) for y in (1.0, 2.0)], float)
     down = np.tile([0.0, -1.0, 0.0], (len(pts), 1))

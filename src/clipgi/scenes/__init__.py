@@ -3,7 +3,8 @@
 - :func:`cornell_box`: the measured Cornell box (metres, Mitsuba cbox.xml colours converted to RGB);
 - :func:`village`: four houses, a fence and trees on rolling heightmap terrain in sun and sky;
   :func:`village_demolition` blows a hole in a house's back wall, :func:`village_construction` builds a wall;
-- :func:`thin_wall_room`: a closed room of thin walls in full sun (light-leak tests), optional window.
+- :func:`thin_wall_room`: a closed room of thin walls in full sun (light-leak tests), optional window;
+- :func:`open_ground`: flat ground under a uniform sky and an optional sun (the analytic checks; not in BUILTINS).
 
 Each returns a :class:`clipgi.Scene` with a default ``scene.camera`` and a ``scene.metadata`` dict.
 ``builtin(name, **kwargs)`` looks one up by name in ``BUILTINS``.
@@ -12,6 +13,7 @@ Each returns a :class:`clipgi.Scene` with a default ``scene.camera`` and a ``sce
 from __future__ import annotations
 
 from .cornell_box import cornell_box
+from .open_ground import open_ground
 from .thin_wall_room import thin_wall_room
 from .village import village, village_construction, village_demolition
 
@@ -29,4 +31,4 @@ def builtin(name: str, **kwargs):
     return factory(**kwargs)
 
 
-__all__ = ["BUILTINS", "builtin", "cornell_box", "thin_wall_room", "village", "village_construction", "village_demolition"]
+__all__ = ["BUILTINS", "builtin", "cornell_box", "open_ground", "thin_wall_room", "village", "village_construction", "village_demolition"]
