@@ -145,8 +145,14 @@ def test_random_valid_scenes_through_the_gi(seed, warm_gi):
 
 def test_limits_catch_a_hang_and_a_runaway_allocation():
     """The harness itself: a case past its time limit and one past its memory bound are crashes."""
-    hang = fc.run_case(lambda: time.sleep(5), seconds=0.2)
-    assert hang.crashed and "hang" in hang.detail and hang.seconds < 2
+    finished = []
+
+    def sleeper():
+        time.sleep(5)
+        finished.append(True)  # reached only if the time limit did not interrupt the case
+
+    hang = fc.run_case(sleeper, seconds=0.2)
+    assert hang.crashed and "hang" in hang.detail and not finished
     hog = fc.run_case(lambda: np.ones(2**23).sum() and None, memory=32 * 2**20)  # 64 MiB
     assert hog.crashed and "memory" in hog.detail
     assert fc.run_case(lambda: np.ones(2**10).sum() and None).kind == "ok"
