@@ -195,15 +195,12 @@ def test_rebuilt_wall_darkens_the_room_within_30_frames(wall_edit):
 
 @pytest.mark.slow
 @pytest.mark.gl
-@pytest.mark.xfail(strict=True, reason=(
-    "measured (2026-12-17, medium, compact clipmaps): E_down 1.609 -> 1.648 W/m^2 in 30 frames toward the "
-    "analytic 2.045 (9 % of the step). The voxels relight within a few frames (refill_chunks_per_frame), but "
-    "the free-air probes the points read are WEIGHT_SKY_CHANGED and wait in the free queue (87 probes a frame "
-    "at medium for every free probe in view)"))
 def test_sun_from_30_to_60_degrees_ground_follows_within_30_frames():
     """Open ground of albedo rho under sun and uniform sky: the downward irradiance above it (the light the
     ground bounces, rho (E sin(elevation) + pi L)) reaches 90 % of its new value within 30 frames after the sun
-    moves from 30 to 60 degrees; the value it settles at is within 5 % of the analytic one."""
+    moves from 30 to 60 degrees; the value it settles at is within 5 % of the analytic one. Measured (medium,
+    compact clipmaps): 1.609 -> 2.031 W/m^2 toward the analytic 2.045, 90 % after 6 frames (config.
+    light_change_retrace_passes; the queues alone: 9 % of the step in 30 frames)."""
     rho, L, E = 0.4, 0.8, 3.0
     s = clipgi.scenes.open_ground(rho, L, 30.0, E)
     cam = clipgi.Camera((0, 1.7, 0), (5, 0.5, 5), width=SIZE[0], height=SIZE[1])

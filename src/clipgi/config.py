@@ -38,7 +38,8 @@ FIELD_RANGES = {
                                 "area_light_shadow_offset", "border_fade_cells_xz", "border_fade_cells_y",
                                 "normal_bias_cells", "edit_reach", "probe_nudge_min_voxels", "probe_nudge_max_voxels",
                                 "probe_buried_voxels", "probe_brightness_floor", "probe_intersect_margin_cells",
-                                "probe_occlusion_cells", "voxel_shadow_bias_cells", "feedback_push_cells")},
+                                "probe_occlusion_cells", "voxel_shadow_bias_cells", "feedback_push_cells",
+                                "light_change_retrace_passes", "light_change_retrace_max")},
     **{n: POSITIVE for n in ("voxel_cell_size", "probe_cell_size", "max_distance", "teleport_distance")},
     "probe_ray_hop_cells": (0.0, None, True, True),  # > 0, inf = never hop
     **{n: UNIT for n in ("transmittance_cutoff", "probe_blend_min", "probe_blend_extra", "feedback_coarse_fraction",
@@ -186,6 +187,14 @@ class GIConfig:
     edit_retrace_passes: int = 6
     edit_retrace_per_frame: int = 512
     edit_retrace_max: int = 2048  # the nearest this many to the camera (a pass over all ~10^4 took ~20 frames)
+    # --- light changes (sun, sky, lights): the light_change_retrace_max probes in view nearest the camera (the
+    # frame's frustum and depth, as the queues see them) take the new light at their next trace (GI.
+    # _light_change_probes) and are re-traced this many times through the edit re-trace (edit_retrace_per_frame
+    # a frame, rays_initial rays). The queues alone re-trace a free-air probe every few seconds: a sun moved from
+    # 30 to 60 degrees over open ground had moved the light the ground bounces 9 % of the way after 30 frames.
+    # 0 = off (the seed: a sky change only lowers every weight)
+    light_change_retrace_passes: int = 3
+    light_change_retrace_max: int = 4096
     # ... and the sun's light on the voxels changes in the edit's shadow: the edited box swept away from the sun
     # down to the scene's floor, at most this many metres (0 = the box only), is re-voxelized with it (and its
     # probes re-traced). Without it a wall blown out left the floor behind it shadowed in the voxels until the

@@ -120,6 +120,8 @@ class GI:
         self._edit_ids = np.zeros((0, 4), np.int64)  # probes an edit unsettled, re-traced config.edit_retrace_passes
         self._edit_cursor = 0  # times (GI._edit_probes)
         self._edit_passes = 0
+        self._light_changed = False  # a light change waits for the frame's depth (GI._light_change_probes)
+        self._light_list_running = False  # the edit re-trace list holds a light change's probes
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
         self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
@@ -254,6 +256,9 @@ class GI:
         st.rays += out["rays"]
         st.probes["background"] = self._background_probes(occupied)
         st.rays += st.probes["background"] * self.config.rays_initial
+        if self._light_changed:
+            self._light_changed = False
+            self._light_change_probes(camera, gbuffer.depth)
         st.probes["edit"] = self._edit_probes(occupied)
         st.rays += st.probes["edit"] * self.config.rays_initial
         st.ms["irradiance_update"] = (time.perf_counter() - t) * 1e3
@@ -298,6 +303,7 @@ class GI:
             # moves every frame must not cost a whole re-fill every frame): the queue restarts on each change.
             self._refill = self._all_voxel_chunks()
             reset_after_sky_change(self.probes)
+            self._light_changed = True  # GI.update re-traces the probes in view once it has the frame's depth
             st.relit = True
         if self._refill:
             n = len(self._refill) if self.config.refill_chunks_per_frame <= 0 else self.config.refill_chunks_per_frame
@@ -362,13 +368,50 @@ class GI:
         ids = self._edit_ids
         if not len(ids):
             return
+        order = np.argsort(self._probe_distances(ids, pos), kind="stable")
+        self._edit_ids = ids[order[:max(int(self.config.edit_retrace_max), 0)]]
+        self._edit_cursor = 0
+
+    def _probe_distances(self, ids, pos) -> np.ndarray:
+        """Distances (m) from ``pos`` to the centres of the probes with storage ids ``ids`` ((N, 4): cascade, x, y, z)."""
         cm = self.probes.clipmap
         o = cm.origins[ids[:, 0]]
         cell = o + np.mod(ids[:, 1:] - o, cm.resolution)  # storage -> world cell
         centre = (cell + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
-        order = np.argsort(np.linalg.norm(centre - np.asarray(pos, float), axis=1), kind="stable")
-        self._edit_ids = ids[order[:max(int(self.config.edit_retrace_max), 0)]]
+        return np.linalg.norm(centre - np.asarray(pos, float), axis=1)
+
+    def _light_change_probes(self, camera, depth) -> None:
+        """After a light change: the probes in view (the queues' candidates for this frame's frustum and depth,
+        buried ones left out), the config.light_change_retrace_max nearest the camera, join the edit re-trace
+        list (GI._edit_probes), which then runs config.light_change_retrace_passes times over it. They become
+        WEIGHT_COPIED, as an edit's nearest probes do: their values stay for shading, and their next trace takes
+        the new light at once instead of blending a third of it in. A light change while such a list is still
+        being traced (a sun moving every frame) only renews its passes: the list and its cursor stay, and its
+        probes blend as the sky change's weight says, so a moving sun is followed without every trace
+        replacing the last."""
+        from .probes import WEIGHT_BURIED, WEIGHT_COPIED
+        from .probes.selection import candidate_map
+
+        passes, most = int(self.config.light_change_retrace_passes), int(self.config.light_change_retrace_max)
+        if passes <= 0 or most <= 0:
+            return
+        if self._light_list_running:
+            self._edit_passes = max(self._edit_passes, passes)
+            return
+        queue, _, dist = candidate_map(self.probes, self.voxels, camera, depth, self.config, self._selection.intersect)
+        flat = np.flatnonzero((queue >= 0) & (self.probes.weight != WEIGHT_BURIED))
+        flat = flat[np.argsort(dist.reshape(-1)[flat], kind="stable")[:most]]
+        ids = np.stack(np.unravel_index(flat, queue.shape), axis=1).astype(np.int64)
+        self.probes.weight[tuple(ids.T)] = WEIGHT_COPIED
+        self.probes.changes.mark_all()
+        if len(self._edit_ids):  # an edit's list still running: one list, nearest first
+            ids = np.unique(np.concatenate([self._edit_ids, ids]), axis=0)
+            order = np.argsort(self._probe_distances(ids, camera.position), kind="stable")
+            ids = ids[order]
+        self._edit_ids = ids[:EDIT_LIST_MAX]
         self._edit_cursor = 0
+        self._edit_passes = max(self._edit_passes, passes)
+        self._light_list_running = True
 
     def _edit_probes(self, occupied) -> int:
         """Re-trace the probes the last edits sent to the fast queue (GI._unsettle_probes), config.edit_retrace_per_frame
@@ -386,6 +429,7 @@ class GI:
             self._edit_passes -= 1
         if self._edit_passes <= 0:  # done: the list goes (its storage ids would go stale as the clipmap scrolls)
             self._edit_ids = self._edit_ids[:0]
+            self._light_list_running = False
         trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
                      occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
         return int(len(ids))
@@ -501,6 +545,7 @@ class GI:
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
         self._edit_ids, self._edit_passes = self._edit_ids[:0], 0  # and every probe traced
+        self._light_changed = self._light_list_running = False
         self.probes.changes.mark_all()
         direct_only = self._lighting(indirect=False)
         surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
