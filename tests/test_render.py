@@ -451,3 +451,22 @@ def test_renderer_creates_its_own_context():
         gb = r.render_gbuffer(s, top_camera((16, 8)))
         assert gb.mask.sum() > 50 and gb.sun_visibility[gb.mask].min() > 0.999
     assert isinstance(clipgi.Renderer, type)
+
+
+def test_two_renderers_alive_each_draw_with_their_own_context():
+    """moderngl sends GL calls to the thread's current context; each clipgi Renderer owns one. With a second
+    renderer made (and drawn with) after the first, the first once drew with the second's object names: after a
+    scene.remove the room's floor came out as the ground under it and every object id shifted by one. Each
+    renderer's draws must match a renderer that only ever saw the final scene."""
+    s = clipgi.scenes.thin_wall_room(wall_thickness=0.10, resolution=(96, 54))
+    cam = s.camera.with_size(96, 54)
+    with Renderer() as first:
+        first.render_gbuffer(s, cam)
+        s.remove(s.metadata["mesh_ids"]["wall_north"])
+        with Renderer() as second:
+            want = second.render_gbuffer(s, cam)
+            got = first.render_gbuffer(s, cam)
+            again = second.render_gbuffer(s, cam)
+    for g in (got, again):
+        assert np.array_equal(g.object_id, want.object_id)
+        assert np.array_equal(np.nan_to_num(g.albedo), np.nan_to_num(want.albedo))

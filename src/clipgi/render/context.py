@@ -9,8 +9,10 @@ so later renderers do not try again.
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
+import weakref
 
 import moderngl
 
@@ -24,6 +26,11 @@ GL_FIX = ("install Mesa's EGL and drivers (Debian / Ubuntu: apt-get install libe
 log = logging.getLogger("clipgi")
 _gl_failure: str | None = None  # why the last context creation failed (then not tried again)
 _said: set = set()  # the one-time messages already given
+# The standalone contexts made here. Each is current only while clipgi draws with it (made_current): moderngl
+# issues GL calls to whichever context is current on the thread, so with two renderers alive (two GIs, or a GI
+# and your own Renderer) the one made last was current for both, and the first drew with the second's object
+# names -- after a scene.remove the floor of a room came out as the ground under it, the object ids shifted.
+_standalone: weakref.WeakSet = weakref.WeakSet()
 
 
 def gl_disabled() -> bool:
@@ -71,6 +78,7 @@ def _try_contexts() -> tuple[moderngl.Context | None, list[str]]:
         except Exception as e:  # noqa: BLE001 -- moderngl raises plain Exception per backend
             errors.append(f"{kwargs.get('backend', 'default')}: {e}")
             continue
+        _standalone.add(ctx)
         return ctx, []
     return None, errors
 
@@ -99,3 +107,22 @@ def ensure_color_target(owner, size, dtype: str) -> None:
     owner.target = owner.ctx.texture(size, 4, dtype=dtype)
     owner.fbo = owner.ctx.framebuffer([owner.target])
     owner.size = size
+
+
+def make_current(ctx) -> None:
+    """Make ``ctx`` the thread's current context if clipgi made it (a standalone context); it stays current
+    after, as the last one made did before (code that draws between clipgi's calls keeps working). Contexts
+    clipgi did not make (the viewer's window) are left as they are."""
+    if ctx is not None and ctx in _standalone:
+        ctx.mglo.__enter__()  # glcontext: eglMakeCurrent (the previous context is only remembered, not restored)
+
+
+def made_current(method):
+    """Decorator for methods of objects holding ``self.ctx``: make_current(self.ctx) before the method runs."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        make_current(getattr(self, "ctx", None))
+        return method(self, *args, **kwargs)
+
+    return wrapper

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .context import made_current
+
 DEPTH_SHADER = """
 #version 450
 layout(local_size_x = 64) in;
@@ -94,6 +96,7 @@ class GpuGBuffer(_DepthView):
     def __init__(self, programs: GatherPrograms, gbuffer_pass, lighting_pass, camera, generation: int, renderer,
                  stride: int = 1):
         self._programs, self._gb, self._light = programs, gbuffer_pass, lighting_pass
+        self.ctx = programs.ctx  # made current while gathering (clipgi.render.context.made_current)
         self.camera = camera
         self._generation, self._renderer = generation, renderer
         self.stride = int(stride)
@@ -114,6 +117,7 @@ class GpuGBuffer(_DepthView):
         self.depth = np.frombuffer(buf.read(), np.float32).reshape(h, w).copy()
         buf.release()
 
+    @made_current
     def gather(self, pick) -> dict:
         if self._renderer._gbuffer_generation != self._generation:
             raise RuntimeError("GpuGBuffer.gather: the renderer has drawn another g-buffer since")

@@ -25,8 +25,8 @@ import numpy as np
 from ..changelog import storage_boxes
 from ..probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
 from ..probes.sampling import (
-    INDOOR_REGION_PUSH_CELLS,
     FADE_DONE,
+    INDOOR_REGION_PUSH_CELLS,
     SOLID_ALPHA8,
     VISIBILITY_BIAS_VOXELS,
     VISIBILITY_END_VOXELS,
@@ -35,6 +35,7 @@ from ..probes.sampling import (
 )
 from ..probes.volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_EMPTY
 from ..trace.voxel_march import SWITCH_EPS_CELLS
+from .context import made_current, make_current
 from .gl_raw import (
     NEAREST,
     R32UI,
@@ -357,6 +358,7 @@ class IrradianceTextures:
     """
 
     def __init__(self, ctx: moderngl.Context, config):
+        make_current(ctx)
         self.ctx = ctx
         self.config = config
         self.gl = RawGL()
@@ -480,6 +482,7 @@ class IrradianceTextures:
             st["bytes"] += scatter(volume, flat)
             st[keys[2]] = len(flat)
 
+    @made_current
     def sync(self, probes, voxels, sky_cube, indoor=None) -> dict:
         """Upload what changed in ``probes`` (IrradianceVolume) and ``voxels`` (VoxelVolume) since the last
         sync, from their change logs; returns (and keeps in ``last_sync``) bytes, cells and milliseconds.
@@ -513,6 +516,7 @@ class IrradianceTextures:
         return st
 
     # -- use ------------------------------------------------------------------------------------------
+    @made_current
     def bind(self, program, first_unit: int) -> int:
         """Bind the three textures on units first_unit.. and set the gi_* uniforms of ``program``; returns the
         next free unit."""
@@ -549,6 +553,7 @@ class IrradianceTextures:
                 program[k].write(np.ascontiguousarray(a).tobytes())
         return first_unit + 3
 
+    @made_current
     def irradiance(self, points, normals) -> np.ndarray:
         """The shader sampler at (N, 3) points with normals -> (N, 3) float32 W/m^2 (a compute dispatch)."""
         p = np.asarray(points, np.float32).reshape(-1, 3)
@@ -573,6 +578,7 @@ class IrradianceTextures:
             b.release()
         return out
 
+    @made_current
     def release(self) -> None:
         for name in (self.faces_view, self.faces_name):
             self.gl.delete_texture(name)

@@ -16,7 +16,7 @@ from ..gbuffer import GBuffer
 from ..scene.camera import Camera
 from ..scene.scene import Scene
 from .compose import ComposePass
-from .context import RENDER_BACKENDS, create_context, gl_context_or_none
+from .context import RENDER_BACKENDS, create_context, gl_context_or_none, made_current
 from .gpu_scene import GpuScene
 from .lighting import LightingPass
 from .rasterizer import GBufferPass
@@ -109,6 +109,7 @@ class Renderer:
         g.refresh_materials()
         return g
 
+    @made_current
     def gpu_scene(self, scene: Scene) -> GpuScene:
         """The synced GPU copy of ``scene`` (for tests and tools)."""
         return self._gpu_scene(scene)
@@ -166,6 +167,7 @@ class Renderer:
         return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
                                    list(scene.spot_lights.values()), read=read)
 
+    @made_current
     def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
         """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included (far
         from the world origin its positions are relative to ``gbuffer.origin``: REBASE_DISTANCE)."""
@@ -177,6 +179,7 @@ class Renderer:
         self.last_gbuffer = gb
         return gb
 
+    @made_current
     def render_gbuffer_gpu(self, scene: Scene, camera: Camera):
         """The g-buffer and direct light drawn and left on the GPU: a clipgi.render.gbuffer_gather.GpuGBuffer
         with the view depth read back and ``gather(pick)`` for the rows of chosen pixels (the GI's feedback)."""
@@ -188,6 +191,7 @@ class Renderer:
             self._gather = GatherPrograms(self.ctx)
         return GpuGBuffer(self._gather, self._gbuffer, self._lighting, camera, self._gbuffer_generation, self)
 
+    @made_current
     def current_gbuffer_gpu(self, camera: Camera, stride: int = 1):
         """The g-buffer the last render_frame / render_gbuffer_gpu drew, as a GpuGBuffer, drawn nothing again: hand
         a shown frame's g-buffer to ``gi.update`` (the viewer). ``camera``: the one it was drawn with. stride: every
@@ -203,6 +207,7 @@ class Renderer:
         small = camera if s == 1 else camera.with_size(camera.width // s, camera.height // s)
         return GpuGBuffer(self._gather, self._gbuffer, self._lighting, small, self._gbuffer_generation, self, s)
 
+    @made_current
     def render(self, scene: Scene, camera: Camera, indirect=None, return_gbuffer: bool = False):
         """Linear radiance (H, W, 3) float32 of ``scene`` from ``camera``.
 
@@ -229,6 +234,7 @@ class Renderer:
         image = shade(gb, e, scene.sky)
         return (image, gb) if return_gbuffer else image
 
+    @made_current
     def render_frame(self, scene: Scene, camera: Camera, gi=None, extra=None, half_res: bool = False) -> np.ndarray:
         """Linear radiance (H, W, 3) float32 composed on the GPU (clipgi.render.compose): the same picture as
         ``render`` with ``indirect`` the irradiance sampler, but only the image is read back.
@@ -255,6 +261,13 @@ class Renderer:
 
     # -- lifetime -------------------------------------------------------------------------------------
     def release(self) -> None:
+        self._release_resources()
+        if self._own_context and self.ctx is not None:
+            self.ctx.release()
+        self.ctx = None
+
+    @made_current
+    def _release_resources(self) -> None:
         for g in self._scenes.values():
             g.release()
         self._scenes.clear()
@@ -264,9 +277,6 @@ class Renderer:
         for b in self._indirect.values():
             b.release()
         self._indirect.clear()
-        if self._own_context:
-            self.ctx.release()
-        self.ctx = None
 
     def __enter__(self):
         return self
