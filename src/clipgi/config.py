@@ -29,17 +29,19 @@ FIELD_RANGES = {
     **{n: (1, MAX_CASCADES, False, False) for n in ("voxel_cascades", "probe_cascades")},
     **{n: AT_LEAST_ONE for n in ("voxel_ratio", "probe_ratio", "ray_group_size", "bounce_ray_stride", "rays_initial",
                                  "rays_intersecting", "rays_free", "rays_new_probe", "rays_teleport_first",
-                                 "refill_chunks_per_cascade", "voxel_texture_max_size")},
+                                 "refill_chunks_per_cascade", "voxel_texture_max_size",
+                                 "light_grid_max_cells")},
     **{n: NONNEGATIVE for n in ("voxel_scroll_cells", "probe_scroll_cells", "queue_initial", "queue_intersecting",
                                 "queue_free", "teleport_bounce_passes", "ray_budget", "feedback_pixels",
-                                "fill_point_lights", "area_light_max_triangles", "area_light_shadow_rays",
+                                "area_light_max_triangles", "area_light_shadow_rays",
                                 "refill_chunks_per_frame", "background_probes_per_frame", "background_voxel_slabs",
                                 "voxel_geometry_cache_triangles", "area_light_backoff_cells",
                                 "area_light_shadow_offset", "border_fade_cells_xz", "border_fade_cells_y",
                                 "normal_bias_cells", "edit_reach", "probe_nudge_min_voxels", "probe_nudge_max_voxels",
                                 "probe_buried_voxels", "probe_brightness_floor", "probe_intersect_margin_cells",
                                 "probe_occlusion_cells", "voxel_shadow_bias_cells", "feedback_push_cells")},
-    **{n: POSITIVE for n in ("voxel_cell_size", "probe_cell_size", "max_distance", "teleport_distance")},
+    **{n: POSITIVE for n in ("voxel_cell_size", "probe_cell_size", "max_distance", "teleport_distance",
+                             "light_grid_cell_ranges")},
     "probe_ray_hop_cells": (0.0, None, True, True),  # > 0, inf = never hop
     **{n: UNIT for n in ("transmittance_cutoff", "probe_blend_min", "probe_blend_extra", "feedback_coarse_fraction",
                          "feedback_alpha_blend", "feedback_color_blend", "feedback_color_blend_extra",
@@ -139,8 +141,13 @@ class GIConfig:
     # probe is hidden and the outside's light shows along the joints of closed rooms
     sampler_side_rays: bool = True
     alpha_transparent_cap: float = 0.992  # notes: transparent alpha capped; opaque stays opaque
-    # --- lighting of new voxels
-    fill_point_lights: int = 8  # "the most important lights in the area"
+    # --- point and spot lights (clipgi.trace.light_grid): binned into a uniform grid over their ranges, so a voxel,
+    # a feedback sample and a pixel evaluate only the lights that reach them -- all of them, where the seed lit new
+    # voxels with "the most important lights in the area" (a cap that left most of a street of lamps out).
+    # Cell edge = this x the median light range (a point's candidates: the lights whose sphere touches its cell;
+    # 0.5 gives about twice the lights that really reach it, each a distance test, no shadow ray)
+    light_grid_cell_ranges: float = 0.5
+    light_grid_max_cells: int = 1 << 20  # the cells grow until the grid has at most this many (8 MB of offsets)
     # --- area lights (clipgi.scene.area_lights): emissive triangles lit like the sun -- exact polygon
     # irradiance x voxel shadow rays at every lit point -- instead of as emissive voxels, when the scene has at
     # most this many (0 = never: all emission stays in the voxels, as in the seed)

@@ -24,7 +24,7 @@ from .clipmap import finest_cascade
 from .probes.nudge import NUDGE_DIRECTIONS
 from .probes.sampling import sample_irradiance, visibility_mode, visibility_start
 from .trace.area_light import area_light_irradiance, receiver_shift
-from .voxels.lighting import LightingArgs, select_lights, surface_irradiance
+from .voxels.lighting import LightingArgs, surface_irradiance
 from .voxels.windows import NO_BOXES, NO_PLANES, NO_SPANS
 
 INV_PI = 1.0 / math.pi
@@ -45,7 +45,7 @@ def surface_area_light(px, py, pz, nx, ny, nz, alpha, origins, cell_sizes, res, 
 @jit
 def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_direct, alpha, origins, cell_sizes,
                    res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
-                   spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
+                   spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes,
                    probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v,
                    area_n, area_l, area_rays, area_backoff, vis_mode, use_indirect):
     """Outgoing Lambertian radiance (without emission) of one surface sample; ``vis_mode``: the irradiance
@@ -69,7 +69,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
             c = origins.shape[0] - 1
         er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, cell_sizes[c], alpha, origins, cell_sizes, res,
                                         sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius,
-                                        spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
+                                        spot_dir, spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge,
                                         probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias,
                                         fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l,
                                         area_rays, area_backoff, False, vis_mode)
@@ -79,7 +79,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
 @pjit
 def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                            light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                           spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
+                           spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                            sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n,
                            area_l, area_rays, area_backoff, vis_mode, use_indirect, out):
     for j in prange(pos.shape[0]):
@@ -87,7 +87,7 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
         r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
                                  alb[i, 1], alb[i, 2], direct[i, 0], direct[i, 1], direct[i, 2], have_direct, alpha,
                                  origins, cell_sizes, res, sun_dir, sun_e, light_pos, light_intensity, light_range,
-                                 light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge,
+                                 light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge,
                                  probe_origins, probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
                                  cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff,
                                  vis_mode, use_indirect)
@@ -115,13 +115,11 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
     have = direct is not None
     d = np.ascontiguousarray(direct, np.float64) if have else np.zeros((len(p), 3))
     _, alpha, origins, cell_sizes, res = voxels.kernel_args()
-    lo, hi = voxels.clipmap.bounds(voxels.clipmap.cascades - 1)
-    lights = select_lights(args, lo, hi, float(cell_sizes[-1]))
     out = np.zeros((len(p), 3), np.float64)
     if len(p):
         relight_samples_kernel(p, n, a, e, d, have, alpha, origins, cell_sizes, res, args.sun_dir,
                                args.sun_irradiance, args.light_pos, args.light_intensity, args.light_range,
-                               args.light_radius, args.spot_dir, args.spot_cos_inner, args.spot_cos_outer, lights,
+                               args.light_radius, args.spot_dir, args.spot_cos_inner, args.spot_cos_outer, args.light_grid,
                                args.faces, args.weight, args.nudge, args.probe_origins, args.probe_cell_sizes, args.probe_res,
                                args.sky_cube, args.normal_bias, args.fade_xz, args.fade_y,
                                args.transmittance_cutoff, args.shadow_bias, args.nudge_min, args.area_v,

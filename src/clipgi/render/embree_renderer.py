@@ -20,7 +20,8 @@ says so once, with the fix). It gives what the GL g-buffer pass (clipgi.render.r
 Direct light is the lighting pass's formula (clipgi.render.lighting): the sun times max(0, n.l) times its
 visibility, which is one Embree shadow ray from the hit (moved SHADOW_OFFSET_M plus float32 rounding off the
 surface, on the viewer's side) instead of a filtered shadow-map lookup -- so shadows are hard (0 or 1) where
-GL's PCF softens a few texels; point and spot lights unshadowed, as there. Composition and tone mapping are the
+GL's PCF softens a few texels; point and spot lights unshadowed, as there, each pixel summing only the lights
+whose range reaches it (clipgi.trace.light_grid). Composition and tone mapping are the
 NumPy ones the GL path's ``render`` uses (clipgi.render.shading, clipgi.render.tonemap).
 
 The world-space triangles are rebuilt when the scene's revision changes (a placed copy whose mesh and transform
@@ -37,6 +38,7 @@ import numpy as np
 from ..gbuffer import GBuffer
 from ..scene.camera import Camera
 from ..scene.scene import Scene
+from ..trace.light_grid import cached_light_grid, punctual_arrays, punctual_irradiance
 from .lighting import MIN_DISTANCE
 from .renderer import NEAR_FAR_MARGIN, Renderer
 from .scene_cache import synced_resources
@@ -441,22 +443,10 @@ class EmbreeRenderer(Renderer):
                 v_lit = np.where(blocked, 0.0, 1.0)
                 vis[idx[lit]] = v_lit
                 e[idx[lit]] += np.asarray(sun.irradiance, np.float64) * (ndl[lit] * v_lit)[:, None]
-        lights = [(L, False) for L in scene.point_lights.values()] + [(L, True) for L in scene.spot_lights.values()]
-        for L, spot in lights:
-            to_l = np.asarray(L.position, np.float64) - p
-            d2 = (to_l * to_l).sum(axis=1)
-            ok = np.ones(len(p), bool) if L.range is None else d2 <= float(L.range) ** 2
-            ll = to_l / np.sqrt(np.maximum(d2, 1e-30))[:, None]
-            ndl = (n * ll).sum(axis=1)
-            ok &= ndl > 0
-            f = np.ones(len(p))
-            if spot:
-                ci, co = math.cos(math.radians(L.inner_angle_deg)), math.cos(math.radians(L.outer_angle_deg))
-                tt = np.clip(((-ll) @ np.asarray(L.direction, np.float64) - co) / max(ci - co, 1e-6), 0.0, 1.0)
-                f = tt * tt * (3.0 - 2.0 * tt)
-            r = max(float(L.radius), MIN_DISTANCE)
-            contrib = np.asarray(L.intensity, np.float64) * (f * ndl / np.maximum(d2, r * r))[:, None]
-            e[idx] += np.where(ok[:, None], contrib, 0.0)
+        # point and spot lights through the light grid (clipgi.trace.light_grid): each pixel sums the lights in reach
+        pl = punctual_arrays(scene.point_lights.values(), scene.spot_lights.values())
+        if len(pl):
+            e[idx] += punctual_irradiance(p, n, pl, cached_light_grid(pl.position, pl.range), MIN_DISTANCE)
         return e.astype(np.float32), vis
 
     def render_gbuffer_gpu(self, scene: Scene, camera: Camera) -> CpuGBuffer:

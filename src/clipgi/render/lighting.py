@@ -12,6 +12,12 @@ The spot falloff is SpotLight.falloff: smoothstep in cos between cos(outer) and 
 Lights travel in a float texture, LIGHT_TEXELS texels per light (row k = light k):
   0: position xyz, range (< 0: none)   1: intensity rgb, kind (0 point, 1 spot)
   2: spot axis xyz, cos(inner)          3: cos(outer), radius, 0, 0
+
+Clustered by the light grid (clipgi.trace.light_grid, the one the voxels and the feedback use): each pixel loops
+over the unlimited lights and the lights binned into the grid cell holding its position, not over every light.
+The grid travels in two integer textures, GRID_TEXTURE_WIDTH texels a row, texel i at (i % width, i / width):
+  grid_cells (RG32I):  cell i -> (first entry in grid_list, count)
+  grid_list (R32I):    the unlimited lights' indices first (``always_count`` of them), then the cells' lists
 """
 
 from __future__ import annotations
@@ -21,11 +27,13 @@ import math
 import moderngl
 import numpy as np
 
+from ..trace.light_grid import cached_light_grid, punctual_arrays
 from .context import ensure_color_target
 from .rasterizer import local_matrix
 from .shadows import DEPTH_BIAS_TEXELS, MAX_CASCADES, NORMAL_OFFSET_TEXELS, PCF_RADIUS
 
 LIGHT_TEXELS = 4
+GRID_TEXTURE_WIDTH = 4096  # texels per row of the light grid's textures (llvmpipe allows 16,384)
 MIN_DISTANCE = 1e-3  # metres
 
 FULLSCREEN_VERTEX_SHADER = """
@@ -47,7 +55,11 @@ uniform sampler2D g_position;
 uniform sampler2D g_normal;
 uniform sampler2DShadow shadow_atlas;
 uniform sampler2D light_data;
-uniform int light_count;
+uniform isampler2D grid_cells;
+uniform isampler2D grid_list;
+uniform vec4 grid_origin_cell;  // the grid's lower corner relative to the render origin, cell edge (0: no grid)
+uniform ivec3 grid_dims;
+uniform int always_count;
 uniform bool has_sun;
 uniform vec3 sun_direction;
 uniform vec3 sun_irradiance;
@@ -103,7 +115,19 @@ void main() {
             e += sun_irradiance * (ndl * vis);
         }
     }
-    for (int k = 0; k < light_count; ++k) {
+    int first = 0, count = 0;
+    if (grid_origin_cell.w > 0.0) {
+        ivec3 c = ivec3(floor((p - grid_origin_cell.xyz) / grid_origin_cell.w));
+        if (all(greaterThanEqual(c, ivec3(0))) && all(lessThan(c, grid_dims))) {
+            int i = (c.x * grid_dims.y + c.y) * grid_dims.z + c.z;
+            ivec2 fc = texelFetch(grid_cells, ivec2(i % {grid_width}, i / {grid_width}), 0).xy;
+            first = fc.x;
+            count = fc.y;
+        }
+    }
+    for (int q = 0; q < always_count + count; ++q) {
+        int j = q < always_count ? q : first + q - always_count;
+        int k = texelFetch(grid_list, ivec2(j % {grid_width}, j / {grid_width}), 0).x;
         vec4 t0 = texelFetch(light_data, ivec2(0, k), 0);
         vec4 t1 = texelFetch(light_data, ivec2(1, k), 0);
         vec3 to_light = t0.xyz - p;
@@ -126,8 +150,25 @@ void main() {
 }
 """
 for _name, _value in {"max_cascades": MAX_CASCADES, "pcf_radius": PCF_RADIUS, "normal_offset": f"{NORMAL_OFFSET_TEXELS:.6f}",
-                      "depth_bias": f"{DEPTH_BIAS_TEXELS:.6f}", "min_distance": f"{MIN_DISTANCE:.6f}"}.items():
+                      "depth_bias": f"{DEPTH_BIAS_TEXELS:.6f}", "min_distance": f"{MIN_DISTANCE:.6f}",
+                      "grid_width": GRID_TEXTURE_WIDTH}.items():
     LIGHTING_FRAGMENT_SHADER = LIGHTING_FRAGMENT_SHADER.replace("{" + _name + "}", str(_value))
+
+
+def pack_grid(grid) -> tuple[np.ndarray, np.ndarray]:
+    """The light grid's two textures (module docstring) as (cells (rows, GRID_TEXTURE_WIDTH, 2) int32,
+    list (rows, GRID_TEXTURE_WIDTH) int32), each at least one row."""
+    n_always = len(grid.always)
+    cells = np.stack([grid.cell_start + n_always, grid.cell_count], axis=1).astype(np.int32)
+    entries = np.concatenate([grid.always, grid.light_index]).astype(np.int32)
+
+    def rows(a, comps):
+        n = max(1, -(-len(a) // GRID_TEXTURE_WIDTH))
+        out = np.zeros((n * GRID_TEXTURE_WIDTH,) + comps, np.int32)
+        out[:len(a)] = a
+        return out.reshape((n, GRID_TEXTURE_WIDTH) + comps)
+
+    return rows(cells, (2,)), rows(entries, ())
 
 
 def pack_lights(point_lights, spot_lights, origin=None) -> np.ndarray:
@@ -161,6 +202,8 @@ class LightingPass:
         self.target = self.fbo = None
         self.light_tex = None
         self.light_key = None
+        self.grid = None  # the LightGrid in grid_tex
+        self.grid_tex = (None, None)
 
     def _ensure_target(self, size):
         ensure_color_target(self, size, "f4")
@@ -176,14 +219,31 @@ class LightingPass:
         self.light_tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.light_key = key
 
+    def _upload_grid(self, grid):
+        if grid is self.grid:
+            return
+        for t in self.grid_tex:
+            if t is not None:
+                t.release()
+        cells, entries = pack_grid(grid)
+        tc = self.ctx.texture((GRID_TEXTURE_WIDTH, cells.shape[0]), 2, cells.tobytes(), dtype="i4")
+        tl = self.ctx.texture((GRID_TEXTURE_WIDTH, entries.shape[0]), 1, entries.tobytes(), dtype="i4")
+        for t in (tc, tl):
+            t.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.grid, self.grid_tex = grid, (tc, tl)
+
     def draw(self, gbuffer_pass, shadow_pass, cascades, sun, point_lights, spot_lights, read: bool = True):
         """Run the pass over the g-buffer targets; returns (direct (H,W,3), sun_visibility (H,W)), row 0 top.
         ``read=False``: leave the result in ``self.target`` (RGBA32F: direct rgb, visibility) and return None."""
         size = gbuffer_pass.size
         self._ensure_target(size)
         origin = gbuffer_pass.origin  # the g-buffer's positions are relative to it (None: world)
+        point_lights, spot_lights = list(point_lights), list(spot_lights)
         lights = pack_lights(point_lights, spot_lights, origin)
         self._upload_lights(lights)
+        arrays = punctual_arrays(point_lights, spot_lights)
+        grid = cached_light_grid(arrays.position, arrays.range)
+        self._upload_grid(grid)
         ctx, prog = self.ctx, self.program
         self.fbo.use()
         ctx.viewport = (0, 0) + size
@@ -196,7 +256,14 @@ class LightingPass:
         prog["g_normal"].value = 1
         prog["shadow_atlas"].value = 2
         prog["light_data"].value = 3
-        prog["light_count"].value = len(lights)
+        self.grid_tex[0].use(4)
+        self.grid_tex[1].use(5)
+        prog["grid_cells"].value = 4
+        prog["grid_list"].value = 5
+        o = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
+        prog["grid_origin_cell"].value = (*(np.asarray(grid.origin, np.float64) - o), float(grid.cell))
+        prog["grid_dims"].value = tuple(int(v) for v in grid.dims)
+        prog["always_count"].value = len(grid.always)
         prog["has_sun"].value = sun is not None and len(cascades) > 0
         if sun is not None:
             prog["sun_direction"].value = tuple(sun.direction)
@@ -225,6 +292,6 @@ class LightingPass:
         return np.ascontiguousarray(out[..., :3]), np.ascontiguousarray(out[..., 3])
 
     def release(self):
-        for r in (self.fbo, self.target, self.light_tex, self.vao, self.program):
+        for r in (self.fbo, self.target, self.light_tex, *self.grid_tex, self.vao, self.program):
             if r is not None:
                 r.release()

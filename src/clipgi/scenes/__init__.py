@@ -3,6 +3,7 @@
 - :func:`cornell_box`: the measured Cornell box (metres, Mitsuba cbox.xml colours converted to RGB);
 - :func:`village`: four houses, a fence and trees on rolling heightmap terrain in sun and sky;
   :func:`village_demolition` blows a hole in a house's back wall, :func:`village_construction` builds a wall;
+- :func:`village_night`: the village at night with a thousand (``lights``) street lamps and window lights;
 - :func:`thin_wall_room`: a closed room of thin walls in full sun (light-leak tests), optional window;
 - :func:`open_ground`: flat ground under a uniform sky and an optional sun (the analytic checks; not in BUILTINS).
 
@@ -16,8 +17,10 @@ from .cornell_box import cornell_box
 from .open_ground import open_ground
 from .thin_wall_room import thin_wall_room
 from .village import village, village_construction, village_demolition
+from .village_night import village_night
 
-BUILTINS = {"cornell_box": cornell_box, "village": village, "thin_wall_room": thin_wall_room}
+BUILTINS = {"cornell_box": cornell_box, "village": village, "village_night": village_night,
+            "thin_wall_room": thin_wall_room}
 
 
 def builtin(name: str, **kwargs):
@@ -31,4 +34,4 @@ def builtin(name: str, **kwargs):
     return factory(**kwargs)
 
 
-__all__ = ["BUILTINS", "builtin", "cornell_box", "open_ground", "thin_wall_room", "village", "village_construction", "village_demolition"]
+__all__ = ["BUILTINS", "builtin", "cornell_box", "open_ground", "thin_wall_room", "village", "village_construction", "village_demolition", "village_night"]

@@ -9,10 +9,11 @@ Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage
 - V: a shadow ray (clipgi.trace.voxel_march.transmittance_ray) through the voxels, starting on the lit side
   just outside the voxel: centre + n h (0.5 / max_i |n_i| + config.voxel_shadow_bias_cells) (the first point
   along n outside the voxel's own cube, plus a bias), in the voxel's own cascade or coarser.
-- point / spot lights: only the ``config.fill_point_lights`` most important ones for the region lit
-  (importance = max(I) / max(d_box^2, h^2) with d_box the distance from the light to the region, lights
-  beyond their range dropped); the rest are left out here (the g-buffer feedback brings in what the camera
-  sees). f_k is the spot cone falloff (smoothstep in cos, as SpotLight.falloff).
+- point / spot lights: every light whose range reaches the voxel, found through the light grid
+  (clipgi.trace.light_grid: the candidates of the voxel centre's cell, plus the unlimited lights, which every
+  voxel evaluates); the sum equals the sum over all lights. Binning replaced the seed's "most important
+  lights in the area" (a cap of 8 per region), which left out most of a street of lamps. f_k is the spot cone
+  falloff (smoothstep in cos, as SpotLight.falloff).
 - area lights (clipgi.scene.area_lights, emissive triangles when the scene has few): exact polygon
   irradiance x voxel shadow-ray visibility (clipgi.trace.area_light), from the same shadow-ray start;
   their emission is then not in the voxels (fill leaves them out of the emissive table).
@@ -53,6 +54,7 @@ from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import VIS_VOXELS, sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
 from ..trace.area_light import area_light_irradiance, receiver_shift
+from ..trace.light_grid import LightGrid, cached_light_grid, grid_candidates, grid_light, light_cell, punctual_arrays
 from ..trace.voxel_march import transmittance_ray
 from .windows import NO_BOXES, NO_PLANES, NO_SPANS
 
@@ -95,13 +97,14 @@ class LightingArgs:
     fade_y: float
     transmittance_cutoff: float
     shadow_bias: float  # cells
-    max_lights: int
+    light_grid: tuple  # the binned lights, clipgi.trace.light_grid.LightGrid.kernel
     nudge_min: float  # config.probe_nudge_min_voxels (decodes the nudge codes)
     area_v: np.ndarray  # (T, 3, 3) area-light triangles (clipgi.scene.area_lights.AreaLights)
     area_n: np.ndarray  # (T, 3)
     area_l: np.ndarray  # (T, 3) radiance
     area_rays: int  # shadow rays per triangle
     area_backoff: float  # cells
+    grid: LightGrid | None = None  # the LightGrid light_grid came from (diagnostics, the bench)
 
 
 def lighting_args(scene, config, irradiance=None, sky_cube=None, area: AreaLights | None = None) -> LightingArgs:
@@ -115,17 +118,8 @@ def lighting_args(scene, config, irradiance=None, sky_cube=None, area: AreaLight
         sd, se = np.asarray(sun.direction, np.float64), np.asarray(sun.irradiance, np.float64)
     else:
         sd, se = np.array([0.0, 1.0, 0.0]), np.zeros(3)
-    pos, inten, rng, rad, sdir, ci, co = [], [], [], [], [], [], []
-    for pl in scene.point_lights.values():
-        pos.append(pl.position), inten.append(pl.intensity), rad.append(pl.radius)
-        rng.append(math.inf if pl.range is None else pl.range)
-        sdir.append((0.0, -1.0, 0.0)), ci.append(-2.0), co.append(-3.0)
-    for sl in scene.spot_lights.values():
-        pos.append(sl.position), inten.append(sl.intensity), rad.append(sl.radius)
-        rng.append(math.inf if sl.range is None else sl.range)
-        sdir.append(sl.direction)
-        ci.append(math.cos(math.radians(sl.inner_angle_deg))), co.append(math.cos(math.radians(sl.outer_angle_deg)))
-    f64 = lambda a, shape: np.asarray(a, np.float64).reshape(shape)
+    pl = punctual_arrays(scene.point_lights.values(), scene.spot_lights.values())
+    grid = cached_light_grid(pl.position, pl.range, config)
     if irradiance is not None:
         faces, weight, po, ph, pr = irradiance.kernel_args()
         nudge = irradiance.nudge
@@ -139,28 +133,14 @@ def lighting_args(scene, config, irradiance=None, sky_cube=None, area: AreaLight
         po, ph, pr = np.zeros((1, 3), np.int64), np.ones(1), np.full(3, 2, np.int64)
         use = False
     cube = np.zeros((6, 3)) if sky_cube is None else np.asarray(sky_cube, np.float64).reshape(6, 3)
-    return LightingArgs(sd, se, f64(pos, (-1, 3)), f64(inten, (-1, 3)), f64(rng, (-1,)), f64(rad, (-1,)),
-                        f64(sdir, (-1, 3)), f64(ci, (-1,)), f64(co, (-1,)), faces, weight, nudge, po, ph, pr, cube,
+    return LightingArgs(sd, se, pl.position, pl.intensity, pl.range, pl.radius, pl.spot_dir, pl.cos_inner,
+                        pl.cos_outer, faces, weight, nudge, po, ph, pr, cube,
                         use,
                         float(config.normal_bias_cells), float(config.border_fade_cells_xz),
                         float(config.border_fade_cells_y), float(config.transmittance_cutoff),
-                        float(config.voxel_shadow_bias_cells), int(config.fill_point_lights),
+                        float(config.voxel_shadow_bias_cells), grid.kernel,
                         float(config.probe_nudge_min_voxels), area.vertices, area.normal, area.radiance,
-                        int(config.area_light_shadow_rays), float(config.area_light_backoff_cells))
-
-
-def select_lights(args: LightingArgs, box_lo, box_hi, cell_size) -> np.ndarray:
-    """Indices (int64) of the ``max_lights`` most important lights for the world box."""
-    n = len(args.light_pos)
-    if n == 0 or args.max_lights <= 0:
-        return np.zeros(0, np.int64)
-    d = np.maximum(np.maximum(np.asarray(box_lo) - args.light_pos, args.light_pos - np.asarray(box_hi)), 0.0)
-    dist = np.linalg.norm(d, axis=1)
-    importance = args.light_intensity.max(axis=1) / np.maximum(dist ** 2, cell_size ** 2)
-    importance[dist > args.light_range] = 0.0
-    order = np.argsort(-importance, kind="stable")
-    order = order[importance[order] > 0.0]
-    return np.ascontiguousarray(order[:args.max_lights].astype(np.int64))
+                        int(config.area_light_shadow_rays), float(config.area_light_backoff_cells), grid)
 
 
 # -- inner kernels --------------------------------------------------------------------------------
@@ -225,7 +205,7 @@ def is_interior(c, wx, wy, wz, alpha, origins, res):
 @jit
 def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e, light_pos,
                        light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
-                       light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
+                       light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
                        normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                        area_backoff, indirect_at_face, vis_mode):
     """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side). ``indirect_at_face``
@@ -245,8 +225,9 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
         er += sun_e[0] * cos_s * v
         eg += sun_e[1] * cos_s * v
         eb += sun_e[2] * cos_s * v
-    for q in range(light_idx.shape[0]):
-        k = light_idx[q]
+    cell = light_cell(px, py, pz, light_grid[0], light_grid[1])
+    for q in range(grid_candidates(cell, light_grid)):
+        k = grid_light(q, cell, light_grid)
         lx, ly, lz = light_pos[k, 0] - px, light_pos[k, 1] - py, light_pos[k, 2] - pz
         d2 = lx * lx + ly * ly + lz * lz
         d = math.sqrt(d2)
@@ -299,7 +280,7 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
 @jit
 def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                      light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                     spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
+                     spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                        area_backoff, brighter):
     """Irradiance for a voxel by normal kind: one-sided, sheet (the darker of +-n, or with ``brighter`` the
@@ -308,7 +289,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
     if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
         er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                                  spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes,
+                                  spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                   shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True,
                                   VIS_VOXELS)
@@ -323,13 +304,13 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
         # the g-buffer feedback repairs only where the camera looks.
         r1, g1, b1 = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
-                                        spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
+                                        spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                                   area_backoff, True, VIS_VOXELS)
         r2, g2, b2 = surface_irradiance(px, py, pz, -nx, -ny, -nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
-                                        spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
+                                        spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                                   area_backoff, True, VIS_VOXELS)
@@ -351,7 +332,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
             dx, dy, dz = (s if ax == 0 else 0.0), (s if ax == 1 else 0.0), (s if ax == 2 else 0.0)
         r, g, b = surface_irradiance(px, py, pz, dx, dy, dz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                      light_pos, light_intensity, light_range, light_radius, spot_dir,
-                                     spot_cos_inner, spot_cos_outer, light_idx, faces, weight, nudge, probe_origins,
+                                     spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                      probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                      fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                                   area_backoff, True, VIS_VOXELS)
@@ -364,7 +345,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
 @pjit
 def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radiance, alpha, origins, cell_sizes, res,
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
-                     spot_cos_outer, light_idx, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
+                     spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                        area_backoff, vox_albedo, with_albedo):
     """Light every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``, reads
@@ -401,7 +382,7 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                 px, py, pz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
                 er, eg, eb, side = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes,
                                                     res, sun_dir, sun_e, light_pos, light_intensity, light_range,
-                                                    light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_idx,
+                                                    light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_grid,
                                                     faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                                                     sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                                     shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
@@ -454,12 +435,10 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
         normals, use = per_voxel("normals", normals), True
     else:
         normals, use = np.zeros((1, 1, 1, 3), np.float32), False
-    h = cell_sizes[cascade]
-    idx = select_lights(args, clo * h, chi * h, h)
     a = args
     light_box_kernel(int(cascade), clo, chi - clo, normals, use, albedo, radiance, alpha, origins, cell_sizes, res,
                      a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
-                     a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, idx, a.faces, a.weight, a.nudge, a.probe_origins,
+                     a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, a.light_grid, a.faces, a.weight, a.nudge, a.probe_origins,
                      a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias, a.fade_xz, a.fade_y,
                      a.transmittance_cutoff, a.shadow_bias, a.nudge_min, a.area_v, a.area_n, a.area_l, a.area_rays,
                      a.area_backoff, volume.albedo, volume.has_albedo)
