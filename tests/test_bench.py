@@ -92,7 +92,17 @@ def test_mitsuba_and_summary(report, tmp_path):
     s = readme.read_text()
     assert "old" not in s and s.count("<!-- performance:begin -->") == 1 and s.endswith("rest\n")
     assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline",
-                             "dynamics"}
+                             "dynamics", "lights"}
+
+
+def test_lights_section(report):
+    lt = report["lights"]
+    assert lt["counts"] == [10, 100] and lt["quality"] == "low"  # --quick: two counts
+    for r in lt["rows"]:
+        assert _positive(r["update_ms_median"]) and r["update_ms_p95"] >= r["update_ms_median"] - 1e-9
+        assert r["mean_candidates"] >= 0 and r["grid_cells"] >= 1
+    assert _positive(lt["update_ratio"])
+    assert "lights per grid cell" in markdown(report)
 
 
 def test_rel_mse():

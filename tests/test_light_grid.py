@@ -236,3 +236,37 @@ def test_village_night_lights():
     print(f"village_night(120): {g.dims} cells of {g.cell:.1f} m, mean candidates {g.mean_candidates():.1f}")
     assert g.mean_candidates() < 20
     assert len(village_night(lights=0, tree_count=0, resolution=(64, 36)).spot_lights) == 0
+
+
+# -- the GL lighting pass (clustered by the same grid) ---------------------------------------------------
+GL_REL_TOL = 1e-3  # float32 in the shader against float64 here
+GL_OUTLIER_FRACTION = 1e-3  # pixels within float32 rounding of a range's edge may keep or drop that light
+
+
+@pytest.mark.gl
+def test_gl_lighting_pass_binned_equals_brute_force(gl_context):
+    from clipgi.render import Renderer
+    from clipgi.render.lighting import MIN_DISTANCE
+
+    s = village_night(lights=1000, seed=0, tree_count=20, resolution=(160, 90))
+    s.add_point_light((3.0, 4.0, 9.0), (2.0, 2.0, 2.0))  # an unlimited light too (always evaluated)
+    r = Renderer(gl_context, shadow_map_size=256)
+    try:
+        gb = r.render_gbuffer(s, s.camera)
+    finally:
+        r.release()
+    m = gb.mask
+    pl = punctual_arrays(s.point_lights.values(), s.spot_lights.values())
+    p = gb.position[m].astype(np.float64)
+    if getattr(gb, "origin", None) is not None:
+        p = p + gb.origin
+    n = gb.normal[m].astype(np.float64)
+    want = punctual_irradiance(p, n, pl, brute_force_grid(len(pl)), MIN_DISTANCE)
+    got = gb.direct_irradiance[m].astype(np.float64)
+    err = np.abs(got - want).max(axis=1) / np.maximum(want.max(axis=1), 1e-3)
+    bad = (err > GL_REL_TOL).mean()
+    print(f"GL clustered vs brute force: {m.sum()} px, median rel err {np.median(err):.1e}, "
+          f"{bad * 100:.3f} % above {GL_REL_TOL:g}; sum {got.sum():.4g} vs {want.sum():.4g}")
+    assert m.mean() > 0.5 and (want.max(axis=1) > 0.01).mean() > 0.2  # lamps light much of the frame
+    assert bad <= GL_OUTLIER_FRACTION
+    assert abs(got.sum() / want.sum() - 1) < 1e-3

@@ -112,7 +112,7 @@ class _BadArguments(Exception):
 
 def _add_scene_args(p: argparse.ArgumentParser):
     p.add_argument("scene", nargs="?", help="scene file (.gltf .glb .obj .ply .pbrt)")
-    p.add_argument("--builtin", metavar="NAME", help="a built-in scene: cornell_box, village, thin_wall_room")
+    p.add_argument("--builtin", metavar="NAME", help="a built-in scene: cornell_box, village, village_night, thin_wall_room")
 
 
 def _load_scene(args):

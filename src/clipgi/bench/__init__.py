@@ -20,7 +20,9 @@ Sections (``--only`` picks some):
   the NumPy pipeline and the GPU one (config.frame_pipeline), both every frame in one process: median ms, the
   median per-frame ratio, the display rate and the GI update rate side by side;
 - ``dynamics``: frames until the light follows a wall blown out of / built back into a sunlit room and a sun
-  moved from 30 to 60 degrees, and the GI update's cost in the edit frames (clipgi.bench.dynamics).
+  moved from 30 to 60 degrees, and the GI update's cost in the edit frames (clipgi.bench.dynamics);
+- ``lights``: the village at night with 10, 100 and 1,000 lights: GI update and direct-light pass per frame, and
+  the GI update's ratio 1,000 / 10 (clipgi.bench.lights).
 
 Qualities are the presets, or ``medium_exact`` / ``low_exact`` (the preset with ``trace="triangles"``).
 
@@ -42,7 +44,8 @@ from . import measure, report, soak
 from .gauge import GAUGE_STEPS, host_gauge_ms
 from .scenes import SCENES, available
 
-SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline", "dynamics")
+SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline", "dynamics",
+            "lights")
 # the issue's targets
 # --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
 QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
@@ -140,6 +143,14 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
 
         out["dynamics"] = guarded("dynamics", dynamics, q, 3 if quick else 30,
                                   overrides=QUICK_OVERRIDES if quick else None)
+    if "lights" in only:
+        q = "medium" if "medium" in qualities else qualities[0]
+        log(f"bench: a thousand lights (village at night, 10 / 100 / 1,000 lights), {q}")
+        from .lights import LIGHT_COUNTS, lights_cost
+
+        out["lights"] = guarded("lights", lights_cost, q, 3 if quick else min(frames, 30), size,
+                                counts=(10, 100) if quick else LIGHT_COUNTS,
+                                overrides=QUICK_OVERRIDES if quick else None, log=log)
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]
         log("bench: clipgi vs Mitsuba 3 time to the same image error (Cornell box)")

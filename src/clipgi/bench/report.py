@@ -204,6 +204,22 @@ def markdown(res) -> str:
                      f"{w['update_ms_before']:.0f} / {w['update_ms_edit_close']:.0f} |")
         lines.append(f"| sun 30 -> 60 degrees, open ground (E down) | {n(su['frames_to_new'])} | "
                      f"{100 * su['end_error']:+.1f} % from analytic | - / {su['update_ms_after']:.0f} |")
+    lt = res.get("lights") or {}
+    if lt.get("rows"):
+        lines.append("")
+        lines.append(f"| village at night ({lt['quality']}, {lt['size'][0]}x{lt['size'][1]}, walking) | GI update "
+                     "median / p95 ms | movement median ms | direct-light pass ms (clustered) | lights per "
+                     "grid cell (mean) |")
+        lines.append("|---|---|---|---|---|")
+        for r in lt["rows"]:
+            d = "n/a (no GL)" if r["direct_ms"] is None else f"{r['direct_ms']:.2f}"
+            if r.get("direct_ms_unbinned") is not None:
+                d += f" (every light per pixel: {r['direct_ms_unbinned']:.2f})"
+            lines.append(f"| {r['lights']} lights | {r['update_ms_median']:.1f} / {r['update_ms_p95']:.1f} | "
+                         f"{r['movement_ms_median']:.1f} | {d} | {r['mean_candidates']:.1f} |")
+        if lt.get("update_ratio") is not None:
+            lines.append(f"| GI update, {lt['counts'][-1]} / {lt['counts'][0]} lights | "
+                         f"{lt['update_ratio']:.2f}x (target <= 3x) | | | |")
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")

@@ -22,8 +22,6 @@ The grid travels in two integer textures, GRID_TEXTURE_WIDTH texels a row, texel
 
 from __future__ import annotations
 
-import math
-
 import moderngl
 import numpy as np
 
@@ -171,22 +169,25 @@ def pack_grid(grid) -> tuple[np.ndarray, np.ndarray]:
     return rows(cells, (2,)), rows(entries, ())
 
 
-def pack_lights(point_lights, spot_lights, origin=None) -> np.ndarray:
+def pack_lights(point_lights, spot_lights, origin=None, arrays=None) -> np.ndarray:
     """(N, LIGHT_TEXELS, 4) float32 rows as described in the module docstring; positions relative to ``origin``
-    (the render origin, float64 before float32; None: world)."""
-    o = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
-    rows = []
-    for L in point_lights:
-        rows.append([[*(np.asarray(L.position, np.float64) - o), -1.0 if L.range is None else L.range],
-                     [*L.intensity, 0.0], [0.0, -1.0, 0.0, 1.0], [1.0, L.radius, 0.0, 0.0]])
-    for L in spot_lights:
-        ci, co = math.cos(math.radians(L.inner_angle_deg)), math.cos(math.radians(L.outer_angle_deg))
-        rows.append([[*(np.asarray(L.position, np.float64) - o), -1.0 if L.range is None else L.range],
-                     [*L.intensity, 1.0],
-                     [*L.direction, ci], [co, L.radius, 0.0, 0.0]])
-    if not rows:
+    (the render origin, float64 before float32; None: world). ``arrays``: the lights' PunctualArrays, if made."""
+    a = punctual_arrays(point_lights, spot_lights) if arrays is None else arrays
+    n = len(a)
+    if not n:
         return np.zeros((0, LIGHT_TEXELS, 4), np.float32)
-    return np.asarray(rows, np.float32)
+    o = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
+    spot = a.cos_outer >= -1.0
+    rows = np.zeros((n, LIGHT_TEXELS, 4), np.float64)
+    rows[:, 0, :3] = a.position - o
+    rows[:, 0, 3] = np.where(np.isfinite(a.range), a.range, -1.0)
+    rows[:, 1, :3] = a.intensity
+    rows[:, 1, 3] = spot
+    rows[:, 2, :3] = a.spot_dir
+    rows[:, 2, 3] = np.where(spot, a.cos_inner, 1.0)
+    rows[:, 3, 0] = np.where(spot, a.cos_outer, 1.0)
+    rows[:, 3, 1] = a.radius
+    return rows.astype(np.float32)
 
 
 class LightingPass:
@@ -232,17 +233,22 @@ class LightingPass:
             t.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.grid, self.grid_tex = grid, (tc, tl)
 
-    def draw(self, gbuffer_pass, shadow_pass, cascades, sun, point_lights, spot_lights, read: bool = True):
+    def draw(self, gbuffer_pass, shadow_pass, cascades, sun, point_lights, spot_lights, read: bool = True,
+             grid=None):
         """Run the pass over the g-buffer targets; returns (direct (H,W,3), sun_visibility (H,W)), row 0 top.
-        ``read=False``: leave the result in ``self.target`` (RGBA32F: direct rgb, visibility) and return None."""
+        ``read=False``: leave the result in ``self.target`` (RGBA32F: direct rgb, visibility) and return None.
+        ``grid``: the LightGrid over these lights (default: clipgi.trace.light_grid.cached_light_grid of them; the
+        bench passes brute_force_grid for the unbinned cost)."""
         size = gbuffer_pass.size
         self._ensure_target(size)
         origin = gbuffer_pass.origin  # the g-buffer's positions are relative to it (None: world)
-        point_lights, spot_lights = list(point_lights), list(spot_lights)
-        lights = pack_lights(point_lights, spot_lights, origin)
-        self._upload_lights(lights)
         arrays = punctual_arrays(point_lights, spot_lights)
-        grid = cached_light_grid(arrays.position, arrays.range)
+        lights = pack_lights(point_lights, spot_lights, origin, arrays)
+        self._upload_lights(lights)
+        if grid is None:
+            grid = cached_light_grid(arrays.position, arrays.range)
+        elif grid.light_count != len(arrays):
+            raise ValueError(f"grid was built over {grid.light_count} lights, not these {len(arrays)}")
         self._upload_grid(grid)
         ctx, prog = self.ctx, self.program
         self.fbo.use()

@@ -1,12 +1,12 @@
 """The village at night, lit by ``lights`` point and spot lights (issue 16, "a thousand lights").
 
-:func:`village` with the sun off and a dim, bluish night sky (NIGHT_SKY_RADIANCE: pi L ~ 0.005 W/m^2, a moonless
-night's order), and two kinds of lamps, placed with ``seed``:
+:func:`village` with the sun off and a dim, bluish night sky (NIGHT_SKY_RADIANCE: pi L ~ 0.0006 W/m^2), and two kinds of lamps, placed with ``seed``:
 
 - window lights: a warm point light WINDOW_LIGHT_INSET m inside each window of every house, at the window's
   middle (range WINDOW_LIGHT_RANGE); a quarter of the lights at most, chosen among the windows with ``seed``;
 - street lamps: downward spots LAMP_HEIGHT m above the terrain along LANES (a street in front of the houses, a
-  lane behind them, a ring road round the village and straight lanes across the terrain), evenly spaced along
+  lane behind them, a ring road round the village and a grid of straight lanes across the terrain, which is
+  NIGHT_TERRAIN_SIZE m square: twice the day village's, so a thousand lamps stand ~13 m apart), evenly spaced along
   the lanes' whole length (so more lights make the streets denser, not longer), alternating sides of the lane
   LAMP_SIDE_OFFSET m off its axis, jittered along it; none inside a house's yard.
 
@@ -17,20 +17,22 @@ village's plus ``night`` True, ``street_lamps`` and ``window_lights`` (counts) a
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
 
 from ..scene import UniformSky
-from .village import FENCE_OFFSET, FLOOR_SLAB, HOUSES, WINDOW_SILL, WINDOW_SIZE, DOOR_SIZE, _local_xz, village
+from .village import DOOR_SIZE, FENCE_OFFSET, FLOOR_SLAB, HOUSES, WINDOW_SILL, WINDOW_SIZE, _local_xz, village
 
-NIGHT_SKY_RADIANCE = (0.0008, 0.0011, 0.0022)  # W/(m^2 sr): pi * mean ~ 0.004 W/m^2, moonless and bluish
+# W/(m^2 sr), bluish: pi * mean ~ 0.0006 W/m^2, a moonlit night's order next to the day village's 20 W/m^2 of sky
+NIGHT_SKY_RADIANCE = (0.00012, 0.00017, 0.00032)
 MAX_LIGHTS = 100_000
 
 LAMP_HEIGHT = 5.0  # m above the terrain
 LAMP_INTENSITY = (40.0, 30.0, 16.0)  # W/sr on the axis (warm sodium-white): 1.6 W/m^2 on the ground below
-LAMP_CONE_DEG = (35.0, 60.0)  # inner, outer half-angles: a pool ~ 2 LAMP_HEIGHT tan(60) = 17 m across
-LAMP_RANGE = 12.0  # m: reaches the pool's rim (5 m / cos 60 = 10 m) with some spare
+LAMP_CONE_DEG = (30.0, 50.0)  # inner, outer half-angles: a pool ~ 2 LAMP_HEIGHT tan(50) = 12 m across
+LAMP_RANGE = 9.0  # m: past the pool's rim (5 m / cos 50 = 7.8 m away)
 LAMP_RADIUS = 0.1  # m (the bulb; soft shadows in reference renders)
 LAMP_SIDE_OFFSET = 1.5  # m from the lane's axis, alternating sides
 LAMP_JITTER = 0.3  # of the spacing, along the lane
@@ -42,15 +44,20 @@ WINDOW_LIGHT_RADIUS = 0.05
 WINDOW_LIGHT_INSET = 0.8  # m inside the wall from the window
 WINDOW_SHARE = 0.25  # at most this fraction of the lights are window lights
 
-# Lanes: polylines in (x, z), metres. The terrain is 256 m square, centred on the origin (village()'s default).
+# Lanes: polylines in (x, z), metres, on a terrain of NIGHT_TERRAIN_SIZE m square centred on the origin: so many
+# lanes that a thousand lamps stand ~13 m apart, their pools (2 LAMP_HEIGHT tan(outer) ~ 12 m
+# across) apart too; on the village's 256 m a thousand lamps would stand 3 m apart, one glare.
+NIGHT_TERRAIN_SIZE = 512.0
+LANE_HALF_LENGTH = 240.0
 _RING = [(40.0 * math.cos(a), 40.0 * math.sin(a)) for a in np.linspace(0.0, 2.0 * math.pi, 33)]
+_GRID = (48.0, 80.0, 112.0, 144.0, 176.0, 208.0)  # lanes at +- these x and z, beyond the village's streets
 LANES = (
-    [(-120.0, 14.0), (120.0, 14.0)],  # the street in front of the houses (between them and the camera)
-    [(-120.0, -36.0), (120.0, -36.0)],  # the lane behind them
-    [(10.0, -120.0), (10.0, 120.0)],  # a cross street
+    [(-LANE_HALF_LENGTH, 14.0), (LANE_HALF_LENGTH, 14.0)],  # the street in front of the houses (toward the camera)
+    [(-LANE_HALF_LENGTH, -36.0), (LANE_HALF_LENGTH, -36.0)],  # the lane behind them
+    [(10.0, -LANE_HALF_LENGTH), (10.0, LANE_HALF_LENGTH)],  # a cross street
     _RING,
-    *[[(x, -120.0), (x, 120.0)] for x in (-96.0, -60.0, 60.0, 96.0)],
-    *[[(-120.0, z), (120.0, z)] for z in (-96.0, -72.0, 56.0, 96.0)],
+    *[[(s * x, -LANE_HALF_LENGTH), (s * x, LANE_HALF_LENGTH)] for x in _GRID for s in (-1.0, 1.0)],
+    *[[(-LANE_HALF_LENGTH, s * z), (LANE_HALF_LENGTH, s * z)] for z in _GRID for s in (-1.0, 1.0)],
 )
 
 
@@ -103,7 +110,7 @@ def _lamp_sites(n: int, rng: np.random.Generator) -> tuple[list[tuple[float, flo
     """n lamp sites (x, z) evenly along LANES, and the spacing used (shrunk until n fit outside the yards)."""
     segments = []
     for lane in LANES:
-        for a, b in zip(lane[:-1], lane[1:]):
+        for a, b in itertools.pairwise(lane):
             a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
             segments.append((a, b, float(np.linalg.norm(b - a))))
     total = sum(s[2] for s in segments)
@@ -143,8 +150,10 @@ def village_night(lights: int = 1000, seed: int = 0, **village_kwargs):
     for k in ("sun_elevation_deg", "sun_azimuth_deg", "sun_irradiance", "sky_radiance"):
         if k in village_kwargs:
             raise ValueError(f"village_night sets the sun and sky itself: drop {k}")
-    if village_kwargs.get("terrain_size", 256.0) < 256.0:
-        raise ValueError("village_night needs terrain_size >= 256 m (its lanes span 240 m)")
+    village_kwargs.setdefault("terrain_size", NIGHT_TERRAIN_SIZE)
+    if village_kwargs["terrain_size"] < 2 * LANE_HALF_LENGTH + 12.0:
+        raise ValueError(f"village_night needs terrain_size >= {2 * LANE_HALF_LENGTH + 12.0:g} m (its lanes span "
+                         f"{2 * LANE_HALF_LENGTH:g} m), got {village_kwargs['terrain_size']}")
     n = int(lights)
     scene = village(seed=seed, **village_kwargs)
     scene.sun = None

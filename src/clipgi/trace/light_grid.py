@@ -50,12 +50,12 @@ def _bin_pass(pos, rng, origin, cell, dims, count, start, index, fill):
             continue
         r = r * (1.0 + CONSERVATIVE_REL) + CONSERVATIVE_ABS
         r2 = r * r
-        x0 = max(int(math.floor((pos[k, 0] - r - origin[0]) / cell)), 0)
-        x1 = min(int(math.floor((pos[k, 0] + r - origin[0]) / cell)), dims[0] - 1)
-        y0 = max(int(math.floor((pos[k, 1] - r - origin[1]) / cell)), 0)
-        y1 = min(int(math.floor((pos[k, 1] + r - origin[1]) / cell)), dims[1] - 1)
-        z0 = max(int(math.floor((pos[k, 2] - r - origin[2]) / cell)), 0)
-        z1 = min(int(math.floor((pos[k, 2] + r - origin[2]) / cell)), dims[2] - 1)
+        x0 = max(math.floor((pos[k, 0] - r - origin[0]) / cell), 0)
+        x1 = min(math.floor((pos[k, 0] + r - origin[0]) / cell), dims[0] - 1)
+        y0 = max(math.floor((pos[k, 1] - r - origin[1]) / cell), 0)
+        y1 = min(math.floor((pos[k, 1] + r - origin[1]) / cell), dims[1] - 1)
+        z0 = max(math.floor((pos[k, 2] - r - origin[2]) / cell), 0)
+        z1 = min(math.floor((pos[k, 2] + r - origin[2]) / cell), dims[2] - 1)
         for ix in range(x0, x1 + 1):
             bx = origin[0] + ix * cell
             dx = max(max(bx - pos[k, 0], pos[k, 0] - (bx + cell)), 0.0)
@@ -242,19 +242,27 @@ NO_CONE = (-2.0, -3.0)  # (cos inner, cos outer) of a point light: cos outer < -
 
 
 def punctual_arrays(point_lights, spot_lights) -> PunctualArrays:
-    """PunctualArrays of clipgi PointLight and SpotLight objects (points first, in the given order)."""
-    rows = []
-    for p in point_lights:
-        rng = math.inf if p.range is None else p.range
-        rows.append((*p.position, *p.intensity, rng, p.radius, 0.0, -1.0, 0.0, *NO_CONE))
-    for s in spot_lights:
-        rng = math.inf if s.range is None else s.range
-        rows.append((*s.position, *s.intensity, rng, s.radius, *s.direction,
-                     math.cos(math.radians(s.inner_angle_deg)), math.cos(math.radians(s.outer_angle_deg))))
-    a = np.asarray(rows, np.float64).reshape(-1, 13)
-    c = np.ascontiguousarray
-    return PunctualArrays(c(a[:, 0:3]), c(a[:, 3:6]), c(a[:, 6]), c(a[:, 7]), c(a[:, 8:11]), c(a[:, 11]),
-                          c(a[:, 12]))
+    """PunctualArrays of clipgi PointLight and SpotLight objects (points first, in the given order). Read afresh
+    on every call (a light edited in place is seen), attribute by attribute: 1,000 lights in about a millisecond."""
+    pts, spots = list(point_lights), list(spot_lights)
+    every = pts + spots
+
+    def col(values, width):
+        return np.ascontiguousarray(np.asarray(values, np.float64).reshape(-1, width))
+
+    position = col([L.position for L in every], 3)
+    intensity = col([L.intensity for L in every], 3)
+    rng = col([math.inf if L.range is None else L.range for L in every], 1).reshape(-1)
+    radius = col([L.radius for L in every], 1).reshape(-1)
+    spot_dir = np.zeros((len(every), 3))
+    spot_dir[:, 1] = -1.0
+    ci = np.full(len(every), NO_CONE[0])
+    co = np.full(len(every), NO_CONE[1])
+    if spots:
+        spot_dir[len(pts):] = col([L.direction for L in spots], 3)
+        ci[len(pts):] = np.cos(np.radians(col([L.inner_angle_deg for L in spots], 1).reshape(-1)))
+        co[len(pts):] = np.cos(np.radians(col([L.outer_angle_deg for L in spots], 1).reshape(-1)))
+    return PunctualArrays(position, intensity, rng, radius, spot_dir, ci, co)
 
 
 _CACHE: dict = {}  # (key) -> LightGrid, the last CACHE_ENTRIES built: rebuilt when positions or ranges change

@@ -54,7 +54,8 @@ from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import VIS_VOXELS, sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
 from ..trace.area_light import area_light_irradiance, receiver_shift
-from ..trace.light_grid import LightGrid, cached_light_grid, grid_candidates, grid_light, light_cell, punctual_arrays
+from ..trace.light_grid import (LightGrid, cached_light_grid, grid_candidates, grid_light, light_cell,
+                                punctual_arrays)
 from ..trace.voxel_march import transmittance_ray
 from .windows import NO_BOXES, NO_PLANES, NO_SPANS
 

@@ -1,0 +1,88 @@
+"""The ``lights`` section of ``clipgi bench``: what a thousand lights cost (issue 16, "a thousand lights").
+
+For each count in LIGHT_COUNTS, the village at night (clipgi.scenes.village_night) with that many street lamps and
+window lights, the camera walking WALK_STEP_M a frame along the slope in front of the houses (so the clipmaps
+scroll and new voxels are lit by every light in their reach): the GI update's median and 95th percentile ms per
+frame over the frames after the first (the teleport), and the direct-light pass alone (the GL lighting pass over
+the frame's g-buffer, clustered by the light grid; and, for the largest count, the same pass with every light in
+every pixel's list, the unbinned cost), median ms. The acceptance ratio is the GI update's median at the largest
+count over the smallest's (issue 16: at most 3 for 1,000 against 10).
+
+Timings only: tests/test_light_grid.py asserts that binned and brute-force light agree.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+LIGHT_COUNTS = (10, 100, 1000)
+WALK_STEP_M = 0.15  # m per frame (4.5 m/s at 30 frames per second)
+DIRECT_REPEATS = 5  # lighting passes timed per frame size and count
+
+
+def _camera_at(scene, frame: int):
+    """The default camera moved ``frame`` walking steps along +x, eye over the terrain."""
+    import clipgi
+
+    cam = scene.camera
+    hm = scene.heightmaps[scene.metadata["terrain_id"]]
+    d = np.array([WALK_STEP_M * frame, 0.0, 0.0])
+    p = cam.position + d
+    p[1] = float(hm.height_at(p[0], p[2])) + scene.metadata["camera_eye_height"]
+    return clipgi.Camera(p, cam.target + d, fov_deg=cam.fov_deg, width=cam.width, height=cam.height, near=cam.near,
+                         far=cam.far)
+
+
+def _direct_pass_ms(renderer, scene, camera, brute: bool = False):
+    """Median ms of the GL lighting pass (read back) over the g-buffer of ``camera``; None without OpenGL."""
+    lighting = getattr(renderer, "_lighting", None)
+    if lighting is None:
+        return None
+    from ..trace.light_grid import brute_force_grid
+
+    renderer.render_gbuffer(scene, camera)  # leaves this frame's g-buffer targets in place
+    pls, sls = list(scene.point_lights.values()), list(scene.spot_lights.values())
+    grid = brute_force_grid(len(pls) + len(sls)) if brute else None
+    ms = []
+    for _ in range(DIRECT_REPEATS):
+        t = time.perf_counter()
+        lighting.draw(renderer._gbuffer, renderer._shadow, [], None, pls, sls, read=True, grid=grid)
+        ms.append((time.perf_counter() - t) * 1e3)
+    return float(np.median(ms))
+
+
+def lights_cost(quality: str = "medium", frames: int = 30, size=(640, 360), counts=LIGHT_COUNTS, overrides=None,
+                log=print) -> dict:
+    """The section (module docstring) as a JSON-ready dict; ``size``: the frame the direct-light pass is timed at
+    (the GI renders its own g-buffer at config.gbuffer_size)."""
+    import clipgi
+
+    rows = []
+    for n in counts:
+        s = clipgi.scenes.village_night(lights=int(n), seed=0, resolution=tuple(size))
+        gi = clipgi.GI(s, quality, **dict(overrides or {}))  # its own g-buffer at config.gbuffer_size
+        ms, movement = [], []
+        for f in range(frames):
+            st = gi.update(_camera_at(s, f))
+            ms.append(st.update_ms)
+            movement.append(st.ms["movement"])
+        cam = _camera_at(s, frames)
+        grid = gi._lighting(indirect=False).grid
+        row = {"lights": int(n), "frames": frames, "update_ms_median": float(np.median(ms[1:] or ms)),
+               "update_ms_p95": float(np.percentile(ms[1:] or ms, 95)),
+               "movement_ms_median": float(np.median(movement[1:] or movement)),
+               "direct_ms": _direct_pass_ms(gi.renderer, s, cam),
+               "mean_candidates": grid.mean_candidates(), "grid_cells": int(np.prod(grid.dims)),
+               "grid_cell_m": float(grid.cell)}
+        if n == max(counts):
+            row["direct_ms_unbinned"] = _direct_pass_ms(gi.renderer, s, cam, brute=True)
+        gi.close()
+        rows.append(row)
+        log(f"bench: lights {n}: GI update median {row['update_ms_median']:.1f} ms, direct pass "
+            f"{row['direct_ms'] if row['direct_ms'] is not None else float('nan'):.2f} ms")
+    lo, hi = rows[0], rows[-1]
+    return {"quality": quality, "size": list(size), "rows": rows,
+            "update_ratio": hi["update_ms_median"] / lo["update_ms_median"] if lo["update_ms_median"] > 0 else None,
+            "counts": [r["lights"] for r in rows]}
