@@ -79,7 +79,7 @@ def scenes():
 
 # -- registry ---------------------------------------------------------------------------------------
 def test_registry_names_and_unknown_name():
-    assert set(BUILTINS) == {"cornell_box", "village", "thin_wall_room"}
+    assert set(BUILTINS) == {"cornell_box", "village", "village_night", "thin_wall_room"}
     assert builtin("thin_wall_room", wall_thickness=0.2).metadata["wall_thickness"] == 0.2
     with pytest.raises(ValueError, match="cornell_box, thin_wall_room, village"):
         builtin("castle")

@@ -2,7 +2,8 @@
 
 For each count in LIGHT_COUNTS, the village at night (clipgi.scenes.village_night) with that many street lamps and
 window lights, the camera walking WALK_STEP_M a frame along the slope in front of the houses (so the clipmaps
-scroll and new voxels are lit by every light in their reach): the GI update's median and 95th percentile ms per
+scroll and new voxels are lit by every light in their reach), the counts' GIs stepped in turn frame by frame in
+one process (a busy host slows them alike): the GI update's median and 95th percentile ms per
 frame over the frames after the first (the teleport), and the direct-light pass alone (the GL lighting pass over
 the frame's g-buffer, clustered by the light grid; and, for the largest count, the same pass with every light in
 every pixel's list, the unbinned cost), median ms. The acceptance ratio is the GI update's median at the largest
@@ -59,23 +60,27 @@ def lights_cost(quality: str = "medium", frames: int = 30, size=(640, 360), coun
     (the GI renders its own g-buffer at config.gbuffer_size)."""
     import clipgi
 
-    rows = []
-    for n in counts:
-        s = clipgi.scenes.village_night(lights=int(n), seed=0, resolution=tuple(size))
-        gi = clipgi.GI(s, quality, **dict(overrides or {}))  # its own g-buffer at config.gbuffer_size
-        ms, movement = [], []
-        for f in range(frames):
+    # every count's GI steps frame by frame in turn, in one process: a busy host slows them alike
+    scenes = [clipgi.scenes.village_night(lights=int(n), seed=0, resolution=tuple(size)) for n in counts]
+    gis = [clipgi.GI(s, quality, **dict(overrides or {})) for s in scenes]  # g-buffers at config.gbuffer_size
+    ms = [[] for _ in counts]
+    movement = [[] for _ in counts]
+    for f in range(frames):
+        for i, (s, gi) in enumerate(zip(scenes, gis)):
             st = gi.update(_camera_at(s, f))
-            ms.append(st.update_ms)
-            movement.append(st.ms["movement"])
+            ms[i].append(st.update_ms)
+            movement[i].append(st.ms["movement"])
+    rows = []
+    for i, (n, s, gi) in enumerate(zip(counts, scenes, gis)):
         cam = _camera_at(s, frames)
         grid = gi._lighting(indirect=False).grid
-        row = {"lights": int(n), "frames": frames, "update_ms_median": float(np.median(ms[1:] or ms)),
-               "update_ms_p95": float(np.percentile(ms[1:] or ms, 95)),
-               "movement_ms_median": float(np.median(movement[1:] or movement)),
+        after = ms[i][1:] or ms[i]  # frame 0 is the teleport
+        row = {"lights": int(n), "frames": frames, "update_ms_median": float(np.median(after)),
+               "update_ms_p95": float(np.percentile(after, 95)),
+               "movement_ms_median": float(np.median(movement[i][1:] or movement[i])),
                "direct_ms": _direct_pass_ms(gi.renderer, s, cam),
                "mean_candidates": grid.mean_candidates(), "grid_cells": int(np.prod(grid.dims)),
-               "grid_cell_m": float(grid.cell)}
+               "grid_cell_m": float(grid.cell), "update_ms": ms[i]}
         if n == max(counts):
             row["direct_ms_unbinned"] = _direct_pass_ms(gi.renderer, s, cam, brute=True)
         gi.close()

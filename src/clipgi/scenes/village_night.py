@@ -1,6 +1,7 @@
 """The village at night, lit by ``lights`` point and spot lights (issue 16, "a thousand lights").
 
-:func:`village` with the sun off and a dim, bluish night sky (NIGHT_SKY_RADIANCE: pi L ~ 0.0006 W/m^2), and two kinds of lamps, placed with ``seed``:
+:func:`village` with the sun off and a dim, bluish night sky (NIGHT_SKY_RADIANCE: pi L ~ 0.0006 W/m^2), and two
+kinds of lamps, placed with ``seed``:
 
 - window lights: a warm point light WINDOW_LIGHT_INSET m inside each window of every house, at the window's
   middle (range WINDOW_LIGHT_RANGE); a quarter of the lights at most, chosen among the windows with ``seed``;
