@@ -16,6 +16,12 @@ def test_info_builtin(capsys):
     assert "triangles" in out and "emissive" in out and "bounds" in out
 
 
+def test_info_builtin_village_night(capsys):
+    assert main(["info", "--builtin", "village_night"]) == 0
+    out = capsys.readouterr().out
+    assert "22 point light(s)" in out and "978 spot light(s)" in out
+
+
 def test_info_shared_scene(capsys):
     path = shared_scene("godot-living-room/living_room.glb")
     assert main(["info", str(path)]) == 0
