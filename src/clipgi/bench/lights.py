@@ -5,8 +5,8 @@ window lights, the camera walking WALK_STEP_M a frame along the slope in front o
 scroll and new voxels are lit by every light in their reach), the counts' GIs stepped in turn frame by frame in
 one process (a busy host slows them alike): the GI update's median and 95th percentile ms per
 frame over the frames after the first (the teleport), and the direct-light pass alone (the GL lighting pass over
-the frame's g-buffer, clustered by the light grid; and, for the largest count, the same pass with every light in
-every pixel's list, the unbinned cost), median ms. The acceptance ratio is the GI update's median at the largest
+the frame's g-buffer, clustered by the light grid, the counts taking turns; and, for the largest count, the same
+pass with every light in every pixel's list, the unbinned cost), median ms. The acceptance ratio is the GI update's median at the largest
 count over the smallest's (issue 16: at most 3 for 1,000 against 10).
 
 Timings only: tests/test_light_grid.py asserts that binned and brute-force light agree.
@@ -20,7 +20,8 @@ import numpy as np
 
 LIGHT_COUNTS = (10, 100, 1000)
 WALK_STEP_M = 0.15  # m per frame (4.5 m/s at 30 frames per second)
-DIRECT_REPEATS = 5  # lighting passes timed per frame size and count
+DIRECT_REPEATS = 7  # lighting passes timed per count (the counts taking turns)
+BRUTE_REPEATS = 2  # ... and with every light at every pixel (1,000 lights: seconds on llvmpipe)
 
 
 def _camera_at(scene, frame: int):
@@ -36,22 +37,30 @@ def _camera_at(scene, frame: int):
                          far=cam.far)
 
 
-def _direct_pass_ms(renderer, scene, camera, brute: bool = False):
-    """Median ms of the GL lighting pass (read back) over the g-buffer of ``camera``; None without OpenGL."""
-    lighting = getattr(renderer, "_lighting", None)
-    if lighting is None:
-        return None
+def _direct_pass_ms(runs, brute_repeats: int = BRUTE_REPEATS) -> list:
+    """Per (renderer, scene, camera) of ``runs``, the median ms of the GL lighting pass (read back) over that
+    camera's g-buffer, the runs taking turns DIRECT_REPEATS times (None without OpenGL); and of the last run the
+    same pass with every light in every pixel's list (``brute_repeats`` times)."""
     from ..trace.light_grid import brute_force_grid
 
-    renderer.render_gbuffer(scene, camera)  # leaves this frame's g-buffer targets in place
-    pls, sls = list(scene.point_lights.values()), list(scene.spot_lights.values())
-    grid = brute_force_grid(len(pls) + len(sls)) if brute else None
-    ms = []
-    for _ in range(DIRECT_REPEATS):
-        t = time.perf_counter()
-        lighting.draw(renderer._gbuffer, renderer._shadow, [], None, pls, sls, read=True, grid=grid)
-        ms.append((time.perf_counter() - t) * 1e3)
-    return float(np.median(ms))
+    ms = [[] for _ in runs]
+    brute = []
+    for rep in range(DIRECT_REPEATS):
+        for i, (renderer, scene, camera) in enumerate(runs):
+            lighting = getattr(renderer, "_lighting", None)
+            if lighting is None:
+                continue
+            renderer.render_gbuffer(scene, camera)  # leaves this frame's g-buffer targets in place
+            pls, sls = list(scene.point_lights.values()), list(scene.spot_lights.values())
+            passes = [(ms[i], None)]
+            if i == len(runs) - 1 and rep < brute_repeats:
+                passes.append((brute, brute_force_grid(len(pls) + len(sls))))
+            for out, grid in passes:
+                t = time.perf_counter()
+                lighting.draw(renderer._gbuffer, renderer._shadow, [], None, pls, sls, read=True, grid=grid)
+                out.append((time.perf_counter() - t) * 1e3)
+    med = [float(np.median(m)) if m else None for m in ms]
+    return med, (float(np.median(brute)) if brute else None)
 
 
 def lights_cost(quality: str = "medium", frames: int = 30, size=(640, 360), counts=LIGHT_COUNTS, overrides=None,
@@ -70,19 +79,19 @@ def lights_cost(quality: str = "medium", frames: int = 30, size=(640, 360), coun
             st = gi.update(_camera_at(s, f))
             ms[i].append(st.update_ms)
             movement[i].append(st.ms["movement"])
+    cams = [_camera_at(s, frames) for s in scenes]
+    direct, unbinned = _direct_pass_ms([(gi.renderer, s, c) for gi, s, c in zip(gis, scenes, cams)])
     rows = []
-    for i, (n, s, gi) in enumerate(zip(counts, scenes, gis)):
-        cam = _camera_at(s, frames)
+    for i, (n, gi) in enumerate(zip(counts, gis)):
         grid = gi._lighting(indirect=False).grid
         after = ms[i][1:] or ms[i]  # frame 0 is the teleport
         row = {"lights": int(n), "frames": frames, "update_ms_median": float(np.median(after)),
                "update_ms_p95": float(np.percentile(after, 95)),
                "movement_ms_median": float(np.median(movement[i][1:] or movement[i])),
-               "direct_ms": _direct_pass_ms(gi.renderer, s, cam),
-               "mean_candidates": grid.mean_candidates(), "grid_cells": int(np.prod(grid.dims)),
-               "grid_cell_m": float(grid.cell), "update_ms": ms[i]}
-        if n == max(counts):
-            row["direct_ms_unbinned"] = _direct_pass_ms(gi.renderer, s, cam, brute=True)
+               "direct_ms": direct[i], "mean_candidates": grid.mean_candidates(),
+               "grid_cells": int(np.prod(grid.dims)), "grid_cell_m": float(grid.cell), "update_ms": ms[i]}
+        if i == len(counts) - 1:
+            row["direct_ms_unbinned"] = unbinned
         gi.close()
         rows.append(row)
         log(f"bench: lights {n}: GI update median {row['update_ms_median']:.1f} ms, direct pass "
