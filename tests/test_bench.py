@@ -101,7 +101,7 @@ def test_lights_section(report):
     for r in lt["rows"]:
         assert _positive(r["update_ms_median"]) and r["update_ms_p95"] >= r["update_ms_median"] - 1e-9
         assert r["mean_candidates"] >= 0 and r["grid_cells"] >= 1
-    assert _positive(lt["update_ratio"])
+    assert _positive(lt["update_ratio"]) and _positive(lt["update_ratio_per_frame_median"])
     assert "lights per grid cell" in markdown(report)
 
 

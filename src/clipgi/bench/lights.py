@@ -7,7 +7,8 @@ one process (a busy host slows them alike): the GI update's median and 95th perc
 frame over the frames after the first (the teleport), and the direct-light pass alone (the GL lighting pass over
 the frame's g-buffer, clustered by the light grid, the counts taking turns; and, for the largest count, the same
 pass with every light in every pixel's list, the unbinned cost), median ms. The acceptance ratio is the GI update's median at the largest
-count over the smallest's (issue 16: at most 3 for 1,000 against 10).
+count over the smallest's (issue 16: at most 3 for 1,000 against 10), and the median of the per-frame ratios
+(the same frame of the walk, stepped back to back: less of the host's noise).
 
 Timings only: tests/test_light_grid.py asserts that binned and brute-force light agree.
 """
@@ -97,6 +98,9 @@ def lights_cost(quality: str = "medium", frames: int = 30, size=(640, 360), coun
         log(f"bench: lights {n}: GI update median {row['update_ms_median']:.1f} ms, direct pass "
             f"{row['direct_ms'] if row['direct_ms'] is not None else float('nan'):.2f} ms")
     lo, hi = rows[0], rows[-1]
+    per_frame = np.asarray(hi["update_ms"][1:] or hi["update_ms"]) / np.maximum(
+        np.asarray(lo["update_ms"][1:] or lo["update_ms"]), 1e-9)
     return {"quality": quality, "size": list(size), "rows": rows,
             "update_ratio": hi["update_ms_median"] / lo["update_ms_median"] if lo["update_ms_median"] > 0 else None,
+            "update_ratio_per_frame_median": float(np.median(per_frame)),
             "counts": [r["lights"] for r in rows]}

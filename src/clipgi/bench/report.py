@@ -218,8 +218,10 @@ def markdown(res) -> str:
             lines.append(f"| {r['lights']} lights | {r['update_ms_median']:.1f} / {r['update_ms_p95']:.1f} | "
                          f"{r['movement_ms_median']:.1f} | {d} | {r['mean_candidates']:.1f} |")
         if lt.get("update_ratio") is not None:
+            pf = lt.get("update_ratio_per_frame_median")
             lines.append(f"| GI update, {lt['counts'][-1]} / {lt['counts'][0]} lights | "
-                         f"{lt['update_ratio']:.2f}x (target <= 3x) | | | |")
+                         f"{lt['update_ratio']:.2f}x (target <= 3x)"
+                         + ("" if pf is None else f"; per-frame ratio, median {pf:.2f}x") + " | | | |")
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")
