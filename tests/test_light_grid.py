@@ -13,7 +13,7 @@ from clipgi import PointLight, Scene, SpotLight
 from clipgi.config import preset
 from clipgi.packing import decode_rgb9e5_array
 from clipgi.relight import relight_samples
-from clipgi.scenes import builtin, village_night
+from clipgi.scenes import builtin, village_demolition, village_night
 from clipgi.trace.light_grid import (
     CONSERVATIVE_ABS,
     CONSERVATIVE_REL,
@@ -236,6 +236,7 @@ def test_village_night_lights():
     print(f"village_night(120): {g.dims} cells of {g.cell:.1f} m, mean candidates {g.mean_candidates():.1f}")
     assert g.mean_candidates() < 20
     assert len(village_night(lights=0, tree_count=0, resolution=(64, 36)).spot_lights) == 0
+    assert village_demolition(s)["removed"] not in s.meshes  # the scripted edits work at night too
 
 
 # -- the GL lighting pass (clustered by the same grid) ---------------------------------------------------

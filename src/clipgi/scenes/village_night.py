@@ -28,7 +28,7 @@ from .village import DOOR_SIZE, FENCE_OFFSET, FLOOR_SLAB, HOUSES, WINDOW_SILL, W
 
 # W/(m^2 sr), bluish: pi * mean ~ 0.0006 W/m^2, a moonlit night's order next to the day village's 20 W/m^2 of sky
 NIGHT_SKY_RADIANCE = (0.00012, 0.00017, 0.00032)
-MAX_LIGHTS = 100_000
+MAX_LIGHTS = 16_384  # the GL lighting pass keeps one light a texture row (llvmpipe: at most 16,384 rows)
 
 LAMP_HEIGHT = 5.0  # m above the terrain
 LAMP_INTENSITY = (40.0, 30.0, 16.0)  # W/sr on the axis (warm sodium-white): 1.6 W/m^2 on the ground below

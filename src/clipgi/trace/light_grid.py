@@ -137,6 +137,7 @@ class LightGrid:
     cell_count: np.ndarray  # (M,) int64
     light_index: np.ndarray  # (K,) int64
     always: np.ndarray  # (U,) int64: unlimited lights, evaluated everywhere
+    n_lights: int = 0  # lights the grid was built over (binned or always)
 
     @property
     def kernel(self) -> tuple:
@@ -147,7 +148,7 @@ class LightGrid:
     @property
     def light_count(self) -> int:
         """Lights the grid was built over (binned or always)."""
-        return int(self._n)
+        return int(self.n_lights)
 
     def lights_at(self, point) -> np.ndarray:
         """Candidate light indices for a world point (always first, then the cell's), int64."""
@@ -165,8 +166,6 @@ class LightGrid:
             return float(len(self.always))
         return float(self.cell_count[occupied].mean()) + len(self.always)
 
-    _n: int = 0
-
 
 def brute_force_grid(n_lights: int) -> LightGrid:
     """Every light in ``always``, no cells: the unbinned sum over all lights (tests compare against it)."""
@@ -175,9 +174,7 @@ def brute_force_grid(n_lights: int) -> LightGrid:
 
 def _empty(always, n) -> LightGrid:
     z = np.zeros(0, np.int64)
-    g = LightGrid(np.zeros(3), 0.0, np.zeros(3, np.int64), z, z.copy(), z.copy(), np.asarray(always, np.int64))
-    g._n = n
-    return g
+    return LightGrid(np.zeros(3), 0.0, np.zeros(3, np.int64), z, z.copy(), z.copy(), np.asarray(always, np.int64), n)
 
 
 def build_light_grid(positions, ranges, cell_ranges: float = DEFAULT_CELL_RANGES,
@@ -217,9 +214,7 @@ def build_light_grid(positions, ranges, cell_ranges: float = DEFAULT_CELL_RANGES
         cell *= 1.25
         origin = lo - cell
     start, count, index = bin_lights(pos, rng, origin, cell, dims)
-    g = LightGrid(origin, cell, dims, start, count, index, always)
-    g._n = len(pos)
-    return g
+    return LightGrid(origin, cell, dims, start, count, index, always, len(pos))
 
 
 @dataclass
