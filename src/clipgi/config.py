@@ -29,7 +29,7 @@ FIELD_RANGES = {
     **{n: (1, MAX_CASCADES, False, False) for n in ("voxel_cascades", "probe_cascades")},
     **{n: AT_LEAST_ONE for n in ("voxel_ratio", "probe_ratio", "ray_group_size", "bounce_ray_stride", "rays_initial",
                                  "rays_intersecting", "rays_free", "rays_new_probe", "rays_teleport_first",
-                                 "refill_chunks_per_cascade", "voxel_texture_max_size")},
+                                 "refill_chunks_per_cascade", "voxel_texture_max_size", "fog_samples")},
     **{n: NONNEGATIVE for n in ("voxel_scroll_cells", "probe_scroll_cells", "queue_initial", "queue_intersecting",
                                 "queue_free", "teleport_bounce_passes", "ray_budget", "feedback_pixels",
                                 "fill_point_lights", "area_light_max_triangles", "area_light_shadow_rays",
@@ -209,6 +209,10 @@ class GIConfig:
     frame_pipeline: str = "numpy"
     # ... with "gpu": the irradiance sampled once per 2x2 pixels and upsampled depth / normal aware (compose.py)
     half_res_lighting: bool = False
+    # ... and the weather's height fog on it (clipgi.render.fog): in-scatter segments of equal optical depth per
+    # pixel ray, each reading the probes' irradiance in the air at its middle (6 trilinear lookups). Exact for
+    # any count where the light along the ray is uniform; 4 follows the light from a sunlit street into shade
+    fog_samples: int = 4
     # --- probe tracing details (engineer B; notes "Ray marching", "Choosing probes", "Convergence weights")
     probe_nudge_alpha: float = 0.5  # a probe centre in a voxel at least this opaque is nudged out (notes)
     probe_nudge_min_voxels: float = 0.25  # notes: "nudged out 0.25-1.25 voxels"

@@ -25,8 +25,12 @@ beam-to-diffuse ratio falls to 0 at c = 1) and grey the sky toward the overcast 
 irradiance follows Kasten & Czeplak. The weathered sky is an EnvironmentSky of SKY_MAP_SIZE texels, which
 the GI and the Mitsuba reference read as any environment map.
 
-Not yet applied (stored and validated, for the renderer and the materials to come): ``fog_density`` (exponential
-height fog, 1/m at the ground) and ``wetness`` (albedo darkening).
+Fog (``fog_density`` sigma_0, 1/m): exponential height fog, extinction sigma(y) = sigma_0 exp(-(y - y_0) / H) with
+y_0 = ``fog_base_height`` and H = ``fog_scale_height`` (inf: homogeneous fog), scattering with a Henyey-Greenstein
+phase of ``fog_anisotropy`` g. ``gi.render`` applies it per pixel (clipgi.render.fog says how).
+
+Wetness (0 dry .. 1 soaked) darkens every surface's albedo (clipgi.scene.surface: Lekner & Dorf's water film),
+through the scene's change log as a material change, so the voxels relight over a few frames.
 """
 
 from __future__ import annotations
@@ -44,6 +48,9 @@ CLOUD_DIMMING_POWER = 3.4
 CLOUD_DIFFUSE_POWER = 2.0  # D / G rises to 1 as c^2
 SKY_MAP_SIZE = (64, 128)  # lat-long texels (rows from the zenith, columns) of the weathered sky
 MAX_FOG_DENSITY = 1.0  # 1/m: visibility (3 / density) of 3 m; thicker is not weather
+FOG_SCALE_HEIGHT = 40.0  # m: ground fog / valley mist thins e-fold over a few tens of metres
+FOG_ANISOTROPY = 0.2  # Henyey-Greenstein g: mildly forward (haze; fog droplets' own g ~0.85 is a narrow peak
+# a few degrees wide around the sun, which this per-pixel model would only alias)
 
 
 def _unit_range(name: str, value, hi: float = 1.0) -> float:
@@ -54,6 +61,13 @@ def _unit_range(name: str, value, hi: float = 1.0) -> float:
     if not (math.isfinite(v) and 0.0 <= v <= hi):
         raise ValueError(f"Weather {name} must be in [0, {hi:g}], got {value!r}")
     return v
+
+
+def _number(name: str, value, what: str) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"Weather {name} must be {what}, got {value!r}") from None
 
 
 def lat_long_directions(size=SKY_MAP_SIZE) -> tuple[np.ndarray, np.ndarray]:
@@ -78,17 +92,35 @@ def horizontal_irradiance(radiance: np.ndarray, directions: np.ndarray, solid: n
 
 @dataclass(frozen=True)
 class Weather:
-    """cloud_cover: 0 (clear) .. 1 (overcast), the covered sky fraction (oktas / 8); fog_density: 1/m at the
-    ground, 0 .. MAX_FOG_DENSITY (not applied yet); wetness: 0 (dry) .. 1 (soaked; not applied yet)."""
+    """cloud_cover: 0 (clear) .. 1 (overcast), the covered sky fraction (oktas / 8); fog_density: extinction in
+    1/m at ``fog_base_height``, 0 .. MAX_FOG_DENSITY; wetness: 0 (dry) .. 1 (soaked); fog_base_height: y (m) where
+    the fog has fog_density; fog_scale_height: metres over which it thins by e going up (inf: homogeneous);
+    fog_anisotropy: the Henyey-Greenstein g of its phase function, in (-1, 1)."""
 
     cloud_cover: float = 0.0
     fog_density: float = 0.0
     wetness: float = 0.0
+    fog_base_height: float = 0.0
+    fog_scale_height: float = FOG_SCALE_HEIGHT
+    fog_anisotropy: float = FOG_ANISOTROPY
 
     def __post_init__(self):
         object.__setattr__(self, "cloud_cover", _unit_range("cloud_cover", self.cloud_cover))
         object.__setattr__(self, "fog_density", _unit_range("fog_density", self.fog_density, MAX_FOG_DENSITY))
         object.__setattr__(self, "wetness", _unit_range("wetness", self.wetness))
+        base = _number("fog_base_height", self.fog_base_height, "a finite height in metres")
+        if not math.isfinite(base):
+            raise ValueError(f"Weather fog_base_height must be a finite height in metres, got {self.fog_base_height!r}")
+        scale = _number("fog_scale_height", self.fog_scale_height, "> 0 metres (inf: homogeneous fog)")
+        if not scale > 0.0:  # NaN fails too
+            raise ValueError(f"Weather fog_scale_height must be > 0 metres (inf: homogeneous fog), "
+                             f"got {self.fog_scale_height!r}")
+        g = _number("fog_anisotropy", self.fog_anisotropy, "in (-1, 1)")
+        if not -1.0 < g < 1.0:
+            raise ValueError(f"Weather fog_anisotropy must be in (-1, 1), got {self.fog_anisotropy!r}")
+        object.__setattr__(self, "fog_base_height", base)
+        object.__setattr__(self, "fog_scale_height", scale)
+        object.__setattr__(self, "fog_anisotropy", g)
 
     @property
     def global_factor(self) -> float:
