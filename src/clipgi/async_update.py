@@ -102,6 +102,7 @@ class SceneState:
     spot_lights: dict
     sun: object
     sky: object
+    surface: object = None  # scene.surface_params (clipgi.scene.surface)
 
     def after(self, older: SceneState | None) -> SceneState:
         """This state, standing in for ``older`` too (a replaced request): its change records go on first."""
@@ -144,7 +145,7 @@ class SceneMirror:
             }
         self._revision, self._log_len = live.revision, len(live._log)
         return SceneState(live.revision, live._next_id, log, self._geometry, dict(live.point_lights),
-                          dict(live.spot_lights), live.sun, live.sky)
+                          dict(live.spot_lights), live.sun, live.sky, live.surface_params)
 
     def _placed(self, table: str, captured: dict) -> dict:
         """The mirror's objects of a mesh / instance table: the copy made before while the original and its
@@ -169,7 +170,7 @@ class SceneMirror:
         s.instances = self._placed("instances", g["instances"])
         s.heightmaps, s.window_volumes, s.indoor_volumes = (dict(g[k]) for k in self.GEOMETRY_TABLES[2:])
         s.point_lights, s.spot_lights = dict(state.point_lights), dict(state.spot_lights)
-        s._sun, s._sky = state.sun, state.sky
+        s._sun, s._sky, s._surface = state.sun, state.sky, state.surface
         s._log.extend(state.log)
         s._next_id, s.revision = state.next_id, state.revision
         s._bounds_cache, s._volume_cache = None, {}  # keyed by revision already; dropped to be plain about it

@@ -119,6 +119,7 @@ class GI:
         self._bg_chunk = 0
         self._edit_ids = np.zeros((0, 4), np.int64)  # probes an edit unsettled, re-traced config.edit_retrace_passes
         self._edit_cursor = 0  # times (GI._edit_probes)
+        self._material_retrace = False  # a material change waits for its voxel refill, then re-traces (GI._move)
         self._edit_passes = 0
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
@@ -267,7 +268,9 @@ class GI:
         from .voxels.fill import edit_boxes, fill_slabs, revoxelize_changes
 
         changes = self.scene.changes_since(self._revision)
-        lighting_changed = any(c.kind == "lighting" for c in changes)
+        # a material change (wetness, season: clipgi.scene.surface) changes albedo everywhere: the same re-fill of
+        # every voxel over frames and probe reset as a light change
+        lighting_changed = any(c.kind in ("lighting", "material") for c in changes)
         if any(c.kind == "geometry" for c in changes):  # an emitter added, moved or removed lights everywhere
             before = self._area
             after = self.area_lights
@@ -299,6 +302,8 @@ class GI:
             self._refill = self._all_voxel_chunks()
             reset_after_sky_change(self.probes)
             st.relit = True
+        if any(c.kind == "material" for c in changes):
+            self._material_retrace = True
         if self._refill:
             n = len(self._refill) if self.config.refill_chunks_per_frame <= 0 else self.config.refill_chunks_per_frame
             todo = [c for c in (self._clip_to_cascade(x) for x in self._refill[:n]) if c is not None]
@@ -306,6 +311,16 @@ class GI:
             if todo:
                 fill_slabs(self.voxels, self.scene, todo, args)
                 st.voxels_refilled = sum(x.cell_count for x in todo)
+        if self._material_retrace and not self._refill:
+            # surfaces changed colour everywhere (clipgi.scene.surface) and every voxel has been re-voxelized with
+            # it: the probes within config.edit_reach of the camera lose their history (their next trace replaces
+            # their values) and are re-traced config.edit_retrace_passes times, nearest first, as around an edit.
+            # Left to the queues, as after a light change, open ground's E_down under snow made 9 % of its step in
+            # 30 frames; unsettled at the change itself, their one replacing trace saw half-refilled voxels and the
+            # blended passes after it reached 89 %.
+            self._material_retrace = False
+            st.probes_unsettled += self._unsettle_probes((pos, pos), reach=float(self.config.edit_reach))
+            self._nearest_edit_probes(pos)
         if not self._refill and self.config.background_voxel_slabs > 0:
             # background refresh of cascade 0 (config.py says why), one slab after another
             cuts = self._chunk_cuts(0, int(self.config.background_voxel_slabs))
@@ -626,7 +641,8 @@ class GI:
         return e
 
     def render(self, camera: Camera, pipeline: str | None = None, half_res: bool | None = None) -> np.ndarray:
-        """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``.
+        """Linear radiance (H, W, 3): the renderer's direct light + albedo / pi x ``irradiance``, seen through the
+        weather's height fog when scene.weather has fog_density > 0 (clipgi.render.fog).
         pipeline: "numpy" or "gpu" (None: config.frame_pipeline, which says what each does); half_res: with
         "gpu", the irradiance at half resolution (None: config.half_res_lighting)."""
         check_type(camera, "camera", Camera, "a clipgi.Camera")
@@ -645,10 +661,33 @@ class GI:
             half = self.config.half_res_lighting if half_res is None else bool(half_res)
             image = self.renderer.render_frame(self.scene, camera, gi=self.gpu_textures(), extra=extra,
                                                half_res=half)
+            weather = self.scene.weather
+            if weather is not None and weather.fog_density > 0.0:
+                depth = self.renderer.current_gbuffer_gpu(camera).depth
+                image = self._fog(image, camera, depth)
         else:
-            image = self.renderer.render(self.scene, camera, indirect=self.irradiance)
+            image, gb = self.renderer.render(self.scene, camera, indirect=self.irradiance, return_gbuffer=True)
+            image = self._fog(image, camera, gb.depth)
         self.stats.ms["lighting"] = (time.perf_counter() - t) * 1e3
         return image
+
+    def _fog(self, image, camera: Camera, depth) -> np.ndarray:
+        """The weather's height fog over a composed image (clipgi.render.fog), lit by the sun and by the probes'
+        irradiance in the air; ``depth``: (H, W) view-axis depth, inf for the sky. The image itself without fog."""
+        weather = self.scene.weather
+        if weather is None or weather.fog_density <= 0.0:
+            return image
+        from .render.fog import ambient_from_irradiance, apply_fog
+
+        dirs = camera.pixel_directions().astype(np.float64)
+        cos = np.maximum(dirs @ camera.forward, 1e-6)
+        distance = np.asarray(depth, np.float64) / cos  # along the ray (inf stays inf)
+
+        def air(points, normals):  # plain trilinear: a point in the air has no surface to test visibility from
+            return irradiance_at(self.probes, points, normals, self._sky_cube)
+
+        return apply_fog(image, distance, dirs, camera.position, weather, self.scene.sun,
+                         ambient_from_irradiance(air), self.config.fog_samples)
 
     def gpu_textures(self):
         """The irradiance volume and voxel alpha as textures in the renderer's GL context

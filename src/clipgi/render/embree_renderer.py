@@ -15,7 +15,8 @@ says so once, with the fix). It gives what the GL g-buffer pass (clipgi.render.r
   box-filtered mip pyramid at the level of the pixel's footprint (see MAX_ANISOTROPY); alpha cutout
   (texture.a x opacity < alpha_cutoff) and single-sided back faces let the ray go on (up to MAX_LAYERS surfaces
   a pixel), as the rasterizer's ``discard`` does;
-- emission, roughness, metalness, object id from the material and the placed mesh.
+- emission, roughness, metalness, object id from the material and the placed mesh;
+- the albedo weathered by the scene's surface rule (clipgi.scene.surface) with the normal toward the viewer.
 
 Direct light is the lighting pass's formula (clipgi.render.lighting): the sun times max(0, n.l) times its
 visibility, which is one Embree shadow ray from the hit (moved SHADOW_OFFSET_M plus float32 rounding off the
@@ -37,6 +38,7 @@ import numpy as np
 from ..gbuffer import GBuffer
 from ..scene.camera import Camera
 from ..scene.scene import Scene
+from ..scene.surface import weathered_albedo
 from .lighting import MIN_DISTANCE
 from .renderer import NEAR_FAR_MARGIN, Renderer
 from .scene_cache import synced_resources
@@ -275,6 +277,7 @@ class EmbreeRenderer(Renderer):
             "opacity": np.array([m.opacity for m in mats], np.float32),
             "cutoff": np.array([-1.0 if m.alpha_cutoff is None else m.alpha_cutoff for m in mats], np.float32),
             "double_sided": np.array([bool(m.double_sided) for m in mats], bool),
+            "foliage": np.array([bool(m.foliage) for m in mats], bool),
             "textures": [None if m.base_color_texture is None else self._mip(m.base_color_texture) for m in mats],
         }
 
@@ -397,6 +400,8 @@ class EmbreeRenderer(Renderer):
             m = table["metalness"][b]
             pos[hit], nrm[hit], face[hit] = x, n_hit, fn
             alb[hit] = table["base"][b] * texel[hit][:, :3] * (1.0 - m)[:, None]
+            if scene.surface_params is not None:  # wetness, snow, autumn (clipgi.scene.surface), as the GL shader
+                alb[hit] = weathered_albedo(alb[hit], n_hit[:, 1], table["foliage"][b], scene.surface_params)
             emi[hit] = table["emission"][b]
             rough[hit], metal[hit] = table["roughness"][b], m
             oid[hit] = g.object_id[p]

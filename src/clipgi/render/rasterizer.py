@@ -7,6 +7,9 @@ Targets (RGBA32F unless noted), one sample per pixel centre:
   3  emitted radiance rgb
   4  R32I object id + 1 (0 = background: integer targets clear to 0 bits)
 
+The albedo is weathered by the scene's surface rule (clipgi.scene.surface: autumn on foliage materials, wetness,
+snow where the normal -- turned toward the viewer -- is flat enough), the GLSL twin of weathered_albedo.
+
 Meshes without normals get their face normal from screen-space derivatives of the position,
 n = normalize(cross(dFdx p, dFdy p)), turned toward the viewer. Alpha cutout (material.alpha_cutoff)
 discards fragments with texture.a * opacity below the cutoff. Single-sided materials discard back
@@ -19,6 +22,8 @@ import moderngl
 import numpy as np
 
 from ..gbuffer import GBuffer
+from ..scene.surface import (NO_SURFACE, P_AUTUMN, P_AUTUMN_ALBEDO, P_SNOW, P_SNOW_ALBEDO, P_SNOW_COS, P_WETNESS,
+                             WATER_INTERNAL_REFLECTANCE, WET_GAIN)
 from .gpu_scene import Batch
 
 NO_CUTOFF = -1.0
@@ -59,7 +64,7 @@ vec4 base_texel() { return has_texture ? texture(base_texture, v_uv) : vec4(1.0)
 bool cut_out(vec4 texel) { return alpha_cutoff >= 0.0 && texel.a * opacity < alpha_cutoff; }
 """
 
-GBUFFER_FRAGMENT_SHADER = """
+GBUFFER_FRAGMENT_SHADER_TEMPLATE = """
 #version 330
 in vec3 v_world;
 in vec3 v_normal;
@@ -75,6 +80,22 @@ uniform float roughness;
 uniform float metalness;
 uniform bool has_normals;
 uniform bool double_sided;
+uniform bool foliage;
+uniform float wetness;      // the weathered-surface rule (clipgi.scene.surface); all 0: none
+uniform float snow;
+uniform float snow_cos;
+uniform vec3 snow_albedo;
+uniform float autumn;
+uniform vec3 autumn_albedo;
+const float WET_GAIN = @WET_GAIN@;
+const float WET_INTERNAL = @WET_INTERNAL@;
+vec3 weathered(vec3 a, float ny) {
+    if (foliage) a += autumn * (autumn_albedo - a);
+    vec3 c = clamp(a, 0.0, 1.0);
+    a += wetness * (WET_GAIN * c / (1.0 - WET_INTERNAL * c) - a);
+    if (ny > snow_cos) a += snow * (snow_albedo - a);
+    return a;
+}
 layout(location = 0) out vec4 o_position;
 layout(location = 1) out vec4 o_normal;
 layout(location = 2) out vec4 o_albedo;
@@ -96,11 +117,27 @@ void main() {
     }
     o_position = vec4(v_world, dot(v_world - camera_position, camera_forward));
     o_normal = vec4(n, roughness);
-    o_albedo = vec4(base_color * texel.rgb * (1.0 - metalness), metalness);
+    o_albedo = vec4(weathered(base_color * texel.rgb * (1.0 - metalness), n.y), metalness);
     o_emission = vec4(emission, 1.0);
     o_id = v_id + 1;
 }
 """
+
+
+GBUFFER_FRAGMENT_SHADER = GBUFFER_FRAGMENT_SHADER_TEMPLATE.replace("@WET_GAIN@", repr(WET_GAIN)).replace(
+    "@WET_INTERNAL@", repr(WATER_INTERNAL_REFLECTANCE))  # the constants of clipgi.scene.surface
+
+
+def set_surface_uniforms(prog: moderngl.Program, params) -> None:
+    """The scene's weathered-surface rule (scene.surface_params, None: none) as the g-buffer's uniforms."""
+    p = NO_SURFACE if params is None else params
+    values = {"wetness": float(p[P_WETNESS]), "snow": float(p[P_SNOW]), "snow_cos": float(p[P_SNOW_COS]),
+              "snow_albedo": tuple(float(x) for x in p[P_SNOW_ALBEDO:P_SNOW_ALBEDO + 3]),
+              "autumn": float(p[P_AUTUMN]),
+              "autumn_albedo": tuple(float(x) for x in p[P_AUTUMN_ALBEDO:P_AUTUMN_ALBEDO + 3])}
+    for k, v in values.items():
+        if k in prog:
+            prog[k].value = v
 
 
 def set_material_uniforms(prog: moderngl.Program, batch: Batch, texture_unit: int) -> None:
@@ -111,7 +148,7 @@ def set_material_uniforms(prog: moderngl.Program, batch: Batch, texture_unit: in
         "metalness": m.metalness, "opacity": m.opacity,
         "alpha_cutoff": NO_CUTOFF if m.alpha_cutoff is None else m.alpha_cutoff,
         "has_texture": batch.texture is not None, "has_normals": batch.has_normals,
-        "double_sided": bool(m.double_sided), "base_texture": texture_unit,
+        "double_sided": bool(m.double_sided), "base_texture": texture_unit, "foliage": bool(m.foliage),
     }
     for k, v in values.items():
         if k in prog:
@@ -188,10 +225,10 @@ class GBufferPass:
         self.fbo = ctx.framebuffer(self.targets, self.depth)
         self.size = size
 
-    def draw(self, batches, camera, clip_from_world: np.ndarray, drawset=None, origin=None) -> None:
+    def draw(self, batches, camera, clip_from_world: np.ndarray, drawset=None, origin=None, surface=None) -> None:
         """Rasterize into the g-buffer targets (left on the GPU for the lighting pass). origin: the render origin
         the instance records are relative to (clipgi.render.gpu_scene; None: world); positions come out relative
-        to it."""
+        to it. surface: the scene's weathered-surface rule (scene.surface_params; None: none)."""
         self.origin = None if origin is None else np.asarray(origin, np.float64).reshape(3).copy()
         size = (camera.width, camera.height)
         self._ensure_targets(size)
@@ -205,6 +242,7 @@ class GBufferPass:
         eye = camera.position if self.origin is None else camera.position - self.origin
         prog["camera_position"].value = tuple(eye)
         prog["camera_forward"].value = tuple(camera.forward)
+        set_surface_uniforms(prog, surface)
         draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=clip_from_world)
 
     def read(self, camera) -> GBuffer:

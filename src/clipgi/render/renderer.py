@@ -161,7 +161,8 @@ class Renderer:
         if sun is not None and batches:
             cascades = self._shadow.draw(batches, camera, bounds, sun.direction, key=(id(scene), scene.revision),
                                          drawset=drawset, origin=origin)
-        self._gbuffer.draw(batches, camera, raster_cam.clip_from_world, drawset=drawset, origin=origin)
+        self._gbuffer.draw(batches, camera, raster_cam.clip_from_world, drawset=drawset, origin=origin,
+                           surface=scene.surface_params)
         self.last_drawset = drawset
         return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
                                    list(scene.spot_lights.values()), read=read)

@@ -7,6 +7,7 @@ from .material import Material
 from .mesh import Instance, Mesh
 from .scene import Change, DrawItem, Scene, Sky
 from .sunsky import HosekWilkieSky, SunSky
+from .surface import Season
 from .texture import Texture, linear_to_srgb, srgb_to_linear
 from .volumes import ConvexVolume
 from .weather import Weather
@@ -25,6 +26,7 @@ __all__ = [
            "Mesh",
            "PointLight",
            "Scene",
+           "Season",
            "Sky",
            "SpotLight",
            "Sun",

@@ -28,6 +28,7 @@ class Material:
     opacity: 1 opaque .. 0 invisible (used for alpha blending / partial voxel coverage).
     alpha_cutoff: when set, texels (or the surface) with alpha below it are cut out ("mask" mode).
     double_sided: when False, back faces are culled.
+    foliage: leaves and needles: an autumn ``clipgi.Season`` colours them (clipgi.scene.surface).
     """
 
     name: str = "default"
@@ -39,6 +40,7 @@ class Material:
     opacity: float = 1.0
     alpha_cutoff: float | None = None
     double_sided: bool = True
+    foliage: bool = False
     extra: dict = field(default_factory=dict)  # loader-specific facts (e.g. the pbrt material type)
 
     def __post_init__(self):
@@ -52,6 +54,7 @@ class Material:
         if self.alpha_cutoff is not None:
             self.alpha_cutoff = check_number(self.alpha_cutoff, f"{what}: alpha_cutoff", lo=0.0, hi=1.0)
         self.double_sided = bool(self.double_sided)
+        self.foliage = bool(self.foliage)
 
     @property
     def diffuse_albedo(self) -> np.ndarray:

@@ -19,6 +19,7 @@ from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
 from .material import Material
 from .mesh import Instance, Mesh, check_transform, transform_bounds
 from .sunsky import HosekWilkieSky, SunSky
+from .surface import Season, surface_params
 from .texture import Texture
 from .volumes import ConvexVolume, convex_volume, volume_arrays
 from .weather import Weather
@@ -28,7 +29,8 @@ Sky = UniformSky | EnvironmentSky | HosekWilkieSky
 
 @dataclass(frozen=True)
 class Change:
-    """One edit. kind: 'geometry' (bounds is the touched world box) or 'lighting' (bounds None: everywhere)."""
+    """One edit. kind: 'geometry' (bounds is the touched world box), 'lighting' or 'material' (surface albedos
+    changed: wetness, season; bounds None: everywhere)."""
 
     revision: int
     object_id: int | None
@@ -68,6 +70,7 @@ class Scene:
         self.indoor_volumes: dict[int, ConvexVolume] = {}
         self._sun: Sun | None = None
         self._sky: Sky = UniformSky((0.0, 0.0, 0.0))
+        self._surface: np.ndarray | None = None  # the weathered-surface rule (clipgi.scene.surface), None: none
         self.camera = None  # a clipgi.Camera when the file defines one
         self.source: str | None = None  # the file it was loaded from
         self._next_id = 1
@@ -325,6 +328,37 @@ class Scene:
             sun, sky = weather.apply(sun, sky)
         self.sun, self.sky = sun, sky
         self._weather, self._weathered = weather, (self._sun, self._sky)
+        self._update_surface()
+
+    @property
+    def season(self) -> Season | None:
+        """The season set_season applied (None: none)."""
+        return getattr(self, "_season", None)
+
+    def set_season(self, season: Season | None) -> None:
+        """Snow on flat enough surfaces and autumn colour on foliage materials (clipgi.scene.surface); ``None``
+        takes it away. The materials themselves are never edited: the albedo rule is applied where albedo is
+        read, so setting it back restores the original albedo exactly."""
+        if season is not None and not isinstance(season, Season):
+            raise TypeError(f"set_season needs a clipgi.Season or None, got {type(season).__name__}")
+        self._season = season
+        self._update_surface()
+
+    @property
+    def surface_params(self) -> np.ndarray | None:
+        """The weathered-surface rule of the current weather's wetness and season as the kernels take it
+        (clipgi.scene.surface.surface_params; read-only), None when surfaces are as their materials say."""
+        return self._surface
+
+    def _update_surface(self) -> None:
+        wet = 0.0 if self.weather is None else self.weather.wetness
+        new = surface_params(wet, self.season)
+        old = self._surface
+        if (old is None) != (new is None) or (new is not None and not np.array_equal(old, new)):
+            if new is not None:
+                new.flags.writeable = False
+            self._surface = new
+            self._record(None, "material")
 
     # -- queries --------------------------------------------------------------------------------
     def draw_items(self) -> Iterator[DrawItem]:

@@ -460,6 +460,7 @@ def village(
             normals=canopy.normals,
             transform=tree_transforms[0],
             name="tree_canopy",
+            foliage=True,  # an autumn clipgi.Season colours it
         )
         for m in tree_transforms[1:]:
             scene.add_instance(trunk_id, m)

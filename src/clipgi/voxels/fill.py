@@ -91,7 +91,7 @@ def voxelize_slab(volume, scene, slab: Slab, geometry: SceneGeometry, emissive: 
     tris = geometry.gather(lo - eps, hi + eps)
     buffers = voxelize(tris, h, slab.lo, slab.hi, cascade=c)
     for hm in scene.heightmaps.values():
-        fill_heightmap(hm, buffers)
+        fill_heightmap(hm, buffers, scene.surface_params)
     alpha, albedo, emission, normal = finalize(buffers)
     if scene.window_volumes:  # seed: windows "won't be filled with voxels ever"
         planes, spans = scene.window_planes()

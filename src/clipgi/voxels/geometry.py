@@ -16,6 +16,11 @@
 Diffuse albedo source per triangle = material base colour x (1 - metalness), times the texture's RGB at the
 sample point when the material has a texture (per-vertex UVs, atlas index). Coverage = material opacity;
 with an alpha cutoff, texels below it are holes (coverage 0), otherwise texel alpha multiplies opacity.
+
+Weathered surfaces (scene.surface_params: wetness, snow, autumn foliage, clipgi.scene.surface): each material
+row is scaled by the rule's ratio at the material's mean albedo (a texture keeps its pattern), and ``gather``
+appends a snowy copy of every row, which the triangles whose world normal is flat enough point to (snow covers
+the texture: no texture on those rows, except on cut-out materials, whose alpha still cuts the holes).
 """
 
 from __future__ import annotations
@@ -88,6 +93,7 @@ class SceneGeometry:
         self._tex_sizes: list[tuple[int, int]] = []
         self._mat_arrays = None
         self._hm_materials: dict[int, tuple] = {}  # id(heightmap) -> (heightmap, Material)
+        self._weathered = None  # (surface params bytes, material count, weathered tables): see _weathered_tables
 
     # -- tables ---------------------------------------------------------------------------------
     def sync(self) -> None:
@@ -156,6 +162,33 @@ class SceneGeometry:
             pixels = np.concatenate(self._tex_chunks) if self._tex_chunks else np.zeros(4, np.float32)
             self._mat_arrays = (alb, emi, opa, cut, tex, pixels, offsets, sizes)
         return self._mat_arrays
+
+    def _weathered_tables(self, params):
+        """(albedo, emission, opacity, cutoff, texture) material tables of 2 M rows under the weathered-surface
+        rule ``params`` (module docstring): rows M + m are material m snowed on. Kept until the rule or the
+        material table changes."""
+        from ..scene.surface import P_SNOW, weathered_albedo
+
+        mats = self._material_list
+        key = (params.tobytes(), len(mats))
+        if self._weathered is not None and self._weathered[0] == key:
+            return self._weathered[1]
+        alb, emi, opa, cut, tex = self.material_arrays()[:5]
+        tex_mean = np.array([np.ones(3) if m.base_color_texture is None else m.base_color_texture.mean_rgb[:3]
+                             for m in mats], np.float64).reshape(-1, 3)
+        foliage = np.array([bool(getattr(m, "foliage", False)) for m in mats], bool)
+        mean = alb.astype(np.float64) * tex_mean
+        plain = weathered_albedo(mean, -np.inf, foliage, params)
+        ratio = np.where(mean > 1e-6, plain / np.maximum(mean, 1e-6), 0.0)
+        rows = np.where(tex_mean > 1e-6, alb * ratio, plain)  # untextured rows: the rule's value itself
+        snowy = weathered_albedo(mean, np.inf if params[P_SNOW] > 0 else -np.inf, foliage, params)
+        keep_tex = (tex != NO_TEXTURE) & (cut != NO_CUTOFF)  # cut-out materials keep their holes
+        snowy_rows = np.where(keep_tex[:, None], snowy / np.maximum(tex_mean, 1e-6), snowy)
+        out = (np.concatenate([rows, snowy_rows]).astype(np.float32), np.concatenate([emi, emi]),
+               np.concatenate([opa, opa]), np.concatenate([cut, cut]),
+               np.concatenate([tex, np.where(keep_tex, tex, NO_TEXTURE).astype(np.int32)]))
+        self._weathered = (key, out)
+        return out
 
     # -- triangles ------------------------------------------------------------------------------
     def _object_tris(self, mesh):
@@ -239,6 +272,17 @@ class SceneGeometry:
             mats = np.ascontiguousarray(np.concatenate(parts_m))
         else:
             verts, uvs, mats = np.zeros((0, 3, 3)), np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32)
+        params = getattr(self.scene, "surface_params", None)
+        if params is not None and len(alb):
+            from ..scene.surface import P_SNOW, P_SNOW_COS
+
+            n_mat = len(alb)
+            alb, emi, opa, cut, tex = self._weathered_tables(params)
+            if params[P_SNOW] > 0.0 and len(mats):
+                nrm = np.cross(verts[:, 1] - verts[:, 0], verts[:, 2] - verts[:, 0])
+                ln = np.linalg.norm(nrm, axis=1)
+                ny = nrm[:, 1] / np.where(ln > 0.0, ln, 1.0)
+                mats = np.ascontiguousarray(np.where(ny > params[P_SNOW_COS], mats + n_mat, mats).astype(np.int32))
         if len(alb) == 0:  # kernels want at least one row
             alb, emi = np.zeros((1, 3), np.float32), np.zeros((1, 3), np.float32)
             opa, cut, tex = np.ones(1, np.float32), np.full(1, NO_CUTOFF, np.float32), np.full(1, NO_TEXTURE, np.int32)

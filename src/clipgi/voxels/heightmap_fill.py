@@ -20,6 +20,7 @@ import math
 import numpy as np
 
 from .._jit import jit, pjit, prange
+from .surface import surface_array, weathered_channel
 from .voxelize import SlabBuffers
 
 HEIGHTMAP_SUBSAMPLES = 4
@@ -40,8 +41,9 @@ def terrain_height(heights, x0, z0, cs, x, z):
 
 @jit
 def fill_column(heights, x0, z0, cs, ex, ez, color, base_r, base_g, base_b, h, wx, wz, slo_y, sy, bi, bk,
-                coverage, area, albedo_sum, normal_sum):
-    """Fill the voxel column of world cells (wx, [slo_y, slo_y + sy), wz) at buffer index (bi, :, bk)."""
+                coverage, area, albedo_sum, normal_sum, surface):
+    """Fill the voxel column of world cells (wx, [slo_y, slo_y + sy), wz) at buffer index (bi, :, bk); its albedo
+    weathered by ``surface`` (clipgi.voxels.surface: wetness, snow where the terrain is flat enough)."""
     cx, cz = (wx + 0.5) * h, (wz + 0.5) * h
     if cx < x0 or cx > x0 + ex or cz < z0 or cz > z0 + ez:
         return
@@ -57,6 +59,9 @@ def fill_column(heights, x0, z0, cs, ex, ez, color, base_r, base_g, base_b, h, w
     px = math.floor(u * tw) % tw
     py = math.floor((1.0 - v) * th) % th
     ar, ag, ab = base_r * color[py, px, 0], base_g * color[py, px, 1], base_b * color[py, px, 2]
+    ar = weathered_channel(ar, ny, False, surface, 0)
+    ag = weathered_channel(ag, ny, False, surface, 1)
+    ab = weathered_channel(ab, ny, False, surface, 2)
     S = HEIGHTMAP_SUBSAMPLES
     hmin = math.inf
     hmax = -math.inf
@@ -95,17 +100,18 @@ def fill_column(heights, x0, z0, cs, ex, ez, color, base_r, base_g, base_b, h, w
 
 @pjit
 def heightmap_kernel(heights, x0, z0, cs, ex, ez, color, base, h, slab_lo, coverage, area, albedo_sum,
-                     normal_sum):
+                     normal_sum, surface):
     """Parallel over x columns of the slab (each thread owns whole columns: no write races)."""
     sx, sy, sz = coverage.shape[0], coverage.shape[1], coverage.shape[2]
     for i in prange(sx):
         for k in range(sz):
             fill_column(heights, x0, z0, cs, ex, ez, color, base[0], base[1], base[2], h, slab_lo[0] + i,
-                        slab_lo[2] + k, slab_lo[1], sy, i, k, coverage, area, albedo_sum, normal_sum)
+                        slab_lo[2] + k, slab_lo[1], sy, i, k, coverage, area, albedo_sum, normal_sum, surface)
 
 
-def fill_heightmap(heightmap, buffers: SlabBuffers) -> SlabBuffers:
-    """Add a Heightmap's solid terrain to a slab's accumulators (see the module docstring)."""
+def fill_heightmap(heightmap, buffers: SlabBuffers, surface=None) -> SlabBuffers:
+    """Add a Heightmap's solid terrain to a slab's accumulators (see the module docstring); ``surface``: the
+    scene's weathered-surface rule (scene.surface_params, None: none)."""
     from ..scene.heightmap import Heightmap
 
     if not isinstance(heightmap, Heightmap):
@@ -125,5 +131,5 @@ def fill_heightmap(heightmap, buffers: SlabBuffers) -> SlabBuffers:
     heightmap_kernel(heightmap.heights, float(heightmap.origin[0]), float(heightmap.origin[1]),
                      float(heightmap.cell_size), float(ex), float(ez), color,
                      np.asarray(heightmap.albedo, np.float64), float(h), slo, buffers.coverage, buffers.area,
-                     buffers.albedo_sum, buffers.normal_sum)
+                     buffers.albedo_sum, buffers.normal_sum, surface_array(surface))
     return buffers
