@@ -249,3 +249,26 @@ def test_gi_settles_within_30_frames_of_snow_or_rain(relit):
     print(f"{change}: settled after {k} frames, back after {k_back}")
     assert k is not None and k <= RELIGHT_FRAMES
     assert k_back is not None and k_back <= RELIGHT_FRAMES
+
+
+@pytest.mark.parametrize("kw, match", [(dict(fog_density=float("nan")), r"fog_density must be in \[0, 1\]"),
+                                       (dict(fog_density=-0.01), r"fog_density must be in \[0, 1\]"),
+                                       (dict(wetness=1.01), r"wetness must be in \[0, 1\]"),
+                                       (dict(fog_scale_height=0.0), r"fog_scale_height must be > 0"),
+                                       (dict(fog_base_height=float("inf")), "fog_base_height must be a finite"),
+                                       (dict(fog_anisotropy=1.0), r"fog_anisotropy must be in \(-1, 1\)")])
+def test_bad_fog_and_wetness_name_the_argument_and_its_range(kw, match):
+    with pytest.raises(ValueError, match=match):
+        clipgi.Weather(**kw)
+
+
+@pytest.mark.parametrize("argv, flag", [(["--fog", "-1"], "--fog"), (["--fog", "0.1", "--fog-height", "0"], "--fog-height"),
+                                        (["--wetness", "2"], "--wetness"), (["--snow", "1.5"], "--snow"),
+                                        (["--autumn", "-0.2"], "--autumn")])
+def test_cli_weather_and_season_out_of_range_is_one_line_and_exit_2(capsys, argv, flag):
+    from clipgi.cli import main
+
+    assert main(["render", "--builtin", "thin_wall_room", *argv, "-o", "never.png"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and flag in err[0] and "Traceback" not in err[0]
+    assert "[0, 1]" in err[0] or "> 0" in err[0]

@@ -206,6 +206,7 @@ def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: in
 
         with progress("Rendering"):
             image, gb = Renderer().render(scene, camera, return_gbuffer=True)
+            image = _fog_without_gi(scene, camera, image, gb)
         return (image, gb) if return_gbuffer else image
     from clipgi import GI
 
@@ -216,6 +217,23 @@ def render_image(scene, camera, *, gi: bool, frames: int, quality: str, seed: in
             advance()
     image = engine.render(camera)
     return (image, engine.renderer.last_gbuffer) if return_gbuffer else image
+
+
+def _fog_without_gi(scene, camera, image, gb):
+    """The weather's fog over a direct-light image, lit by the sun and the constant ambient the image used (the
+    sky's mean radiance: its irradiance / pi); gi.render applies it with the GI's irradiance instead."""
+    weather = scene.weather
+    if weather is None or weather.fog_density <= 0.0:
+        return image
+    import numpy as np
+
+    from clipgi.render.fog import apply_fog
+    from clipgi.render.shading import ambient_irradiance
+
+    j = np.asarray(ambient_irradiance(scene.sky), np.float64).reshape(3) / np.pi
+    dirs = camera.pixel_directions().astype(np.float64)
+    dist = gb.depth / np.maximum(dirs @ camera.forward, 1e-6)
+    return apply_fog(image, dist, dirs, camera.position, weather, scene.sun, lambda p: np.broadcast_to(j, (len(p), 3)))
 
 
 def _default_lights(scene, args) -> None:
@@ -235,17 +253,38 @@ def _default_lights(scene, args) -> None:
           file=sys.stderr)
 
 
+WEATHER_OPTIONS = (("--clouds", "clouds", "cloud_cover"), ("--fog", "fog", "fog_density"),
+                   ("--fog-height", "fog_height", "fog_scale_height"), ("--wetness", "wetness", "wetness"))
+SEASON_OPTIONS = (("--snow", "snow", "snow"), ("--autumn", "autumn", "autumn"))
+
+
+def _from_options(cls, args, options):
+    """cls(**fields) from the options given (None: none given); a bad value's ValueError names the option."""
+    given = {field: getattr(args, dest) for _, dest, field in options if getattr(args, dest, None) is not None}
+    if not given:
+        return None
+    for flag, _, field in options:  # each alone first: the message names the option that is wrong
+        if field in given:
+            try:
+                cls(**{field: given[field]})
+            except ValueError as e:
+                raise ValueError(f"{flag}: {e}") from None
+    return cls(**given)
+
+
 def weather_from_args(args):
-    """A clipgi.Weather from --clouds (0 clear .. 1 overcast), or None; ValueError names the option."""
+    """A clipgi.Weather from --clouds (0 clear .. 1 overcast), --fog (1/m at the ground), --fog-height (m) and
+    --wetness (0 dry .. 1 soaked), or None; ValueError names the option."""
     import clipgi
 
-    clouds = getattr(args, "clouds", None)
-    if clouds is None:
-        return None
-    try:
-        return clipgi.Weather(cloud_cover=clouds)
-    except ValueError as e:
-        raise ValueError(f"--clouds: {e}") from None
+    return _from_options(clipgi.Weather, args, WEATHER_OPTIONS)
+
+
+def season_from_args(args):
+    """A clipgi.Season from --snow and --autumn (0 .. 1 each), or None; ValueError names the option."""
+    import clipgi
+
+    return _from_options(clipgi.Season, args, SEASON_OPTIONS)
 
 
 def cmd_render(args) -> int:
@@ -253,6 +292,7 @@ def cmd_render(args) -> int:
 
     sunsky = sunsky_from_args(args)  # bad values fail before the scene loads
     weather = weather_from_args(args)
+    season = season_from_args(args)
     scene = _load_scene(args)
     if sunsky is not None:
         scene.set_sunsky(sunsky)
@@ -261,6 +301,8 @@ def cmd_render(args) -> int:
     _apply_sun(scene, args)
     if weather is not None:
         scene.set_weather(weather)
+    if season is not None:
+        scene.set_season(season)
     camera = _camera_for(scene, args)
     if args.debug is not None and not str(args.output).lower().endswith(".png"):
         raise ValueError(f"--debug {args.debug} draws over the tone-mapped image: write a .png, not {args.output}")
@@ -416,6 +458,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--ground-albedo", type=_number(), default=0.3, help="with --place: 0-1 (default 0.3)")
     r.add_argument("--clouds", type=_number(), metavar="C", help="cloud cover 0 (clear) .. 1 (overcast): a dimmer, "
                    "softer sun and a greyer sky (clipgi.Weather)")
+    r.add_argument("--fog", type=_number(), metavar="SIGMA", help="height fog: extinction 0 .. 1 per metre at y = 0 "
+                   "(visibility ~3 / SIGMA m), lit by the sun and the GI (clipgi.Weather fog_density)")
+    r.add_argument("--fog-height", type=_number(), metavar="M", help="with --fog: metres over which the fog thins by "
+                   "e going up (default 40)")
+    r.add_argument("--wetness", type=_number(), metavar="W", help="0 (dry) .. 1 (soaked): wet surfaces darken")
+    r.add_argument("--snow", type=_number(), metavar="S", help="0 .. 1: snow on surfaces flatter than 40 deg "
+                   "(clipgi.Season)")
+    r.add_argument("--autumn", type=_number(), metavar="A", help="0 .. 1: autumn colour on foliage materials")
     r.add_argument("--gi", action="store_true", help="add clipgi's global illumination")
     r.add_argument("--frames", type=_integer(1), default=30, help="GI frames to converge before writing (with --gi)")
     r.add_argument("--quality", type=_quality, default="medium", help="GI preset: low, medium, high")
