@@ -130,3 +130,40 @@ def test_gi_render_through_homogeneous_fog_on_open_ground():
     s.set_weather(None)
     np.testing.assert_array_equal(gi.render(down), clear)  # no fog: bit-identical to before
     np.testing.assert_array_equal(gi.render(horizon), clear_h)
+
+
+def fog_closed_form_check(gi, scene, cam, sigma=0.1, pipeline=None):
+    """(clear, fogged, T) of gi.render(cam) without and with homogeneous fog sigma, T from the renderer's depth."""
+    scene.set_weather(None)
+    clear = gi.render(cam, pipeline=pipeline)
+    scene.set_weather(clipgi.Weather(fog_density=sigma, fog_scale_height=INF))
+    foggy = gi.render(cam, pipeline=pipeline)
+    _, gb = gi.renderer.render(scene, cam, return_gbuffer=True)
+    T = np.exp(-sigma * gb.depth / (cam.pixel_directions() @ cam.forward))[..., None]
+    scene.set_weather(None)
+    return clear, foggy, T
+
+
+def test_fog_without_opengl_is_the_same_closed_form():
+    """The CPU (Embree) g-buffer's path: the open-ground fog check above, within the same 5 %."""
+    s = open_ground(0.5, 1.0)
+    gi = converge(clipgi.GI(s, "low", render_backend="embree", **SMALL), clipgi.Camera((0, 1.7, 0), (5, 0.5, 5)), 8)
+    cam = clipgi.Camera((0, 1.7, 0), (2, 0, 2), fov_deg=40.0, width=32, height=24)
+    clear, foggy, T = fog_closed_form_check(gi, s, cam)
+    assert gi.renderer.backend == "embree"
+    np.testing.assert_allclose(foggy, clear * T + 0.75 * (1 - T), rtol=0.05)
+
+
+@pytest.mark.gl
+def test_fog_on_the_gpu_pipeline_is_the_same_pass():
+    """frame_pipeline "gpu" composes on the GPU, then the same fog pass runs on its image with the GPU's depth:
+    fogged_gpu - fogged_numpy = (clear_gpu - clear_numpy) T, to float32 rounding."""
+    s = open_ground(0.5, 1.0)
+    gi = converge(clipgi.GI(s, "low", **SMALL), clipgi.Camera((0, 1.7, 0), (5, 0.5, 5)), 8)
+    if gi.renderer.backend != "gl":
+        pytest.skip("no OpenGL here: the gpu pipeline falls back to numpy")
+    cam = clipgi.Camera((0, 1.7, 0), (2, 0, 2), fov_deg=40.0, width=48, height=32)
+    c_np, f_np, T = fog_closed_form_check(gi, s, cam, pipeline="numpy")
+    c_gpu, f_gpu, _ = fog_closed_form_check(gi, s, cam, pipeline="gpu")
+    print("gpu - numpy without fog: max %.2e" % np.abs(c_gpu - c_np).max())
+    np.testing.assert_allclose(f_gpu - f_np, (c_gpu - c_np) * T, atol=2e-6)
