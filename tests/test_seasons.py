@@ -272,3 +272,18 @@ def test_cli_weather_and_season_out_of_range_is_one_line_and_exit_2(capsys, argv
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and flag in err[0] and "Traceback" not in err[0]
     assert "[0, 1]" in err[0] or "> 0" in err[0]
+
+
+def test_async_mirror_carries_the_surface_rule():
+    """The async worker's scene copy (clipgi.async_update.SceneMirror) gets the rule and its change record."""
+    from clipgi.async_update import SceneMirror
+
+    s = open_ground(0.5, 1.0)
+    m = SceneMirror(s)
+    s.set_season(clipgi.Season(snow=1.0))
+    m.apply(m.capture())
+    np.testing.assert_array_equal(m.scene.surface_params, s.surface_params)
+    assert m.scene.changes_since(m.scene.revision - 1)[-1].kind == "material"
+    s.set_season(None)
+    m.apply(m.capture())
+    assert m.scene.surface_params is None
