@@ -99,14 +99,21 @@ def test_no_fog_is_bit_identical_and_fog_is_never_nan_or_negative():
         assert np.all(np.isfinite(out)) and np.all(out >= 0.0), w
 
 
-def test_gi_render_through_homogeneous_fog_on_open_ground():
+@pytest.fixture(scope="module")
+def ground_gi():
+    """Open ground (albedo 0.5, uniform sky 1, no sun) and its GI at `low`, converged 8 frames (shared: each test
+    leaves the scene without weather)."""
+    s = open_ground(0.5, 1.0)
+    return s, converge(clipgi.GI(s, "low", **SMALL), clipgi.Camera((0, 1.7, 0), (5, 0.5, 5)), 8)
+
+
+def test_gi_render_through_homogeneous_fog_on_open_ground(ground_gi):
     """Open ground (albedo 0.5) under a uniform sky L = 1, no sun, homogeneous fog sigma = 0.1, a camera looking
     down at the ground within 10 m: there the light in the air is the sky above and the ground's 0.5 below, six-face
     mean of E = 0.75 pi, so J = 0.75 and gi.render with fog = L_s T + 0.75 (1 - T) (L_s the fog-free image), per
     pixel within 5 % (test_gi holds the GI's E_down on this scene to 5 %). Sky pixels at the horizon (T ~ 0) take J
     from farther up and out, where the light tends to the open sky's 1: finite and between the two."""
-    s = open_ground(0.5, 1.0)
-    gi = converge(clipgi.GI(s, "low", **SMALL), clipgi.Camera((0, 1.7, 0), (5, 0.5, 5)), 8)
+    s, gi = ground_gi
     down = clipgi.Camera((0, 1.7, 0), (2, 0, 2), fov_deg=40.0, width=48, height=32)
     horizon = clipgi.Camera((0, 1.7, 0), (10, 1.7, 10), width=48, height=32)
     clear, clear_h = gi.render(down), gi.render(horizon)
@@ -155,11 +162,10 @@ def test_fog_without_opengl_is_the_same_closed_form():
 
 
 @pytest.mark.gl
-def test_fog_on_the_gpu_pipeline_is_the_same_pass():
+def test_fog_on_the_gpu_pipeline_is_the_same_pass(ground_gi):
     """frame_pipeline "gpu" composes on the GPU, then the same fog pass runs on its image with the GPU's depth:
     fogged_gpu - fogged_numpy = (clear_gpu - clear_numpy) T, to float32 rounding."""
-    s = open_ground(0.5, 1.0)
-    gi = converge(clipgi.GI(s, "low", **SMALL), clipgi.Camera((0, 1.7, 0), (5, 0.5, 5)), 8)
+    s, gi = ground_gi
     if gi.renderer.backend != "gl":
         pytest.skip("no OpenGL here: the gpu pipeline falls back to numpy")
     cam = clipgi.Camera((0, 1.7, 0), (2, 0, 2), fov_deg=40.0, width=48, height=32)

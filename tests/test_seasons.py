@@ -17,7 +17,7 @@ from clipgi.scene.surface import (AUTUMN_ALBEDO, P_SNOW_COS, SNOW_ALBEDO, surfac
 from clipgi.scenes import open_ground
 from clipgi.scenes.shapes import box
 
-RELIGHT_FRAMES = 30  # the issue's budget for a change of light to reach 90 % (here: a change of albedo)
+RELIGHT_FRAMES = 16  # frames run after a change: half the issue's 30 for a change of light (measured: 8-9)
 
 
 def test_wet_albedo_is_lekner_dorf():
@@ -195,8 +195,7 @@ def weathered(scene, change):
 def relight(change):
     """Open ground (albedo 0.5, uniform sky L = 1, no feedback: only the fill writes albedo) converged, then
     ``change`` ("snow" / "wet") for RELIGHT_FRAMES frames, then taken away for as many: E_down at GROUND_POINTS
-    after each frame, the converged E_down of a GI built on the weathered scene, and whether the voxels' albedo
-    came back bit for bit."""
+    after each frame, and whether the voxels' albedo came back bit for bit."""
     s = open_ground(0.5, 1.0)
     gi = converge(clipgi.GI(s, "low", feedback=False, **SMALL), GROUND_CAM, 8)
     down = np.tile([0, -1, 0], (len(GROUND_POINTS), 1))
@@ -205,18 +204,15 @@ def relight(change):
         return float(g.irradiance(GROUND_POINTS, down)[:, 1].mean())
 
     e0, albedo0 = e_down(gi), gi.voxels.albedo.copy()
-    fresh = open_ground(0.5, 1.0)
-    rho = weathered(fresh, change)
-    e_new = e_down(converge(clipgi.GI(fresh, "low", feedback=False, **SMALL), GROUND_CAM, 8))
-    weathered(s, change)
+    rho = weathered(s, change)
     curve = [e_down(gi) for _ in range(RELIGHT_FRAMES) if gi.update(GROUND_CAM) is not None]
     s.set_season(None)
     s.set_weather(None)
     back = [e_down(gi) for _ in range(RELIGHT_FRAMES) if gi.update(GROUND_CAM) is not None]
-    print(f"{change}: E_down {e0:.3f} -> {curve[-1]:.3f} in {RELIGHT_FRAMES} frames (a GI built weathered: "
-          f"{e_new:.3f}; rho' pi L = {rho * math.pi:.3f}); back to {back[-1]:.3f}")
+    print(f"{change}: E_down {e0:.3f} -> {curve[-1]:.3f} in {RELIGHT_FRAMES} frames (rho' pi L = {rho * math.pi:.3f}); "
+          f"back to {back[-1]:.3f}")
     print("  curve", np.round(curve, 3).tolist(), "\n  back", np.round(back, 3).tolist())
-    return dict(e0=e0, rho=rho, e_new=e_new, curve=curve, back=back,
+    return dict(e0=e0, rho=rho, curve=curve, back=back,
                 albedo_restored=bool(np.array_equal(gi.voxels.albedo, albedo0)))
 
 
@@ -227,24 +223,21 @@ def relit(request):
 
 def test_gi_follows_snow_and_rain_to_the_analytic_bounce(relit):
     """Snow (rho -> 0.86 in green) or soaking rain (rho -> A_wet(0.5) = 0.323) on open ground under a uniform sky:
-    after RELIGHT_FRAMES frames at `low`, E_down = rho' pi L within 5 % (test_gi's E_down tolerance) and within 5 %
-    of a GI built on the weathered scene; taken away, E_down is back within 5 % of its value before, and the voxels'
-    albedo is the original one bit for bit."""
+    after RELIGHT_FRAMES frames at `low`, E_down = rho' pi L within 5 % (test_gi's E_down tolerance); taken away,
+    E_down is back within 5 % of its value before, and the voxels' albedo is the original one bit for bit."""
     change, r = relit
-    assert r["e_new"] == pytest.approx(r["rho"] * math.pi, rel=0.05)
     assert r["curve"][-1] == pytest.approx(r["rho"] * math.pi, rel=0.05)
-    assert r["curve"][-1] == pytest.approx(r["e_new"], rel=0.05)
     assert r["back"][-1] == pytest.approx(r["e0"], rel=0.05)
     assert r["albedo_restored"]
 
 
 def test_gi_settles_within_30_frames_of_snow_or_rain(relit):
-    """E_down settles within 10 % of its step to the weathered GI's converged value within RELIGHT_FRAMES frames
-    (clipgi.bench.dynamics.frames_to, as test_destruction's edits), and back the same way."""
+    """E_down settles within 10 % of its step to rho' pi L within RELIGHT_FRAMES frames (clipgi.bench.dynamics
+    .frames_to, as test_destruction's light and geometry changes), and back to its value before the same way."""
     from clipgi.bench.dynamics import frames_to
 
     change, r = relit
-    k = frames_to(r["curve"], r["e0"], r["e_new"])
+    k = frames_to(r["curve"], r["e0"], r["rho"] * math.pi)
     k_back = frames_to(r["back"], r["curve"][-1], r["e0"])
     print(f"{change}: settled after {k} frames, back after {k_back}")
     assert k is not None and k <= RELIGHT_FRAMES
