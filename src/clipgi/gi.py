@@ -677,17 +677,37 @@ class GI:
         weather = self.scene.weather
         if weather is None or weather.fog_density <= 0.0:
             return image
-        from .render.fog import ambient_from_irradiance, apply_fog
+        from .render.fog import apply_fog
 
         dirs = camera.pixel_directions().astype(np.float64)
         cos = np.maximum(dirs @ camera.forward, 1e-6)
         distance = np.asarray(depth, np.float64) / cos  # along the ray (inf stays inf)
 
-        def air(points, normals):  # plain trilinear: a point in the air has no surface to test visibility from
-            return irradiance_at(self.probes, points, normals, self._sky_cube)
+        return apply_fog(image, distance, dirs, camera.position, weather, self.scene.sun, self._air_ambient(),
+                         self.config.fog_samples)
 
-        return apply_fog(image, distance, dirs, camera.position, weather, self.scene.sun,
-                         ambient_from_irradiance(air), self.config.fog_samples)
+    def _air_ambient(self):
+        """J_ambient(points) for the fog (clipgi.render.fog): the mean of the six faces of the irradiance volume / pi,
+        plain trilinear (a point in the air has no surface to test visibility from). The probes' face mean is taken
+        first -- a copy of the volume whose six faces all hold it, and the sky cube's mean -- so each point costs one
+        lookup, not six (trilinear weights do not depend on the face; only the sampler's normal bias, a fraction of
+        a probe cell along the one normal asked, differs from six lookups)."""
+        import copy
+
+        from .packing import decode_rgb9e5_array, encode_rgb9e5_array
+        from .probes.volume import FACE_COUNT
+
+        mean = decode_rgb9e5_array(self.probes.faces).mean(axis=-2)  # (C, X, Y, Z, 3)
+        air = copy.copy(self.probes)
+        air.faces = np.ascontiguousarray(np.repeat(encode_rgb9e5_array(mean)[..., None], FACE_COUNT, axis=-1))
+        sky = np.broadcast_to(np.asarray(self._sky_cube, np.float64).mean(axis=0), (FACE_COUNT, 3)).copy()
+
+        def ambient(points):
+            p = np.asarray(points, np.float64)
+            up = np.broadcast_to(np.array([0.0, 1.0, 0.0]), p.shape)
+            return irradiance_at(air, p, up, sky).astype(np.float64) / np.pi
+
+        return ambient
 
     def gpu_textures(self):
         """The irradiance volume and voxel alpha as textures in the renderer's GL context
