@@ -11,8 +11,7 @@ import pytest
 from test_gi import SMALL, converge
 
 import clipgi
-from clipgi.render.fog import (apply_fog, distance_at_depth, fog_coefficients, henyey_greenstein,
-                               optical_depth)
+from clipgi.render.fog import apply_fog, distance_at_depth, fog_coefficients, henyey_greenstein, optical_depth
 from clipgi.scenes import open_ground
 
 INF = math.inf
@@ -171,5 +170,5 @@ def test_fog_on_the_gpu_pipeline_is_the_same_pass(ground_gi):
     cam = clipgi.Camera((0, 1.7, 0), (2, 0, 2), fov_deg=40.0, width=48, height=32)
     c_np, f_np, T = fog_closed_form_check(gi, s, cam, pipeline="numpy")
     c_gpu, f_gpu, _ = fog_closed_form_check(gi, s, cam, pipeline="gpu")
-    print("gpu - numpy without fog: max %.2e" % np.abs(c_gpu - c_np).max())
+    print(f"gpu - numpy without fog: max {np.abs(c_gpu - c_np).max():.2e}")
     np.testing.assert_allclose(f_gpu - f_np, (c_gpu - c_np) * T, atol=2e-6)

@@ -11,9 +11,14 @@ import pytest
 from test_gi import GROUND_CAM, GROUND_POINTS, SMALL, converge
 
 import clipgi
-from clipgi.packing import decode_albedo_array
-from clipgi.scene.surface import (AUTUMN_ALBEDO, P_SNOW_COS, SNOW_ALBEDO, surface_params, weathered_albedo,
-                                  wet_albedo)
+from clipgi.scene.surface import (
+    AUTUMN_ALBEDO,
+    P_SNOW_COS,
+    SNOW_ALBEDO,
+    surface_params,
+    weathered_albedo,
+    wet_albedo,
+)
 from clipgi.scenes import open_ground
 from clipgi.scenes.shapes import box
 
@@ -57,7 +62,7 @@ def test_the_kernel_rule_is_the_numpy_rule():
         np.testing.assert_allclose(got, want, rtol=1e-12)
 
 
-@pytest.mark.parametrize("kw", [dict(snow=1.5), dict(snow=-0.1), dict(autumn=float("nan")), dict(snow="deep")])
+@pytest.mark.parametrize("kw", [{"snow": 1.5}, {"snow": -0.1}, {"autumn": float("nan")}, {"snow": "deep"}])
 def test_bad_season_names_the_argument_and_its_range(kw):
     (name,) = kw
     with pytest.raises(ValueError, match=rf"{name} must be .*\[0, 1\]"):
@@ -157,7 +162,7 @@ def check_gbuffer_rule(render):
     s.set_weather(clipgi.Weather(wetness=0.6))
     wet = render(s, cam)
     m = dry.mask
-    foliage = dry.object_id == [k for k, v in s.meshes.items() if v.name == "leaves"][0]
+    foliage = dry.object_id == next(k for k, v in s.meshes.items() if v.name == "leaves")
     want = weathered_albedo(dry.albedo[m], dry.normal[m][:, 1], foliage[m], s.surface_params)
     np.testing.assert_allclose(wet.albedo[m], want, rtol=2e-5, atol=1e-6)
     up = m & (dry.normal[..., 1] > 0.99)
@@ -212,8 +217,8 @@ def relight(change):
     print(f"{change}: E_down {e0:.3f} -> {curve[-1]:.3f} in {RELIGHT_FRAMES} frames (rho' pi L = {rho * math.pi:.3f}); "
           f"back to {back[-1]:.3f}")
     print("  curve", np.round(curve, 3).tolist(), "\n  back", np.round(back, 3).tolist())
-    return dict(e0=e0, rho=rho, curve=curve, back=back,
-                albedo_restored=bool(np.array_equal(gi.voxels.albedo, albedo0)))
+    return {"e0": e0, "rho": rho, "curve": curve, "back": back,
+            "albedo_restored": bool(np.array_equal(gi.voxels.albedo, albedo0))}
 
 
 @pytest.fixture(scope="module", params=["snow", pytest.param("wet", marks=pytest.mark.slow)])
@@ -225,7 +230,7 @@ def test_gi_follows_snow_and_rain_to_the_analytic_bounce(relit):
     """Snow (rho -> 0.86 in green) or soaking rain (rho -> A_wet(0.5) = 0.323) on open ground under a uniform sky:
     after RELIGHT_FRAMES frames at `low`, E_down = rho' pi L within 5 % (test_gi's E_down tolerance); taken away,
     E_down is back within 5 % of its value before, and the voxels' albedo is the original one bit for bit."""
-    change, r = relit
+    _, r = relit
     assert r["curve"][-1] == pytest.approx(r["rho"] * math.pi, rel=0.05)
     assert r["back"][-1] == pytest.approx(r["e0"], rel=0.05)
     assert r["albedo_restored"]
@@ -244,12 +249,12 @@ def test_gi_settles_within_30_frames_of_snow_or_rain(relit):
     assert k_back is not None and k_back <= RELIGHT_FRAMES
 
 
-@pytest.mark.parametrize("kw, match", [(dict(fog_density=float("nan")), r"fog_density must be in \[0, 1\]"),
-                                       (dict(fog_density=-0.01), r"fog_density must be in \[0, 1\]"),
-                                       (dict(wetness=1.01), r"wetness must be in \[0, 1\]"),
-                                       (dict(fog_scale_height=0.0), r"fog_scale_height must be > 0"),
-                                       (dict(fog_base_height=float("inf")), "fog_base_height must be a finite"),
-                                       (dict(fog_anisotropy=1.0), r"fog_anisotropy must be in \(-1, 1\)")])
+@pytest.mark.parametrize("kw, match", [({"fog_density": float("nan")}, r"fog_density must be in \[0, 1\]"),
+                                       ({"fog_density": -0.01}, r"fog_density must be in \[0, 1\]"),
+                                       ({"wetness": 1.01}, r"wetness must be in \[0, 1\]"),
+                                       ({"fog_scale_height": 0.0}, r"fog_scale_height must be > 0"),
+                                       ({"fog_base_height": float("inf")}, "fog_base_height must be a finite"),
+                                       ({"fog_anisotropy": 1.0}, r"fog_anisotropy must be in \(-1, 1\)")])
 def test_bad_fog_and_wetness_name_the_argument_and_its_range(kw, match):
     with pytest.raises(ValueError, match=match):
         clipgi.Weather(**kw)

@@ -22,8 +22,17 @@ import moderngl
 import numpy as np
 
 from ..gbuffer import GBuffer
-from ..scene.surface import (NO_SURFACE, P_AUTUMN, P_AUTUMN_ALBEDO, P_SNOW, P_SNOW_ALBEDO, P_SNOW_COS, P_WETNESS,
-                             WATER_INTERNAL_REFLECTANCE, WET_GAIN)
+from ..scene.surface import (
+    NO_SURFACE,
+    P_AUTUMN,
+    P_AUTUMN_ALBEDO,
+    P_SNOW,
+    P_SNOW_ALBEDO,
+    P_SNOW_COS,
+    P_WETNESS,
+    WATER_INTERNAL_REFLECTANCE,
+    WET_GAIN,
+)
 from .gpu_scene import Batch
 
 NO_CUTOFF = -1.0

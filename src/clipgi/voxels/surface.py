@@ -7,8 +7,17 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import jit
-from ..scene.surface import (NO_SURFACE, P_AUTUMN, P_AUTUMN_ALBEDO, P_SNOW, P_SNOW_ALBEDO, P_SNOW_COS, P_WETNESS,
-                             WATER_INTERNAL_REFLECTANCE, WET_GAIN)
+from ..scene.surface import (
+    NO_SURFACE,
+    P_AUTUMN,
+    P_AUTUMN_ALBEDO,
+    P_SNOW,
+    P_SNOW_ALBEDO,
+    P_SNOW_COS,
+    P_WETNESS,
+    WATER_INTERNAL_REFLECTANCE,
+    WET_GAIN,
+)
 
 
 def surface_array(params) -> np.ndarray:
