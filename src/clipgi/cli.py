@@ -98,6 +98,31 @@ def _output_image(text: str) -> str:
     return text
 
 
+def _output_video(text: str) -> str:
+    """An argparse type: a video path (.mp4, .webm, .mkv or .gif, written by imageio-ffmpeg) in a folder that exists."""
+    p = Path(text)
+    if p.suffix.lower() not in VIDEO_SUFFIXES:
+        raise argparse.ArgumentTypeError(f"{text!r}: the video must be one of {', '.join(VIDEO_SUFFIXES)}")
+    if not p.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: folder {str(p.parent)!r} does not exist")
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder: give a video file name")
+    return text
+
+
+VIDEO_SUFFIXES = (".mp4", ".webm", ".mkv", ".gif")
+
+
+def _path_prefix(text: str) -> str:
+    """An argparse type: a file name prefix in a folder that exists."""
+    p = Path(text)
+    if not p.name or p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: give a file name prefix (e.g. out/day), not a folder")
+    if not p.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r}: folder {str(p.parent)!r} does not exist")
+    return text
+
+
 class _OneLineParser(argparse.ArgumentParser):
     """argparse that reports a bad flag as one line ("clipgi render: error: argument --size: ...") and raises
     _BadArguments (main returns exit code 2) instead of printing the usage block and calling sys.exit."""
@@ -331,12 +356,27 @@ def cmd_demo(args) -> int:
     from clipgi import scenes
     from clipgi.render import write_image
 
+    if args.daycycle:
+        return _demo_daycycle(args)
     scene = scenes.village()
     camera = scene.camera.with_size(*args.size) if args.size else scene.camera
     t0 = time.perf_counter()
     image = render_image(scene, camera, gi=not args.no_gi, frames=args.frames, quality=args.quality)
     write_image(args.output, image, exposure=args.exposure)
     print(f"wrote {args.output} ({camera.width}x{camera.height}, {time.perf_counter() - t0:.1f} s)")
+    return 0
+
+
+def _demo_daycycle(args) -> int:
+    from clipgi.daycycle import render_daycycle
+    from clipgi.progress import progress
+
+    size = args.size or (480, 270)
+    with progress("Rendering the day", total=args.video_frames) as advance:
+        out = render_daycycle(args.daycycle, frames=args.video_frames, size=size, quality=args.quality,
+                              gi_frames=args.gi_frames, fps=args.fps, stills=args.stills, progress=advance)
+    extra = f"; stills {', '.join(out['stills'].values())}" if out["stills"] else ""
+    print(f"wrote {out['path']} ({out['frames']} frames, {size[0]}x{size[1]}, {out['seconds']:.0f} s){extra}")
     return 0
 
 
@@ -487,6 +527,14 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--quality", type=_quality, default="medium")
     d.add_argument("--no-gi", action="store_true", help="direct light and constant ambient only")
     d.add_argument("--exposure", type=_number(-64.0, 64.0))
+    d.add_argument("--daycycle", type=_output_video, metavar="VIDEO",
+                   help="instead of one image, a day over the village (dawn, noon, dusk, night, weather passing, the "
+                        "demolition) as a video (.mp4 / .webm / .mkv / .gif; needs imageio-ffmpeg)")
+    d.add_argument("--video-frames", type=_integer(1, 100_000), default=240, help="--daycycle: frames of video")
+    d.add_argument("--gi-frames", type=_integer(1, 1000), default=2, help="--daycycle: GI updates per video frame")
+    d.add_argument("--fps", type=_integer(1, 240), default=24, help="--daycycle: frames a second")
+    d.add_argument("--stills", metavar="PREFIX", type=_path_prefix,
+                   help="--daycycle: also write the dawn, noon, dusk and night frames as PREFIX_<name>.png")
     d.set_defaults(func=cmd_demo)
 
     i = sub.add_parser("info", help="print triangles, materials, lights and bounds of a scene")
