@@ -173,10 +173,13 @@ def wall_edit():
 @pytest.mark.gl
 @pytest.mark.xfail(strict=True, reason=(
     "measured (2026-12-17, medium, compact clipmaps, 160 x 90): 42 % of the open room's 8.67 W/m^2 after 1 "
-    "frame, 62 % after 2, then a slow climb to 82 % at 30 frames. The edit's voxels and their sun shadow are right "
-    "in the edit frame; what lags is the multi-bounce light in the room, one bounce per trace of each probe: the "
-    "edit's own re-trace (config.edit_retrace_passes over the edit_retrace_max probes nearest the camera) gives "
-    "the first bounces, the rest comes from the ordinary queues"))
+    "frame, 63 % after 2, then a slow climb to 82 % at 30 frames (92 % after 150; a fresh GI: 97 % at 30, 102 % "
+    "at 150). The edit's voxels and their sun shadow are right in the edit frame, and the edit re-trace list "
+    "(config.edit_retrace_passes over the edit_retrace_max probes, those in view nearest the camera first) re-traces "
+    "the room's probes in view near the edit; what lags is the room's far corners, out of view and beyond "
+    "config.edit_fast_reach: their probes keep the closed room's 0 at the least converged weight and wait for the "
+    "background refresh. Tried: every unsettled probe in the list (82.6 %), 12 passes of 1,024 a frame (83.2 %), "
+    "each pass replacing instead of blending (82.1 %)"))
 def test_blown_out_wall_lights_the_room_within_30_frames(wall_edit):
     """The sun-facing wall removed: the interior reaches 90 % of the open room's converged irradiance within
     FRAMES frames."""

@@ -123,6 +123,7 @@ class GI:
         self._edit_passes = 0
         self._light_changed = False  # a light change waits for the frame's depth (GI._light_change_probes)
         self._light_list_running = False  # the edit re-trace list holds a light change's probes
+        self._edit_order_pending = False  # an edit's list waits for the frame's view to be ordered (GI.update)
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
         self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
@@ -257,9 +258,17 @@ class GI:
         st.rays += out["rays"]
         st.probes["background"] = self._background_probes(occupied)
         st.rays += st.probes["background"] * self.config.rays_initial
-        if self._light_changed:
-            self._light_changed = False
-            self._light_change_probes(camera, gbuffer.depth)
+        if self._light_changed or self._edit_order_pending:
+            from .probes.selection import candidate_map
+
+            view = candidate_map(self.probes, self.voxels, camera, gbuffer.depth, self.config,
+                                 self._selection.intersect)
+            if self._edit_order_pending:
+                self._edit_order_pending = False
+                self._nearest_edit_probes(camera.position, view[0])
+            if self._light_changed:
+                self._light_changed = False
+                self._light_change_probes(camera, view)
         st.probes["edit"] = self._edit_probes(occupied)
         st.rays += st.probes["edit"] * self.config.rays_initial
         st.ms["irradiance_update"] = (time.perf_counter() - t) * 1e3
@@ -299,7 +308,7 @@ class GI:
                                  edit_boxes(self.scene, changes, sun_dir, reach)):
                 st.probes_unsettled += self._unsettle_probes(c.bounds)
                 st.probes_unsettled += self._unsettle_probes(shadow, reach=0.0)  # what now sees (no) sun
-            self._nearest_edit_probes(pos)
+            self._edit_order_pending = True  # ordered by what this frame sees (GI.update)
         if lighting_changed:
             # Re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
             # which cannot tell a thin wall's sunlit side from its dark one -- spread over frames (a sun that
@@ -326,7 +335,7 @@ class GI:
             # blended passes after it reached 89 %.
             self._material_retrace = False
             st.probes_unsettled += self._unsettle_probes((pos, pos), reach=float(self.config.edit_reach))
-            self._nearest_edit_probes(pos)
+            self._edit_order_pending = True  # ordered by what this frame sees (GI.update)
         if not self._refill and self.config.background_voxel_slabs > 0:
             # background refresh of cascade 0 (config.py says why), one slab after another
             cuts = self._chunk_cuts(0, int(self.config.background_voxel_slabs))
@@ -375,15 +384,25 @@ class GI:
         if len(ids):
             trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
                          occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
-        return int(len(ids))
+        return len(ids)
 
-    def _nearest_edit_probes(self, pos) -> None:
+    def _nearest_edit_probes(self, pos, queue=None) -> None:
         """Keep the config.edit_retrace_max probes of the edit re-trace list nearest to the camera at ``pos``,
-        nearest first: what the viewer sees settles first, and a pass stays a few frames long."""
+        nearest first: what the viewer sees settles first, and a pass stays a few frames long. ``queue``: the
+        frame's candidate map (probes.selection.candidate_map: >= 0 where a probe is in view and not hidden
+        behind what the camera sees); the probes in view then come first, nearest first, and the rest after.
+        By distance alone, an opened room's list of 2,048 filled up with probes outside its walls and under its
+        floor near the camera while the far half of the room, in view, waited in the free queue (its probes
+        still read the closed room's 0 after 60 frames: the room settled at 92 % of a fresh GI's light)."""
         ids = self._edit_ids
         if not len(ids):
             return
-        order = np.argsort(self._probe_distances(ids, pos), kind="stable")
+        key = self._probe_distances(ids, pos)
+        if queue is not None:
+            hidden = queue[ids[:, 0], ids[:, 1], ids[:, 2], ids[:, 3]] < 0
+            order = np.lexsort((key, hidden))
+        else:
+            order = np.argsort(key, kind="stable")
         self._edit_ids = ids[order[:max(int(self.config.edit_retrace_max), 0)]]
         self._edit_cursor = 0
 
@@ -395,7 +414,7 @@ class GI:
         centre = (cell + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
         return np.linalg.norm(centre - np.asarray(pos, float), axis=1)
 
-    def _light_change_probes(self, camera, depth) -> None:
+    def _light_change_probes(self, camera, view) -> None:
         """After a light change: the probes in view (the queues' candidates for this frame's frustum and depth,
         buried ones left out), the config.light_change_retrace_max nearest the camera, join the edit re-trace
         list (GI._edit_probes), which then runs config.light_change_retrace_passes times over it. They become
@@ -403,9 +422,8 @@ class GI:
         the new light at once instead of blending a third of it in. A light change while such a list is still
         being traced (a sun moving every frame) only renews its passes: the list and its cursor stay, and its
         probes blend as the sky change's weight says, so a moving sun is followed without every trace
-        replacing the last."""
+        replacing the last. ``view``: the frame's probes.selection.candidate_map."""
         from .probes import WEIGHT_BURIED, WEIGHT_COPIED
-        from .probes.selection import candidate_map
 
         passes, most = int(self.config.light_change_retrace_passes), int(self.config.light_change_retrace_max)
         if passes <= 0 or most <= 0:
@@ -413,7 +431,7 @@ class GI:
         if self._light_list_running:
             self._edit_passes = max(self._edit_passes, passes)
             return
-        queue, _, dist = candidate_map(self.probes, self.voxels, camera, depth, self.config, self._selection.intersect)
+        queue, _, dist = view
         flat = np.flatnonzero((queue >= 0) & (self.probes.weight != WEIGHT_BURIED))
         flat = flat[np.argsort(dist.reshape(-1)[flat], kind="stable")[:most]]
         ids = np.stack(np.unravel_index(flat, queue.shape), axis=1).astype(np.int64)
@@ -447,7 +465,7 @@ class GI:
             self._light_list_running = False
         trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
                      occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
-        return int(len(ids))
+        return len(ids)
 
     def _unsettle_probes(self, box, reach: float | None = None) -> int:
         """After a geometry edit: probes within ``reach`` (0: one probe cell in each cascade; given for an edit's
@@ -560,7 +578,7 @@ class GI:
         self.probes.clipmap.recenter(pos, force=True)
         self._refill = []  # everything is re-voxelized below
         self._edit_ids, self._edit_passes = self._edit_ids[:0], 0  # and every probe traced
-        self._light_changed = self._light_list_running = False
+        self._light_changed = self._light_list_running = self._edit_order_pending = False
         self.probes.changes.mark_all()
         direct_only = self._lighting(indirect=False)
         surfaces = fill_slabs(self.voxels, self.scene, v_slabs, direct_only, keep_surfaces=True)  # (1)
