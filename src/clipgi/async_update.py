@@ -117,7 +117,7 @@ class SceneMirror:
     mirror) to it. Mirror meshes are shallow copies with their own transform, kept while the original and
     its transform stay the same (so the mirror's triangle caches keep hitting)."""
 
-    GEOMETRY_TABLES = ("meshes", "instances", "heightmaps", "window_volumes", "indoor_volumes")
+    GEOMETRY_TABLES = ("meshes", "instances", "heightmaps", "window_volumes", "indoor_volumes", "instance_sets")
 
     def __init__(self, live: Scene):
         self.live = live
@@ -141,6 +141,7 @@ class SceneMirror:
                 "heightmaps": dict(live.heightmaps),
                 "window_volumes": dict(live.window_volumes),
                 "indoor_volumes": dict(live.indoor_volumes),
+                "instance_sets": dict(live.instance_sets),  # sets are never edited in place: shared
             }
         self._revision, self._log_len = live.revision, len(live._log)
         return SceneState(live.revision, live._next_id, log, self._geometry, dict(live.point_lights),
@@ -167,7 +168,8 @@ class SceneMirror:
         s, g = self.scene, state.geometry
         s.meshes = self._placed("meshes", g["meshes"])
         s.instances = self._placed("instances", g["instances"])
-        s.heightmaps, s.window_volumes, s.indoor_volumes = (dict(g[k]) for k in self.GEOMETRY_TABLES[2:])
+        s.heightmaps, s.window_volumes, s.indoor_volumes, s.instance_sets = (
+            dict(g[k]) for k in self.GEOMETRY_TABLES[2:])
         s.point_lights, s.spot_lights = dict(state.point_lights), dict(state.spot_lights)
         s._sun, s._sky = state.sun, state.sky
         s._log.extend(state.log)

@@ -4,6 +4,7 @@ from .camera import Camera
 from .heightmap import Heightmap
 from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky, direction_from_angles
 from .material import Material
+from .instance_set import InstanceSet
 from .mesh import Instance, Mesh
 from .scene import Change, DrawItem, Scene, Sky
 from .sunsky import HosekWilkieSky, SunSky
@@ -21,6 +22,7 @@ __all__ = [
            "Heightmap",
            "HosekWilkieSky",
            "Instance",
+           "InstanceSet",
            "Material",
            "Mesh",
            "PointLight",

@@ -15,6 +15,7 @@ import numpy as np
 from ..errors import InputTypeError, SceneError, UnknownObjectError
 from ..validation import check_rgb, check_type, shown
 from .heightmap import Heightmap
+from .instance_set import DEFAULT_CHUNK_SIZE, InstanceSet
 from .lights import EnvironmentSky, PointLight, SpotLight, Sun, UniformSky
 from .material import Material
 from .mesh import Instance, Mesh, check_transform, transform_bounds
@@ -60,6 +61,9 @@ class Scene:
         self.meshes: dict[int, Mesh] = {}
         self.instances: dict[int, Instance] = {}
         self.heightmaps: dict[int, Heightmap] = {}
+        # batched copies of one mesh each (clipgi.scene.instance_set): not draw items -- the voxel fill and the
+        # rasterizer reach them through their chunk index
+        self.instance_sets: dict[int, InstanceSet] = {}
         self.point_lights: dict[int, PointLight] = {}
         self.spot_lights: dict[int, SpotLight] = {}
         # convex volumes that are not geometry (clipgi.scene.volumes): windows are never voxelized, indoor
@@ -128,6 +132,9 @@ class Scene:
         elif isinstance(obj, Heightmap):
             self.heightmaps[i] = obj
             self._record(i, "geometry", obj.bounds)
+        elif isinstance(obj, InstanceSet):
+            self.instance_sets[i] = obj
+            self._record(i, "geometry", obj.bounds)
         elif isinstance(obj, PointLight):
             self.point_lights[i] = obj
             self._record(i, "lighting")
@@ -139,8 +146,8 @@ class Scene:
             (self.window_volumes if obj.kind == "window" else self.indoor_volumes)[i] = obj
             self._record(i, "geometry", obj.bounds)
         else:
-            raise InputTypeError(f"cannot add {type(obj).__name__} to a Scene: give a Mesh, Instance, Heightmap, "
-                                 "PointLight, SpotLight or ConvexVolume")
+            raise InputTypeError(f"cannot add {type(obj).__name__} to a Scene: give a Mesh, Instance, InstanceSet, "
+                                 "Heightmap, PointLight, SpotLight or ConvexVolume")
         return i
 
     def add_instance(self, mesh_id: int, transform) -> int:
@@ -150,6 +157,14 @@ class Scene:
         except ValueError as e:
             raise SceneError(str(e)) from None
         return self.add(inst)
+
+    def add_instance_set(self, mesh: Mesh, positions, yaw=None, scale=None, *, lod_mesh: Mesh | None = None,
+                         chunk_size: float = DEFAULT_CHUNK_SIZE, name: str = "instances") -> int:
+        """Place many copies of ``mesh`` at once (clipgi.scene.instance_set.InstanceSet: positions (N, 3) metres,
+        yaw (N,) radians about +Y, scale (N,) > 0, a chunk index over x / z) and return the set's id. The mesh is
+        the set's own, not one of ``scene.meshes``; ``remove(id)`` takes the whole set away."""
+        return self.add(InstanceSet(mesh, positions, yaw, scale, chunk_size=chunk_size, lod_mesh=lod_mesh,
+                                    name=name))
 
     def add_heightmap(self, heights, cell_size: float = 1.0, origin=(0.0, 0.0), albedo=(0.3, 0.3, 0.3),
                       color_map: Texture | None = None, name: str = "terrain") -> int:
@@ -229,6 +244,9 @@ class Scene:
         elif object_id in self.heightmaps:
             hm = self.heightmaps.pop(object_id)
             self._record(object_id, "geometry", hm.bounds)
+        elif object_id in self.instance_sets:
+            iset = self.instance_sets.pop(object_id)
+            self._record(object_id, "geometry", iset.bounds)
         elif object_id in self.point_lights:
             del self.point_lights[object_id]
             self._record(object_id, "lighting")
@@ -349,6 +367,7 @@ class Scene:
             return cached[1].copy(), cached[2].copy()
         boxes = [self._item_bounds(d.mesh, d.world_from_object) for d in self.draw_items() if len(d.mesh.vertices)]
         boxes += [h.bounds for h in self.heightmaps.values()]
+        boxes += [s.bounds for s in self.instance_sets.values() if len(s)]
         if not boxes:
             lo, hi = np.zeros(3), np.zeros(3)
         else:
@@ -358,14 +377,18 @@ class Scene:
 
     @property
     def triangle_count(self) -> int:
-        """Triangles of all placed meshes (instances counted), heightmaps excluded."""
-        return sum(d.mesh.triangle_count for d in self.draw_items())
+        """Triangles of all placed meshes (instances and instance sets counted at full detail), heightmaps
+        excluded."""
+        return (sum(d.mesh.triangle_count for d in self.draw_items())
+                + sum(s.triangle_count for s in self.instance_sets.values()))
 
     @property
     def materials(self) -> list[Material]:
         seen: dict[int, Material] = {}
         for m in self.meshes.values():
             seen.setdefault(id(m.material), m.material)
+        for s in self.instance_sets.values():
+            seen.setdefault(id(s.mesh.material), s.mesh.material)
         return list(seen.values())
 
     def summary(self) -> dict:
@@ -374,6 +397,8 @@ class Scene:
             "name": self.name,
             "meshes": len(self.meshes),
             "instances": len(self.instances),
+            "instance_sets": len(self.instance_sets),
+            "set_instances": sum(len(s) for s in self.instance_sets.values()),
             "triangles": self.triangle_count,
             "heightmaps": len(self.heightmaps),
             "materials": len(self.materials),

@@ -4,6 +4,9 @@
 - :func:`village`: four houses, a fence and trees on rolling heightmap terrain in sun and sky;
   :func:`village_demolition` blows a hole in a house's back wall, :func:`village_construction` builds a wall;
 - :func:`thin_wall_room`: a closed room of thin walls in full sun (light-leak tests), optional window;
+- :func:`puget_sound`: the 8 km x 8 km Puget Sound heightmap (../shared) with a million placed trees, rocks and
+  houses in instance sets; :func:`puget_sound_path` its scripted drive (70 km/h) and walk (20 km/h) (not in
+  BUILTINS: it needs the shared file);
 - :func:`open_ground`: flat ground under a uniform sky and an optional sun (the analytic checks; not in BUILTINS).
 
 Each returns a :class:`clipgi.Scene` with a default ``scene.camera`` and a ``scene.metadata`` dict.
@@ -14,6 +17,7 @@ from __future__ import annotations
 
 from .cornell_box import cornell_box
 from .open_ground import open_ground
+from .puget_sound import puget_sound, puget_sound_path
 from .thin_wall_room import thin_wall_room
 from .village import village, village_construction, village_demolition
 
@@ -31,4 +35,4 @@ def builtin(name: str, **kwargs):
     return factory(**kwargs)
 
 
-__all__ = ["BUILTINS", "builtin", "cornell_box", "open_ground", "thin_wall_room", "village", "village_construction", "village_demolition"]
+__all__ = ["BUILTINS", "builtin", "cornell_box", "open_ground", "puget_sound", "puget_sound_path", "thin_wall_room", "village", "village_construction", "village_demolition"]

@@ -11,7 +11,12 @@
   ``config.voxel_texture_max_size`` texels a side: voxels are far coarser than texels).
 
 ``gather(lo, hi)`` returns a ``TriangleSet`` of the world triangles overlapping the box [lo, hi]
-(per-item bounds first, then per-triangle bounds).
+(per-item bounds first, then per-triangle bounds). The scene's instance sets (clipgi.scene.instance_set) are
+not items: each set's chunk index gives the copies whose box overlaps [lo, hi], and only those are placed
+(in batches of SET_GATHER_BATCH copies, not cached: a set's copies are cheap to place and far too many to
+keep) -- a clipmap slab near the camera reads the copies near it, never the whole world.
+``last_set_hits`` says which copies the last gather placed (set id -> stored indices), ``set_copies_gathered``
+counts them over the geometry's life.
 
 Diffuse albedo source per triangle = material base colour x (1 - metalness), times the texture's RGB at the
 sample point when the material has a texture (per-vertex UVs, atlas index). Coverage = material opacity;
@@ -27,6 +32,7 @@ import numpy as np
 
 NO_TEXTURE = -1
 NO_CUTOFF = -1.0
+SET_GATHER_BATCH = 4096  # instance-set copies placed per batch (bounds the temporary (K, T, 3, 3) array)
 
 
 @dataclass
@@ -88,6 +94,8 @@ class SceneGeometry:
         self._tex_sizes: list[tuple[int, int]] = []
         self._mat_arrays = None
         self._hm_materials: dict[int, tuple] = {}  # id(heightmap) -> (heightmap, Material)
+        self.last_set_hits: dict[int, np.ndarray] = {}  # instance set id -> stored copies the last gather placed
+        self.set_copies_gathered = 0
 
     # -- tables ---------------------------------------------------------------------------------
     def sync(self) -> None:
@@ -217,6 +225,23 @@ class SceneGeometry:
                 if sel.any():
                     parts_t.append(tris[sel])
                     parts_uv.append(uvs[sel])
+                    parts_m.append(np.full(int(sel.sum()), mat, np.int32))
+        self.last_set_hits = {}
+        for sid, iset in self.scene.instance_sets.items():
+            idx = iset.query(lo, hi)
+            self.last_set_hits[sid] = idx
+            self.set_copies_gathered += len(idx)
+            if not len(idx) or not iset.mesh.triangle_count:
+                continue
+            _, otris, ouvs = self._object_tris(iset.mesh)
+            mat = self._material_index(iset.mesh.material)
+            for b in range(0, len(idx), SET_GATHER_BATCH):
+                part = idx[b:b + SET_GATHER_BATCH]
+                tris = iset.world_triangles(part, otris)
+                sel = np.all((tris.max(axis=1) >= lo) & (tris.min(axis=1) <= hi), axis=1)
+                if sel.any():
+                    parts_t.append(tris[sel])
+                    parts_uv.append(np.broadcast_to(ouvs, (len(part),) + ouvs.shape).reshape(-1, 3, 2)[sel])
                     parts_m.append(np.full(int(sel.sum()), mat, np.int32))
         if include_heightmaps:
             for hm in self.scene.heightmaps.values():
