@@ -191,3 +191,45 @@ def test_fill_near_the_camera_touches_only_the_index_hits(world):
     assert 0 < touched < 0.05 * total
     gi.update(cam)  # the first frame fills every cascade through the index
     assert gi.voxels.alpha.any()
+
+
+@pytest.mark.gl
+def test_instance_set_renders_as_the_same_instances(gl_context):
+    """Within its draw distance (a set without a LOD mesh: the full mesh) an instance set draws the picture its copies draw as
+    ordinary instances; the set's records are streamed for the drawn chunks only."""
+    from clipgi.render import culling
+    from clipgi.scenes import shapes
+
+    rng = np.random.default_rng(5)
+    n = 300
+    pos = np.c_[rng.uniform(-40, 40, n), np.zeros(n), rng.uniform(-40, 40, n)]
+    pos = np.concatenate([pos, [[3000.0, 0.0, 3000.0]]])  # one copy far beyond the draw distance
+    cone = shapes.cone(1.0, 3.0, 8)
+    mesh = Mesh(cone.vertices, cone.faces, clipgi.Material(base_color=(0.6, 0.3, 0.2)), normals=cone.normals)
+    yaw, scale = rng.uniform(0, 6.28, n + 1), rng.uniform(0.5, 1.5, n + 1)
+
+    def lit(scene):
+        scene.add_mesh([[-60, 0, -60], [60, 0, -60], [60, 0, 60], [-60, 0, 60]], [[0, 3, 2], [0, 2, 1]],
+                       albedo=(0.4, 0.4, 0.4))
+        scene.sun = clipgi.Sun.from_angles(40, 30, 3.0)
+        scene.sky = clipgi.UniformSky((0.2, 0.25, 0.3))
+        return scene
+
+    a = lit(clipgi.Scene())
+    sid = a.add_instance_set(mesh, pos, yaw, scale, chunk_size=16.0)
+    b = lit(clipgi.Scene())
+    s = a.instance_sets[sid]
+    mid = b.add(Mesh(mesh.vertices, mesh.faces, mesh.material, normals=mesh.normals, transform=s.transforms([0])[0]))
+    for m in s.transforms(np.arange(1, len(s))):
+        b.add_instance(mid, m)
+    cam = clipgi.Camera((0, 25, 70), (0, 0, 0), width=160, height=90)
+    # no LOD mesh: every chunk within the draw distance (the field is < 130 m away) draws the full mesh
+    assert 150.0 < culling.INSTANCE_DRAW_PER_METRE * s.object_radius < 4000.0
+    r = clipgi.Renderer(gl_context)
+    ia, ib = r.render(a, cam), r.render(b, cam)
+    assert np.abs(ia - ib).max() <= 1e-4 * max(float(ib.max()), 1.0)
+    chunks = r.gpu_scene(a).batches[("iset", sid)].chunks
+    assert chunks.records_written == n  # the far copy's chunk was never streamed
+    r.render(a, cam)
+    assert chunks.records_written == n  # nothing streamed again for the same view
+    r.release()

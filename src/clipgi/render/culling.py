@@ -7,6 +7,16 @@ and is the same in every pass of the frame (the shadow cascades draw what the vi
 for its matrix's frustum planes (Gribb & Hartmann: rows of clip_from_world) and draws only the instances and
 chunks whose world box is not wholly outside one plane, as one glMultiDrawElementsIndirect per batch (GL 4.3+;
 older contexts fall back to the uncut draw).
+
+Instance sets (clipgi.scene.instance_set, clipgi.render.gpu_scene.ChunkStream) are drawn **per chunk**: a chunk
+whose box lies within ``lod_distance`` of the camera draws its copies with the full mesh (level 0), within
+``draw_distance`` with the set's LOD mesh (level 1; the full mesh when the set has none), and beyond that not at
+all (level -1). Both distances follow the object's size r (its largest reach from its axis, metres, unscaled):
+    lod_distance = INSTANCE_LOD_PER_METRE * r,  draw_distance = min(INSTANCE_DRAW_PER_METRE * r, INSTANCE_DRAW_MAX)
+so a 2.7 m canopy goes to its LOD at 108 m and away at 810 m, a 6.6 m house stays full to 264 m and drawn to
+1.5 km, a 0.4 m trunk (under its canopy) is gone at 112 m. Each drawn chunk is one indirect command (its copies
+are one contiguous range of the instance buffer); a chunk's records are streamed to the GPU the first frame it
+is drawn.
 """
 
 from __future__ import annotations
@@ -14,6 +24,9 @@ from __future__ import annotations
 import numpy as np
 
 LOD_DISTANCE = 16.0  # metres of distance per metre of triangle edge before the next coarser stride
+INSTANCE_LOD_PER_METRE = 40.0  # instance sets: metres of distance per metre of object size, full mesh to LOD
+INSTANCE_DRAW_PER_METRE = 300.0  # ... and to not drawn at all
+INSTANCE_DRAW_MAX = 1500.0  # metres: no instance-set chunk is drawn farther
 
 
 def frustum_planes(clip_from_world: np.ndarray) -> np.ndarray:
@@ -40,6 +53,20 @@ def lod_levels(lods, cell_size: float, camera_position) -> np.ndarray:
     return np.maximum(np.searchsorted(edge, d, side="right") - 1, 0).astype(np.int64)
 
 
+def instance_levels(chunks, camera_position) -> np.ndarray:
+    """Per chunk of an instance set's ChunkStream: 0 full mesh, 1 LOD mesh, -1 not drawn (module docstring)."""
+    lv = np.full(len(chunks.counts), -1, np.int64)
+    rows = chunks.nonempty
+    if not len(rows):
+        return lv
+    r = chunks.iset.object_radius
+    d = box_distance(camera_position, chunks.lo[rows], chunks.hi[rows])
+    far = 1 if len(chunks.lod_count) > 1 else 0
+    lv[rows] = np.where(d <= INSTANCE_LOD_PER_METRE * r, 0,
+                        np.where(d <= min(INSTANCE_DRAW_PER_METRE * r, INSTANCE_DRAW_MAX), far, -1))
+    return lv
+
+
 class DrawSet:
     """One frame's draw choices: ``cull`` (frustum-cull instances and chunks per pass), ``levels`` (batch key ->
     per-chunk LOD level; None: level 0, the full grid). ``triangles`` / ``draws`` count what was drawn."""
@@ -55,6 +82,18 @@ class DrawSet:
         """(K, 5) uint32 indirect commands (count, instances, first index, base vertex, base instance) for
         ``batch`` seen through ``clip_from_world``; None: draw it whole as usual."""
         planes = frustum_planes(clip_from_world) if self.cull else None
+        chunks = getattr(batch, "chunks", None)
+        if chunks is not None:  # an instance set: one command per drawn chunk (module docstring)
+            lv = self.levels.get(batch.key)
+            rows = np.zeros(0, np.int64) if lv is None else np.flatnonzero(lv >= 0)
+            if planes is not None and len(rows):
+                rows = rows[boxes_visible(planes, chunks.lo[rows], chunks.hi[rows])]
+            cmd = np.zeros((len(rows), 5), np.uint32)
+            cmd[:, 0] = chunks.lod_count[lv[rows]] if len(rows) else 0
+            cmd[:, 1] = chunks.counts[rows]
+            cmd[:, 2] = chunks.lod_first[lv[rows]] if len(rows) else 0
+            cmd[:, 4] = chunks.starts[rows]
+            return cmd
         lods = batch.lods
         if lods is not None:
             k = len(lods.first)

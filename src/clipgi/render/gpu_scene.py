@@ -10,6 +10,12 @@ were added (or replaced); a moved or added / removed instance re-uploads only th
 buffer. Transforms edited in place must be reported with ``scene.mark_moved(id)``; materials are plain
 uniforms read every frame, so editing them needs nothing.
 
+Instance sets (clipgi.scene.instance_set: a million copies of a mesh as arrays) are one batch each, **streamed
+by chunk**: the vertex / index buffers hold the mesh and its LOD mesh, the instance buffer has room for every copy
+in the set's chunk order (so a chunk is one contiguous range: one indirect draw command with a base instance),
+and a chunk's records are computed and written only when a frame first needs it (:class:`ChunkStream`,
+``Renderer._drawset``), so chunks the camera never nears cost neither the records' compute nor their upload.
+
 Far from the world origin the instance records hold ``translate(-origin) @ world_from_object`` (``set_origin``,
 the renderer's render origin, on a 128 m grid): the vertex shader's float32 positions are then relative to it and
 keep their millimetres, where float32 world positions at 1e6 m are 6 cm steps. Each change of the origin
@@ -35,16 +41,28 @@ INSTANCE_FORMAT = "16f 9f 1f 1i /i"
 INSTANCE_ATTRIBUTES = ("in_world_from_object", "in_normal_matrix", "in_det", "in_id")
 INSTANCE_DTYPE = np.dtype([("world_from_object", "<f4", 16), ("normal_matrix", "<f4", 9), ("det", "<f4"),
                            ("id", "<i4")])
+# terrain LOD strides (clipgi.render.culling): a heightmap wider than LARGE_TERRAIN_SAMPLES (the 8 km Puget
+# Sound map: 1025) also gets strides 8 and 16 for its far chunks (1 km and 2 km away at 7.8 m cells)
+TERRAIN_STRIDES = (1, 2, 4)
+LARGE_TERRAIN_STRIDES = (1, 2, 4, 8, 16)
+LARGE_TERRAIN_SAMPLES = 512
 HALF_FLOAT_TEXELS = 1 << 20  # textures above this many texels are stored as 16-bit floats on the GPU
 
 
 def instance_records(items: list[tuple[int, np.ndarray]], origin=None) -> np.ndarray:
     """Per-instance records for (object_id, world_from_object 4x4) pairs (vectorised over instances); origin:
     (3,) metres subtracted from the translations in float64 (the render origin), None: world."""
-    rec = np.zeros(len(items), INSTANCE_DTYPE)
     if not items:
+        return np.zeros(0, INSTANCE_DTYPE)
+    return matrix_records(np.stack([np.asarray(t, np.float64) for _, t in items]), [oid for oid, _ in items], origin)
+
+
+def matrix_records(m: np.ndarray, ids, origin=None) -> np.ndarray:
+    """instance_records for (K, 4, 4) world_from_object matrices ``m`` and their object ids (K,) or one id."""
+    rec = np.zeros(len(m), INSTANCE_DTYPE)
+    if not len(m):
         return rec
-    m = np.stack([np.asarray(t, np.float64) for _, t in items])
+    m = np.array(m, np.float64)
     if origin is not None:
         m[:, :3, 3] -= np.asarray(origin, np.float64)
     a = m[:, :3, :3]
@@ -55,7 +73,7 @@ def instance_records(items: list[tuple[int, np.ndarray]], origin=None) -> np.nda
     rec["world_from_object"] = np.transpose(m, (0, 2, 1)).reshape(-1, 16)  # column-major for GLSL
     rec["normal_matrix"] = np.transpose(nm, (0, 2, 1)).reshape(-1, 9)
     rec["det"] = np.where(det >= 0, 1.0, -1.0)
-    rec["id"] = [oid for oid, _ in items]
+    rec["id"] = ids
     return rec
 
 
@@ -88,6 +106,7 @@ class Batch:
     inst_lo: np.ndarray | None = None  # (instances, 3) world boxes of the placed copies (frustum culling)
     inst_hi: np.ndarray | None = None
     items: list | None = None  # the (object_id, world_from_object) copies uploaded (re-uploaded on set_origin)
+    chunks: object = None  # instance sets: a ChunkStream (records streamed per chunk, one indirect draw each)
 
     def vertex_array(self, ctx: moderngl.Context, program: moderngl.Program) -> moderngl.VertexArray:
         if self.vaos is None:
@@ -113,6 +132,46 @@ class Batch:
         self.instances = None
 
 
+class ChunkStream:
+    """The chunk side of an instance-set batch: which chunks' records are on the GPU, and each chunk's draw.
+
+    ``lod_first`` / ``lod_count``: the index range of each level (0: the mesh, 1: the LOD mesh when the set has
+    one), ``starts``: the set's CSR chunk starts (the base instance of a chunk's draw), ``lo`` / ``hi``: chunk
+    boxes. ``ensure(chunks)`` writes the records of those not written yet (relative to ``origin``)."""
+
+    def __init__(self, batch: Batch, iset, set_id: int, lod_first, lod_count):
+        self.batch, self.iset, self.set_id = batch, iset, set_id
+        self.lod_first = np.asarray(lod_first, np.int64)
+        self.lod_count = np.asarray(lod_count, np.int64)
+        self.starts = iset.starts
+        self.counts = np.diff(iset.starts)
+        self.lo, self.hi = iset.chunk_lo.astype(np.float64), iset.chunk_hi.astype(np.float64)
+        self.nonempty = np.flatnonzero(self.counts > 0)
+        self.written = np.zeros(iset.chunk_count, bool)
+        self.origin = None
+        self.records_written = 0  # copies uploaded so far (tests, the bench)
+
+    def reset(self, origin) -> None:
+        """The render origin changed: every chunk's records must be written again."""
+        self.origin = origin
+        self.written[:] = False
+
+    def ensure(self, chunks) -> None:
+        chunks = np.asarray(chunks, np.int64)
+        todo = chunks[~self.written[chunks]]
+        if not len(todo):
+            return
+        from ..scene.instance_set import ranges
+
+        size = INSTANCE_DTYPE.itemsize
+        for c in todo:  # one contiguous write per chunk (its copies are consecutive)
+            a, b = int(self.starts[c]), int(self.starts[c + 1])
+            rec = matrix_records(self.iset.transforms(ranges([a], [b])), self.set_id, self.origin)
+            self.batch.instances.write(rec.tobytes(), offset=a * size)
+            self.records_written += b - a
+        self.written[todo] = True
+
+
 class GpuScene:
     """The GPU resources of one Scene (see the module docstring)."""
 
@@ -135,6 +194,8 @@ class GpuScene:
         for b in self.batches.values():
             if b.items:
                 self._set_instances(b, b.items)
+            if b.chunks is not None:
+                b.chunks.reset(self.origin if np.any(self.origin) else None)
 
     # -- uploads ----------------------------------------------------------------------------------
     def _texture(self, tex: Texture | None) -> moderngl.Texture | None:
@@ -179,10 +240,36 @@ class GpuScene:
 
     def _upload_heightmap(self, hid: int, hm: Heightmap) -> Batch:
         _, f, _ = hm.to_mesh_arrays()
-        lods = terrain_lods(hm, normals=heightmap_vertex_normals(hm))  # the grid's own vertices come first
+        strides = LARGE_TERRAIN_STRIDES if max(hm.shape) > LARGE_TERRAIN_SAMPLES else TERRAIN_STRIDES
+        lods = terrain_lods(hm, strides=strides, normals=heightmap_vertex_normals(hm))  # grid vertices first
         b = self._upload(("heightmap", hid), hm, lods.vertices, f, lods.normals, lods.uvs, hm.material(),
                          extra_faces=lods.indices)
         b.lods = lods
+        return b
+
+    def _upload_instance_set(self, sid: int, iset) -> Batch:
+        """The set's mesh then its LOD mesh in one vertex / index buffer (LOD indices offset past the mesh's
+        vertices), and an instance buffer with room for every copy, filled per chunk on demand (ChunkStream)."""
+        mesh, lod = iset.mesh, iset.lod_mesh
+        verts, faces, normals, uvs = [mesh.vertices], [mesh.faces], [mesh.normals], [mesh.uvs]
+        counts = [mesh.triangle_count * 3]
+        if lod is not None:
+            verts.append(lod.vertices)
+            faces.append(lod.faces + len(mesh.vertices))
+            normals.append(lod.normals)
+            uvs.append(lod.uvs)
+            counts.append(lod.triangle_count * 3)
+        has_n = all(n is not None for n in normals)
+        has_uv = all(u is not None for u in uvs)
+        b = self._upload(("iset", sid), iset, np.concatenate(verts), np.concatenate(faces),
+                         np.concatenate(normals) if has_n else None, np.concatenate(uvs) if has_uv else None,
+                         mesh.material)
+        b.index_count = counts[0]
+        b.instance_count = len(iset)
+        b.instances = self.ctx.buffer(reserve=max(len(iset), 1) * INSTANCE_DTYPE.itemsize)
+        first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        b.chunks = ChunkStream(b, iset, sid, first, counts)
+        b.chunks.reset(self.origin if np.any(self.origin) else None)
         return b
 
     def _set_instances(self, batch: Batch, items):
@@ -213,8 +300,9 @@ class GpuScene:
         if self.revision < 0 or scene.revision < self.revision:
             dirty_meshes, dirty_hms = set(scene.meshes) | {k[1] for k in self.batches if k[0] == "mesh"}, \
                 set(scene.heightmaps) | {k[1] for k in self.batches if k[0] == "heightmap"}
+            dirty_sets = set(scene.instance_sets) | {k[1] for k in self.batches if k[0] == "iset"}
         else:
-            dirty_meshes, dirty_hms = set(), set()
+            dirty_meshes, dirty_hms, dirty_sets = set(), set(), set()
             for c in scene.changes_since(self.revision):
                 oid = c.object_id
                 if c.kind != "geometry" or oid is None:
@@ -227,6 +315,8 @@ class GpuScene:
                     dirty_meshes.add(oid)
                 if oid in scene.heightmaps or ("heightmap", oid) in self.batches:
                     dirty_hms.add(oid)
+                if oid in scene.instance_sets or ("iset", oid) in self.batches:
+                    dirty_sets.add(oid)
         copies: dict[int, list] = {}
         for item in scene.draw_items():
             if item.mesh_id in dirty_meshes:
@@ -242,6 +332,9 @@ class GpuScene:
             batch, new = self._sync_batch(("heightmap", hid), hm, lambda h=hid, x=hm: self._upload_heightmap(h, x))
             if new:
                 self._set_instances(batch, [(hid, np.eye(4))])
+        for sid in dirty_sets:
+            iset = scene.instance_sets.get(sid)
+            self._sync_batch(("iset", sid), iset, lambda i=sid, x=iset: self._upload_instance_set(i, x))
         self.instance_owner = {iid: inst.mesh_id for iid, inst in scene.instances.items()}
         self.revision = scene.revision
 
@@ -267,6 +360,8 @@ class GpuScene:
         for key, b in self.batches.items():
             if key[0] == "mesh" and scene is not None and key[1] in scene.meshes:
                 b.material = scene.meshes[key[1]].material
+            if key[0] == "iset" and scene is not None and key[1] in scene.instance_sets:
+                b.material = scene.instance_sets[key[1]].mesh.material
             tex = b.material.base_color_texture
             b.texture = self._texture(tex)
             if tex is not None:

@@ -129,6 +129,8 @@ def draw_batches(ctx: moderngl.Context, prog: moderngl.Program, batches, texture
     for b in batches:
         if b.instance_count == 0 or b.index_count == 0:
             continue
+        if b.chunks is not None and not indirect:
+            continue  # an instance set is drawn by chunk only (its records are streamed); GL < 4.3 leaves it out
         cmd = drawset.commands(b, clip_from_world) if indirect else None
         if cmd is not None and len(cmd) == 0:
             continue
@@ -142,7 +144,7 @@ def draw_batches(ctx: moderngl.Context, prog: moderngl.Program, batches, texture
             continue
         buf = drawset.indirect_buffer(ctx, cmd)
         vao.render_indirect(buf, moderngl.TRIANGLES, count=len(cmd))
-        drawset.triangles += int(cmd[:, 0].astype(np.int64).sum() // 3)
+        drawset.triangles += int((cmd[:, 0].astype(np.int64) * cmd[:, 1]).sum() // 3)
         drawset.draws += 1
 
 

@@ -133,11 +133,15 @@ class Renderer:
 
     def _drawset(self, batches, camera):
         """This frame's culling and terrain LOD choices (clipgi.render.culling); None: draw everything whole."""
-        from .culling import DrawSet, lod_levels
+        from .culling import DrawSet, instance_levels, lod_levels
 
-        if not (self.cull or self.terrain_lod):
-            return None
         levels = {}
+        for b in batches:  # instance sets are always drawn by chunk (never all their copies), streamed here
+            if b.chunks is not None:
+                lv = levels[b.key] = instance_levels(b.chunks, camera.position)
+                b.chunks.ensure(np.flatnonzero(lv >= 0))
+        if not (self.cull or self.terrain_lod or levels):
+            return None
         if self.terrain_lod:
             for b in batches:
                 if b.lods is not None:
