@@ -233,3 +233,35 @@ def test_instance_set_renders_as_the_same_instances(gl_context):
     r.render(a, cam)
     assert chunks.records_written == n  # nothing streamed again for the same view
     r.release()
+
+
+@pytest.mark.gl
+def test_bench_world_section_structure(world):
+    """`clipgi bench --only world --quick`: build cost from a fresh process, both paths, the table (no timing
+    asserted)."""
+    from clipgi.bench import QUICK_OVERRIDES
+    from clipgi.bench.report import _world_lines
+    from clipgi.bench.world import world as world_section
+
+    res = world_section("low", quick=True, log=lambda *_: None, overrides=QUICK_OVERRIDES)
+    b = res["build"]
+    assert b["objects"] == SMALL and b["build_s"] > 0 and b["peak_rss_MB"] > 0
+    for path in ("drive", "walk"):
+        d = res[path]
+        assert d["frames"] == 3 and d["speed_kmh"] == ps.PATHS[path]["speed_kmh"]
+        assert set(d["ms"]["movement"]) == {"median", "p95", "mean"}
+        assert d["memory_start"]["total"] > 0 and d["never_computed_longest_run"] >= 0
+    text = "\n".join(_world_lines(res))
+    assert "movement ms median / p95" in text and "peak resident memory" in text
+
+
+@pytest.mark.slow
+@pytest.mark.gl
+def test_drive_keeps_probes_in_view_computed_and_memory_fixed(world):
+    """A stretch of the 70 km/h drive at low: GI memory in bytes is the same at its start and end, and no probe
+    in view stays never computed (weight empty or only copied) for more than 5 consecutive frames."""
+    from clipgi.bench.world import NEVER_COMPUTED_FRAMES, drive
+
+    d = drive("low", frames=60, scene=world)
+    assert d["memory_same"], (d["memory_start"], d["memory_end"])
+    assert d["never_computed_longest_run"] <= NEVER_COMPUTED_FRAMES, d["never_computed_longest_run"]

@@ -344,7 +344,7 @@ def _check_bench_args(args) -> None:
     bad = [q for q in args.quality if q not in PRESETS]
     if bad:
         raise ValueError(f"--quality: unknown {', '.join(map(repr, bad))}; choose from {', '.join(PRESETS)}")
-    for flag in ("frames", "threads", "render_every"):
+    for flag in ("frames", "threads", "render_every", "world_frames"):
         v = getattr(args, flag, None)
         if v is not None and v < 1:
             raise ValueError(f"--{flag.replace('_', '-')} must be >= 1, got {v}")

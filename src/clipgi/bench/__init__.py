@@ -20,7 +20,11 @@ Sections (``--only`` picks some):
   the NumPy pipeline and the GPU one (config.frame_pipeline), both every frame in one process: median ms, the
   median per-frame ratio, the display rate and the GI update rate side by side;
 - ``dynamics``: frames until the light follows a wall blown out of / built back into a sunlit room and a sun
-  moved from 30 to 60 degrees, and the GI update's cost in the edit frames (clipgi.bench.dynamics).
+  moved from 30 to 60 degrees, and the GI update's cost in the edit frames (clipgi.bench.dynamics);
+- ``world``: the 64 km² Puget Sound world with 1,000,000 objects: build time and peak memory (a fresh process),
+  then its 2 km drive at 70 km/h and its walk at 20 km/h at the first quality: movement pass, GI update and
+  g-buffer median and p95, GI memory at the start and end, never-computed probes in view (clipgi.bench.world;
+  ``--frames`` caps the frames per path; the default is the whole path).
 
 Qualities are the presets, or ``medium_exact`` / ``low_exact`` (the preset with ``trace="triangles"``).
 
@@ -42,7 +46,8 @@ from . import measure, report, soak
 from .gauge import GAUGE_STEPS, host_gauge_ms
 from .scenes import SCENES, available
 
-SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline", "dynamics")
+SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline", "dynamics",
+            "world")
 # the issue's targets
 # --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
 QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
@@ -52,7 +57,7 @@ TARGETS = {"update_ms": {"low": 16.0, "medium": 100.0}, "memory_MB_medium": 31.0
 
 def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_room"), frames: int = 120,
               size=(640, 360), only=SECTIONS, quick: bool = False, threads: int = 2, render_every: int = 1,
-              log=print) -> dict:
+              log=print, world_frames: int | None = None) -> dict:
     """Every section, as one JSON-ready dict."""
     only = tuple(only)
     if quick:
@@ -140,6 +145,14 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
 
         out["dynamics"] = guarded("dynamics", dynamics, q, 3 if quick else 30,
                                   overrides=QUICK_OVERRIDES if quick else None)
+    if "world" in only:
+        from .world import world
+
+        q = qualities[0]
+        log(f"bench: world (Puget Sound, 8 km x 8 km, 1,000,000 objects), {q}")
+        out["world"] = guarded("world", world, q, None if world_frames is None else world_frames, quick=quick,
+                               log=log, overrides=QUICK_OVERRIDES if quick else None)
+        gauge()
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]
         log("bench: clipgi vs Mitsuba 3 time to the same image error (Cornell box)")
@@ -175,6 +188,8 @@ def add_arguments(p) -> None:
                    help=f"frames per fly-through (default 120; with --soak {soak.DEFAULT_FRAMES})")
     p.add_argument("--size", default="640x360", help="frame size of the lighting / shading passes")
     p.add_argument("--only", nargs="+", choices=list(SECTIONS), default=list(SECTIONS), help="sections to run")
+    p.add_argument("--world-frames", type=int, default=None,
+                   help="world section: frames of each path (default: the whole 2 km drive and 500 m walk)")
     p.add_argument("--threads", type=int, default=2, help="threads for the voxel-vs-Embree rays/s (default 2)")
     p.add_argument("--render-every", type=int, default=1, help="render (lighting + shading) every N-th frame")
     p.add_argument("--json", metavar="FILE", help="write the whole report as JSON")
@@ -222,7 +237,7 @@ def main(args) -> int:
         res["summary"] = report.summary(res)
     else:
         res = run_bench(tuple(args.quality), tuple(args.scene), args.frames, (w, h), tuple(args.only), args.quick,
-                        args.threads, args.render_every)
+                        args.threads, args.render_every, world_frames=args.world_frames)
     print(report.text(res))
     if args.json:
         Path(args.json).write_text(json.dumps(res, indent=1, default=float))

@@ -204,6 +204,7 @@ def markdown(res) -> str:
                      f"{w['update_ms_before']:.0f} / {w['update_ms_edit_close']:.0f} |")
         lines.append(f"| sun 30 -> 60 degrees, open ground (E down) | {n(su['frames_to_new'])} | "
                      f"{100 * su['end_error']:+.1f} % from analytic | - / {su['update_ms_after']:.0f} |")
+    lines += _world_lines(res.get("world") or {})
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")
@@ -214,6 +215,33 @@ def markdown(res) -> str:
         lines.append("")
         lines.append(f"(bench section {e['section']} failed: {e['error']})")
     return "\n".join(lines)
+
+
+def _world_lines(wd) -> list[str]:
+    """The world section's tables (clipgi.bench.world)."""
+    if not wd or "build" not in wd:
+        return [] if not wd.get("skipped") else ["", f"(world section skipped: {wd['skipped']})"]
+    b = wd["build"]
+    out = ["", "| 64 km² world (Puget Sound, 8 km x 8 km) | value | target |", "|---|---|---|",
+           f"| build, {b['objects']:,} objects ({b['instances']:,} copies in {b['instance_sets']} instance sets) "
+           f"| {b['build_s']:.1f} s (+ {b['import_s']:.1f} s import) | <= {b['targets']['build_s']:.0f} s |",
+           f"| peak resident memory of the build process | {b['peak_rss_MB']:.0f} MB | "
+           f"<= {b['targets']['peak_rss_MB']:.0f} MB |"]
+    for name in ("drive", "walk"):
+        d = wd.get(name)
+        if not d:
+            continue
+        ms = d["ms"]
+        out += [f"| {name}: {d['metres']:.0f} m at {d['speed_kmh']:.0f} km/h, {d['frames']} frames, {d['quality']}: "
+                f"movement ms median / p95 | {_f(ms['movement']['median'])} / {_f(ms['movement']['p95'])} | - |",
+                f"| {name}: GI update ms median / p95 (g-buffer apart: {_f(ms['gbuffer']['median'])} / "
+                f"{_f(ms['gbuffer']['p95'])}) | {_f(ms['update']['median'])} / {_f(ms['update']['p95'])} | - |",
+                f"| {name}: GI memory, start -> end | {d['memory_start']['total']:,} -> {d['memory_end']['total']:,} B "
+                f"| the same |",
+                f"| {name}: longest run of a probe in view never computed | {d['never_computed_longest_run']} frames "
+                f"({d['never_computed_over_limit']} probe slots over {d['never_computed_limit']}) | "
+                f"<= {d['never_computed_limit']} frames |"]
+    return out
 
 
 def text(res) -> str:

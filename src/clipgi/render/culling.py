@@ -13,8 +13,10 @@ whose box lies within ``lod_distance`` of the camera draws its copies with the f
 ``draw_distance`` with the set's LOD mesh (level 1; the full mesh when the set has none), and beyond that not at
 all (level -1). Both distances follow the object's size r (its largest reach from its axis, metres, unscaled):
     lod_distance = INSTANCE_LOD_PER_METRE * r,  draw_distance = min(INSTANCE_DRAW_PER_METRE * r, INSTANCE_DRAW_MAX)
-so a 2.7 m canopy goes to its LOD at 108 m and away at 810 m, a 6.6 m house stays full to 264 m and drawn to
-1.5 km, a 0.4 m trunk (under its canopy) is gone at 112 m. Each drawn chunk is one indirect command (its copies
+so a 2.7 m canopy goes to its LOD at 54 m and away at 324 m, a 6.6 m house stays full to 132 m and is drawn to
+792 m, a 0.4 m trunk (under its canopy) is gone at 45 m. (On llvmpipe, 2 shared cores, the Puget Sound drive's
+g-buffer + 3 shadow cascades took 1.4 s a frame at 40 / 300 / 1500 m -- 1.0 M triangles -- and 0.9 s at these,
+0.41 M.) Each drawn chunk is one indirect command (its copies
 are one contiguous range of the instance buffer); a chunk's records are streamed to the GPU the first frame it
 is drawn.
 """
@@ -24,9 +26,9 @@ from __future__ import annotations
 import numpy as np
 
 LOD_DISTANCE = 16.0  # metres of distance per metre of triangle edge before the next coarser stride
-INSTANCE_LOD_PER_METRE = 40.0  # instance sets: metres of distance per metre of object size, full mesh to LOD
-INSTANCE_DRAW_PER_METRE = 300.0  # ... and to not drawn at all
-INSTANCE_DRAW_MAX = 1500.0  # metres: no instance-set chunk is drawn farther
+INSTANCE_LOD_PER_METRE = 20.0  # instance sets: metres of distance per metre of object size, full mesh to LOD
+INSTANCE_DRAW_PER_METRE = 120.0  # ... and to not drawn at all
+INSTANCE_DRAW_MAX = 800.0  # metres: no instance-set chunk is drawn farther
 
 
 def frustum_planes(clip_from_world: np.ndarray) -> np.ndarray:

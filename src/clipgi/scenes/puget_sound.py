@@ -53,7 +53,6 @@ PATH_CLEARANCE = 8.0  # m either side of a scripted path kept free of objects
 
 # -- materials (linear RGB) -------------------------------------------------------------------------
 GROUND_ALBEDO = (0.14, 0.18, 0.08)
-SEA_ALBEDO = (0.02, 0.04, 0.06)
 BARK_ALBEDO = (0.16, 0.11, 0.07)
 LEAVES_ALBEDO = (0.05, 0.13, 0.05)
 ROCK_ALBEDO = (0.30, 0.29, 0.27)
@@ -196,14 +195,9 @@ def puget_sound(instances: int = DEFAULT_INSTANCES, seed: int = 0, heightmap=Non
     cell = WORLD_SIZE / (cols - 1)
     origin = (-WORLD_SIZE / 2, -WORLD_SIZE / 2)
     scene = Scene("puget_sound")
-    # the sea darker than the land: a colour map (a factor on GROUND_ALBEDO) where the data says 0 m. Its row i
-    # is the heights' row i (z = z0 + i * cell: clipgi.scene.heightmap's uv convention)
-    from ..scene.texture import Texture
-
-    color = np.ones((rows, cols, 3), np.float32)
-    color[heights <= 0.0] = np.asarray(SEA_ALBEDO, np.float32) / np.asarray(GROUND_ALBEDO, np.float32)
-    cmap = Texture(color, path="puget_sound sea mask")
-    terrain_id = scene.add_heightmap(heights, cell_size=cell, origin=origin, albedo=GROUND_ALBEDO, color_map=cmap,
+    # one albedo, no colour map for the sea: on llvmpipe a terrain texture (1025^2, mipmapped, anisotropic) is
+    # sampled in every shadow-map texel too (the alpha test) and made a frame 6-20x slower
+    terrain_id = scene.add_heightmap(heights, cell_size=cell, origin=origin, albedo=GROUND_ALBEDO,
                                      name="puget_sound")
     counts = kind_counts(instances)
     placed = place(heights, cell, origin, counts, seed)
