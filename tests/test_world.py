@@ -204,7 +204,7 @@ def test_instance_set_renders_as_the_same_instances(gl_context):
     n = 300
     pos = np.c_[rng.uniform(-40, 40, n), np.zeros(n), rng.uniform(-40, 40, n)]
     pos = np.concatenate([pos, [[3000.0, 0.0, 3000.0]]])  # one copy far beyond the draw distance
-    cone = shapes.cone(1.0, 3.0, 8)
+    cone = shapes.cone(2.0, 4.0, 8)
     mesh = Mesh(cone.vertices, cone.faces, clipgi.Material(base_color=(0.6, 0.3, 0.2)), normals=cone.normals)
     yaw, scale = rng.uniform(0, 6.28, n + 1), rng.uniform(0.5, 1.5, n + 1)
 
@@ -223,8 +223,9 @@ def test_instance_set_renders_as_the_same_instances(gl_context):
     for m in s.transforms(np.arange(1, len(s))):
         b.add_instance(mid, m)
     cam = clipgi.Camera((0, 25, 70), (0, 0, 0), width=160, height=90)
-    # no LOD mesh: every chunk within the draw distance (the field is < 130 m away) draws the full mesh
-    assert 150.0 < culling.INSTANCE_DRAW_PER_METRE * s.object_radius < 4000.0
+    # no LOD mesh: every chunk within the draw distance draws the full mesh -- the whole field, not the far copy
+    field = np.linalg.norm(pos[:-1] - cam.position, axis=1).max()
+    assert field < culling.INSTANCE_DRAW_PER_METRE * s.object_radius < 4000.0
     r = clipgi.Renderer(gl_context)
     ia, ib = r.render(a, cam), r.render(b, cam)
     assert np.abs(ia - ib).max() <= 1e-4 * max(float(ib.max()), 1.0)
@@ -255,13 +256,27 @@ def test_bench_world_section_structure(world):
     assert "movement ms median / p95" in text and "peak resident memory" in text
 
 
+@pytest.fixture(scope="module")
+def drive_stretch(world):
+    """The first 60 frames (39 m) of the 70 km/h drive at low (clipgi.bench.world.drive)."""
+    from clipgi.bench.world import drive
+
+    return drive("low", frames=60, scene=world)
+
+
 @pytest.mark.slow
 @pytest.mark.gl
-def test_drive_keeps_probes_in_view_computed_and_memory_fixed(world):
-    """A stretch of the 70 km/h drive at low: GI memory in bytes is the same at its start and end, and no probe
-    in view stays never computed (weight empty or only copied) for more than 5 consecutive frames."""
-    from clipgi.bench.world import NEVER_COMPUTED_FRAMES, drive
-
-    d = drive("low", frames=60, scene=world)
+def test_drive_keeps_gi_memory_fixed(drive_stretch):
+    """GI memory in bytes is the same at the start and the end of the stretch (every buffer has a fixed size)."""
+    d = drive_stretch
     assert d["memory_same"], (d["memory_start"], d["memory_end"])
-    assert d["never_computed_longest_run"] <= NEVER_COMPUTED_FRAMES, d["never_computed_longest_run"]
+
+
+@pytest.mark.slow
+@pytest.mark.gl
+def test_drive_probes_in_view_are_computed_within_5_frames(drive_stretch):
+    """No probe in view stays never computed (the GI's initial queue: weight empty, or only copied in a cell that
+    intersects geometry) for more than 5 consecutive frames."""
+    from clipgi.bench.world import NEVER_COMPUTED_FRAMES
+
+    assert drive_stretch["never_computed_longest_run"] <= NEVER_COMPUTED_FRAMES

@@ -240,7 +240,9 @@ def _world_lines(wd) -> list[str]:
                 f"| the same |",
                 f"| {name}: longest run of a probe in view never computed | {d['never_computed_longest_run']} frames "
                 f"({d['never_computed_over_limit']} probe slots over {d['never_computed_limit']}) | "
-                f"<= {d['never_computed_limit']} frames |"]
+                f"<= {d['never_computed_limit']} frames |",
+                f"| {name}: longest run of a probe in view only copied, in free space (the seed's slow free queue) | "
+                f"{d.get('copied_free_longest_run', '–')} frames | - |"]
     return out
 
 

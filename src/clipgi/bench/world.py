@@ -9,10 +9,12 @@
   update and the g-buffer over the frames after the first (frame 0 is the teleport's full fill), the GI's memory
   (``gi.memory_table()``, bytes) at the start and end, and **never-computed probes in view**: after each
   update, the probes the selection classifies as in view (frustum, depth occlusion, not hidden by the finer
-  cascade: clipgi.probes.selection's candidates) whose weight is still WEIGHT_EMPTY or WEIGHT_COPIED (values
-  only copied from the coarser cascade: "not really computed"); the longest run of consecutive frames one probe
-  slot spent so (a scrolled-in probe continues its slot's run: conservative) and how many slots ran longer than
-  NEVER_COMPUTED_FRAMES.
+  cascade: clipgi.probes.selection's candidates) and never computed in the GI's own sense -- its initial queue:
+  weight WEIGHT_EMPTY, or WEIGHT_COPIED (values only copied from the coarser cascade) in a cell that intersects
+  geometry; the longest run of consecutive frames one probe slot spent so (a scrolled-in probe continues its
+  slot's run: conservative) and how many slots ran longer than NEVER_COMPUTED_FRAMES. Copied probes in free
+  space are the seed's design (they hold the coarser cascade's light and are refined by the slow free queue):
+  ``copied_free_*`` reports the same run for them apart, not against the limit.
 
 Benchmarks are not tests: nothing here asserts a time (tests/test_world.py checks the probes over a stretch).
 """
@@ -61,13 +63,14 @@ def build_cost(instances: int = 1_000_000, seed: int = 0, timeout: float = 900.0
     return res
 
 
-def never_computed_in_view(gi, camera, depth) -> np.ndarray:
-    """(C, px, py, pz) bool: probes in view (the selection's candidates) still never computed (module docstring)."""
-    from ..probes.selection import _classify
+def never_computed_in_view(gi, camera, depth) -> tuple[np.ndarray, np.ndarray]:
+    """(C, px, py, pz) bool twice: probes in view (the selection's candidates) never computed (the initial
+    queue), and those in view only copied in free space (module docstring)."""
+    from ..probes.selection import QUEUE_FREE, QUEUE_INITIAL, _classify
     from ..probes.volume import WEIGHT_COPIED
 
     queue = _classify(gi.probes, gi.voxels, camera, depth, gi.config, None)[0]
-    return (queue >= 0) & (gi.probes.weight <= WEIGHT_COPIED)
+    return queue == QUEUE_INITIAL, (queue == QUEUE_FREE) & (gi.probes.weight == WEIGHT_COPIED)
 
 
 def drive(quality: str = "low", frames: int | None = None, instances: int = 1_000_000, path: str = "drive",
@@ -80,8 +83,8 @@ def drive(quality: str = "low", frames: int | None = None, instances: int = 1_00
     cams = clipgi.scenes.puget_sound_path(path, scene=scene, frames=frames)
     gi = clipgi.GI(scene, quality, **dict(overrides or {}))
     w, h = gi.config.gbuffer_size
-    streak = None
-    longest, over = 0, np.zeros(0, bool)
+    streak = copied = None
+    longest, longest_copied, over = 0, 0, np.zeros(0, bool)
     ms = {"movement": [], "update": [], "gbuffer": [], "irradiance_update": [], "feedback": []}
     never_now, mem_start = [], None
     t0 = time.perf_counter()
@@ -96,11 +99,13 @@ def drive(quality: str = "low", frames: int | None = None, instances: int = 1_00
         ms["update"].append(st.update_ms)
         if k == 0:
             mem_start = gi.memory_table()
-        bad = never_computed_in_view(gi, small, gb.depth)
+        bad, free = never_computed_in_view(gi, small, gb.depth)
         if streak is None:
-            streak, over = np.zeros(bad.shape, np.int32), np.zeros(bad.shape, bool)
+            streak, copied, over = np.zeros(bad.shape, np.int32), np.zeros(bad.shape, np.int32), np.zeros(bad.shape, bool)
         streak = np.where(bad, streak + 1, 0)
+        copied = np.where(free, copied + 1, 0)
         longest = max(longest, int(streak.max()))
+        longest_copied = max(longest_copied, int(copied.max()))
         over |= streak > NEVER_COMPUTED_FRAMES
         never_now.append(int(bad.sum()))
         if log is not None and k % 100 == 0:
@@ -121,6 +126,7 @@ def drive(quality: str = "low", frames: int | None = None, instances: int = 1_00
             "never_computed_longest_run": longest, "never_computed_over_limit": int(over.sum()),
             "never_computed_limit": NEVER_COMPUTED_FRAMES, "never_computed_in_view_max": max(never_now),
             "never_computed_in_view_median": float(np.median(never_now)),
+            "copied_free_longest_run": longest_copied,
             "wall_s": time.perf_counter() - t0}
 
 
