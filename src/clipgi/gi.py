@@ -113,7 +113,10 @@ class GI:
         self._sky_map, self._sky_cube = sky_arrays(scene.sky)
         self._last_position: np.ndarray | None = None
         self._refill: list = []  # voxel slabs still to re-voxelize after a light change
-        self._bg_list = np.zeros(0, np.uint32)  # background refresh: cascade-0 probes to visit, and the cursors
+        # background refresh: cascade-0 probes to visit (the first _bg_len of a buffer of fixed size, so the GI's
+        # memory in bytes never changes along a path: the 64 km² world's drive), and the cursors
+        self._bg_list = np.zeros(BACKGROUND_LIST_MAX, np.uint32)
+        self._bg_len = 0
         self._bg_probe = 0
         self._bg_pass = 0
         self._bg_chunk = 0
@@ -339,7 +342,7 @@ class GI:
             return np.concatenate([np.zeros((len(flat), 1), np.int64),
                                    np.stack(np.unravel_index(flat, w0.shape), axis=1)], axis=1).astype(np.int64)
 
-        if self._bg_probe >= len(self._bg_list):  # a new pass: which cascade-0 probes hold geometry now
+        if self._bg_probe >= self._bg_len:  # a new pass: which cascade-0 probes hold geometry now
             flat = np.flatnonzero((w0 != WEIGHT_EMPTY) & (w0 != WEIGHT_BURIED))
             keep = probes_intersect(self.probes, self.voxels, storage_ids(flat)) if len(flat) else flat > 0
             flat = flat[keep]
@@ -347,9 +350,10 @@ class GI:
                 n = -(-len(flat) // BACKGROUND_LIST_MAX)
                 self._bg_pass = (self._bg_pass + 1) % n
                 flat = flat[self._bg_pass::n]
-            self._bg_list = flat.astype(np.uint32)  # 4 B a probe, counted in the temporal buffers
+            self._bg_list[:len(flat)] = flat  # 4 B a probe, counted in the temporal buffers
+            self._bg_len = len(flat)
             self._bg_probe = 0
-        ids = storage_ids(self._bg_list[self._bg_probe:self._bg_probe + k].astype(np.int64))
+        ids = storage_ids(self._bg_list[self._bg_probe:min(self._bg_probe + k, self._bg_len)].astype(np.int64))
         self._bg_probe += k
         if len(ids):
             trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
