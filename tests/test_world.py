@@ -280,3 +280,12 @@ def test_drive_probes_in_view_are_computed_within_5_frames(drive_stretch):
     from clipgi.bench.world import NEVER_COMPUTED_FRAMES
 
     assert drive_stretch["never_computed_longest_run"] <= NEVER_COMPUTED_FRAMES
+
+
+def test_cli_world_frames_must_be_positive(capsys):
+    """`clipgi bench --world-frames 0`: one line naming the flag, exit 2, no traceback, nothing run."""
+    from clipgi.cli import main
+
+    assert main(["bench", "--only", "world", "--world-frames", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--world-frames" in err[0] and "Traceback" not in err[0]
