@@ -92,7 +92,7 @@ def test_mitsuba_and_summary(report, tmp_path):
     s = readme.read_text()
     assert "old" not in s and s.count("<!-- performance:begin -->") == 1 and s.endswith("rest\n")
     assert set(SECTIONS) == {"breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "frame_pipeline",
-                             "dynamics"}
+                             "dynamics", "world"}
 
 
 def test_rel_mse():

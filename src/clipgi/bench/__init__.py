@@ -152,7 +152,6 @@ def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_ro
         log(f"bench: world (Puget Sound, 8 km x 8 km, 1,000,000 objects), {q}")
         out["world"] = guarded("world", world, q, None if world_frames is None else world_frames, quick=quick,
                                log=log, overrides=QUICK_OVERRIDES if quick else None)
-        gauge()
     if "mitsuba" in only:
         q = "medium" if "medium" in qualities else qualities[0]
         log("bench: clipgi vs Mitsuba 3 time to the same image error (Cornell box)")
