@@ -87,12 +87,12 @@ def test_instance_set_transforms_match_the_shapes_conventions():
     assert np.allclose(s.transforms([0])[0], want, atol=1e-6)
 
 
-@pytest.mark.parametrize("kw, what", [(dict(positions=[[0, 0]]), "positions"),
-                                      (dict(positions=[[0, np.nan, 0]]), "positions"),
-                                      (dict(scale=[0.0]), "scale"), (dict(yaw=[0.0, 1.0]), "yaw"),
-                                      (dict(chunk_size=0.0), "chunk_size")])
+@pytest.mark.parametrize("kw, what", [({"positions": [[0, 0]]}, "positions"),
+                                      ({"positions": [[0, np.nan, 0]]}, "positions"),
+                                      ({"scale": [0.0]}, "scale"), ({"yaw": [0.0, 1.0]}, "yaw"),
+                                      ({"chunk_size": 0.0}, "chunk_size")])
 def test_instance_set_bad_input_names_the_argument(kw, what):
-    args = dict(positions=[[0.0, 0.0, 0.0]]) | kw
+    args = {"positions": [[0.0, 0.0, 0.0]]} | kw
     with pytest.raises(SceneError, match=what):
         InstanceSet(_tri_mesh(), args.pop("positions"), **args)
 

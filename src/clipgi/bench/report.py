@@ -222,27 +222,28 @@ def _world_lines(wd) -> list[str]:
     if not wd or "build" not in wd:
         return [] if not wd.get("skipped") else ["", f"(world section skipped: {wd['skipped']})"]
     b = wd["build"]
-    out = ["", "| 64 km² world (Puget Sound, 8 km x 8 km) | value | target |", "|---|---|---|",
-           f"| build, {b['objects']:,} objects ({b['instances']:,} copies in {b['instance_sets']} instance sets) "
-           f"| {b['build_s']:.1f} s (+ {b['import_s']:.1f} s import) | <= {b['targets']['build_s']:.0f} s |",
-           f"| peak resident memory of the build process | {b['peak_rss_MB']:.0f} MB | "
-           f"<= {b['targets']['peak_rss_MB']:.0f} MB |"]
+    out = ["", "| 64 km² world (Puget Sound, 8 km x 8 km) | value | target |", "|---|---|---|"]
+    out.append(f"| build, {b['objects']:,} objects ({b['instances']:,} copies in {b['instance_sets']} instance sets) "
+               f"| {b['build_s']:.1f} s (+ {b['import_s']:.1f} s import) | <= {b['targets']['build_s']:.0f} s |")
+    out.append(f"| peak resident memory of the build process | {b['peak_rss_MB']:.0f} MB | "
+               f"<= {b['targets']['peak_rss_MB']:.0f} MB |")
     for name in ("drive", "walk"):
         d = wd.get(name)
         if not d:
             continue
         ms = d["ms"]
-        out += [f"| {name}: {d['metres']:.0f} m at {d['speed_kmh']:.0f} km/h, {d['frames']} frames, {d['quality']}: "
-                f"movement ms median / p95 | {_f(ms['movement']['median'])} / {_f(ms['movement']['p95'])} | - |",
-                f"| {name}: GI update ms median / p95 (g-buffer apart: {_f(ms['gbuffer']['median'])} / "
-                f"{_f(ms['gbuffer']['p95'])}) | {_f(ms['update']['median'])} / {_f(ms['update']['p95'])} | - |",
-                f"| {name}: GI memory, start -> end | {d['memory_start']['total']:,} -> {d['memory_end']['total']:,} B "
-                f"| the same |",
-                f"| {name}: longest run of a probe in view never computed | {d['never_computed_longest_run']} frames "
-                f"({d['never_computed_over_limit']} probe slots over {d['never_computed_limit']}) | "
-                f"<= {d['never_computed_limit']} frames |",
-                f"| {name}: longest run of a probe in view only copied, in free space (the seed's slow free queue) | "
-                f"{d.get('copied_free_longest_run', '–')} frames | - |"]
+        out.append(f"| {name}: {d['metres']:.0f} m at {d['speed_kmh']:.0f} km/h, {d['frames']} frames, "
+                   f"{d['quality']}: movement ms median / p95 | {_f(ms['movement']['median'])} / "
+                   f"{_f(ms['movement']['p95'])} | - |")
+        out.append(f"| {name}: GI update ms median / p95 (g-buffer apart: {_f(ms['gbuffer']['median'])} / "
+                   f"{_f(ms['gbuffer']['p95'])}) | {_f(ms['update']['median'])} / {_f(ms['update']['p95'])} | - |")
+        out.append(f"| {name}: GI memory, start -> end | {d['memory_start']['total']:,} -> "
+                   f"{d['memory_end']['total']:,} B | the same |")
+        out.append(f"| {name}: longest run of a probe in view never computed | {d['never_computed_longest_run']} "
+                   f"frames ({d['never_computed_over_limit']} probe slots over {d['never_computed_limit']}) | "
+                   f"<= {d['never_computed_limit']} frames |")
+        out.append(f"| {name}: longest run of a probe in view only copied, in free space (the seed's slow free "
+                   f"queue) | {d.get('copied_free_longest_run', '–')} frames | - |")
     return out
 
 

@@ -107,7 +107,7 @@ class InstanceSet:
 
     # -- sizes ----------------------------------------------------------------------------------------
     def __len__(self) -> int:
-        return int(len(self.positions))
+        return len(self.positions)
 
     @property
     def chunk_count(self) -> int:

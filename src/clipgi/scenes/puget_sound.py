@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from ..scene import Camera, Scene, Sun, UniformSky
-from ..scene.mesh import Mesh
 from ..scene.material import Material
+from ..scene.mesh import Mesh
 from ..validation import check_int
 from . import shapes
 
@@ -131,7 +131,7 @@ def _parts():
 
 def kind_counts(instances: int) -> dict[str, int]:
     """Objects per kind for ``instances`` in all (KIND_SHARE; the rounding goes to the trees)."""
-    counts = {k: int(math.floor(instances * s)) for k, s in KIND_SHARE.items() if k != "tree"}
+    counts = {k: math.floor(instances * s) for k, s in KIND_SHARE.items() if k != "tree"}
     counts["tree"] = instances - sum(counts.values())
     return {k: counts[k] for k in KIND_SHARE}
 
@@ -187,11 +187,12 @@ def puget_sound(instances: int = DEFAULT_INSTANCES, seed: int = 0, heightmap=Non
     heightmap: another path to ps_height_1k.png (None: ../shared/scenes). Raises ValueError for a count
     that is not a whole number in [0, MAX_INSTANCES] or a bad seed, FileNotFoundError without the file."""
     if isinstance(instances, bool) or not isinstance(instances, (int, np.integer)):
-        raise ValueError(f"instances must be a whole number of objects in [0, {MAX_INSTANCES}], got {instances!r}")
+        raise ValueError(  # noqa: TRY004  (the issue: bad input raises ValueError with the valid range)
+            f"instances must be a whole number of objects in [0, {MAX_INSTANCES}], got {instances!r}")
     instances = check_int(instances, "instances", lo=0, hi=MAX_INSTANCES)
     seed = check_int(seed, "seed", lo=0)
     heights = load_heights(heightmap)
-    rows, cols = heights.shape
+    cols = heights.shape[1]
     cell = WORLD_SIZE / (cols - 1)
     origin = (-WORLD_SIZE / 2, -WORLD_SIZE / 2)
     scene = Scene("puget_sound")
@@ -236,7 +237,7 @@ def puget_sound_path(kind: str = "drive", fps: float = 30.0, scene: Scene | None
     a, b = np.asarray(p["start"], np.float64), np.asarray(p["end"], np.float64)
     length = float(np.linalg.norm(b - a))
     step = p["speed_kmh"] / 3.6 / fps  # metres per frame
-    n = int(math.floor(length / step)) + 1
+    n = math.floor(length / step) + 1
     if frames is not None:
         n = min(n, check_int(frames, "frames", lo=1))
     u = (b - a) / length
