@@ -222,6 +222,7 @@ def markdown(res) -> str:
             lines.append(f"| GI update, {lt['counts'][-1]} / {lt['counts'][0]} lights | "
                          f"{lt['update_ratio']:.2f}x (target <= 3x)"
                          + ("" if pf is None else f"; per-frame ratio, median {pf:.2f}x") + " | | | |")
+    lines += _world_lines(res.get("world") or {})
     g = res.get("host_gauge_ms") or []
     if g:
         lines.append("")
@@ -232,6 +233,36 @@ def markdown(res) -> str:
         lines.append("")
         lines.append(f"(bench section {e['section']} failed: {e['error']})")
     return "\n".join(lines)
+
+
+def _world_lines(wd) -> list[str]:
+    """The world section's tables (clipgi.bench.world)."""
+    if not wd or "build" not in wd:
+        return [] if not wd.get("skipped") else ["", f"(world section skipped: {wd['skipped']})"]
+    b = wd["build"]
+    out = ["", "| 64 km² world (Puget Sound, 8 km x 8 km) | value | target |", "|---|---|---|"]
+    out.append(f"| build, {b['objects']:,} objects ({b['instances']:,} copies in {b['instance_sets']} instance sets) "
+               f"| {b['build_s']:.1f} s (+ {b['import_s']:.1f} s import) | <= {b['targets']['build_s']:.0f} s |")
+    out.append(f"| peak resident memory of the build process | {b['peak_rss_MB']:.0f} MB | "
+               f"<= {b['targets']['peak_rss_MB']:.0f} MB |")
+    for name in ("drive", "walk"):
+        d = wd.get(name)
+        if not d:
+            continue
+        ms = d["ms"]
+        out.append(f"| {name}: {d['metres']:.0f} m at {d['speed_kmh']:.0f} km/h, {d['frames']} frames, "
+                   f"{d['quality']}: movement ms median / p95 | {_f(ms['movement']['median'])} / "
+                   f"{_f(ms['movement']['p95'])} | - |")
+        out.append(f"| {name}: GI update ms median / p95 (g-buffer apart: {_f(ms['gbuffer']['median'])} / "
+                   f"{_f(ms['gbuffer']['p95'])}) | {_f(ms['update']['median'])} / {_f(ms['update']['p95'])} | - |")
+        out.append(f"| {name}: GI memory, start -> end | {d['memory_start']['total']:,} -> "
+                   f"{d['memory_end']['total']:,} B | the same |")
+        out.append(f"| {name}: longest run of a probe in view never computed | {d['never_computed_longest_run']} "
+                   f"frames ({d['never_computed_over_limit']} probe slots over {d['never_computed_limit']}) | "
+                   f"<= {d['never_computed_limit']} frames |")
+        out.append(f"| {name}: longest run of a probe in view only copied, in free space (the seed's slow free "
+                   f"queue) | {d.get('copied_free_longest_run', '–')} frames | - |")
+    return out
 
 
 def text(res) -> str:
