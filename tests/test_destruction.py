@@ -221,3 +221,34 @@ def test_sun_from_30_to_60_degrees_ground_follows_within_30_frames():
           "-> frames to 90 %:", n)
     assert n is not None and n <= FRAMES
     assert abs(curve[-1] - want) <= 0.05 * want
+
+
+@pytest.mark.gl
+def test_light_change_rescale_carries_the_probes_to_the_new_light_level_at_once():
+    """config.light_change_rescale: open ground of albedo rho under sun and sky, where the downward irradiance
+    above it is rho x the horizontal irradiance -- the rescale is exact there: one frame after the sun moves
+    from 30 to 60 degrees (and after it sets) E_down is within 5 % of the analytic value, where without the
+    rescale it is still near the old one."""
+    rho, L, E = 0.4, 0.8, 3.0
+    pts = np.array([[x, y, z] for x in (1, 3, 5) for z in (2, 4) for y in (1.0, 2.0)])
+    down = np.tile([0.0, -1.0, 0.0], (len(pts), 1))
+    cam = clipgi.Camera((0, 1.7, 0), (5, 0.5, 5), width=SIZE[0], height=SIZE[1])
+    got = {}
+    for rescale in (False, True):
+        s = clipgi.scenes.open_ground(rho, L, 30.0, E)
+        gi = clipgi.GI(s, "low", gbuffer_size=SIZE, light_change_rescale=rescale, **COMPACT_CLIPMAPS)
+        for _ in range(6):
+            gi.update(cam)
+        s.sun = clipgi.Sun.from_angles(60.0, 30.0, E)
+        gi.update(cam)
+        got[rescale] = float(gi.irradiance(pts, down).mean())
+        if rescale:  # the sun gone: the sky alone
+            s.sun = None
+            gi.update(cam)
+            assert float(gi.irradiance(pts, down).mean()) == pytest.approx(rho * math.pi * L, rel=0.05)
+        gi.close()
+    want, was = rho * (E * math.sin(math.radians(60.0)) + math.pi * L), rho * (E * 0.5 + math.pi * L)
+    print(f"E_down one frame after the move: {got[False]:.3f} (values kept), {got[True]:.3f} (rescaled); "
+          f"analytic {was:.3f} -> {want:.3f}")
+    assert got[True] == pytest.approx(want, rel=0.05)
+    assert abs(got[False] - want) > abs(got[True] - want)

@@ -202,6 +202,13 @@ class GIConfig:
     # 0 = off (the seed: a sky change only lowers every weight)
     light_change_retrace_passes: int = 3
     light_change_retrace_max: int = 4096
+    # ... and, when True, every computed probe's values are first scaled per channel by the ratio of the scene's
+    # horizontal irradiance (the sun on a level plane + the sky's upward face) after / before the change, within
+    # [1/1024, 1024] (GI._rescale_probes): a prior until each probe is traced again -- exact for open ground under
+    # sun and sky, a guess indoors and near lamps. For light that changes faster than the queues re-trace (a day
+    # in a few hundred frames: clipgi.daycycle's night kept 44 % of the afternoon's light in the probes after 48
+    # frames at medium). False (default): the seed's values kept
+    light_change_rescale: bool = False
     # ... and the sun's light on the voxels changes in the edit's shadow: the edited box swept away from the sun
     # down to the scene's floor, at most this many metres (0 = the box only), is re-voxelized with it (and its
     # probes re-traced). Without it a wall blown out left the floor behind it shadowed in the voxels until the

@@ -154,7 +154,7 @@ def render_daycycle(path, frames: int = 240, size=(480, 270), quality: str = "lo
                         scene.add_point_light(tuple(p), WINDOW_LIGHT_INTENSITY, WINDOW_LIGHT_RADIUS, WINDOW_LIGHT_RANGE)
                 lights_on = True
             if gi is None:
-                gi = GI(scene, quality)
+                gi = GI(scene, quality, light_change_rescale=True)  # the day runs faster than the queues (config)
             for _ in range(gi_frames):
                 gi.update(camera)
             image = gi.render(camera)

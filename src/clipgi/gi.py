@@ -38,6 +38,8 @@ from .validation import check_choice, check_int, check_type
 from .voxels.volume import VoxelVolume
 
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
+LIGHT_LEVEL_FLOOR = 1e-4  # W/m^2: GI._rescale_probes' ratio of two dark light levels stays near 1
+RESCALE_MAX = 1024.0  # GI._rescale_probes scales by at most this factor either way per change
 EDIT_LIST_MAX = 32768  # probes an edit re-traces (GI._edit_probes): 1 MiB of ids at most, finest cascade first
 BACKGROUND_LIST_MAX = 16384  # background refresh: probes listed per pass (64 KB at most, in the 31 MiB budget)
 PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
@@ -126,6 +128,7 @@ class GI:
         self._edit_passes = 0
         self._light_changed = False  # a light change waits for the frame's depth (GI._light_change_probes)
         self._light_list_running = False  # the edit re-trace list holds a light change's probes
+        self._level = None  # the light level the probes hold (GI._rescale_probes), set at the teleport
         self._edit_order_pending = False  # an edit's list waits for the frame's view to be ordered (GI.update)
         self._area = None  # AreaLights, cached per scene revision
         self._area_revision = -1
@@ -295,6 +298,8 @@ class GI:
                 np.array_equal(before.vertices, after.vertices) and np.array_equal(before.radiance, after.radiance))
         if lighting_changed:
             self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
+            if self.config.light_change_rescale:
+                self._rescale_probes()
         v_slabs = self.voxels.clipmap.recenter(pos)
         p_slabs = self.probes.clipmap.recenter(pos)
         args = self._lighting()
@@ -315,8 +320,16 @@ class GI:
         if lighting_changed:
             # Re-voxelize with the triangles' own normals rather than relighting from alpha-estimated normals,
             # which cannot tell a thin wall's sunlit side from its dark one -- spread over frames (a sun that
-            # moves every frame must not cost a whole re-fill every frame): the queue restarts on each change.
-            self._refill = self._all_voxel_chunks()
+            # moves every frame must not cost a whole re-fill every frame). A change while a pass is under way
+            # does not restart it: the chunks still to do go first, then the ones this pass already did. Restarted
+            # on each change, a sun moving every frame kept re-filling the finest cascade's first chunks and never
+            # reached the coarser cascades, which held daylight into the night (the day-cycle video's night was
+            # as bright as its afternoon).
+            every = self._all_voxel_chunks()
+            if self._refill:
+                left = {(c.cascade, c.lo, c.hi) for c in self._refill}
+                every = self._refill + [c for c in every if (c.cascade, c.lo, c.hi) not in left]
+            self._refill = every
             reset_after_sky_change(self.probes)
             self._light_changed = True  # GI.update re-traces the probes in view once it has the frame's depth
             st.relit = True
@@ -417,6 +430,33 @@ class GI:
         cell = o + np.mod(ids[:, 1:] - o, cm.resolution)  # storage -> world cell
         centre = (cell + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
         return np.linalg.norm(centre - np.asarray(pos, float), axis=1)
+
+    def _light_level(self) -> np.ndarray:
+        """(3,) W/m^2: the scene's sun on a level plane plus its sky's upward irradiance (config.light_change_rescale)."""
+        e = np.asarray(self._sky_cube[2], np.float64).copy()  # the +y face (trace.sky.FACE_AXES)
+        sun = self.scene.sun
+        if sun is not None and sun.direction[1] > 0.0:
+            e += np.asarray(sun.irradiance, np.float64) * sun.direction[1]
+        return e
+
+    def _rescale_probes(self) -> None:
+        """config.light_change_rescale: scale every computed probe by the light level's ratio new / old per
+        channel (LIGHT_LEVEL_FLOOR keeps a dark scene's ratio finite), within [1 / RESCALE_MAX, RESCALE_MAX]."""
+        from .packing import decode_rgb9e5_array, encode_rgb9e5_array
+        from .probes import WEIGHT_BURIED, WEIGHT_EMPTY
+
+        new, old = self._light_level(), self._level
+        self._level = new
+        if old is None:
+            return
+        ratio = np.clip((new + LIGHT_LEVEL_FLOOR) / (old + LIGHT_LEVEL_FLOOR), 1.0 / RESCALE_MAX, RESCALE_MAX)
+        if np.allclose(ratio, 1.0, rtol=1e-6):
+            return
+        w = self.probes.weight
+        live = (w != WEIGHT_EMPTY) & (w != WEIGHT_BURIED)
+        faces = self.probes.faces[live]  # (n, 6) packed
+        self.probes.faces[live] = encode_rgb9e5_array(decode_rgb9e5_array(faces) * ratio)
+        self.probes.changes.mark_all()
 
     def _light_change_probes(self, camera, view) -> None:
         """After a light change: the probes in view (the queues' candidates for this frame's frustum and depth,
@@ -577,6 +617,7 @@ class GI:
         from .voxels.fill import fill_slabs, light_slabs
 
         self._sky_map, self._sky_cube = sky_arrays(self.scene.sky)
+        self._level = self._light_level()  # what the teleport's probes will hold (GI._rescale_probes)
         self._revision = self.scene.revision
         v_slabs = self.voxels.clipmap.recenter(pos, force=True)
         self.probes.clipmap.recenter(pos, force=True)
