@@ -94,6 +94,17 @@ def bin_lights(pos, rng, origin, cell, dims):
 
 
 @jit
+def spot_factor(k, lx, ly, lz, spot_dir, spot_cos_inner, spot_cos_outer):
+    """Light k's cone falloff toward the unit direction (lx, ly, lz) from the point to the light: smoothstep in
+    the cosine between cos_outer and cos_inner (SpotLight.falloff); 1 for a point light (cos_outer < -1)."""
+    if spot_cos_outer[k] < -1.0:
+        return 1.0
+    ca = -(spot_dir[k, 0] * lx + spot_dir[k, 1] * ly + spot_dir[k, 2] * lz)
+    t = min(max((ca - spot_cos_outer[k]) / max(spot_cos_inner[k] - spot_cos_outer[k], 1e-6), 0.0), 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+@jit
 def light_cell(px, py, pz, grid_f, grid_n):
     """Flat index of the grid cell holding point p, -1 outside the grid (or an empty grid)."""
     c = grid_f[3]
@@ -305,11 +316,7 @@ def punctual_irradiance_kernel(pos, nrm, light_pos, light_intensity, light_range
             ndl = nx * lx + ny * ly + nz * lz
             if ndl <= 0.0:
                 continue
-            f = 1.0
-            if spot_cos_outer[k] >= -1.0:
-                ca = -(spot_dir[k, 0] * lx + spot_dir[k, 1] * ly + spot_dir[k, 2] * lz)
-                t = min(max((ca - spot_cos_outer[k]) / max(spot_cos_inner[k] - spot_cos_outer[k], 1e-6), 0.0), 1.0)
-                f = t * t * (3.0 - 2.0 * t)
+            f = spot_factor(k, lx, ly, lz, spot_dir, spot_cos_inner, spot_cos_outer)
             r = max(light_radius[k], min_distance)
             s = f * ndl / max(d2, r * r)
             er += light_intensity[k, 0] * s

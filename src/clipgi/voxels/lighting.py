@@ -49,13 +49,27 @@ import numpy as np
 
 from .._jit import jit, pjit, prange
 from ..clipmap import wrap
-from ..packing import ALBEDO_NO_FACE, cell_dither, decode_rgb9e5, encode_albedo_dither, encode_rgb9e5, sheet_face
+from ..packing import (
+    ALBEDO_NO_FACE,
+    cell_dither,
+    decode_rgb9e5,
+    encode_albedo_dither,
+    encode_rgb9e5,
+    sheet_face,
+)
 from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import VIS_VOXELS, sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
 from ..trace.area_light import area_light_irradiance, receiver_shift
-from ..trace.light_grid import (LightGrid, cached_light_grid, grid_candidates, grid_light, light_cell,
-                                punctual_arrays)
+from ..trace.light_grid import (
+    LightGrid,
+    cached_light_grid,
+    grid_candidates,
+    grid_light,
+    light_cell,
+    punctual_arrays,
+    spot_factor,
+)
 from ..trace.voxel_march import transmittance_ray
 from .windows import NO_BOXES, NO_PLANES, NO_SPANS
 
@@ -238,13 +252,9 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
         cos_l = nx * lx + ny * ly + nz * lz
         if cos_l <= 0.0:
             continue
-        f = 1.0
-        if spot_cos_outer[k] >= -1.0:
-            ca = -(spot_dir[k, 0] * lx + spot_dir[k, 1] * ly + spot_dir[k, 2] * lz)
-            t = min(max((ca - spot_cos_outer[k]) / max(spot_cos_inner[k] - spot_cos_outer[k], 1e-6), 0.0), 1.0)
-            f = t * t * (3.0 - 2.0 * t)
-            if f <= 0.0:
-                continue
+        f = spot_factor(k, lx, ly, lz, spot_dir, spot_cos_inner, spot_cos_outer)
+        if f <= 0.0:
+            continue
         tx, ty, tz = light_pos[k, 0] - sx, light_pos[k, 1] - sy, light_pos[k, 2] - sz
         ts = math.sqrt(tx * tx + ty * ty + tz * tz)
         t_max = ts - (light_radius[k] + h)  # stop short of the light's own voxel (its fixture)
