@@ -10,8 +10,8 @@ The script (all of it in the named constants below, one place to change the day)
   DRY_HOUR; stepped in WET_STEPS so that a material change -- every voxel re-filled -- happens a few times, not
   every frame);
 - at DEMOLITION_HOUR a house wall is blown out (clipgi.scenes.village_demolition);
-- once the sun is LIGHTS_ON_ELEVATION_DEG below the horizon the houses' window lights come on (point lights
-  behind each window, as clipgi.scenes.village_night places them).
+- while the sun is more than LIGHTS_ON_ELEVATION_DEG below the horizon the houses' window lights are on (point
+  lights behind each window, as clipgi.scenes.village_night places them): at dawn, off at sunrise, on at dusk.
 Each video frame advances the clock, applies the script (each change goes through the scene's change log, as a
 user's would: the voxels relight over a few frames, the probes in view re-trace), runs ``gi_frames`` GI
 updates and renders with ``gi.render``. Exposure follows the light like an eye that adapts only so far: the
@@ -134,7 +134,8 @@ def render_daycycle(path, frames: int = 240, size=(480, 270), quality: str = "lo
     hours = np.linspace(DAY_HOURS[0], DAY_HOURS[1], frames)
     still_at = {name: int(np.argmin(np.abs(hours - h))) for name, h in STILL_HOURS.items()} if stills else {}
     gi = None
-    lights_on = demolished = False
+    lamps: list[int] = []  # the window lights' ids while they are on
+    demolished = False
     written = {}
     writer = iio.get_writer(str(path), fps=fps, macro_block_size=2, quality=7)
     try:
@@ -147,12 +148,15 @@ def render_daycycle(path, frames: int = 240, size=(480, 270), quality: str = "lo
                 scenes.village_demolition(scene)
                 demolished = True
             sun_down = scene.sun is None or scene.sun.elevation_deg < LIGHTS_ON_ELEVATION_DEG
-            if sun_down and not lights_on:
+            if sun_down and not lamps:
                 t = scene.metadata["wall_thickness"]
-                for house, m in zip(HOUSES, scene.metadata["houses"]):
-                    for p in _window_lights(house, m["world_from_house"], t):
-                        scene.add_point_light(tuple(p), WINDOW_LIGHT_INTENSITY, WINDOW_LIGHT_RADIUS, WINDOW_LIGHT_RANGE)
-                lights_on = True
+                lamps = [scene.add_point_light(tuple(p), WINDOW_LIGHT_INTENSITY, WINDOW_LIGHT_RADIUS, WINDOW_LIGHT_RANGE)
+                         for house, m in zip(HOUSES, scene.metadata["houses"])
+                         for p in _window_lights(house, m["world_from_house"], t)]
+            elif not sun_down and lamps:  # sunrise: the lights go off
+                for lamp in lamps:
+                    scene.remove(lamp)
+                lamps = []
             if gi is None:
                 gi = GI(scene, quality, light_change_rescale=True)  # the day runs faster than the queues (config)
             for _ in range(gi_frames):
