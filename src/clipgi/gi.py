@@ -805,10 +805,16 @@ class GI:
         from .packing import decode_rgb9e5_array, encode_rgb9e5_array
         from .probes.volume import FACE_COUNT
 
-        mean = decode_rgb9e5_array(self.probes.faces).mean(axis=-2)  # (C, X, Y, Z, 3)
-        air = copy.copy(self.probes)
-        air.faces = np.ascontiguousarray(np.repeat(encode_rgb9e5_array(mean)[..., None], FACE_COUNT, axis=-1))
-        sky = np.broadcast_to(np.asarray(self._sky_cube, np.float64).mean(axis=0), (FACE_COUNT, 3)).copy()
+        key = (self.frame, id(self.probes), id(self.probes.faces), id(self._sky_cube))
+        cached = getattr(self, "_air_cache", None)
+        if cached is not None and cached[0] == key:  # the probes change only in update: one copy a frame
+            air, sky = cached[1]
+        else:
+            mean = decode_rgb9e5_array(self.probes.faces).mean(axis=-2)  # (C, X, Y, Z, 3)
+            air = copy.copy(self.probes)
+            air.faces = np.ascontiguousarray(np.repeat(encode_rgb9e5_array(mean)[..., None], FACE_COUNT, axis=-1))
+            sky = np.broadcast_to(np.asarray(self._sky_cube, np.float64).mean(axis=0), (FACE_COUNT, 3)).copy()
+            self._air_cache = (key, (air, sky))
 
         def ambient(points):
             p = np.asarray(points, np.float64)
