@@ -86,28 +86,26 @@ def _quality(text: str) -> str:
     return text
 
 
-def _output_image(text: str) -> str:
-    """An argparse type: an image path (.png or .exr) in a folder that exists -- checked before any work."""
+def _output_file(text: str, suffixes, kind: str, wrong_suffix: str) -> str:
+    """An output path with one of ``suffixes`` in a folder that exists -- checked before any work."""
     p = Path(text)
-    if p.suffix.lower() not in (".png", ".exr"):
-        raise argparse.ArgumentTypeError(f"{text!r}: the image must be .png (tone-mapped) or .exr (linear)")
+    if p.suffix.lower() not in suffixes:
+        raise argparse.ArgumentTypeError(f"{text!r}: {wrong_suffix}")
     if not p.parent.is_dir():
         raise argparse.ArgumentTypeError(f"{text!r}: folder {str(p.parent)!r} does not exist")
     if p.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder: give an image file name")
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder: give {kind} file name")
     return text
+
+
+def _output_image(text: str) -> str:
+    """An argparse type: an image path (.png or .exr) in a folder that exists."""
+    return _output_file(text, (".png", ".exr"), "an image", "the image must be .png (tone-mapped) or .exr (linear)")
 
 
 def _output_video(text: str) -> str:
     """An argparse type: a video path (.mp4, .webm, .mkv or .gif, written by imageio-ffmpeg) in a folder that exists."""
-    p = Path(text)
-    if p.suffix.lower() not in VIDEO_SUFFIXES:
-        raise argparse.ArgumentTypeError(f"{text!r}: the video must be one of {', '.join(VIDEO_SUFFIXES)}")
-    if not p.parent.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r}: folder {str(p.parent)!r} does not exist")
-    if p.is_dir():
-        raise argparse.ArgumentTypeError(f"{text!r} is a folder: give a video file name")
-    return text
+    return _output_file(text, VIDEO_SUFFIXES, "a video", f"the video must be one of {', '.join(VIDEO_SUFFIXES)}")
 
 
 VIDEO_SUFFIXES = (".mp4", ".webm", ".mkv", ".gif")
