@@ -32,7 +32,7 @@ FIELD_RANGES = {
                                  "refill_chunks_per_cascade", "voxel_texture_max_size",
                                  "light_grid_max_cells", "fog_samples")},
     **{n: NONNEGATIVE for n in ("voxel_scroll_cells", "probe_scroll_cells", "queue_initial", "queue_intersecting",
-                                "queue_free", "teleport_bounce_passes", "ray_budget", "feedback_pixels",
+                                "queue_free", "teleport_bounce_passes", "teleport_gather_passes", "ray_budget", "feedback_pixels",
                                 "area_light_max_triangles", "area_light_shadow_rays",
                                 "refill_chunks_per_frame", "background_probes_per_frame", "background_voxel_slabs",
                                 "voxel_geometry_cache_triangles", "area_light_backoff_cells",
@@ -87,6 +87,9 @@ class GIConfig:
     # 0.64, first frame 3.2 -> 6.8 s (over the 5 s target: off in every preset); Veach and the thin-wall room do
     # not move (93 %, 64 %: not a bounce count there)
     teleport_bounce_passes: int = 0
+    # with bounce_at_hit, after the teleport's last pass: this many Jacobi steps of the bounce over that pass's
+    # recorded rays (clipgi.probes.gather), each one more bounce for every probe near geometry without re-tracing
+    teleport_gather_passes: int = 0
     ray_group_size: int = 64  # 1024 directions traced in groups of 64 (clustered for coherence)
     ray_budget: int = 600_000  # rays per frame across all queues (bounded per-frame cost)
     max_distance: float = 35.0  # metres (notes: maximum trace distance 35 m)

@@ -612,7 +612,9 @@ class GI:
         with -- with config.rays_new_probe rays (the notes' first raycast), free-space probes (every cascade)
         with config.rays_teleport_first (the free queue refines them). With config.bounce_at_hit,
         config.teleport_bounce_passes passes over every probe with config.rays_teleport_first rays come before (4),
-        each adding one more bounce everywhere."""
+        each adding one more bounce everywhere; (5) config.teleport_gather_passes more bounces for the probes near
+        geometry over (4)'s recorded rays, without tracing them again (clipgi.probes.gather)."""
+        from .probes.gather import BounceRecord, gather_bounces
         from .probes.intersect import occupancy_bricks, probes_intersect
         from .voxels.fill import fill_slabs, light_slabs
 
@@ -640,18 +642,24 @@ class GI:
         extra = int(self.config.teleport_bounce_passes) if self.config.bounce_at_hit else 0
         for _ in range(extra):  # more bounces first, one a pass: the probes near geometry, the first pass's rays
             st.rays += self._trace_all_probes(lambda ids: rays_of(ids, first, 0), keep=True)
+        gather = int(self.config.teleport_gather_passes) if self.config.bounce_at_hit else 0
+        record = BounceRecord(int(self.config.rays_new_probe)) if gather and self.config.trace != "triangles" else None
         st.rays += self._trace_all_probes(lambda ids: rays_of(ids, int(self.config.rays_new_probe), first),
-                                          keep=True)  # (4)
+                                          keep=True, record=record)  # (4)
+        if record is not None:  # (5) more bounces over (4)'s rays, without tracing them again
+            gather_bounces(self.probes, self.voxels, record, gather, self._sky_cube, self.config)
+            del record
         st.teleported = True
         st.voxel_slabs = len(v_slabs)
         st.voxels_filled = sum(x.cell_count for x in v_slabs)
         st.probes_initialized = int(self.probes.weight.size)
 
-    def _trace_all_probes(self, rays_of, keep: bool = False) -> int:
+    def _trace_all_probes(self, rays_of, keep: bool = False, record=None) -> int:
         """Trace every probe, taking the result at once (first raycast), coarse cascades first; ``rays_of(ids)``
         gives the rays of each probe of a chunk (0: left empty). ``keep``: the probes' values of the pass before
         stay readable until each is traced again (WEIGHT_COPIED: the bounce at the hit reads them,
-        config.bounce_at_hit), else every probe starts empty. Returns the rays traced."""
+        config.bounce_at_hit), else every probe starts empty. ``record``: a clipgi.probes.gather.BounceRecord that
+        keeps the rays of the probes traced with its ray count. Returns the rays traced."""
         from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_FIRST_RAYCAST
         from .probes.update import trace_probes
         from .trace.voxel_march import occupied_bounds
@@ -672,9 +680,12 @@ class GI:
                 part = ids[chunk:chunk + TELEPORT_CHUNK]
                 rays = rays_of(part)
                 for n in np.unique(rays[rays > 0]):
+                    keep_rays = record is not None and int(n) == record.ray_count
                     out = trace_probes(self.probes, self.voxels, part[rays == n], int(n), self._sky_map,
                                        self.config, fixed_weight=WEIGHT_FIRST_RAYCAST, occupied=occupied,
-                                       sky_cube=self._sky_cube, triangles=self._probe_triangles())
+                                       sky_cube=self._sky_cube, triangles=self._probe_triangles(), record=keep_rays)
+                    if keep_rays:
+                        record.add(part[rays == n], out)
                     total += out["rays"]
         return total
 

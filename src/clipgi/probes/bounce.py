@@ -190,22 +190,19 @@ def face_irradiance(x, y, z, face, faces, weight, nudge, origins, cell_sizes, re
 
 
 @jit
-def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, faces, weight, nudge, origins,
-                    cell_sizes, res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
-                    nudge_dirs, cache_keys, cache_values, tid):
-    """A / pi x E at a probe ray's bounce point o + t_face d on ``face`` (clipgi.trace.voxel_march.march_ray_bounce
-    outputs; ``start``: the ray's first voxel cascade); 0 when the ray has no bounce face. E is read at the
-    centre of that voxel face and remembered in thread ``tid``'s row of the cache (cache_keys (threads, K) int64,
-    -1 empty; cache_values (threads, K, 3)): see the module docstring."""
-    if face < 0 or not (ar > 0.0 or ag > 0.0 or ab > 0.0):
-        return 0.0, 0.0, 0.0
+def bounce_face(ox, oy, oz, dx, dy, dz, t_face, face, start, v_origins, v_cell_sizes, v_res):
+    """The voxel face a probe ray's bounce is read on (clipgi.trace.voxel_march.march_ray_bounce outputs;
+    ``start``: the ray's first voxel cascade): (key, cx, cy, cz) with the face's centre c and its key
+    ((((vc * nx + sx) * ny + sy) * nz + sz) * 6 + face) over the voxel's cascade and storage index; key -1 when
+    the ray has no bounce face. The voxel is the one the ray entered: just behind the face point."""
+    if face < 0:
+        return -1, 0.0, 0.0, 0.0
     axis = face >> 1
     sign = 1.0 if (face & 1) == 0 else -1.0
-    # the voxel the ray entered: just behind the face point, against the face's normal
     px, py, pz = ox + dx * t_face, oy + dy * t_face, oz + dz * t_face
     vc = voxel_cascade_at(px, py, pz, start, v_origins, v_cell_sizes, v_res)
     if vc < 0:
-        return 0.0, 0.0, 0.0
+        return -1, 0.0, 0.0, 0.0
     h = v_cell_sizes[vc]
     back = FACE_POINT_BACK_CELLS * h * sign
     wx = math.floor((px - (back if axis == 0 else 0.0)) / h)
@@ -213,23 +210,68 @@ def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, fac
     wz = math.floor((pz - (back if axis == 2 else 0.0)) / h)
     key = ((((vc * v_res[0] + wrap(wx, v_res[0])) * v_res[1] + wrap(wy, v_res[1])) * v_res[2] + wrap(wz, v_res[2]))
            * 6 + face)
+    cx, cy, cz = face_centre(wx, wy, wz, face, h)
+    return key, cx, cy, cz
+
+
+@jit
+def face_centre(wx, wy, wz, face, h):
+    """World centre of face ``face`` (0..5: +x, -x, +y, -y, +z, -z) of world voxel (wx, wy, wz), cell size h."""
+    axis = face >> 1
+    sign = 1.0 if (face & 1) == 0 else -1.0
+    cx, cy, cz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
+    if axis == 0:
+        cx += 0.5 * h * sign
+    elif axis == 1:
+        cy += 0.5 * h * sign
+    else:
+        cz += 0.5 * h * sign
+    return cx, cy, cz
+
+
+@jit
+def bounce_key_face(key, v_origins, v_cell_sizes, v_res):
+    """Inverse of bounce_face's key for the voxel cascades as they are now: (face, cx, cy, cz), the face and
+    its world centre (the voxel's world cell w = origin + wrap(s - origin, res), clipgi.probes.addressing)."""
+    face = key % 6
+    rest = key // 6
+    sz = rest % v_res[2]
+    rest //= v_res[2]
+    sy = rest % v_res[1]
+    rest //= v_res[1]
+    sx = rest % v_res[0]
+    vc = rest // v_res[0]
+    wx = v_origins[vc, 0] + wrap(sx - v_origins[vc, 0], v_res[0])
+    wy = v_origins[vc, 1] + wrap(sy - v_origins[vc, 1], v_res[1])
+    wz = v_origins[vc, 2] + wrap(sz - v_origins[vc, 2], v_res[2])
+    cx, cy, cz = face_centre(wx, wy, wz, face, v_cell_sizes[vc])
+    return face, cx, cy, cz
+
+
+@jit
+def bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, faces, weight, nudge, origins,
+                    cell_sizes, res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
+                    nudge_dirs, cache_keys, cache_values, tid):
+    """A / pi x E at a probe ray's bounce point o + t_face d on ``face`` (clipgi.trace.voxel_march.march_ray_bounce
+    outputs; ``start``: the ray's first voxel cascade); 0 when the ray has no bounce face. E is read at the
+    centre of that voxel face (bounce_face) and remembered in thread ``tid``'s row of the cache (cache_keys
+    (threads, K) int64, -1 empty; cache_values (threads, K, 3)): see the module docstring. Returns (r, g, b, key),
+    key the face's (bounce_face; -1: no bounce), which clipgi.probes.gather records."""
+    if not (ar > 0.0 or ag > 0.0 or ab > 0.0):
+        return 0.0, 0.0, 0.0, -1
+    key, cx, cy, cz = bounce_face(ox, oy, oz, dx, dy, dz, t_face, face, start, v_origins, v_cell_sizes, v_res)
+    if key < 0:
+        return 0.0, 0.0, 0.0, -1
     slot = (key * BOUNCE_CACHE_MIX) & (cache_keys.shape[1] - 1)
     if cache_keys[tid, slot] == key:
         er, eg, eb = cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2]
     else:
-        cx, cy, cz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h  # the face's centre
-        if axis == 0:
-            cx += 0.5 * h * sign
-        elif axis == 1:
-            cy += 0.5 * h * sign
-        else:
-            cz += 0.5 * h * sign
         er, eg, eb = face_irradiance(cx, cy, cz, face, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
                                      normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
         cache_keys[tid, slot] = key
         cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2] = er, eg, eb
     s = 1.0 / math.pi
-    return ar * s * er, ag * s * eg, ab * s * eb
+    return ar * s * er, ag * s * eg, ab * s * eb, key
 
 
 def bounce_cache(threads: int):

@@ -134,10 +134,14 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                         occupied, v_origins, v_cell_sizes, v_res, sky, t_max, cutoff, hop_cells, nudge_alpha8,
                         nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, albedo, with_bounce,
                         sky_cube, normal_bias, bweights, nudge, cache_keys, cache_values, traced, origins_out,
-                        codes, status):
+                        codes, status, rec_keys, rec_albedo, rec_bounce):
     """Trace every probe through the voxels (nothing is blended here: the bounce reads the faces of the
-    irradiance volume as they were before the batch; blend_probes_kernel stores the results)."""
+    irradiance volume as they were before the batch; blend_probes_kernel stores the results). When rec_keys has
+    a row per probe (else (0, 0)), each ray's bounce face key (-1: none; probes.bounce.bounce_face) and composited
+    albedo A go to rec_keys / rec_albedo, and the bounce part of each probe's faces to rec_bounce
+    (clipgi.probes.gather iterates the bounce over them)."""
     n_rays = dirs.shape[0]
+    record = rec_keys.shape[0] > 0
     for i in prange(ids.shape[0]):
         ok, ox, oy, oz, code, start, near = probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha,
                                                              v_origins, v_cell_sizes, v_res, nudge_alpha8,
@@ -145,6 +149,9 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
         codes[i] = code
         origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
         traced[i] = 0.0
+        if record:
+            rec_keys[i] = -1
+            rec_bounce[i] = 0.0
         tid = numba.get_thread_id()  # the bounce cache's row
         buried = not ok
         if ok:
@@ -155,11 +162,15 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                     ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, v_origins, v_cell_sizes, v_res,
                     sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start, hop_cells, albedo, with_bounce)
                 if with_bounce and face >= 0 and bweights[r, 0] >= 0.0:
-                    br, bg, bb = bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start, faces,
-                                                 weight, nudge, p_origins, p_cell_sizes, p_res, sky_cube,
-                                                 normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
-                                                 nudge_dirs, cache_keys, cache_values, tid)
+                    br, bg, bb, key = bounce_radiance(ox, oy, oz, dx, dy, dz, ar, ag, ab, t_face, face, start,
+                                                      faces, weight, nudge, p_origins, p_cell_sizes, p_res,
+                                                      sky_cube, normal_bias, alpha, v_origins, v_cell_sizes,
+                                                      v_res, nudge_min, nudge_dirs, cache_keys, cache_values, tid)
                     accumulate_ray(traced, i, r, bweights, br, bg, bb)
+                    if record and key >= 0:
+                        rec_keys[i, r] = key
+                        rec_albedo[i, r, 0], rec_albedo[i, r, 1], rec_albedo[i, r, 2] = ar, ag, ab
+                        accumulate_ray(rec_bounce, i, r, bweights, br, bg, bb)
                 if t_hit <= near:
                     blocked += 1
                 accumulate_ray(traced, i, r, fweights, lr, lg, lb)
@@ -232,7 +243,8 @@ def blend_probes_kernel(ids, codes, traced, status, faces, weight, nudge, blend_
 
 
 def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rotation=None,
-                 fixed_weight: int | None = None, occupied=None, sky_cube=None, triangles=None) -> dict:
+                 fixed_weight: int | None = None, occupied=None, sky_cube=None, triangles=None,
+                 record: bool = False) -> dict:
     """Trace probes ``ids`` ((N, 4) storage indices of IrradianceVolume ``volume``) with ``ray_count`` rays
     through ``voxels`` (VoxelVolume or its 5 arrays) and blend into ``volume`` in place.
 
@@ -245,6 +257,9 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     A / pi x E read from ``volume`` as it was before this call (clipgi.probes.bounce).
     triangles: a clipgi.trace.embree.TriangleOccluder of the scene's triangles for exact hits (config.trace
     "triangles", clipgi.probes.hits): the rays hit the real triangles instead of the voxels.
+    record: also return each ray's bounce face and albedo, for the bounce iterations of clipgi.probes.gather (voxel
+    rays with the bounce only): "keys" (N, ray_count) int64 (-1: no bounce), "albedo" (N, ray_count, 3) float32,
+    "bounce" (N, 6, 3) the bounce part of "traced".
     Returns {"traced": (N, 6, 3) float64 face irradiances of this trace, "origins": (N, 3) nudged ray origins,
     "status": (N,) int8 STATUS_*, "rays": N * ray_count}."""
     cfg = volume.config if config is None else config
@@ -267,6 +282,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     traced = np.zeros((len(ids), FACE_COUNT, 3), np.float64)
     origins_out = np.zeros((len(ids), 3), np.float64)
     status = np.zeros(len(ids), np.int8)
+    extra = {}
     if len(ids) > 1:  # 1-D sort of the flat indices (np.unique over rows sorted 0.5 s of a 5 s teleport)
         flat = np.sort(np.ravel_multi_index(tuple(ids.T), volume.weight.shape))
         if np.any(flat[1:] == flat[:-1]):
@@ -279,6 +295,10 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
         origin_args = (alpha_threshold8(cfg.probe_nudge_alpha), float(cfg.probe_nudge_min_voxels),
                        float(cfg.probe_nudge_max_voxels), NUDGE_DIRECTIONS)
         if triangles is None:
+            recording = record and with_bounce
+            rec = (np.empty((len(ids) if recording else 0, n), np.int64),
+                   np.empty((len(ids) if recording else 0, n, 3), np.float32),
+                   np.empty((len(ids) if recording else 0, FACE_COUNT, 3), np.float64))
             if occupied is None:
                 occupied = occupied_bounds(alpha, v_origins, v_res)
             trace_probes_kernel(ids, dirs, fw, faces, weight, p_origins, p_cell_sizes, p_res, radiance, alpha,
@@ -287,7 +307,9 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                                 float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels), albedo, with_bounce,
                                 sky_cube, float(cfg.normal_bias_cells), bounce_weights(fw, cfg.bounce_ray_stride),
                                 volume.nudge,
-                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status)
+                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status, *rec)
+            if recording:
+                extra = {"keys": rec[0], "albedo": rec[1], "bounce": rec[2]}
         else:
             if not with_bounce:
                 raise ValueError("exact hits (triangles) need voxels that keep albedo (config.bounce_at_hit)")
@@ -305,7 +327,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
         blend_probes_kernel(ids, codes, traced, status, faces, weight, volume.nudge, float(cfg.probe_blend_min),
                             float(cfg.probe_blend_extra), float(cfg.probe_brightness_floor), fixed)
         _log_changes(volume, ids)
-    return {"traced": traced, "origins": origins_out, "status": status, "rays": len(ids) * n}
+    return {"traced": traced, "origins": origins_out, "status": status, "rays": len(ids) * n, **extra}
 
 
 def _log_changes(volume, ids) -> None:
