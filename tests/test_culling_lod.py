@@ -68,3 +68,32 @@ def test_culling_and_lod_pictures(gl_context):
     for r in (plain, culled, lod):
         r.release()
     assert seen < 40_000  # only the shadow cascades' boxes still hold terrain
+
+
+@pytest.mark.gl
+def test_gbuffer_without_terrain_lod_lies_on_the_heightmap(gl_context):
+    """render_gbuffer(terrain_lod=False) draws the full grid whatever the renderer's setting, so positions meant to
+    lie on the real surface (the fidelity harness's sample points, which the path tracer evaluates against the real
+    triangles) do: every terrain pixel within 1 cm of the heightmap's height (the raster's depth precision),
+    while the LOD'd g-buffer's far pixels sit off it (the coarser strides)."""
+    scene = clipgi.scenes.village()
+    hm = next(iter(scene.heightmaps.values()))
+    cam = scene.camera.with_size(192, 108)
+    r = clipgi.Renderer(gl_context, cull=True, terrain_lod=True)
+    off = {}
+    for lod in (False, True):
+        gb = r.render_gbuffer(scene, cam, terrain_lod=lod)
+        ids = gb.object_id.reshape(-1)
+        p = gb.position.reshape(-1, 3).astype(np.float64)
+        lo, hi = hm.bounds
+        on = (ids >= 0) & np.all((p[:, [0, 2]] > lo[[0, 2]]) & (p[:, [0, 2]] < hi[[0, 2]]), axis=1)
+        dy = np.abs(p[on, 1] - hm.height_at(p[on, 0], p[on, 2]))
+        terrain_id = np.bincount(ids[on][dy < 0.02]).argmax()  # the object most pixels of which lie on it
+        terrain = ids[on] == terrain_id
+        off[lod] = np.sort(dy[terrain])[-max(1, terrain.sum() // 100):]  # the worst 1 %
+    assert r.terrain_lod  # the call's choice did not stick
+    r.release()
+    print(f"\nworst 1 % of terrain pixels off the heightmap: full grid {off[False].min():.4f}-{off[False].max():.4f} m, "
+          f"LOD {off[True].min():.4f}-{off[True].max():.4f} m")
+    assert off[False].max() < 0.01
+    assert off[True].max() > off[False].max()

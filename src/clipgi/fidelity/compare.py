@@ -242,7 +242,10 @@ def compare_scene(spec: FidelityScene, *, frames: int | None = None, methods=MET
         scene = spec.build()
         load_s = time.perf_counter() - t
     camera = spec.camera(scene, width)
-    gb = renderer.render_gbuffer(scene, camera.with_size(camera.width * 2, camera.height * 2))
+    # the points lie on the real surfaces (the reference traces the real triangles): no terrain LOD here -- a
+    # distant chunk's coarser triangles are centimetres off the terrain, and a point under it reads the inside
+    # (the village read 16.5 % instead of 4.1 % with them)
+    gb = renderer.render_gbuffer(scene, camera.with_size(camera.width * 2, camera.height * 2), terrain_lod=False)
     pts, nrm, _ = pick_points(gb, int(points or spec.points), seed)
     ref = None
     if reference:

@@ -173,11 +173,19 @@ class Renderer:
                                    list(scene.spot_lights.values()), read=read)
 
     @made_current
-    def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
+    def render_gbuffer(self, scene: Scene, camera: Camera, terrain_lod: bool | None = None) -> GBuffer:
         """Rasterize ``scene`` seen by ``camera`` into a :class:`clipgi.GBuffer`, lighting fields included (far
-        from the world origin its positions are relative to ``gbuffer.origin``: REBASE_DISTANCE)."""
+        from the world origin its positions are relative to ``gbuffer.origin``: REBASE_DISTANCE). ``terrain_lod``
+        False: heightmaps at full detail whatever the renderer's setting (None: its setting), for positions that
+        must lie on the real surface (a distant chunk's coarser stride is up to its skirt depth off it)."""
         self._check(scene, camera)
-        direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True, rebase=True)
+        keep = self.terrain_lod
+        if terrain_lod is not None:
+            self.terrain_lod = bool(terrain_lod)
+        try:
+            direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True, rebase=True)
+        finally:
+            self.terrain_lod = keep
         gb = self._gbuffer.read(camera)
         gb.direct_irradiance = direct
         gb.sun_visibility = vis
