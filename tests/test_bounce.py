@@ -640,3 +640,18 @@ def test_bounce_at_hit_brings_the_unseen_wall_closer_to_the_furnace_value(gl_con
     assert on[1] > on[0] + 0.015 and on[1] <= 1.01
     if not background:
         assert off[1] == pytest.approx(off[0], abs=0.005)
+
+
+@pytest.mark.gl
+def test_each_gather_pass_adds_one_bounce_to_the_unseen_wall(gl_context):
+    """clipgi.probes.gather: a gather pass over the teleport's recorded rays is one Jacobi step of the bounce, like
+    re-tracing every probe near geometry: after the teleport the unseen wall holds 2 + k bounces with k passes,
+    E / analytic = 1 - rho^(3 + k) (0.9375 for one pass); eight passes reach the furnace value within 1.5 % and
+    never exceed it (+1 %)."""
+    renderer = clipgi.Renderer(gl_context)
+    one = furnace_behind_ratio(renderer, True, 1, teleport_gather_passes=1)[0]
+    eight = furnace_behind_ratio(renderer, True, 1, teleport_gather_passes=8)[0]
+    print(f"unseen wall E / analytic right after the teleport: 1 gather pass {one:.4f} (1 - rho^4 = "
+          f"{1 - RHO ** 4:.4f}), 8 passes {eight:.4f}")
+    assert one == pytest.approx(1 - RHO ** 4, abs=0.015)
+    assert eight == pytest.approx(1.0, abs=0.015) and eight <= 1.01

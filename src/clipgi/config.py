@@ -49,6 +49,7 @@ FIELD_RANGES = {
                          "alpha_transparent_cap", "probe_nudge_alpha", "probe_buried_fraction")},
 }
 AREA_LIGHT_SHADOWS = ("triangles", "voxels")
+SUN_SHADOW_SAMPLES = (1, 4)  # exact sun rays per voxel face (clipgi.voxels.lighting.SUN_SAMPLE_OFFSETS)
 FEEDBACK_VISIBILITY = ("voxels", "plane")  # clipgi.probes.sampling.VISIBILITY_MODES
 FRAME_PIPELINES = ("numpy", "gpu")  # GIConfig.frame_pipeline
 TRACE_MODES = ("voxels", "triangles")  # what probe rays hit (GIConfig.trace)
@@ -168,6 +169,12 @@ class GIConfig:
     # Voxel centres (fill, refresh, teleport) always use the voxels.
     area_light_shadows: str = "triangles"
     area_light_shadow_offset: float = 1e-4  # m: exact shadow rays start this far off the surface (+ float32 ulps)
+    # the sun's shadow rays at VOXELS (fill, refresh, teleport; clipgi.voxels.lighting): "voxels" -- through the
+    # voxels, where a window in a wall thinner than a voxel is a tunnel a voxel deep that cuts a slanting sun's
+    # patch; "triangles" -- from the same starts against the real triangles (Embree), voxel_sun_shadow_samples rays
+    # across each voxel face (1 or 4), V their visible fraction
+    voxel_sun_shadows: str = "voxels"
+    voxel_sun_shadow_samples: int = 4
     # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
     border_fade_cells_xz: float = 10.0
     border_fade_cells_y: float = 4.0
@@ -291,6 +298,11 @@ class GIConfig:
                              "direct light and albedo)")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
+        if self.voxel_sun_shadows not in AREA_LIGHT_SHADOWS:
+            raise ValueError(f"voxel_sun_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.voxel_sun_shadows!r}")
+        if self.voxel_sun_shadow_samples not in SUN_SHADOW_SAMPLES:
+            raise ValueError(f"voxel_sun_shadow_samples must be one of {SUN_SHADOW_SAMPLES}, got "
+                             f"{self.voxel_sun_shadow_samples!r}")
         for name in ("voxel_cascades", "probe_cascades", "voxel_ratio", "probe_ratio", "ray_group_size",
                      "bounce_ray_stride"):
             if int(getattr(self, name)) < 1:

@@ -134,6 +134,7 @@ class GI:
         self._area_revision = -1
         self._occluder = None  # TriangleOccluder for exact area-light shadows, and the (revision, box) it holds
         self._occluder_key = None
+        self._embree_why = None  # why exact shadow rays cannot run here ("" : they can), asked once
         self._gpu_tex = None  # IrradianceTextures of the "gpu" frame pipeline, made on first need
         self.stats = FrameStats()
         self.frame = 0
@@ -206,8 +207,26 @@ class GI:
         from .voxels.lighting import lighting_args
 
         if indirect and not self.config.bounce_at_hit:
-            return lighting_args(self.scene, self.config, self.probes, self._sky_cube, area=self.area_lights)
-        return lighting_args(self.scene, self.config, area=self.area_lights)
+            args = lighting_args(self.scene, self.config, self.probes, self._sky_cube, area=self.area_lights)
+        else:
+            args = lighting_args(self.scene, self.config, area=self.area_lights)
+        if self.config.voxel_sun_shadows == "triangles" and np.any(args.sun_irradiance > 0.0) and self._embree_ok():
+            args = replace(args, sun_occluder=self._triangle_occluder(),
+                           sun_samples=int(self.config.voxel_sun_shadow_samples))
+        return args
+
+    def _embree_ok(self) -> bool:
+        """Can exact shadow rays run here (embreex importable)? Said once when not, and the voxels' are used."""
+        if self._embree_why is None:
+            from .trace.embree import embree_available
+
+            self._embree_why = embree_available() or ""
+            if self._embree_why:
+                import warnings
+
+                warnings.warn(f"clipgi: exact sun shadows at the voxels need Embree ({self._embree_why}); "
+                              "using shadow rays through the voxels", stacklevel=3)
+        return not self._embree_why
 
     @property
     def teleport_distance(self) -> float:

@@ -109,12 +109,12 @@ def gather_bounces(volume, voxels, record: BounceRecord, passes: int, sky_cube, 
     """Run ``passes`` Jacobi steps of the bounce (module docstring) over ``record`` in place on ``volume`` (the
     IrradianceVolume the record was traced from) through ``voxels`` (a VoxelVolume keeping albedo, as traced).
     Returns {"probes": recorded probes, "faces": distinct bounce faces, "passes": passes}."""
-    cfg = volume.config if config is None else config
     passes = int(passes)
     if passes < 0:
         raise ValueError(f"passes must be >= 0, got {passes}")
     if not len(record) or passes == 0:
         return {"probes": len(record), "faces": 0, "passes": 0}
+    cfg = volume.config if config is None else config
     ids, keys, albedo, const, status = record.arrays()
     flat = keys.reshape(-1)
     hit = flat >= 0

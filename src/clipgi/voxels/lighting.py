@@ -8,7 +8,13 @@ Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage
 
 - V: a shadow ray (clipgi.trace.voxel_march.transmittance_ray) through the voxels, starting on the lit side
   just outside the voxel: centre + n h (0.5 / max_i |n_i| + config.voxel_shadow_bias_cells) (the first point
-  along n outside the voxel's own cube, plus a bias), in the voxel's own cascade or coarser.
+  along n outside the voxel's own cube, plus a bias), in the voxel's own cascade or coarser. For the sun, with
+  config.voxel_sun_shadows "triangles" (LightingArgs.sun_occluder), the shadow rays from that start hit the real
+  triangles instead (Embree; config.voxel_sun_shadow_samples rays across the voxel's face, V their visible
+  fraction): a window in a wall thinner than a voxel is a tunnel one voxel deep for the voxel rays, which cuts
+  a slanting sun's patch on the floor (the thin-wall room at medium: 25 cm voxels, a 10 cm wall, the sun at 45
+  degrees: the voxels held 6.6 of the patch's 13.1 W/sr of light) -- the seed lights new voxels from the sun's
+  shadow map, i.e. from the real geometry, too.
 - point / spot lights: every light whose range reaches the voxel, found through the light grid
   (clipgi.trace.light_grid: the candidates of the voxel centre's cell, plus the unlimited lights, which every
   voxel evaluates); the sum equals the sum over all lights. Binning replaced the seed's "most important
@@ -84,6 +90,15 @@ GRADIENT_MIN = 0.5  # |g| (alpha units, face neighbour weight 1) below which the
 SHEET_MIN = 0.5  # a sheet's normal axis must hold this much less neighbour alpha than the other axes
 OPAQUE = 255
 INV_PI = 1.0 / math.pi
+# how surface_irradiance gets the sun's visibility: a shadow ray through the voxels (SUN_TRACE); or in two passes
+# over a box (sun_shadows_exact), first only recording each ray's start (SUN_COLLECT), then reading the visibility
+# the triangles gave (SUN_GIVEN)
+SUN_TRACE, SUN_COLLECT, SUN_GIVEN = 0, 1, 2
+SUN_SLOTS = 6  # sun rays a voxel may need: one per normal it is lit with (isotropic: six)
+SUN_CHUNK_VOXELS = 1 << 16  # voxels per collect / trace / light round (bounds sun_io at 12 MiB)
+# the exact rays of one voxel face start at these offsets across it (in cells, along its two other axes): 2 x 2
+SUN_SAMPLE_OFFSETS = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
+SUN_T_MAX = 1.0e5  # m: an exact sun ray's length (the occluder holds the coarsest cascade's triangles)
 
 
 @dataclass
@@ -120,6 +135,10 @@ class LightingArgs:
     area_rays: int  # shadow rays per triangle
     area_backoff: float  # cells
     grid: LightGrid | None = None  # the LightGrid light_grid came from (diagnostics, the bench)
+    # exact sun shadows at the voxels (config.voxel_sun_shadows "triangles"): a clipgi.trace.embree.TriangleOccluder
+    # of the scene's triangles, and how many rays per voxel face (1: its centre; 4: SUN_SAMPLE_OFFSETS)
+    sun_occluder: object = None
+    sun_samples: int = 1
 
 
 def lighting_args(scene, config, irradiance=None, sky_cube=None, area: AreaLights | None = None) -> LightingArgs:
@@ -222,7 +241,7 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
                        light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
                        light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
                        normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, indirect_at_face, vis_mode):
+                       area_backoff, indirect_at_face, vis_mode, sun_mode, sun_io, sun_slot):
     """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side). ``indirect_at_face``
     (a voxel centre): the indirect light is sampled where the voxel's cube ends along n, p + n h / (2 max|n_i|),
     not at the centre: a coarse voxel's centre lies up to half its size inside the solid under its surface,
@@ -235,11 +254,21 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
     er = eg = eb = 0.0
     cos_s = nx * sun_dir[0] + ny * sun_dir[1] + nz * sun_dir[2]
     if cos_s > 0.0 and (sun_e[0] > 0.0 or sun_e[1] > 0.0 or sun_e[2] > 0.0):
-        v = transmittance_ray(sx, sy, sz, sun_dir[0], sun_dir[1], sun_dir[2], math.inf, alpha, origins,
-                              cell_sizes, res, cutoff, c)
+        if sun_mode == SUN_COLLECT:  # the shadow ray's start and the face's axis, for sun_shadows_exact
+            sun_io[sun_slot, 0], sun_io[sun_slot, 1], sun_io[sun_slot, 2] = sx, sy, sz
+            ax = 0 if abs(nx) == m else (1 if abs(ny) == m else 2)
+            sun_io[sun_slot, 3] = ax + 1.0
+            return 0.0, 0.0, 0.0
+        if sun_mode == SUN_GIVEN:
+            v = sun_io[sun_slot, 3]
+        else:
+            v = transmittance_ray(sx, sy, sz, sun_dir[0], sun_dir[1], sun_dir[2], math.inf, alpha, origins,
+                                  cell_sizes, res, cutoff, c)
         er += sun_e[0] * cos_s * v
         eg += sun_e[1] * cos_s * v
         eb += sun_e[2] * cos_s * v
+    if sun_mode == SUN_COLLECT:
+        return 0.0, 0.0, 0.0
     cell = light_cell(px, py, pz, light_grid[0], light_grid[1])
     for q in range(grid_candidates(cell, light_grid)):
         k = grid_light(q, cell, light_grid)
@@ -293,17 +322,18 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                      light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, brighter):
+                       area_backoff, brighter, sun_mode, sun_io, slot):
     """Irradiance for a voxel by normal kind: one-sided, sheet (the darker of +-n, or with ``brighter`` the
     brighter), two-sided (mean of +-n) or isotropic (6 axes). Returns (r, g, b, side): side +1 / -1 when a sheet
-    kept n / -n, else 0."""
+    kept n / -n, else 0. sun_mode / sun_io: surface_irradiance's; the q-th normal evaluated uses row slot + q
+    (at most SUN_SLOTS rows)."""
     if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
         er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                                   spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                   shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True,
-                                  VIS_VOXELS)
+                                  VIS_VOXELS, sun_mode, sun_io, slot)
         return er, eg, eb, 0.0
     if kind == NORMAL_SHEET:
         # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance. With
@@ -318,13 +348,13 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                         spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True, VIS_VOXELS)
+                                  area_backoff, True, VIS_VOXELS, sun_mode, sun_io, slot)
         r2, g2, b2 = surface_irradiance(px, py, pz, -nx, -ny, -nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                                         spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True, VIS_VOXELS)
+                                  area_backoff, True, VIS_VOXELS, sun_mode, sun_io, slot + 1)
         first = 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2
         if brighter:
             first = not first
@@ -346,7 +376,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                      spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                      probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                      fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True, VIS_VOXELS)
+                                  area_backoff, True, VIS_VOXELS, sun_mode, sun_io, slot + q)
         er += r
         eg += g
         eb += b
@@ -358,13 +388,17 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, vox_albedo, with_albedo):
+                       area_backoff, vox_albedo, with_albedo, sun_mode, sun_io):
     """Light every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``, reads
     alpha; each iteration owns its voxels: no races). ``with_albedo``: the volume keeps albedo (vox_albedo,
     config.bounce_at_hit); a sheet then keeps its brighter face, whose index goes into its albedo word
     (clipgi.packing.encode_albedo). albedo: (sx,sy,sz,3) per voxel of the box; normals:
-    (sx,sy,sz,3) given normals when use_normals (zero rows fall back to the alpha estimate)."""
+    (sx,sy,sz,3) given normals when use_normals (zero rows fall back to the alpha estimate). sun_mode SUN_COLLECT
+    writes nothing but the sun shadow rays' starts to sun_io (rows SUN_SLOTS * ((i * ny + j) * nz + k) + q over the
+    box's voxels), SUN_GIVEN reads their visibility from there (sun_shadows_exact), SUN_TRACE traces them through
+    the voxels."""
     h = cell_sizes[c]
+    collect = sun_mode == SUN_COLLECT
     for i in prange(box_shape[0]):
         wx = box_lo[0] + i
         qx = wrap(wx, res[0])
@@ -376,7 +410,8 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                 qz = wrap(wz, res[2])
                 a8 = alpha[c, qx, qy, qz]
                 if a8 == 0 or is_interior(c, wx, wy, wz, alpha, origins, res):
-                    radiance[c, qx, qy, qz] = 0
+                    if not collect:
+                        radiance[c, qx, qy, qz] = 0
                     continue
                 kind = NORMAL_UNKNOWN
                 nx = ny = nz = 0.0
@@ -397,7 +432,10 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                                                     faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                                                     sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                                     shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                                    area_backoff, with_albedo)
+                                                    area_backoff, with_albedo, sun_mode, sun_io,
+                                                    SUN_SLOTS * ((i * box_shape[1] + j) * box_shape[2] + k))
+                if collect:
+                    continue
                 ar, ag, ab = albedo[i, j, k, 0], albedo[i, j, k, 1], albedo[i, j, k, 2]
                 if with_albedo:  # the face a sheet kept (else a plain voxel), in the same dither as the fill's
                     face = ALBEDO_NO_FACE if side == 0.0 else sheet_face(side * nx, side * ny, side * nz)
@@ -447,13 +485,48 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
     else:
         normals, use = np.zeros((1, 1, 1, 3), np.float32), False
     a = args
-    light_box_kernel(int(cascade), clo, chi - clo, normals, use, albedo, radiance, alpha, origins, cell_sizes, res,
-                     a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
-                     a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, a.light_grid, a.faces, a.weight, a.nudge, a.probe_origins,
-                     a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias, a.fade_xz, a.fade_y,
-                     a.transmittance_cutoff, a.shadow_bias, a.nudge_min, a.area_v, a.area_n, a.area_l, a.area_rays,
-                     a.area_backoff, volume.albedo, volume.has_albedo)
+
+    def run(lo_, shape_, nrm, alb, sun_mode, sun_io):
+        light_box_kernel(int(cascade), lo_, shape_, nrm, use, alb, radiance, alpha, origins, cell_sizes, res,
+                         a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
+                         a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, a.light_grid, a.faces, a.weight, a.nudge,
+                         a.probe_origins, a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias,
+                         a.fade_xz, a.fade_y, a.transmittance_cutoff, a.shadow_bias, a.nudge_min, a.area_v, a.area_n,
+                         a.area_l, a.area_rays, a.area_backoff, volume.albedo, volume.has_albedo, sun_mode, sun_io)
+
+    shape = chi - clo
+    if a.sun_occluder is None or not np.any(a.sun_irradiance > 0.0):
+        run(clo, shape, normals, albedo, SUN_TRACE, np.zeros((1, 4)))
+    else:  # exact sun shadows: per chunk of x-slices, the rays' starts, their visibility, then the lighting
+        step = max(1, SUN_CHUNK_VOXELS // int(shape[1] * shape[2]))
+        for x0 in range(0, int(shape[0]), step):
+            x1 = min(int(shape[0]), x0 + step)
+            lo_ = clo + np.array([x0, 0, 0], np.int64)
+            shape_ = np.array([x1 - x0, shape[1], shape[2]], np.int64)
+            nrm = normals[x0:x1] if use else normals
+            io = np.zeros((SUN_SLOTS * int(np.prod(shape_)), 4))
+            run(lo_, shape_, nrm, albedo[x0:x1], SUN_COLLECT, io)
+            sun_visibility(io, a, float(cell_sizes[cascade]))
+            run(lo_, shape_, nrm, albedo[x0:x1], SUN_GIVEN, io)
     add_emission(volume, cascade, clo, chi)
+
+
+def sun_visibility(sun_io, args: LightingArgs, h: float) -> None:
+    """In place: every recorded row of ``sun_io`` (SUN_COLLECT: ray start x, y, z and the voxel face's axis + 1 in
+    column 3; 0: unused) gets in column 3 the fraction of args.sun_samples rays toward the sun, started across that
+    face (SUN_SAMPLE_OFFSETS cells along its other two axes), that no triangle of args.sun_occluder stops."""
+    rows = np.flatnonzero(sun_io[:, 3] > 0.0)
+    if not len(rows):
+        return
+    start = sun_io[rows, :3]
+    axis = sun_io[rows, 3].astype(np.int64) - 1
+    offsets = SUN_SAMPLE_OFFSETS if int(args.sun_samples) > 1 else np.zeros((1, 2))
+    eye = np.eye(3)
+    u, v = eye[(axis + 1) % 3], eye[(axis + 2) % 3]
+    origins = np.concatenate([start + h * (du * u + dv * v) for du, dv in offsets])
+    dirs = np.broadcast_to(np.asarray(args.sun_dir, np.float32), origins.shape)
+    hit = args.sun_occluder.occluded(origins, dirs, np.full(len(origins), SUN_T_MAX, np.float32))
+    sun_io[rows, 3] = 1.0 - hit.reshape(len(offsets), len(rows)).mean(axis=0)
 
 
 def add_emission(volume, cascade=None, lo=None, hi=None) -> None:
