@@ -109,14 +109,32 @@ def blend_probe(old_faces_u32, traced, tag, blend_min, blend_extra, floor):
     return encode_rgb9e5_array(old + k * (traced - old)), (253 if stored == 254 else stored)
 
 
+def sky_lookup(dirs, sky_map):
+    """The lat-long map's radiance along unit directions (N, 3), nearest texel (trace.sky.sky_radiance)."""
+    m = np.asarray(sky_map, np.float64)
+    h, w = m.shape[:2]
+    u = np.arctan2(dirs[:, 0], -dirs[:, 2]) / (2 * math.pi) + 0.5
+    v = np.arccos(np.clip(dirs[:, 1], -1, 1)) / math.pi
+    return m[np.clip((v * h).astype(int), 0, h - 1), np.clip((u * w).astype(int), 0, w - 1)]
+
+
+def sky_control_variate(fw, dirs, sky_map, sky_cube):
+    """(6, 3): the module docstring's R_f / sum_i W[i, f] of probes.update (plain NumPy)."""
+    return (sky_cube - fw.T @ sky_lookup(dirs, sky_map)) / fw.sum(axis=0)[:, None]
+
+
 def trace_probes(irr, voxels, ids, n_rays, sky_map, cfg):
     """Reference of probes.update.trace_probes: per probe, NumPy nudge + A's march_rays for the rays +
-    NumPy accumulation and blend. Works on copies; returns (faces, weight, traced, status)."""
+    NumPy accumulation (with the sky control variate against the map's own integral, as trace_probes without
+    a sky_cube) and blend. Works on copies; returns (faces, weight, traced, status)."""
+    from clipgi.trace.sky import map_sky_cube
+
     faces, weight = irr.faces.copy(), irr.weight.copy()
     rad, al, vo, vh, vr = voxels
     po, ph, pr = irr.clipmap.kernel_args()
     dirs = np.array(ray_directions(n_rays, cfg.ray_group_size))
     fw = face_weights(dirs)
+    fix = sky_control_variate(fw, dirs, sky_map, map_sky_cube(sky_map)) if cfg.probe_sky_control_variate else 0.0
     traced = np.zeros((len(ids), 6, 3))
     status = np.zeros(len(ids), np.int8)
     for i, (c, sx, sy, sz) in enumerate(ids):
@@ -131,7 +149,7 @@ def trace_probes(irr, voxels, ids, n_rays, sky_map, cfg):
             march_rays(np.tile(o, (n_rays, 1)), dirs, cfg.max_distance, rad, al, occupied_bounds(al, vo, vr), vo, vh, vr,
                        np.ascontiguousarray(sky_map, np.float32), cfg.transmittance_cutoff, start,
                        float(cfg.probe_ray_hop_cells), out)
-            traced[i] = fw.T @ out[:, :3]
+            traced[i] = np.maximum(fw.T @ out[:, :3] + (fw * out[:, 3:4]).sum(axis=0)[:, None] * fix, 0.0)
             vc = voxel_cascade_at(o, start, vo, vh, vr)
             near = cfg.probe_buried_voxels * vh[vc] if vc >= 0 else 0.0
             buried = np.count_nonzero(out[:, 4] <= near) >= cfg.probe_buried_fraction * n_rays

@@ -13,6 +13,21 @@ Per probe (c, sx, sy, sz) at its cell centre p:
        E_f = sum_i W[i, f] L_i,   W[i, f] = k_f max(0, a_f . d_i),  k_f = pi / sum_i max(0, a_f . d_i)
    (the uniform-sphere estimator (4 pi / N) sum_i L_i max(0, a_f . d_i) with its quadrature normalised);
    a probe with >= probe_buried_fraction of its rays stopped within probe_buried_voxels voxels is buried too;
+   sky control variate (config.probe_sky_control_variate): every probe of a call traces the same directions,
+   so the sky's part of face f is the quadrature sum_i W[i, f] T_i S_i (T_i the ray's leftover transmittance,
+   march_ray_bounce's T_before_sky, 0 when absorbed; exact hits: 1 for a miss, 0 for a hit; S_i the sky map
+   along d_i). Its error on the open sky,
+       R_f = E_sky,f - sum_i W[i, f] S_i        (E_sky: the sky's exact ambient cube, trace.sky.sky_arrays)
+   is one number per face for the whole call; each probe adds it scaled by its sky visibility on that face,
+   v_f = sum_i W[i, f] T_i / sum_i W[i, f]:
+       E_f = sum_i W[i, f] L_i + v_f R_f   (clamped at 0)
+   A probe that sees the whole sky gets E_sky exactly at any ray count, one that sees none gets nothing added,
+   and R_f shrinks as the rays grow. It goes to the map's own discretisation error, not to 0: the map holds
+   texel means of the sky looked up nearest, E_sky integrates the sky 4 x 4 times finer, and the map's exact
+   integral (trace.sky.map_sky_cube, the target when the caller gives no sky_cube) is +0.3 .. +0.6 % above it
+   on the upward face of a 16-62 deg sun. Without it 16 fixed directions (the teleport's first pass) integrate
+   a low sun's peaked Hosek-Wilkie sky to -11 .. +8 % on the upward face and -58 .. +37 % on the side faces,
+   64 to -3 .. +3 % and -12 .. +5 %; free-air probes kept that until re-traced;
 3. blend with the stored value (notes):
        new = lerp(old, traced, probe_blend_min + probe_blend_extra / (1 + tag)),  tag = old weight 0..255,
    except that an EMPTY, COPIED or BURIED probe has no history and takes the traced value at once;
@@ -37,7 +52,7 @@ import numpy as np
 from .._jit import jit, pjit, prange
 from ..packing import decode_rgb9e5, encode_rgb9e5
 from ..trace.directions import probe_ray_set
-from ..trace.sky import sky_radiance
+from ..trace.sky import map_sky_cube, sky_radiance
 from ..trace.voxel_march import march_ray_bounce, occupied_bounds
 from .bounce import bounce_cache, bounce_radiance
 from .hits import hit_radiance
@@ -103,6 +118,35 @@ def sky_along_kernel(dirs, sky_map, out):
         out[r, 0], out[r, 1], out[r, 2] = sky_radiance(dirs[r, 0], dirs[r, 1], dirs[r, 2], sky_map)
 
 
+def sky_residual(fweights, sky_along, sky_cube) -> np.ndarray:
+    """(6, 3) float64: the sky control variate's R_f / sum_i W[i, f] (module docstring) for the face weights
+    (N, 6) of a ray set, the sky along its rays (N, 3) and the exact open-sky ambient cube (6, 3): what each
+    ray's leftover transmittance T_i adds to face f with weight W[i, f]."""
+    fw = np.asarray(fweights, np.float64)
+    quad = fw.T @ np.asarray(sky_along, np.float64)  # (6, 3): sum_i W[i, f] S_i
+    return (np.asarray(sky_cube, np.float64) - quad) / np.maximum(fw.sum(axis=0), 1e-300)[:, None]
+
+
+@jit
+def accumulate_sky_fix(traced, i, r, fweights, T, sky_fix):
+    """traced[i, f] += W[r, f] T sky_fix[f]: ray r's share of the sky control variate v_f R_f."""
+    for f in range(FACE_COUNT):
+        wf = fweights[r, f] * T
+        if wf > 0.0:
+            traced[i, f, 0] += wf * sky_fix[f, 0]
+            traced[i, f, 1] += wf * sky_fix[f, 1]
+            traced[i, f, 2] += wf * sky_fix[f, 2]
+
+
+@jit
+def clamp_faces(traced, i):
+    """The control variate can take a face whose visible rays are darker than the sky's mean below 0."""
+    for f in range(FACE_COUNT):
+        for k in range(3):
+            if traced[i, f, k] < 0.0:
+                traced[i, f, k] = 0.0
+
+
 @jit
 def probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, nudge_alpha8,
                      nudge_min, nudge_max, nudge_dirs, buried_voxels):
@@ -134,9 +178,10 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                         occupied, v_origins, v_cell_sizes, v_res, sky, t_max, cutoff, hop_cells, nudge_alpha8,
                         nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, albedo, with_bounce,
                         sky_cube, normal_bias, bweights, nudge, cache_keys, cache_values, traced, origins_out,
-                        codes, status):
+                        codes, status, sky_fix):
     """Trace every probe through the voxels (nothing is blended here: the bounce reads the faces of the
-    irradiance volume as they were before the batch; blend_probes_kernel stores the results)."""
+    irradiance volume as they were before the batch; blend_probes_kernel stores the results); sky_fix: the sky
+    control variate per unit W T (sky_residual; zeros: off)."""
     n_rays = dirs.shape[0]
     for i in prange(ids.shape[0]):
         ok, ox, oy, oz, code, start, near = probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha,
@@ -151,7 +196,7 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
             blocked = 0
             for r in range(n_rays):
                 dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
-                lr, lg, lb, _t, t_hit, _a, ar, ag, ab, t_face, face = march_ray_bounce(
+                lr, lg, lb, t_sky, t_hit, absorbed, ar, ag, ab, t_face, face = march_ray_bounce(
                     ox, oy, oz, dx, dy, dz, t_max, radiance, alpha, occupied, v_origins, v_cell_sizes, v_res,
                     sky[r, 0], sky[r, 1], sky[r, 2], cutoff, start, hop_cells, albedo, with_bounce)
                 if with_bounce and face >= 0 and bweights[r, 0] >= 0.0:
@@ -163,6 +208,9 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                 if t_hit <= near:
                     blocked += 1
                 accumulate_ray(traced, i, r, fweights, lr, lg, lb)
+                if not absorbed and t_sky > 0.0:
+                    accumulate_sky_fix(traced, i, r, fweights, t_sky, sky_fix)
+            clamp_faces(traced, i)
             buried = blocked >= buried_fraction * n_rays
         status[i] = STATUS_BURIED if buried else STATUS_BLENDED
 
@@ -184,9 +232,10 @@ def probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, 
 @pjit
 def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces, weight, nudge, p_origins,
                       p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky, sky_cube,
-                      normal_bias, nudge_min, nudge_dirs, buried_fraction, traced, status):
+                      normal_bias, nudge_min, nudge_dirs, buried_fraction, traced, status, sky_fix):
     """Exact-hit mode: every probe's rays, hit against the triangles (t_hit (N * R,) inf: none, ng their
-    geometric normals), shaded by hit_radiance; misses take the sky."""
+    geometric normals), shaded by hit_radiance; misses take the sky and the sky control variate with T = 1
+    (sky_fix as in trace_probes_kernel)."""
     n_rays = dirs.shape[0]
     for i in prange(ids.shape[0]):
         traced[i] = 0.0
@@ -200,6 +249,7 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
             t = t_hit[k]
             if t == math.inf:
                 accumulate_ray(traced, i, r, fweights, sky[r, 0], sky[r, 1], sky[r, 2])
+                accumulate_sky_fix(traced, i, r, fweights, 1.0, sky_fix)
                 continue
             if t <= near_in[i]:
                 blocked += 1
@@ -209,6 +259,7 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
                                       radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube,
                                       normal_bias, nudge_min, nudge_dirs)
             accumulate_ray(traced, i, r, fweights, lr, lg, lb)
+        clamp_faces(traced, i)
         if blocked >= buried_fraction * n_rays:
             status[i] = STATUS_BURIED
 
@@ -240,7 +291,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     rotation of the whole direction set (config.probe_ray_rotation); fixed_weight: store this weight state
     instead of the blend rule's (e.g. WEIGHT_FIRST_RAYCAST); occupied: the voxels' current
     clipgi.trace.voxel_march.occupied_bounds, when the caller has them (computed here otherwise); sky_cube:
-    the open sky's ambient cube (6, 3), for bounce points outside every probe cascade (zeros if None).
+    the open sky's ambient cube (6, 3), for bounce points outside every probe cascade (zeros if None) and the
+    target of the sky control variate (module docstring; None: the map's own integral, map_sky_cube).
     When ``voxels`` is a VoxelVolume that keeps albedo (config.bounce_at_hit), each ray's hit adds the bounce
     A / pi x E read from ``volume`` as it was before this call (clipgi.probes.bounce).
     triangles: a clipgi.trace.embree.TriangleOccluder of the scene's triangles for exact hits (config.trace
@@ -256,10 +308,11 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
     # the bounce at the hit (clipgi.probes.bounce) needs the voxels' albedo: a VoxelVolume that keeps it
     with_bounce = bool(getattr(voxels, "has_albedo", False))
     albedo = voxels.albedo if with_bounce else alpha
-    sky_cube = np.zeros((FACE_COUNT, 3)) if sky_cube is None else np.asarray(sky_cube, np.float64).reshape(6, 3)
     sky = np.ascontiguousarray(sky_map, dtype=np.float32)
     if sky.ndim != 3 or sky.shape[2] != 3:
         raise ValueError(f"sky_map must be (h, w, 3), got {sky.shape}")
+    target = None if sky_cube is None else np.asarray(sky_cube, np.float64).reshape(6, 3)
+    sky_cube = np.zeros((FACE_COUNT, 3)) if target is None else target
     dirs, fw = probe_ray_set(n, cfg.ray_group_size, rotation)
     fixed = -1 if fixed_weight is None else int(fixed_weight)
     if fixed_weight is not None and not (0 <= fixed <= WEIGHT_CONVERGED):
@@ -275,6 +328,9 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
         faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
         sky_along = np.empty((n, 3))  # every probe traces the same directions: the sky along each, looked up once
         sky_along_kernel(dirs, sky, sky_along)
+        sky_fix = np.zeros((FACE_COUNT, 3))
+        if cfg.probe_sky_control_variate:
+            sky_fix = sky_residual(fw, sky_along, map_sky_cube(sky) if target is None else target)
         codes = np.zeros(len(ids), np.uint8)
         origin_args = (alpha_threshold8(cfg.probe_nudge_alpha), float(cfg.probe_nudge_min_voxels),
                        float(cfg.probe_nudge_max_voxels), NUDGE_DIRECTIONS)
@@ -287,7 +343,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                                 float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels), albedo, with_bounce,
                                 sky_cube, float(cfg.normal_bias_cells), bounce_weights(fw, cfg.bounce_ray_stride),
                                 volume.nudge,
-                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status)
+                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status, sky_fix)
         else:
             if not with_bounce:
                 raise ValueError("exact hits (triangles) need voxels that keep albedo (config.bounce_at_hit)")
@@ -301,7 +357,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
             shade_hits_kernel(ids, dirs, fw, t_hit, ng, origins_out, near, faces, weight, volume.nudge, p_origins,
                               p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_along,
                               sky_cube, float(cfg.normal_bias_cells), float(cfg.probe_nudge_min_voxels),
-                              NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), traced, status)
+                              NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), traced, status, sky_fix)
         blend_probes_kernel(ids, codes, traced, status, faces, weight, volume.nudge, float(cfg.probe_blend_min),
                             float(cfg.probe_blend_extra), float(cfg.probe_brightness_floor), fixed)
         _log_changes(volume, ids)
