@@ -226,18 +226,20 @@ def test_open_sky_cube_matches_mitsuba_path_traced(case, tmp_path, monkeypatch):
 @pytest.mark.gl
 @pytest.mark.parametrize("case", GROUND_CASES, ids=["seattle-62", "tokyo-16", "equator-17"])
 def test_open_ground_E_up_from_gi_within_3_percent_of_mitsuba(case, tmp_path, monkeypatch):
-    """clipgi.GI at low (small clipmaps) on open ground: E_up 1-2 m above it within 3 % of Mitsuba's path-traced
-    value. Measured 0.0-0.5 % with rays_teleport_first=512. With the preset's 16-ray first pass the free-air
-    probes keep that pass's estimate (at low only 16 free probes are re-traced a frame): 16 fixed directions
-    integrate a peaked low-sun sky to -10 % / +7 % (red) depending on the sun's azimuth, so this test asks for
-    512 rays (see shared/notes/sunsky.md)."""
+    """clipgi.GI at low (small clipmaps) on open ground, at the preset's own rays (the teleport's 16-ray first
+    pass): E_up 1-2 m above it within 3 % of Mitsuba's path-traced value. The free-air probes keep that pass's
+    estimate (at low only 16 free probes are re-traced a frame), and 16 fixed directions integrate a peaked
+    low-sun sky to -11 % / +8 % (red) depending on the sun's azimuth; the probes' sky control variate
+    (clipgi.probes.update) makes an unoccluded face the sky's exact cube at any ray count. Measured before it
+    only with rays_teleport_first=512: 0.0-0.5 %; with it at 16 rays: see shared/notes/sunsky.md."""
     pytest.importorskip("mitsuba", reason='needs the reference extra: pip install "clipgi[reference]"')
     from clipgi.reference import cache as ref_cache
     from clipgi.reference import reference_irradiance
 
     monkeypatch.setenv(ref_cache.CACHE_ENV, str(tmp_path / "cache"))
     s = open_ground(clipgi.SunSky(*case))
-    gi = clipgi.GI(s, "low", voxel_resolution=(64, 32, 64), probe_resolution=(32, 16, 32), rays_teleport_first=512)
+    gi = clipgi.GI(s, "low", voxel_resolution=(64, 32, 64), probe_resolution=(32, 16, 32))
+    assert gi.config.rays_teleport_first == 16
     cam = clipgi.Camera((0, 1.7, 0), (5, 0.5, 5))
     for _ in range(8):
         gi.update(cam)
