@@ -128,23 +128,13 @@ def sky_residual(fweights, sky_along, sky_cube) -> np.ndarray:
 
 
 @jit
-def accumulate_sky_fix(traced, i, r, fweights, T, sky_fix):
-    """traced[i, f] += W[r, f] T sky_fix[f]: ray r's share of the sky control variate v_f R_f."""
+def accumulate_sky_visibility(sky_vis, i, r, fweights, T):
+    """sky_vis[i, f] += W[r, f] T: probe i's sky visibility per face (times sum_r W[r, f]) for the control
+    variate, which trace_probes adds as sky_vis[i, f] x sky_residual[f]."""
     for f in range(FACE_COUNT):
-        wf = fweights[r, f] * T
+        wf = fweights[r, f]
         if wf > 0.0:
-            traced[i, f, 0] += wf * sky_fix[f, 0]
-            traced[i, f, 1] += wf * sky_fix[f, 1]
-            traced[i, f, 2] += wf * sky_fix[f, 2]
-
-
-@jit
-def clamp_faces(traced, i):
-    """The control variate can take a face whose visible rays are darker than the sky's mean below 0."""
-    for f in range(FACE_COUNT):
-        for k in range(3):
-            if traced[i, f, k] < 0.0:
-                traced[i, f, k] = 0.0
+            sky_vis[i, f] += wf * T
 
 
 @jit
@@ -178,10 +168,10 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                         occupied, v_origins, v_cell_sizes, v_res, sky, t_max, cutoff, hop_cells, nudge_alpha8,
                         nudge_min, nudge_max, nudge_dirs, buried_fraction, buried_voxels, albedo, with_bounce,
                         sky_cube, normal_bias, bweights, nudge, cache_keys, cache_values, traced, origins_out,
-                        codes, status, sky_fix):
+                        codes, status, sky_vis):
     """Trace every probe through the voxels (nothing is blended here: the bounce reads the faces of the
-    irradiance volume as they were before the batch; blend_probes_kernel stores the results); sky_fix: the sky
-    control variate per unit W T (sky_residual; zeros: off)."""
+    irradiance volume as they were before the batch; blend_probes_kernel stores the results); sky_vis (N, 6):
+    sum_r W[r, f] T_r per probe and face, for the sky control variate."""
     n_rays = dirs.shape[0]
     for i in prange(ids.shape[0]):
         ok, ox, oy, oz, code, start, near = probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha,
@@ -209,8 +199,7 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
                     blocked += 1
                 accumulate_ray(traced, i, r, fweights, lr, lg, lb)
                 if not absorbed and t_sky > 0.0:
-                    accumulate_sky_fix(traced, i, r, fweights, t_sky, sky_fix)
-            clamp_faces(traced, i)
+                    accumulate_sky_visibility(sky_vis, i, r, fweights, t_sky)
             buried = blocked >= buried_fraction * n_rays
         status[i] = STATUS_BURIED if buried else STATUS_BLENDED
 
@@ -232,10 +221,10 @@ def probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, 
 @pjit
 def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces, weight, nudge, p_origins,
                       p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky, sky_cube,
-                      normal_bias, nudge_min, nudge_dirs, buried_fraction, traced, status, sky_fix):
+                      normal_bias, nudge_min, nudge_dirs, buried_fraction, traced, status, sky_vis):
     """Exact-hit mode: every probe's rays, hit against the triangles (t_hit (N * R,) inf: none, ng their
-    geometric normals), shaded by hit_radiance; misses take the sky and the sky control variate with T = 1
-    (sky_fix as in trace_probes_kernel)."""
+    geometric normals), shaded by hit_radiance; misses take the sky and count as T = 1 in sky_vis
+    (as in trace_probes_kernel)."""
     n_rays = dirs.shape[0]
     for i in prange(ids.shape[0]):
         traced[i] = 0.0
@@ -249,7 +238,7 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
             t = t_hit[k]
             if t == math.inf:
                 accumulate_ray(traced, i, r, fweights, sky[r, 0], sky[r, 1], sky[r, 2])
-                accumulate_sky_fix(traced, i, r, fweights, 1.0, sky_fix)
+                accumulate_sky_visibility(sky_vis, i, r, fweights, 1.0)
                 continue
             if t <= near_in[i]:
                 blocked += 1
@@ -259,7 +248,6 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
                                       radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube,
                                       normal_bias, nudge_min, nudge_dirs)
             accumulate_ray(traced, i, r, fweights, lr, lg, lb)
-        clamp_faces(traced, i)
         if blocked >= buried_fraction * n_rays:
             status[i] = STATUS_BURIED
 
@@ -328,9 +316,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
         faces, weight, p_origins, p_cell_sizes, p_res = volume.kernel_args()
         sky_along = np.empty((n, 3))  # every probe traces the same directions: the sky along each, looked up once
         sky_along_kernel(dirs, sky, sky_along)
-        sky_fix = np.zeros((FACE_COUNT, 3))
-        if cfg.probe_sky_control_variate:
-            sky_fix = sky_residual(fw, sky_along, map_sky_cube(sky) if target is None else target)
+        sky_vis = np.zeros((len(ids), FACE_COUNT))  # sum_r W[r, f] T_r: the control variate's visibility
         codes = np.zeros(len(ids), np.uint8)
         origin_args = (alpha_threshold8(cfg.probe_nudge_alpha), float(cfg.probe_nudge_min_voxels),
                        float(cfg.probe_nudge_max_voxels), NUDGE_DIRECTIONS)
@@ -343,7 +329,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                                 float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels), albedo, with_bounce,
                                 sky_cube, float(cfg.normal_bias_cells), bounce_weights(fw, cfg.bounce_ray_stride),
                                 volume.nudge,
-                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status, sky_fix)
+                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status, sky_vis)
         else:
             if not with_bounce:
                 raise ValueError("exact hits (triangles) need voxels that keep albedo (config.bounce_at_hit)")
@@ -357,7 +343,11 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
             shade_hits_kernel(ids, dirs, fw, t_hit, ng, origins_out, near, faces, weight, volume.nudge, p_origins,
                               p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_along,
                               sky_cube, float(cfg.normal_bias_cells), float(cfg.probe_nudge_min_voxels),
-                              NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), traced, status, sky_fix)
+                              NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), traced, status, sky_vis)
+        if cfg.probe_sky_control_variate:  # module docstring: E_f += v_f R_f, clamped at 0
+            fix = sky_residual(fw, sky_along, map_sky_cube(sky) if target is None else target)
+            traced += sky_vis[:, :, None] * fix[None]
+            np.maximum(traced, 0.0, out=traced)
         blend_probes_kernel(ids, codes, traced, status, faces, weight, volume.nudge, float(cfg.probe_blend_min),
                             float(cfg.probe_blend_extra), float(cfg.probe_brightness_floor), fixed)
         _log_changes(volume, ids)
