@@ -134,7 +134,9 @@ def trace_probes(irr, voxels, ids, n_rays, sky_map, cfg):
     po, ph, pr = irr.clipmap.kernel_args()
     dirs = np.array(ray_directions(n_rays, cfg.ray_group_size))
     fw = face_weights(dirs)
-    fix = sky_control_variate(fw, dirs, sky_map, map_sky_cube(sky_map)) if cfg.probe_sky_control_variate else 0.0
+    fix = 0.0
+    if cfg.probe_sky_control_variate:
+        fix = sky_control_variate(fw, dirs, sky_map, map_sky_cube(sky_map))
     traced = np.zeros((len(ids), 6, 3))
     status = np.zeros(len(ids), np.int8)
     for i, (c, sx, sy, sz) in enumerate(ids):

@@ -1,9 +1,10 @@
-"""The probes' sky control variate (clipgi.probes.update, module docstring): every probe of a trace call adds the
-ray set's quadrature error on the open sky, R_f = E_sky,f - sum_i W[i, f] S_i, times its sky visibility on the
-face. Checked here: a uniform sky needs none (the face weights integrate a constant exactly), a low sun's peaked
-Hosek-Wilkie sky is integrated exactly by an unoccluded probe at 16 and 64 rays (it was -11 .. +8 % off on the
-upward face), a probe over a floor gets it on the faces that see sky, and the open ground's E_up from the GI at
-the presets' own ray counts (the teleport's 16-ray first pass) is within 3 % of the sky's exact E_up."""
+"""The probes' sky control variate (clipgi.probes.update, module docstring): every probe of a trace call adds
+the ray set's quadrature error on the open sky, R_f = E_sky,f - sum_i W[i, f] S_i, times its sky visibility on
+the face. Checked here: a uniform sky needs none (the face weights integrate a constant exactly), a low sun's
+peaked Hosek-Wilkie sky is integrated exactly by an unoccluded probe at 16 and 64 rays (it was -11 .. +8 % off
+on the upward face), a probe over a floor gets it on the faces that see sky, and the open ground's E_up from
+the GI at the presets' own ray counts (the teleport's 16-ray first pass) is within 3 % of the sky's exact
+E_up."""
 
 from __future__ import annotations
 
@@ -22,9 +23,11 @@ from clipgi.trace.directions import probe_ray_set
 from clipgi.trace.sky import map_sky_cube, sky_arrays
 
 RAY_COUNTS = (16, 64)
-# low suns (16 and 17 deg) with a peaked circumsolar sky; the sun's azimuth decides which fixed directions see it
+# low suns (16 and 17 deg) with a peaked circumsolar sky; the sun's azimuth decides which fixed directions
+# see it
 LOW_SUNS = {
-    "tokyo-16": (35.69, 139.69, dt.datetime(2024, 12, 21, 8, 30, tzinfo=dt.timezone(dt.timedelta(hours=9))), 5.0),
+    "tokyo-16": (35.69, 139.69, dt.datetime(2024, 12, 21, 8, 30, tzinfo=dt.timezone(dt.timedelta(hours=9))),
+                 5.0),
     "equator-17": (0.0, 0.0, dt.datetime(2024, 3, 20, 17, 0, tzinfo=dt.UTC), 2.0),
 }
 FLOAT32_SKY = 1e-6  # the sky map is float32: sums over it agree with float64 cubes to ~1e-7 relative
@@ -85,7 +88,8 @@ def test_trace_probes_in_free_air_take_the_exact_sky_cube(n):
     np.testing.assert_allclose(out["traced"][:, lit], np.broadcast_to(cube[lit], (len(ids), lit.sum())),
                                rtol=FLOAT32_SKY)
     irr2, voxels2, _ = make_world(cfg)
-    off = trace_probes(irr2, voxels2, ids, n, sky_map, small_config(probe_sky_control_variate=False), sky_cube=cube)
+    off = trace_probes(irr2, voxels2, ids, n, sky_map, small_config(probe_sky_control_variate=False),
+                       sky_cube=cube)
     assert np.abs(off["traced"][:, 2] / cube[2] - 1).max() > 0.005
     # no sky_cube given: the target is the map's own integral
     irr3, voxels3, _ = make_world(cfg)
@@ -127,7 +131,8 @@ def test_open_ground_E_up_at_the_presets_rays_within_3_percent_of_the_sky(qualit
     """clipgi.GI on open ground under a low sun, at the preset's own ray counts (the teleport's 16-ray first
     pass, then the queues' rays) on compact clipmaps: E_up 1-2 m above the ground after 4 frames is within 3 %
     of the sky's exact E_up, sky_cube's upward face (tests/test_sunsky.py: within 0.5 % of Mitsuba's
-    path-traced value). Without the control variate this read -10 % (red, the sun in the south-east) at low."""
+    path-traced value). Without the control variate this read -11 .. -9 % (red, the sun in the south-east) at
+    low; with it -0.14 %, RGB9E5 rounding."""
     from test_sunsky import open_ground
 
     s = open_ground(clipgi.SunSky(*LOW_SUNS["tokyo-16"]))

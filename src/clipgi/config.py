@@ -246,10 +246,10 @@ class GIConfig:
     probe_intersect_margin_cells: float = 0.5  # "intersecting" = geometry within the probe's trilinear support
     probe_occlusion_cells: float = 2.0  # a probe this many probe cells behind the depth buffer is occluded
     probe_ray_rotation: bool = False  # rotate the whole direction set per frame (notes: fixed, not rotated)
-    # the sky control variate (clipgi.probes.update): each traced face adds the ray set's quadrature error on the
-    # open sky (exact cube - fixed-direction sum) times the probe's sky visibility on that face, so a probe in
-    # free air gets the sky's exact integral at any ray count. Off: 16 rays (the teleport's first pass) read a
-    # low sun's peaked sky -11 .. +8 % on the upward face (the open ground's E_up)
+    # the sky control variate (clipgi.probes.update): each traced face adds the ray set's quadrature error on
+    # the open sky (exact cube - fixed-direction sum) times the probe's sky visibility on that face, so a probe
+    # in free air gets the sky's exact integral at any ray count. Off: 16 rays (the teleport's first pass) read
+    # a low sun's peaked sky -11 .. +8 % on the upward face (the open ground's E_up)
     probe_sky_control_variate: bool = True
     # --- voxel scene details (engineer A; seed "Initial scene fill", notes "Voxel scene", "G-buffer feedback")
     voxel_shadow_bias_cells: float = 0.25  # voxel lighting: shadow rays start this far past the voxel's face

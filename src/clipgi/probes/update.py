@@ -22,12 +22,18 @@ Per probe (c, sx, sy, sz) at its cell centre p:
    v_f = sum_i W[i, f] T_i / sum_i W[i, f]:
        E_f = sum_i W[i, f] L_i + v_f R_f   (clamped at 0)
    A probe that sees the whole sky gets E_sky exactly at any ray count, one that sees none gets nothing added,
-   and R_f shrinks as the rays grow. It goes to the map's own discretisation error, not to 0: the map holds
-   texel means of the sky looked up nearest, E_sky integrates the sky 4 x 4 times finer, and the map's exact
-   integral (trace.sky.map_sky_cube, the target when the caller gives no sky_cube) is +0.3 .. +0.6 % above it
-   on the upward face of a 16-62 deg sun. Without it 16 fixed directions (the teleport's first pass) integrate
-   a low sun's peaked Hosek-Wilkie sky to -11 .. +8 % on the upward face and -58 .. +37 % on the side faces,
-   64 to -3 .. +3 % and -12 .. +5 %; free-air probes kept that until re-traced;
+   and R_f shrinks as the rays grow -- to the map's own discretisation error, not to 0: sky_along and E_sky do
+   not come from quite the same representation. The map holds texel means of the sky, looked up nearest;
+   E_sky integrates the sky 4 x 4 times finer (within 0.03 % of a 2048 x 1024 quadrature), and the map's own
+   exact integral (trace.sky.map_sky_cube, the target when the caller gives no sky_cube) is +0.3 .. +0.6 %
+   above it on the upward face of a 16-62 deg sun (the sky brightens toward the horizon, where the cosine is
+   small: a texel's mean radiance times its cosine-weighted solid angle over-counts). So R_f carries the
+   fixed directions' quadrature error plus that; a uniform sky has neither (R_f = 0 to float rounding).
+   A partly occluded probe gets v_f R_f as if the error were spread evenly over the sky (an approximation: a
+   probe whose wall hides the sun's side gets the sun-side share of R_f too; it shrinks with R_f). Without the
+   correction 16 fixed directions (the teleport's first pass) integrate a low sun's peaked Hosek-Wilkie sky to
+   -11 .. +8 % on the upward face and -58 .. +37 % on the side faces, 64 to -3 .. +3 % and -12 .. +5 %, and
+   free-air probes kept that until re-traced;
 3. blend with the stored value (notes):
        new = lerp(old, traced, probe_blend_min + probe_blend_extra / (1 + tag)),  tag = old weight 0..255,
    except that an EMPTY, COPIED or BURIED probe has no history and takes the traced value at once;
@@ -329,7 +335,8 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                                 float(cfg.probe_buried_fraction), float(cfg.probe_buried_voxels), albedo, with_bounce,
                                 sky_cube, float(cfg.normal_bias_cells), bounce_weights(fw, cfg.bounce_ray_stride),
                                 volume.nudge,
-                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status, sky_vis)
+                                *bounce_cache(numba.get_num_threads()), traced, origins_out, codes, status,
+                                sky_vis)
         else:
             if not with_bounce:
                 raise ValueError("exact hits (triangles) need voxels that keep albedo (config.bounce_at_hit)")

@@ -6,14 +6,16 @@
 with nothing in the way: E_f = integral of L(w) max(0, a_f . w) dw. A uniform sky of radiance L gives
 pi L on every face.
 
-``map_sky_cube(sky_map)`` is the same integral of the map itself as ``sky_radiance`` reads it (piecewise constant
-over its texels), exactly: each texel's cosine lobe separates in (theta, phi). It differs from ``sky_cube`` where
-the map is coarser than the sky (a HosekWilkieSky's cube integrates 4 x 4 samples a texel, its map their mean):
+``map_sky_cube(sky_map)`` is the same integral of the map itself as ``sky_radiance`` reads it (piecewise
+constant over its texels), exactly: each texel's cosine lobe separates in (theta, phi). It differs from
+``sky_cube`` where the map is coarser than the sky (a HosekWilkieSky's cube integrates 4 x 4 samples a texel,
+its map their mean):
 +0.3 .. +0.6 % on the upward face of a 16-62 deg sun, up to 0.1 % on the side faces.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -56,7 +58,7 @@ def _positive_part_integral(lo, hi, prim, roots):
     at ``roots``: the interval split at the roots, each piece's integral (one sign) clamped at 0."""
     cuts = [lo] + [np.clip(r, lo, hi) for r in roots] + [hi]
     cuts = np.sort(np.stack(cuts), axis=0)
-    return sum(np.maximum(0.0, prim(b) - prim(a)) for a, b in zip(cuts[:-1], cuts[1:]))
+    return sum(np.maximum(0.0, prim(b) - prim(a)) for a, b in itertools.pairwise(cuts))
 
 
 def map_sky_cube(sky_map) -> np.ndarray:
