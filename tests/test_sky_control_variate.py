@@ -126,17 +126,17 @@ def test_probe_over_a_floor_is_corrected_where_it_sees_sky():
 
 
 @pytest.mark.gl
-@pytest.mark.parametrize("quality", ("low", "medium"))
-def test_open_ground_E_up_at_the_presets_rays_within_3_percent_of_the_sky(quality):
+@pytest.mark.parametrize("quality, trace", [("low", "voxels"), ("medium", "voxels"), ("low", "triangles")])
+def test_open_ground_E_up_at_the_presets_rays_within_3_percent_of_the_sky(quality, trace):
     """clipgi.GI on open ground under a low sun, at the preset's own ray counts (the teleport's 16-ray first
-    pass, then the queues' rays) on compact clipmaps: E_up 1-2 m above the ground after 4 frames is within 3 %
-    of the sky's exact E_up, sky_cube's upward face (tests/test_sunsky.py: within 0.5 % of Mitsuba's
-    path-traced value). Without the control variate this read -11 .. -9 % (red, the sun in the south-east) at
+    pass, then the queues' rays) on compact clipmaps, rays through the voxels or (exact hits) the triangles:
+    E_up 1-2 m above the ground after 4 frames is within 3 % of the sky's exact E_up, sky_cube's upward face
+    (tests/test_sunsky.py: within 0.5 % of Mitsuba's path-traced value). Without the control variate this read -11 .. -9 % (red, the sun in the south-east) at
     low; with it -0.14 %, RGB9E5 rounding."""
     from test_sunsky import open_ground
 
     s = open_ground(clipgi.SunSky(*LOW_SUNS["tokyo-16"]))
-    gi = clipgi.GI(s, quality, voxel_resolution=(64, 32, 64), probe_resolution=(32, 16, 32))
+    gi = clipgi.GI(s, quality, voxel_resolution=(64, 32, 64), probe_resolution=(32, 16, 32), trace=trace)
     assert gi.config.rays_teleport_first == 16
     cam = clipgi.Camera((0, 1.7, 0), (5, 0.5, 5))
     for _ in range(4):
@@ -145,7 +145,7 @@ def test_open_ground_E_up_at_the_presets_rays_within_3_percent_of_the_sky(qualit
     up = gi.irradiance(pts, np.tile([0.0, 1.0, 0.0], (len(pts), 1))).astype(np.float64)
     exact = sky_arrays(s.sky)[1][2]
     err = up / exact - 1
-    print(quality, "E_up GI", up.mean(axis=0), "exact", exact, "error % min", np.round(100 * err.min(0), 2),
+    print(quality, trace, "E_up GI", up.mean(axis=0), "exact", exact, "error % min", np.round(100 * err.min(0), 2),
           "max", np.round(100 * err.max(0), 2))
     assert np.abs(err).max() < 0.03
     assert math.isfinite(float(up.sum()))
