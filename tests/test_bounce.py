@@ -465,18 +465,20 @@ def test_bounce_radiance_is_albedo_over_pi_times_the_face_irradiance():
         a = rng.uniform(0, 1, 3)
         cache = bounce_cache_args()
         for _ in range(2):  # the second read comes from the cache: the same value
-            got = np.array(bounce_mod.bounce_radiance(*o, *d, *a, t, int(f), 0, *wd.args(), *cache))
+            *got, key = bounce_mod.bounce_radiance(*o, *d, *a, t, int(f), 0, *wd.args(), *cache)
             want = bounce_radiance(*o, *d, *a, t, int(f), 0, *wd.args())
             np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+            _, _, _, _, _, _, _, _, _, vo, vh, vr, _, _ = wd.args()
+            assert key == bounce_mod.bounce_face(*o, *d, t, int(f), 0, vo, vh, vr)[0]  # what the gather records
     # no face, or nothing composited: no bounce
     lo, _ = wd.pcm.bounds(1)
     for face, a in ((-1, (0.5, 0.5, 0.5)), (2, (0.0, 0.0, 0.0))):
         assert bounce_mod.bounce_radiance(*(lo - 1), 0.0, 1.0, 0.0, *a, 0.5, face, 0, *wd.args(),
-                                          *bounce_cache_args()) == (0.0, 0.0, 0.0)
+                                          *bounce_cache_args()) == (0.0, 0.0, 0.0, -1)
     # one channel of albedo: only that channel
     p, f = pts[0], int(face_of := 2)
     got = np.array(bounce_mod.bounce_radiance(*p, 0.0, 1.0, 0.0, 0.0, 0.25, 0.0, 0.0, f, 0, *wd.args(),
-                                              *bounce_cache_args()))
+                                              *bounce_cache_args())[:3])
     assert got[0] == 0.0 and got[2] == 0.0 and face_of == 2
     np.testing.assert_allclose(got, bounce_radiance(*p, 0.0, 1.0, 0.0, 0.0, 0.25, 0.0, 0.0, f, 0, *wd.args()),
                                rtol=1e-9, atol=1e-12)
@@ -629,6 +631,7 @@ def test_bounce_at_hit_brings_the_unseen_wall_closer_to_the_furnace_value(gl_con
     unseen wall at all: it stays at the teleport's 0.875."""
     renderer = clipgi.Renderer(gl_context)
     kw = {} if background else {"background_probes_per_frame": 0, "background_voxel_slabs": 0}
+    kw["teleport_gather_passes"] = 0  # the frames' bounces, from the teleport's two (the gather: the next test)
     frames = 12
     on = furnace_behind_ratio(renderer, True, frames, **kw)
     off = furnace_behind_ratio(renderer, False, frames, **kw)
@@ -646,8 +649,8 @@ def test_bounce_at_hit_brings_the_unseen_wall_closer_to_the_furnace_value(gl_con
 def test_each_gather_pass_adds_one_bounce_to_the_unseen_wall(gl_context):
     """clipgi.probes.gather: a gather pass over the teleport's recorded rays is one Jacobi step of the bounce, like
     re-tracing every probe near geometry: after the teleport the unseen wall holds 2 + k bounces with k passes,
-    E / analytic = 1 - rho^(3 + k) (0.9375 for one pass); eight passes reach the furnace value within 1.5 % and
-    never exceed it (+1 %)."""
+    E / analytic = 1 - rho^(3 + k) (0.9375 for one pass); eight passes (the default) reach the furnace value within
+    1.5 % and never exceed it (+1 %)."""
     renderer = clipgi.Renderer(gl_context)
     one = furnace_behind_ratio(renderer, True, 1, teleport_gather_passes=1)[0]
     eight = furnace_behind_ratio(renderer, True, 1, teleport_gather_passes=8)[0]

@@ -89,8 +89,11 @@ class GIConfig:
     # not move (93 %, 64 %: not a bounce count there)
     teleport_bounce_passes: int = 0
     # with bounce_at_hit, after the teleport's last pass: this many Jacobi steps of the bounce over that pass's
-    # recorded rays (clipgi.probes.gather), each one more bounce for every probe near geometry without re-tracing
-    teleport_gather_passes: int = 0
+    # recorded rays (clipgi.probes.gather), each one more bounce for every probe near geometry without re-tracing.
+    # Measured (medium, compact clipmaps): 8 passes reach the furnace value within 1.3 % (tests/test_bounce.py) and
+    # zdm2's teleport from 2 to 10 bounces; thin-wall room 31.6 -> 21.3 % with exact voxel sun shadows, first frame
+    # +0.3-1.7 s (the distinct faces' reads)
+    teleport_gather_passes: int = 8
     ray_group_size: int = 64  # 1024 directions traced in groups of 64 (clustered for coherence)
     ray_budget: int = 600_000  # rays per frame across all queues (bounded per-frame cost)
     max_distance: float = 35.0  # metres (notes: maximum trace distance 35 m)
@@ -173,7 +176,7 @@ class GIConfig:
     # voxels, where a window in a wall thinner than a voxel is a tunnel a voxel deep that cuts a slanting sun's
     # patch; "triangles" -- from the same starts against the real triangles (Embree), voxel_sun_shadow_samples rays
     # across each voxel face (1 or 4), V their visible fraction
-    voxel_sun_shadows: str = "voxels"
+    voxel_sun_shadows: str = "triangles"
     voxel_sun_shadow_samples: int = 4
     # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
     border_fade_cells_xz: float = 10.0

@@ -37,6 +37,7 @@ from .trace.sky import sky_arrays
 from .validation import check_choice, check_int, check_type
 from .voxels.volume import VoxelVolume
 
+OCCLUDER_BYTES_PER_TRIANGLE = 36  # three float32 vertices (memory_table)
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
 LIGHT_LEVEL_FLOOR = 1e-4  # W/m^2: GI._rescale_probes' ratio of two dark light levels stays near 1
 RESCALE_MAX = 1024.0  # GI._rescale_probes scales by at most this factor either way per change
@@ -876,9 +877,14 @@ class GI:
         return int(self._selection.nbytes() + self._bg_list.nbytes + self._edit_ids.nbytes)
 
     def memory_table(self) -> dict:
-        """The seed's "Memory footprint" slide, in bytes."""
+        """The seed's "Memory footprint" slide, in bytes; "total" is the GI state. Beside it, not in the total: the
+        scene triangles held for exact shadow rays and exact hits (config.voxel_sun_shadows, area_light_shadows,
+        trace "triangles": those inside the coarsest voxel cascade, float32 vertices, Embree's BVH over them not
+        counted) -- scene geometry like the renderer's vertex buffers, 0 until first needed."""
+        tris = 0 if self._occluder is None else int(self._occluder.triangle_count) * OCCLUDER_BYTES_PER_TRIANGLE
         return {"irradiance map": self.probes.memory_bytes(), "scene representation": self.voxels.memory_bytes(),
-                "temporal buffers": self._selection_bytes(), "total": self.memory_bytes()}
+                "temporal buffers": self._selection_bytes(), "total": self.memory_bytes(),
+                "exact-shadow triangles (not in total)": tris}
 
     # -- async mode ---------------------------------------------------------------------------------
     def wait(self, timeout: float | None = None) -> bool:

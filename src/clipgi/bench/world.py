@@ -122,7 +122,7 @@ def drive(quality: str = "low", frames: int | None = None, instances: int = 1_00
             "objects": sum(scene.metadata["counts"].values()),
             "ms": {p: _stats(v[1:]) for p, v in ms.items()}, "first_frame_update_ms": ms["update"][0],
             "memory_start": mem_start, "memory_end": mem_end,
-            "memory_same": mem_start == mem_end,
+            "memory_same": mem_start["total"] == mem_end["total"],
             "never_computed_longest_run": longest, "never_computed_over_limit": int(over.sum()),
             "never_computed_limit": NEVER_COMPUTED_FRAMES, "never_computed_in_view_max": max(never_now),
             "never_computed_in_view_median": float(np.median(never_now)),
