@@ -24,7 +24,14 @@ import moderngl
 import numpy as np
 
 from ..scene.lights import UniformSky
-from .context import ensure_color_target
+from .context import (
+    MASK_BACKGROUND,
+    MASK_SHADE,
+    draw_masked,
+    ensure_color_target,
+    masked_framebuffer,
+    release_framebuffers,
+)
 from .lighting import FULLSCREEN_VERTEX_SHADER
 from .shading import ambient_irradiance
 
@@ -72,7 +79,11 @@ vec3 indirect_upsampled(ivec2 px, vec3 p, vec3 n, float depth) {
         acc += wb * e.rgb;
         wsum += wb;
     }
+#ifdef FALLBACK_PASS
+    return wsum > 0.0 ? acc / wsum : vec3(-1.0);  // no block sample on this surface: FALLBACK_PASS samples it
+#else
     return wsum > 0.0 ? acc / wsum : gi_irradiance(p, n);  // no block sample on this surface: its own
+#endif
 }
 """
 
@@ -102,7 +113,11 @@ void main() {
     vec3 p = pd.xyz;
     vec3 n = texelFetch(g_normal, px, 0).xyz;
     vec3 e = texelFetch(g_direct, px, 0).rgb;
-#if defined(WITH_GI) && defined(HALF_RES)
+#if defined(WITH_GI) && defined(HALF_RES) && defined(FALLBACK_PASS)
+    vec3 up = indirect_upsampled(px, p, n, pd.w);
+    if (up.r < 0.0) { o_color = vec4(0.0); return; }  // alpha 0: the fallback mask's "sample here"
+    e += up;
+#elif defined(WITH_GI) && defined(HALF_RES)
     e += indirect_upsampled(px, p, n, pd.w);
 #elif defined(WITH_GI)
     e += gi_irradiance(p, n);
@@ -115,8 +130,47 @@ void main() {
 """
 
 
+BACKGROUND_FRAGMENT_SHADER = """
+#version 450
+uniform sampler2D g_background;   // (has_background) sky radiance per pixel
+uniform bool has_background;
+uniform vec3 sky_radiance;
+layout(location = 0) out vec4 o_color;
+void main() {
+    o_color = vec4(has_background ? texelFetch(g_background, ivec2(gl_FragCoord.xy), 0).rgb : sky_radiance, 1.0);
+}
+"""
+
+# the masks (gl_FragDepth 0 = shade, 1 = skip; clipgi.render.context.draw_masked): the half-res pass's surface
+# blocks, and the full-res pixels the upsample found no block sample for (the compose target's alpha 0)
+HALF_MASK_FRAGMENT_SHADER = """
+#version 450
+uniform isampler2D g_id;
+uniform ivec2 full_size;
+void main() {
+    gl_FragDepth = texelFetch(g_id, min(ivec2(gl_FragCoord.xy) * 2, full_size - 1), 0).r == 0 ? 1.0 : 0.0;
+}
+"""
+
+FALLBACK_MASK_FRAGMENT_SHADER = """
+#version 450
+uniform sampler2D g_color;
+void main() { gl_FragDepth = texelFetch(g_color, ivec2(gl_FragCoord.xy), 0).a == 0.0 ? 0.0 : 1.0; }
+"""
+
+MASK_SHADERS = {"background": BACKGROUND_FRAGMENT_SHADER, "half_mask": HALF_MASK_FRAGMENT_SHADER,
+                "fallback_mask": FALLBACK_MASK_FRAGMENT_SHADER}
+
+
 class ComposePass:
-    """ComposePass(ctx): programs per sampler source (one with GI, one with the ambient fallback)."""
+    """ComposePass(ctx): programs per sampler source (one with GI, one with the ambient fallback).
+
+    Masked (``draw(..., masked=True)``, the default): each full-screen pass shades only the pixels it is for
+    (clipgi.render.context.draw_masked): the background pass the sky, the composition the surfaces; at half
+    resolution the sampler only the blocks whose even pixel is a surface (a half-size mask pass first), and the
+    pixels the upsample finds no block sample for are sampled in a pass of their own (marked alpha 0 by the
+    composition, turned into a mask). The picture is the unmasked one's; llvmpipe just stops running the
+    sampler (and the upsample) where its result is thrown away."""
 
     def __init__(self, ctx: moderngl.Context):
         self.ctx = ctx
@@ -127,18 +181,23 @@ class ComposePass:
         self._aux: dict = {}  # name -> (texture, size)
         self.half_size = None
         self.half_target = self.half_fbo = None
+        self._masks: dict = {}  # name -> (depth texture, size): the mask passes' depth targets
+        self._masked: dict = {}  # masked_framebuffer's cache
 
     def _program(self, glsl: str | None, kind: str = "compose"):
-        """kind: "compose", "compose_half" (upsampling the half-res pass) or "half" (the half-res pass)."""
+        """kind: "compose", "compose_half" (upsampling the half-res pass), "compose_half_masked" (the same, its
+        fallback left to a pass of its own), "half" (the half-res pass) or one of MASK_SHADERS."""
         key = (glsl, kind)
         if key not in self._programs:
             head = f"#define PI {math.pi:.9f}\n#define HALF_DEPTH_TOLERANCE {HALF_DEPTH_TOLERANCE:.9f}\n" \
                    f"#define HALF_NORMAL_COS {HALF_NORMAL_COS:.9f}\n"
             if glsl is not None:
                 head += "#define WITH_GI\n" + glsl
-            if kind == "compose_half":
+            if kind == "compose_half_masked":
+                head += "#define FALLBACK_PASS\n"
+            if kind in ("compose_half", "compose_half_masked"):
                 head += "#define HALF_RES\n" + UPSAMPLE_GLSL
-            body = HALF_RES_FRAGMENT_SHADER if kind == "half" else COMPOSE_FRAGMENT_SHADER
+            body = MASK_SHADERS.get(kind, HALF_RES_FRAGMENT_SHADER if kind == "half" else COMPOSE_FRAGMENT_SHADER)
             if kind == "half":
                 body = body.replace("#version 450\n", "#version 450\n" + f"#define PI {math.pi:.9f}\n", 1)
                 head = glsl
@@ -148,8 +207,39 @@ class ComposePass:
             self._vaos[key] = self.ctx.vertex_array(prog, [])
         return self._programs[key], self._vaos[key]
 
-    def _half_pass(self, gbuffer_pass, gi):
-        """The irradiance sampler at every 2x2 block's even pixel, into ``half_target``."""
+    def _mask_target(self, name: str, size):
+        """The depth texture ``name`` of ``size`` (a mask pass writes it, a masked pass tests against it)."""
+        tex, at = self._masks.get(name, (None, None))
+        if at != size:
+            if tex is not None:
+                tex.release()
+            tex = self.ctx.depth_texture(size)
+            self._masks[name] = (tex, size)
+        return tex
+
+    def _mask_pass(self, kind: str, size, textures: dict, **uniforms):
+        """Draw the mask ``kind`` (gl_FragDepth of every pixel, the depth test always passing) into its depth
+        target of ``size``; textures: uniform name -> (texture, unit). Returns the depth texture."""
+        depth = self._mask_target(kind, size)
+        fbo = masked_framebuffer(self.ctx, self._masked, kind, [], depth)
+        prog, vao = self._program(None, kind)
+        for name, (tex, unit) in textures.items():
+            tex.use(unit)
+            prog[name].value = unit
+        for name, value in uniforms.items():
+            prog[name].value = value
+        fbo.depth_mask = True
+        fbo.use()
+        self.ctx.enable(moderngl.DEPTH_TEST)
+        self.ctx.depth_func = "1"  # always
+        vao.render(moderngl.TRIANGLES, vertices=3)
+        self.ctx.disable(moderngl.DEPTH_TEST)
+        fbo.depth_mask = False
+        return depth
+
+    def _half_pass(self, gbuffer_pass, gi, masked: bool = False):
+        """The irradiance sampler at every 2x2 block's even pixel, into ``half_target`` (masked: only where that
+        pixel is a surface; the others are cleared to 0, what the shader writes there)."""
         w, h = gbuffer_pass.size
         size = ((w + 1) // 2, (h + 1) // 2)
         if self.half_size != size:
@@ -163,6 +253,9 @@ class ComposePass:
                 t.filter = (moderngl.NEAREST, moderngl.NEAREST)
             self.half_fbo = self.ctx.framebuffer([self.half_target, self.half_normal])
             self.half_size = size
+        mask = None
+        if masked:
+            mask = self._mask_pass("half_mask", size, {"g_id": (gbuffer_pass.targets[4], 4)}, full_size=(w, h))
         prog, vao = self._program(gi.glsl, "half")
         self.half_fbo.use()
         self.ctx.viewport = (0, 0) + size
@@ -171,7 +264,12 @@ class ComposePass:
             prog[name].value = unit
         prog["full_size"].value = (w, h)
         gi.bind(prog, 8)
-        vao.render(moderngl.TRIANGLES, vertices=3)
+        if masked:
+            self.half_fbo.clear(0.0, 0.0, 0.0, 0.0)
+            fbo = masked_framebuffer(self.ctx, self._masked, "half", [self.half_target, self.half_normal], mask)
+            draw_masked(self.ctx, fbo, vao)
+        else:
+            vao.render(moderngl.TRIANGLES, vertices=3)
         return size
 
     def _ensure_target(self, size):
@@ -190,36 +288,13 @@ class ComposePass:
         tex.write(np.ascontiguousarray(image[::-1], np.float32))
         return tex
 
-    def draw(self, gbuffer_pass, lighting_pass, sky, gi=None, extra: np.ndarray | None = None, camera=None,
-             read: bool = True, half_res: bool = False):
-        """Compose into the RGBA16F target; returns the (H, W, 3) float32 image (row 0 top) when ``read``.
-        gi: a synced IrradianceTextures (None: ambient fallback); extra: (H, W, 3) more irradiance; camera: for
-        the background of a non-uniform sky; half_res: the irradiance at half resolution, upsampled (module
-        docstring)."""
-        size = gbuffer_pass.size
-        half = half_res and gi is not None
-        half_size = self._half_pass(gbuffer_pass, gi) if half else None
-        self._ensure_target(size)
-        prog, vao = self._program(None if gi is None else gi.glsl, "compose_half" if half else "compose")
-        ctx = self.ctx
-        self.fbo.use()
-        ctx.viewport = (0, 0) + size
-        ctx.disable(moderngl.DEPTH_TEST)
+    def _set_compose_uniforms(self, prog, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, half_size):
         units = {"g_position": 0, "g_normal": 1, "g_albedo": 2, "g_emission": 3, "g_id": 4}
         units["g_direct"] = 5
         for name, unit in units.items():
             (lighting_pass.target if unit == 5 else gbuffer_pass.targets[unit]).use(unit)
             if name in prog:  # the fallback leaves position and normal unread
                 prog[name].value = unit
-        has_extra = extra is not None
-        if has_extra:
-            self._aux_texture("extra", extra).use(6)
-        uniform = sky is None or isinstance(sky, UniformSky)
-        if not uniform:
-            if camera is None:
-                raise ValueError("compose: a camera is needed to look up a non-uniform sky in the background")
-            bg = np.asarray(sky.radiance_in(camera.pixel_directions().reshape(-1, 3)), np.float32)
-            self._aux_texture("background", bg.reshape(size[1], size[0], 3)).use(7)
         for name, value in (("g_extra", 6), ("g_background", 7), ("has_extra", has_extra),
                             ("has_background", not uniform)):
             if name in prog:
@@ -231,13 +306,53 @@ class ComposePass:
             prog["ambient"].value = tuple(float(v) for v in ambient_irradiance(sky))
         if gi is not None:
             gi.bind(prog, 8)
-        if half:
+        if half_size is not None:
             self.half_target.use(11)
             self.half_normal.use(12)
             prog["g_half"].value = 11
             prog["g_half_normal"].value = 12
             prog["half_size"].value = half_size
-        vao.render(moderngl.TRIANGLES, vertices=3)
+
+    def draw(self, gbuffer_pass, lighting_pass, sky, gi=None, extra: np.ndarray | None = None, camera=None,
+             read: bool = True, half_res: bool = False, masked: bool = True):
+        """Compose into the RGBA16F target; returns the (H, W, 3) float32 image (row 0 top) when ``read``.
+        gi: a synced IrradianceTextures (None: ambient fallback); extra: (H, W, 3) more irradiance; camera: for
+        the background of a non-uniform sky; half_res: the irradiance at half resolution, upsampled; masked:
+        each pass only on its pixels (both: the class docstring)."""
+        size = gbuffer_pass.size
+        half = half_res and gi is not None
+        half_size = self._half_pass(gbuffer_pass, gi, masked) if half else None
+        self._ensure_target(size)
+        ctx = self.ctx
+        ctx.disable(moderngl.DEPTH_TEST)
+        has_extra = extra is not None
+        if has_extra:
+            self._aux_texture("extra", extra).use(6)
+        uniform = sky is None or isinstance(sky, UniformSky)
+        if not uniform:
+            if camera is None:
+                raise ValueError("compose: a camera is needed to look up a non-uniform sky in the background")
+            bg = np.asarray(sky.radiance_in(camera.pixel_directions().reshape(-1, 3)), np.float32)
+            self._aux_texture("background", bg.reshape(size[1], size[0], 3)).use(7)
+        glsl = None if gi is None else gi.glsl
+        kind = ("compose_half_masked" if masked else "compose_half") if half else "compose"
+        prog, vao = self._program(glsl, kind)
+        self._set_compose_uniforms(prog, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, half_size)
+        if not masked:
+            self.fbo.use()
+            ctx.viewport = (0, 0) + size
+            vao.render(moderngl.TRIANGLES, vertices=3)
+        else:
+            bprog, bvao = self._program(None, "background")
+            self._set_compose_uniforms(bprog, gbuffer_pass, lighting_pass, sky, None, has_extra, uniform, None)
+            fbo = masked_framebuffer(ctx, self._masked, "compose", [self.target], gbuffer_pass.depth)
+            draw_masked(ctx, fbo, bvao, MASK_BACKGROUND)
+            draw_masked(ctx, fbo, vao, MASK_SHADE)
+            if half:  # the pixels the upsample left (alpha 0): the full-resolution composition, there only
+                mask = self._mask_pass("fallback_mask", size, {"g_color": (self.target, 13)})
+                fprog, fvao = self._program(glsl, "compose")
+                self._set_compose_uniforms(fprog, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, None)
+                draw_masked(ctx, masked_framebuffer(ctx, self._masked, "fallback", [self.target], mask), fvao)
         if not read:
             return None
         w, h = size
@@ -245,7 +360,9 @@ class ComposePass:
         return np.ascontiguousarray(out[..., :3], np.float32)
 
     def release(self):
-        for r in list(self._vaos.values()) + list(self._programs.values()) + [t for t, _ in self._aux.values()]:
+        release_framebuffers(self._masked)
+        for r in list(self._vaos.values()) + list(self._programs.values()) + [t for t, _ in self._aux.values()] \
+                + [t for t, _ in self._masks.values()]:
             r.release()
         for fbo, tex in ((self.fbo, self.target), (self.half_fbo, self.half_target)):
             if fbo is not None:

@@ -109,6 +109,48 @@ def ensure_color_target(owner, size, dtype: str) -> None:
     owner.size = size
 
 
+# Pixel masks for the full-screen passes. llvmpipe (the CPU runs the shaders) executes both sides of every
+# branch with the lanes masked, and an early `return` or `discard` skips nothing: a sky pixel in a SIMD group of
+# surface pixels, or one in a group of sky pixels, pays for the whole shader. What does skip a block of pixels
+# is the early depth test (a shader that writes no depth and never discards): so a pass that should shade only
+# some pixels draws its full-screen triangle (at window depth 1.0, FULLSCREEN_VERTEX_SHADER) into a framebuffer
+# whose depth attachment says which -- the g-buffer's own depth (1.0 on the sky, cleared; < 1 on surfaces) or a
+# mask pass's gl_FragDepth (0 = shade, 1 = skip) -- with depth writes off.
+MASK_SHADE = ">"      # 1.0 > stored: the surfaces of the g-buffer depth, the 0s of a mask
+MASK_BACKGROUND = "<="  # 1.0 <= stored: the g-buffer depth's sky
+
+
+def masked_framebuffer(ctx, cache: dict, name: str, colors, depth) -> moderngl.Framebuffer:
+    """A framebuffer of ``colors`` with ``depth`` (a depth texture) attached, kept in ``cache`` under ``name``
+    while the attachments are the same objects (remade when a target is resized); depth writes off."""
+    key = tuple(id(t) for t in colors) + (id(depth),)
+    got = cache.get(name)
+    if got is not None and got[0] == key:
+        return got[1]
+    if got is not None:
+        got[1].release()
+    fbo = ctx.framebuffer(list(colors), depth) if colors else ctx.framebuffer(depth_attachment=depth)
+    fbo.depth_mask = False
+    cache[name] = (key, fbo, tuple(colors) + (depth,))  # the objects kept alive, so their ids stay theirs
+    return fbo
+
+
+def release_framebuffers(cache: dict) -> None:
+    for got in cache.values():
+        got[1].release()
+    cache.clear()
+
+
+def draw_masked(ctx, fbo, vao, func: str = MASK_SHADE) -> None:
+    """The full-screen triangle of ``vao`` into ``fbo`` (a masked_framebuffer), only where the depth test
+    ``func`` (MASK_SHADE / MASK_BACKGROUND) passes against its depth attachment; the depth test is off after."""
+    fbo.use()
+    ctx.enable(moderngl.DEPTH_TEST)
+    ctx.depth_func = func
+    vao.render(moderngl.TRIANGLES, vertices=3)
+    ctx.disable(moderngl.DEPTH_TEST)
+
+
 def make_current(ctx) -> None:
     """Make ``ctx`` the thread's current context if clipgi made it (a standalone context); it stays current
     after, as the last one made did before (code that draws between clipgi's calls keeps working). Contexts

@@ -230,20 +230,21 @@ class CpuGBuffer(GBuffer):
 class EmbreeRenderer(Renderer):
     """The CPU renderer (see the module docstring): ``render_gbuffer``, ``render`` (and ``render_gbuffer_gpu`` /
     ``render_frame`` without GPU irradiance textures) as :class:`clipgi.Renderer` has them. It takes Renderer's
-    arguments; the shadow-map, culling and LOD ones mean nothing here (no shadow maps; every triangle is traced, the
-    heightmaps at full resolution). ``ctx`` is None."""
+    arguments; the shadow-map, culling, LOD and pixel-mask ones mean nothing here (no shadow maps; every triangle is
+    traced, the heightmaps at full resolution). ``ctx`` is None."""
 
     backend = "embree"
 
     def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3,
                  shadow_cache: bool = False, cull: bool = True, terrain_lod: bool = True,
-                 backend: str = "embree"):
+                 backend: str = "embree", pixel_masks: bool = True):
         if context is not None:
             raise ValueError("EmbreeRenderer draws without OpenGL: pass no context")
         self.ctx = None
         self._own_context = False
         self.shadow_map_size, self.shadow_cascades = int(shadow_map_size), int(shadow_cascades)
         self.cull, self.terrain_lod = bool(cull), bool(terrain_lod)
+        self.pixel_masks = bool(pixel_masks)
         self._scenes: dict[int, _CpuScene] = {}
         self._textures: dict[int, tuple] = {}  # id(Texture) -> (weakref, _MipTexture)
         self._gbuffer_generation = 0

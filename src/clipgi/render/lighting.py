@@ -26,7 +26,7 @@ import moderngl
 import numpy as np
 
 from ..trace.light_grid import cached_light_grid, punctual_arrays
-from .context import ensure_color_target
+from .context import draw_masked, ensure_color_target, masked_framebuffer, release_framebuffers
 from .rasterizer import local_matrix
 from .shadows import DEPTH_BIAS_TEXELS, MAX_CASCADES, NORMAL_OFFSET_TEXELS, PCF_RADIUS
 
@@ -34,13 +34,15 @@ LIGHT_TEXELS = 4
 GRID_TEXTURE_WIDTH = 4096  # texels per row of the light grid's textures (llvmpipe allows 16,384)
 MIN_DISTANCE = 1e-3  # metres
 
+# One triangle covering the screen, on the far plane (window depth 1.0): drawn with the depth test against the
+# g-buffer's depth (clipgi.render.context.draw_masked), ">" shades the surface pixels only, "<=" the sky's.
 FULLSCREEN_VERTEX_SHADER = """
 #version 330
 out vec2 v_uv;
 void main() {
-    vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);  // one triangle covering the screen
+    vec2 p = vec2((gl_VertexID << 1) & 2, gl_VertexID & 2);
     v_uv = p;
-    gl_Position = vec4(p * 2.0 - 1.0, 0.0, 1.0);
+    gl_Position = vec4(p * 2.0 - 1.0, 1.0, 1.0);
 }
 """
 
@@ -101,9 +103,15 @@ float sun_visibility(vec3 p, vec3 n, float ndl) {
 }
 
 void main() {
+#ifdef SURFACES_ONLY
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    vec3 n = texelFetch(g_normal, px, 0).xyz;
+    vec3 p = texelFetch(g_position, px, 0).xyz;
+#else
     vec3 n = texture(g_normal, v_uv).xyz;
     if (dot(n, n) < 0.25) { o_direct = vec4(0.0); return; }  // background
     vec3 p = texture(g_position, v_uv).xyz;
+#endif
     vec3 e = vec3(0.0);
     float vis = 0.0;
     if (has_sun) {
@@ -113,6 +121,7 @@ void main() {
             e += sun_irradiance * (ndl * vis);
         }
     }
+#ifndef NO_PUNCTUAL
     int first = 0, count = 0;
     if (grid_origin_cell.w > 0.0) {
         ivec3 c = ivec3(floor((p - grid_origin_cell.xyz) / grid_origin_cell.w));
@@ -144,6 +153,7 @@ void main() {
         float r = max(t3.y, {min_distance});
         e += t1.rgb * (f * ndl / max(d2, r * r));
     }
+#endif
     o_direct = vec4(e, vis);
 }
 """
@@ -192,19 +202,38 @@ def pack_lights(point_lights, spot_lights, origin=None, arrays=None) -> np.ndarr
 
 class LightingPass:
     """pcf_early_out: the sun's PCF kernel takes 5 taps first (its corners and centre) and stops there when they
-    agree, fully lit or fully shadowed (the full (2r+1)^2 taps only in penumbrae)."""
+    agree, fully lit or fully shadowed (the full (2r+1)^2 taps only in penumbrae).
+
+    draw(masked=True) (the renderer's pixel_masks) shades the surface pixels only, with a lean variant of the
+    shader (``program_for``): no background test (SURFACES_ONLY: texelFetch of the pixel, not a filtered lookup)
+    and, without point and spot lights, no light grid lookup and loop (NO_PUNCTUAL) -- llvmpipe runs a branch's
+    body, and a loop's first iteration, for every pixel whatever the condition says, so code a frame never needs
+    must not be in its shader. masked=False: the shader as it was, on every pixel."""
 
     def __init__(self, ctx: moderngl.Context, pcf_early_out: bool = True):
         self.ctx = ctx
         self.pcf_early_out = bool(pcf_early_out)
-        self.program = ctx.program(vertex_shader=FULLSCREEN_VERTEX_SHADER, fragment_shader=LIGHTING_FRAGMENT_SHADER)
-        self.vao = ctx.vertex_array(self.program, [])
+        self._programs: dict = {}  # (punctual, masked) -> (program, vertex array)
+        self.program, self.vao = self.program_for(True, False)
         self.size = None
         self.target = self.fbo = None
         self.light_tex = None
         self.light_key = None
         self.grid = None  # the LightGrid in grid_tex
         self.grid_tex = (None, None)
+        self._masked: dict = {}  # masked_framebuffer's cache
+
+    def program_for(self, punctual: bool, masked: bool):
+        """(program, vertex array) of the variant: punctual -- with the point / spot light loop; masked -- for
+        surface pixels only (class docstring)."""
+        key = (bool(punctual), bool(masked))
+        if key not in self._programs:
+            head = "#version 330\n" + ("" if punctual else "#define NO_PUNCTUAL\n") \
+                + ("#define SURFACES_ONLY\n" if masked else "")
+            prog = self.ctx.program(vertex_shader=FULLSCREEN_VERTEX_SHADER,
+                                    fragment_shader=LIGHTING_FRAGMENT_SHADER.replace("#version 330\n", head, 1))
+            self._programs[key] = (prog, self.ctx.vertex_array(prog, []))
+        return self._programs[key]
 
     def _ensure_target(self, size):
         ensure_color_target(self, size, "f4")
@@ -234,11 +263,12 @@ class LightingPass:
         self.grid, self.grid_tex = grid, (tc, tl)
 
     def draw(self, gbuffer_pass, shadow_pass, cascades, sun, point_lights, spot_lights, read: bool = True,
-             grid=None):
+             grid=None, masked: bool = True):
         """Run the pass over the g-buffer targets; returns (direct (H,W,3), sun_visibility (H,W)), row 0 top.
         ``read=False``: leave the result in ``self.target`` (RGBA32F: direct rgb, visibility) and return None.
         ``grid``: the LightGrid over these lights (default: clipgi.trace.light_grid.cached_light_grid of them; the
-        bench passes brute_force_grid for the unbinned cost)."""
+        bench passes brute_force_grid for the unbinned cost). masked: shade only the surface pixels (the sky's
+        stay the cleared 0; clipgi.render.context.draw_masked), else every pixel runs the shader."""
         size = gbuffer_pass.size
         self._ensure_target(size)
         origin = gbuffer_pass.origin  # the g-buffer's positions are relative to it (None: world)
@@ -250,7 +280,8 @@ class LightingPass:
         elif grid.light_count != len(arrays):
             raise ValueError(f"grid was built over {grid.light_count} lights, not these {len(arrays)}")
         self._upload_grid(grid)
-        ctx, prog = self.ctx, self.program
+        ctx = self.ctx
+        prog, vao = self.program_for(len(arrays) > 0 or not masked, masked)
         self.fbo.use()
         ctx.viewport = (0, 0) + size
         ctx.disable(moderngl.DEPTH_TEST)
@@ -258,18 +289,15 @@ class LightingPass:
         gbuffer_pass.targets[1].use(1)
         shadow_pass.atlas.use(2)
         self.light_tex.use(3)
-        prog["g_position"].value = 0
-        prog["g_normal"].value = 1
-        prog["shadow_atlas"].value = 2
-        prog["light_data"].value = 3
         self.grid_tex[0].use(4)
         self.grid_tex[1].use(5)
-        prog["grid_cells"].value = 4
-        prog["grid_list"].value = 5
         o = np.zeros(3) if origin is None else np.asarray(origin, np.float64)
-        prog["grid_origin_cell"].value = (*(np.asarray(grid.origin, np.float64) - o), float(grid.cell))
-        prog["grid_dims"].value = tuple(int(v) for v in grid.dims)
-        prog["always_count"].value = len(grid.always)
+        for name, value in (("g_position", 0), ("g_normal", 1), ("shadow_atlas", 2), ("light_data", 3),
+                            ("grid_cells", 4), ("grid_list", 5),
+                            ("grid_origin_cell", (*(np.asarray(grid.origin, np.float64) - o), float(grid.cell))),
+                            ("grid_dims", tuple(int(v) for v in grid.dims)), ("always_count", len(grid.always))):
+            if name in prog:  # NO_PUNCTUAL has no light grid
+                prog[name].value = value
         prog["has_sun"].value = sun is not None and len(cascades) > 0
         if sun is not None:
             prog["sun_direction"].value = tuple(sun.direction)
@@ -290,7 +318,11 @@ class LightingPass:
             if "pcf_early_out" in prog:
                 prog["pcf_early_out"].value = self.pcf_early_out
         self.fbo.clear(0.0, 0.0, 0.0, 0.0)
-        self.vao.render(moderngl.TRIANGLES, vertices=3)
+        if masked:
+            fbo = masked_framebuffer(ctx, self._masked, "surfaces", [self.target], gbuffer_pass.depth)
+            draw_masked(ctx, fbo, vao)
+        else:
+            vao.render(moderngl.TRIANGLES, vertices=3)
         if not read:
             return None
         w, h = size
@@ -298,6 +330,8 @@ class LightingPass:
         return np.ascontiguousarray(out[..., :3]), np.ascontiguousarray(out[..., 3])
 
     def release(self):
-        for r in (self.fbo, self.target, self.light_tex, *self.grid_tex, self.vao, self.program):
+        release_framebuffers(self._masked)
+        for r in (self.fbo, self.target, self.light_tex, *self.grid_tex,
+                  *(x for pv in self._programs.values() for x in pv)):
             if r is not None:
                 r.release()

@@ -44,7 +44,7 @@ def render_origin(position) -> np.ndarray | None:
 
 class Renderer:
     """Renderer(context=None, shadow_map_size=2048, shadow_cascades=3, shadow_cache=False, cull=True,
-    terrain_lod=True, backend="auto").
+    terrain_lod=True, backend="auto", pixel_masks=True).
 
     context: a moderngl context (None = :func:`create_context`). The renderer releases only contexts
     it created itself (``release()`` or use it as a context manager). backend (with no context): "auto" -- OpenGL
@@ -56,6 +56,9 @@ class Renderer:
     texels 1.4x larger). cull: draw only the instances and terrain chunks in each pass's frustum (the view, each
     shadow cascade); terrain_lod: heightmap chunks at distance LODs (clipgi.render.culling). Both False: every
     batch whole, the full terrain grid. ``last_drawset`` counts the triangles and draws of the last frame.
+    pixel_masks: the full-screen passes (direct light, composition, the GI sampler) shade only the pixels they are
+    for -- surfaces, not sky; at half resolution the upsample's left-over pixels in a pass of their own -- through
+    the early depth test (clipgi.render.context.draw_masked); the same picture, False: every pass every pixel.
     """
 
     backend = "gl"
@@ -81,7 +84,8 @@ class Renderer:
         return obj
 
     def __init__(self, context=None, shadow_map_size: int = 2048, shadow_cascades: int = 3,
-                 shadow_cache: bool = False, cull: bool = True, terrain_lod: bool = True, backend: str = "auto"):
+                 shadow_cache: bool = False, cull: bool = True, terrain_lod: bool = True, backend: str = "auto",
+                 pixel_masks: bool = True):
         self._own_context = context is None
         if context is None:
             context = self.__dict__.pop("_made_context", None) or create_context()
@@ -99,6 +103,7 @@ class Renderer:
         self._gbuffer_generation = 0  # g-buffers drawn so far (a GpuGBuffer is valid until the next)
         self._scenes: dict[int, GpuScene] = {}
         self.cull, self.terrain_lod = bool(cull), bool(terrain_lod)
+        self.pixel_masks = bool(pixel_masks)
         self._indirect: dict = {}  # the draw sets' indirect command buffers
         self.last_drawset = None
         self.last_gbuffer: GBuffer | None = None
@@ -170,7 +175,7 @@ class Renderer:
                            surface=scene.surface_params)
         self.last_drawset = drawset
         return self._lighting.draw(self._gbuffer, self._shadow, cascades, sun, list(scene.point_lights.values()),
-                                   list(scene.spot_lights.values()), read=read)
+                                   list(scene.spot_lights.values()), read=read, masked=self.pixel_masks)
 
     @made_current
     def render_gbuffer(self, scene: Scene, camera: Camera) -> GBuffer:
@@ -262,7 +267,7 @@ class Renderer:
         if self._compose is None:
             self._compose = ComposePass(self.ctx)
         return self._compose.draw(self._gbuffer, self._lighting, scene.sky, gi=gi, extra=e, camera=camera,
-                                  half_res=half_res)
+                                  half_res=half_res, masked=self.pixel_masks)
 
     # -- lifetime -------------------------------------------------------------------------------------
     def release(self) -> None:
