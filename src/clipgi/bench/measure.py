@@ -144,8 +144,9 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
     (ambient fallback: shadows + g-buffer + direct light + compose + read-back, what the shader lighting
     cannot remove); and both GPU variants with the renderer's shadow cache (Renderer(shadow_cache=True), a
     second renderer on the same context), with the share of frames that re-rendered any cascade. ``numpy_today``:
-    the NumPy pipeline with the raster as it was before culling, terrain LODs, the PCF early-out and the pixel
-    masks (all off on the same renderer for that frame): the ``*_vs_today`` ratios are against it."""
+    the NumPy pipeline with the raster as it was before culling, terrain LODs, the PCF early-out, the pixel
+    masks and the lean g-buffer shaders (all off on the same renderer for that frame): the ``*_vs_today`` ratios
+    are against it."""
     import clipgi
 
     scene = load_scene(scene_name)
@@ -158,11 +159,11 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
 
     def today(c):
         r = gi.renderer
-        r.cull = r.terrain_lod = r._lighting.pcf_early_out = r.pixel_masks = False
+        r.cull = r.terrain_lod = r._lighting.pcf_early_out = r.pixel_masks = r._gbuffer.lean = False
         try:
             return gi.render(c, pipeline="numpy")
         finally:
-            r.cull = r.terrain_lod = r._lighting.pcf_early_out = r.pixel_masks = True
+            r.cull = r.terrain_lod = r._lighting.pcf_early_out = r.pixel_masks = r._gbuffer.lean = True
 
     update, sync, sync_kib = [], [], []
     renders = {"numpy": lambda c: gi.render(c, pipeline="numpy"), "numpy_today": today, "gpu": lambda c: gi.render(c, pipeline="gpu"),

@@ -112,9 +112,11 @@ layout(location = 3) out vec4 o_emission;
 layout(location = 4) out int o_id;
 void main() {
     vec4 texel = base_texel();
-    if (cut_out(texel)) discard;
     bool front = gl_FrontFacing == (v_det > 0.0);  // a mirroring transform flips the screen winding
+#ifndef NO_DISCARD
+    if (cut_out(texel)) discard;
     if (!double_sided && !front) discard;
+#endif
     vec3 to_eye = camera_position - v_world;
     vec3 face_n = cross(dFdx(v_world), dFdy(v_world));
     face_n = dot(face_n, face_n) > 0.0 ? normalize(face_n) : normalize(to_eye);
@@ -126,7 +128,11 @@ void main() {
     }
     o_position = vec4(v_world, dot(v_world - camera_position, camera_forward));
     o_normal = vec4(n, roughness);
+#ifdef NO_WEATHER
+    o_albedo = vec4(base_color * texel.rgb * (1.0 - metalness), metalness);
+#else
     o_albedo = vec4(weathered(base_color * texel.rgb * (1.0 - metalness), n.y), metalness);
+#endif
     o_emission = vec4(emission, 1.0);
     o_id = v_id + 1;
 }
@@ -135,6 +141,20 @@ void main() {
 
 GBUFFER_FRAGMENT_SHADER = GBUFFER_FRAGMENT_SHADER_TEMPLATE.replace("@WET_GAIN@", repr(WET_GAIN)).replace(
     "@WET_INTERNAL@", repr(WATER_INTERNAL_REFLECTANCE))  # the constants of clipgi.scene.surface
+
+
+def has_weather(params) -> bool:
+    """Whether the weathered-surface rule ``params`` (scene.surface_params) changes any albedo: wetness, snow or
+    autumn above 0 (else weathered(a) is a + 0 * (...) = a, and the g-buffer's NO_WEATHER variant is exact)."""
+    return params is not None and any(float(params[i]) != 0.0 for i in (P_WETNESS, P_SNOW, P_AUTUMN))
+
+
+def needs_discard(batch: Batch) -> bool:
+    """Whether the batch's material can discard a fragment: an alpha cutout or single-sided back faces. The
+    others draw with the NO_DISCARD variant, which llvmpipe depth-tests before shading (a shader that may
+    discard is shaded first and depth-tested after: hidden fragments pay for the whole shader)."""
+    m = batch.material
+    return m.alpha_cutoff is not None or not m.double_sided
 
 
 def set_surface_uniforms(prog: moderngl.Program, params) -> None:
@@ -166,13 +186,16 @@ def set_material_uniforms(prog: moderngl.Program, batch: Batch, texture_unit: in
         batch.texture.use(texture_unit)
 
 
-def draw_batches(ctx: moderngl.Context, prog: moderngl.Program, batches, texture_unit: int = 0,
+def draw_batches(ctx: moderngl.Context, prog, batches, texture_unit: int = 0,
                  drawset=None, clip_from_world=None) -> None:
     """One instanced draw call per batch with its material uniforms. drawset (clipgi.render.culling.DrawSet) and
     the pass's clip_from_world: only the instances and terrain chunks in its frustum, terrain at its LOD levels
-    (one multi-draw-indirect per batch); None: everything whole."""
+    (one multi-draw-indirect per batch); None: everything whole. prog: a program, or a callable batch -> program
+    (the batches stay in their order: at equal depth the first drawn stays)."""
     indirect = drawset is not None and ctx.version_code >= 430
+    program_of = prog if callable(prog) else (lambda _b: prog)
     for b in batches:
+        prog = program_of(b)
         if b.instance_count == 0 or b.index_count == 0:
             continue
         if b.chunks is not None and not indirect:
@@ -214,15 +237,31 @@ def gl_matrix(m: np.ndarray) -> bytes:
 
 
 class GBufferPass:
-    """Owns the g-buffer program and the per-size framebuffer."""
+    """Owns the g-buffer programs and the per-size framebuffer. lean (default True): each batch draws with the
+    variant of the shader that leaves out what it cannot use -- the discards for materials that never discard
+    (needs_discard) and the weathered-surface rule where the scene has none (has_weather); the same fragments and
+    values. False: the full shader for every batch, as before."""
 
-    def __init__(self, ctx: moderngl.Context):
+    def __init__(self, ctx: moderngl.Context, lean: bool = True):
         self.ctx = ctx
-        self.program = ctx.program(vertex_shader=VERTEX_SHADER, fragment_shader=GBUFFER_FRAGMENT_SHADER)
+        self.lean = bool(lean)
+        self._programs: dict = {}  # (discard, weather) -> program
+        self.program = self.program_for(True, True)
         self.size = None
         self.targets: list[moderngl.Texture] = []
         self.fbo = None
         self.origin = None  # the render origin of the last draw: positions are relative to it (None: world)
+
+    def program_for(self, discard: bool, weather: bool) -> moderngl.Program:
+        """The g-buffer program with (discard) or without (NO_DISCARD) the cutout / back-face discards and with
+        (weather) or without (NO_WEATHER) the weathered-surface rule."""
+        key = (bool(discard), bool(weather))
+        if key not in self._programs:
+            head = "#version 330\n" + ("" if discard else "#define NO_DISCARD\n") \
+                + ("" if weather else "#define NO_WEATHER\n")
+            self._programs[key] = self.ctx.program(
+                vertex_shader=VERTEX_SHADER, fragment_shader=GBUFFER_FRAGMENT_SHADER.replace("#version 330\n", head, 1))
+        return self._programs[key]
 
     def _ensure_targets(self, size):
         if self.size == size:
@@ -243,18 +282,25 @@ class GBufferPass:
         self.origin = None if origin is None else np.asarray(origin, np.float64).reshape(3).copy()
         size = (camera.width, camera.height)
         self._ensure_targets(size)
-        ctx, prog = self.ctx, self.program
+        ctx = self.ctx
         self.fbo.use()
         ctx.viewport = (0, 0) + size
         self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable_only(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
-        prog["clip_from_world"].write(gl_matrix(local_matrix(clip_from_world, self.origin)))
+        weather = not self.lean or has_weather(surface)
+
+        def program_of(b):
+            return self.program_for(not self.lean or needs_discard(b), weather)
+
         eye = camera.position if self.origin is None else camera.position - self.origin
-        prog["camera_position"].value = tuple(eye)
-        prog["camera_forward"].value = tuple(camera.forward)
-        set_surface_uniforms(prog, surface)
-        draw_batches(ctx, prog, batches, drawset=drawset, clip_from_world=clip_from_world)
+        matrix = gl_matrix(local_matrix(clip_from_world, self.origin))
+        for prog in {id(p): p for p in map(program_of, batches)}.values():
+            prog["clip_from_world"].write(matrix)
+            prog["camera_position"].value = tuple(eye)
+            prog["camera_forward"].value = tuple(camera.forward)
+            set_surface_uniforms(prog, surface)
+        draw_batches(ctx, program_of, batches, drawset=drawset, clip_from_world=clip_from_world)
 
     def read(self, camera) -> GBuffer:
         """Read the targets back as a GBuffer (row 0 = top). Lighting fields are left None."""
@@ -282,4 +328,5 @@ class GBufferPass:
 
     def release(self):
         self.release_targets()
-        self.program.release()
+        for p in self._programs.values():
+            p.release()
