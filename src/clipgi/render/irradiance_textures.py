@@ -114,7 +114,11 @@ const vec3 GI_NUDGE_DIRS[26] = vec3[]({nudge_dirs});
 // indoor volumes (clipgi.voxels.windows arrays): planes n.x <= d, [first plane, count] and the box per volume
 #define GI_MAX_INDOOR {max_indoor}
 #define GI_MAX_INDOOR_PLANES {max_indoor_planes}
+#ifdef GI_NO_INDOOR
+#define gi_indoor_count 0  // no indoor volumes (the glsl property's variant): the region tests compile away
+#else
 uniform int gi_indoor_count;
+#endif
 uniform vec4 gi_indoor_planes[GI_MAX_INDOOR_PLANES];
 uniform ivec2 gi_indoor_spans[GI_MAX_INDOOR];
 uniform vec3 gi_indoor_lo[GI_MAX_INDOOR];
@@ -382,16 +386,24 @@ class IrradianceTextures:
         self.alpha = ctx.texture3d((vz, vy, vc * vx), 1, dtype="u1")
         for t in (self.meta, self.alpha):
             t.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.glsl = sampler_glsl(c, vc, (px, py, pz), (vx, vy, vz))
+        src = sampler_glsl(c, vc, (px, py, pz), (vx, vy, vz))
+        self._glsl = {True: src, False: "#define GI_NO_INDOOR\n" + src}  # indoor volumes or not
         self._probe_scatter = ctx.compute_shader(PROBE_SCATTER_SHADER)
         self._alpha_scatter = ctx.compute_shader(ALPHA_SCATTER_SHADER)
         self._records = ctx.buffer(reserve=4096)
-        self._points_prog = None
+        self._points_progs: dict = {}  # glsl -> the points compute shader
         self._synced = (None, None)  # the volume objects last synced (a new one: full upload)
         self._sky_cube = np.zeros((6, 3), np.float32)
         self._origins = None
         self._indoor = (np.zeros((0, 4), np.float32), np.zeros((0, 2), np.int32), np.zeros((0, 6), np.float32))
         self.last_sync = {}
+
+    @property
+    def glsl(self) -> str:
+        """The sampler's GLSL for the indoor volumes of the last sync: without any, the variant that leaves the
+        region tests out (GI_NO_INDOOR: llvmpipe runs a branch's body for every pixel, whatever the condition,
+        and the region loops cost ~10 % of the sampler where the scene has no indoor volume). The same values."""
+        return self._glsl[len(self._indoor[1]) > 0]
 
     # -- uploads --------------------------------------------------------------------------------------
     def _bind_raw(self, name: int) -> None:
@@ -558,8 +570,9 @@ class IrradianceTextures:
         """The shader sampler at (N, 3) points with normals -> (N, 3) float32 W/m^2 (a compute dispatch)."""
         p = np.asarray(points, np.float32).reshape(-1, 3)
         n = np.asarray(normals, np.float32).reshape(-1, 3)
-        if self._points_prog is None:
-            self._points_prog = self.ctx.compute_shader(POINTS_SHADER.replace("{sampler}", self.glsl))
+        glsl = self.glsl
+        if glsl not in self._points_progs:
+            self._points_progs[glsl] = self.ctx.compute_shader(POINTS_SHADER.replace("{sampler}", glsl))
         out = np.zeros((len(p), 3), np.float32)
         if not len(p):
             return out
@@ -568,7 +581,7 @@ class IrradianceTextures:
         res = self.ctx.buffer(reserve=len(p) * 16)
         for k, b in enumerate(bufs + [res]):
             b.bind_to_storage_buffer(k)
-        prog = self._points_prog
+        prog = self._points_progs[glsl]
         self.bind(prog, 0)
         prog["count"].value = len(p)
         prog.run((len(p) + 63) // 64)
@@ -582,6 +595,7 @@ class IrradianceTextures:
     def release(self) -> None:
         for name in (self.faces_view, self.faces_name):
             self.gl.delete_texture(name)
-        for r in (self.meta, self.alpha, self._probe_scatter, self._alpha_scatter, self._records, self._points_prog):
+        for r in (self.meta, self.alpha, self._probe_scatter, self._alpha_scatter, self._records,
+                  *self._points_progs.values()):
             if r is not None:
                 r.release()
