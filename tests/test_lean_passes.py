@@ -80,8 +80,9 @@ def test_pixel_masks_keep_the_cornell_box_with_area_light(gl_context):
 
 def test_lean_gbuffer_shaders_keep_every_target(gl_context):
     """The village plus an alpha-cut-out quad and a single-sided one (both drawn with the discarding variant, in
-    their order among the others), without and with a snowy autumn (the weathered-surface rule): every g-buffer
-    field and the direct light as the full shader writes them."""
+    their order among the others); then with a snowy autumn (the weathered-surface rule); then with an emitting
+    quad (all five targets written) and without it again (the emission target back to 0): every g-buffer field
+    and the direct light as the full shader writes them."""
     from clipgi.scene.texture import Texture
 
     scene = clipgi.scenes.village()
@@ -90,23 +91,35 @@ def test_lean_gbuffer_shaders_keep_every_target(gl_context):
     quad = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 2.0, 0.0], [-1.0, 2.0, 0.0]])
     y = float(next(iter(scene.heightmaps.values())).height_at(14.0, 18.0))
     faces = [[0, 1, 2], [0, 2, 3]]
-    cutout = scene.add_mesh(quad + (13.0, y, 18.0), faces, uvs=[[0, 0], [1, 0], [1, 1], [0, 1]], texture=Texture(px),
-                   alpha_cutoff=0.5, albedo=0.7)
+    cutout = scene.add_mesh(quad + (13.0, y, 18.0), faces, uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
+                            texture=Texture(px), alpha_cutoff=0.5, albedo=0.7)
     single = scene.add_mesh(quad + (16.0, y, 18.0), faces, albedo=0.6, double_sided=False)
     cam = scene.camera.with_size(256, 144)
     r = clipgi.Renderer(gl_context)
     assert r._gbuffer.lean
     ids = r.render_gbuffer(scene, cam).object_id
     assert np.sum(ids == cutout) > 100 and np.sum(ids == single) > 100  # both in view
-    for season in (None, clipgi.Season(snow=0.5, autumn=1.0, snow_slope_deg=30.0)):
-        scene.set_season(season)
+    lamp = None
+    for phase in ("plain", "season", "emitting quad", "quad removed"):
+        if phase == "season":
+            scene.set_season(clipgi.Season(snow=0.5, autumn=1.0, snow_slope_deg=30.0))
+        elif phase == "emitting quad":
+            lamp = scene.add_mesh(quad + (10.0, y, 18.0), faces, albedo=0.5, emission=(2.0, 1.5, 1.0))
+        elif phase == "quad removed":
+            scene.remove(lamp)
         r._gbuffer.lean = True
-        lean = r.render_gbuffer(scene, cam)
+        r.render_gbuffer(scene, cam)
+        lean = r.render_gbuffer(scene, cam)  # the second lean frame in a row: without a lamp, emission untouched
         r._gbuffer.lean = False
         full = r.render_gbuffer(scene, cam)
         assert np.array_equal(lean.object_id, full.object_id)
+        if phase == "emitting quad":
+            assert np.sum(lean.object_id == lamp) > 100 and lean.emission.max() == 2.0
         for field in ("position", "normal", "albedo", "emission", "direct_irradiance", "sun_visibility"):
             a, b = getattr(lean, field), getattr(full, field)
             m = lean.mask
-            _check(f"village + cut-out + single-sided 256x144, season {season is not None}, {field}", a[m], b[m])
+            if field == "emission":
+                assert np.array_equal(a, b)  # mostly 0: exact
+                continue
+            _check(f"village + cut-out + single-sided 256x144, {phase}, {field}", a[m], b[m])
     r.release()

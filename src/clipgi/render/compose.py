@@ -105,10 +105,12 @@ layout(location = 0) out vec4 o_color;
 {sampler}
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
+#ifndef SURFACES_ONLY
     if (texelFetch(g_id, px, 0).r == 0) {
         o_color = vec4(has_background ? texelFetch(g_background, px, 0).rgb : sky_radiance, 1.0);
         return;
     }
+#endif
     vec4 pd = texelFetch(g_position, px, 0);
     vec3 p = pd.xyz;
     vec3 n = texelFetch(g_normal, px, 0).xyz;
@@ -185,14 +187,17 @@ class ComposePass:
         self._masked: dict = {}  # masked_framebuffer's cache
 
     def _program(self, glsl: str | None, kind: str = "compose"):
-        """kind: "compose", "compose_half" (upsampling the half-res pass), "compose_half_masked" (the same, its
-        fallback left to a pass of its own), "half" (the half-res pass) or one of MASK_SHADERS."""
+        """kind: "compose", "compose_half" (upsampling the half-res pass), either + "_masked" (for surface pixels
+        only; "compose_half_masked" leaves the upsample's fallback to a pass of its own), "half" (the half-res
+        pass) or one of MASK_SHADERS."""
         key = (glsl, kind)
         if key not in self._programs:
             head = f"#define PI {math.pi:.9f}\n#define HALF_DEPTH_TOLERANCE {HALF_DEPTH_TOLERANCE:.9f}\n" \
                    f"#define HALF_NORMAL_COS {HALF_NORMAL_COS:.9f}\n"
             if glsl is not None:
                 head += "#define WITH_GI\n" + glsl
+            if kind.endswith("_masked"):  # drawn on surface pixels only (the background pass does the sky)
+                head += "#define SURFACES_ONLY\n"
             if kind == "compose_half_masked":
                 head += "#define FALLBACK_PASS\n"
             if kind in ("compose_half", "compose_half_masked"):
@@ -335,7 +340,7 @@ class ComposePass:
             bg = np.asarray(sky.radiance_in(camera.pixel_directions().reshape(-1, 3)), np.float32)
             self._aux_texture("background", bg.reshape(size[1], size[0], 3)).use(7)
         glsl = None if gi is None else gi.glsl
-        kind = ("compose_half_masked" if masked else "compose_half") if half else "compose"
+        kind = ("compose_half" if half else "compose") + ("_masked" if masked else "")
         prog, vao = self._program(glsl, kind)
         self._set_compose_uniforms(prog, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, half_size)
         if not masked:
@@ -350,7 +355,7 @@ class ComposePass:
             draw_masked(ctx, fbo, vao, MASK_SHADE)
             if half:  # the pixels the upsample left (alpha 0): the full-resolution composition, there only
                 mask = self._mask_pass("fallback_mask", size, {"g_color": (self.target, 13)})
-                fprog, fvao = self._program(glsl, "compose")
+                fprog, fvao = self._program(glsl, "compose_masked")
                 self._set_compose_uniforms(fprog, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, None)
                 draw_masked(ctx, masked_framebuffer(ctx, self._masked, "fallback", [self.target], mask), fvao)
         if not read:

@@ -108,8 +108,12 @@ vec3 weathered(vec3 a, float ny) {
 layout(location = 0) out vec4 o_position;
 layout(location = 1) out vec4 o_normal;
 layout(location = 2) out vec4 o_albedo;
+#ifdef NO_EMISSION
+layout(location = 3) out int o_id;  // the framebuffer without the emission target (GBufferPass.fbo_no_emission)
+#else
 layout(location = 3) out vec4 o_emission;
 layout(location = 4) out int o_id;
+#endif
 void main() {
     vec4 texel = base_texel();
     bool front = gl_FrontFacing == (v_det > 0.0);  // a mirroring transform flips the screen winding
@@ -133,7 +137,9 @@ void main() {
 #else
     o_albedo = vec4(weathered(base_color * texel.rgb * (1.0 - metalness), n.y), metalness);
 #endif
+#ifndef NO_EMISSION
     o_emission = vec4(emission, 1.0);
+#endif
     o_id = v_id + 1;
 }
 """
@@ -155,6 +161,11 @@ def needs_discard(batch: Batch) -> bool:
     discard is shaded first and depth-tested after: hidden fragments pay for the whole shader)."""
     m = batch.material
     return m.alpha_cutoff is not None or not m.double_sided
+
+
+def emits(batch: Batch) -> bool:
+    """Whether the batch's material emits light (a non-zero emission)."""
+    return any(float(v) != 0.0 for v in batch.material.emission)
 
 
 def set_surface_uniforms(prog: moderngl.Program, params) -> None:
@@ -239,26 +250,31 @@ def gl_matrix(m: np.ndarray) -> bytes:
 class GBufferPass:
     """Owns the g-buffer programs and the per-size framebuffer. lean (default True): each batch draws with the
     variant of the shader that leaves out what it cannot use -- the discards for materials that never discard
-    (needs_discard) and the weathered-surface rule where the scene has none (has_weather); the same fragments and
+    (needs_discard), the weathered-surface rule where the scene has none (has_weather) and, where no batch drawn
+    emits, the emission target (``fbo_no_emission``: four targets written instead of five; the emission target
+    is cleared once and stays 0, what the full shader would write but for its alpha); the same fragments and
     values. False: the full shader for every batch, as before."""
 
     def __init__(self, ctx: moderngl.Context, lean: bool = True):
         self.ctx = ctx
         self.lean = bool(lean)
-        self._programs: dict = {}  # (discard, weather) -> program
+        self._programs: dict = {}  # (discard, weather, emission) -> program
         self.program = self.program_for(True, True)
         self.size = None
+        self.fbo_no_emission = None
+        self._emission_zero = False  # whether the emission target holds only the clear's 0s
         self.targets: list[moderngl.Texture] = []
         self.fbo = None
         self.origin = None  # the render origin of the last draw: positions are relative to it (None: world)
 
-    def program_for(self, discard: bool, weather: bool) -> moderngl.Program:
-        """The g-buffer program with (discard) or without (NO_DISCARD) the cutout / back-face discards and with
-        (weather) or without (NO_WEATHER) the weathered-surface rule."""
-        key = (bool(discard), bool(weather))
+    def program_for(self, discard: bool, weather: bool, emission: bool = True) -> moderngl.Program:
+        """The g-buffer program with (discard) or without (NO_DISCARD) the cutout / back-face discards, with
+        (weather) or without (NO_WEATHER) the weathered-surface rule, and with (emission) or without (NO_EMISSION,
+        for fbo_no_emission) the emission target."""
+        key = (bool(discard), bool(weather), bool(emission))
         if key not in self._programs:
             head = "#version 330\n" + ("" if discard else "#define NO_DISCARD\n") \
-                + ("" if weather else "#define NO_WEATHER\n")
+                + ("" if weather else "#define NO_WEATHER\n") + ("" if emission else "#define NO_EMISSION\n")
             self._programs[key] = self.ctx.program(
                 vertex_shader=VERTEX_SHADER, fragment_shader=GBUFFER_FRAGMENT_SHADER.replace("#version 330\n", head, 1))
         return self._programs[key]
@@ -273,6 +289,8 @@ class GBufferPass:
             t.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.depth = ctx.depth_texture(size)
         self.fbo = ctx.framebuffer(self.targets, self.depth)
+        self.fbo_no_emission = ctx.framebuffer(self.targets[:3] + self.targets[4:], self.depth)
+        self._emission_zero = False
         self.size = size
 
     def draw(self, batches, camera, clip_from_world: np.ndarray, drawset=None, origin=None, surface=None) -> None:
@@ -283,15 +301,20 @@ class GBufferPass:
         size = (camera.width, camera.height)
         self._ensure_targets(size)
         ctx = self.ctx
-        self.fbo.use()
+        weather = not self.lean or has_weather(surface)
+        emission = not self.lean or any(emits(b) for b in batches)
+        fbo = self.fbo if emission or not self._emission_zero else self.fbo_no_emission
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)  # (the full one also zeroes the emission target)
+        self._emission_zero = not emission
+        if not emission:
+            fbo = self.fbo_no_emission
+        fbo.use()
         ctx.viewport = (0, 0) + size
-        self.fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         ctx.enable_only(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
-        weather = not self.lean or has_weather(surface)
 
         def program_of(b):
-            return self.program_for(not self.lean or needs_discard(b), weather)
+            return self.program_for(not self.lean or needs_discard(b), weather, emission)
 
         eye = camera.position if self.origin is None else camera.position - self.origin
         matrix = gl_matrix(local_matrix(clip_from_world, self.origin))
@@ -323,8 +346,9 @@ class GBufferPass:
             t.release()
         if self.fbo is not None:
             self.fbo.release()
+            self.fbo_no_emission.release()
             self.depth.release()
-        self.targets, self.fbo, self.size = [], None, None
+        self.targets, self.fbo, self.fbo_no_emission, self.size = [], None, None, None
 
     def release(self):
         self.release_targets()
