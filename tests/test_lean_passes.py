@@ -3,7 +3,8 @@
 - Renderer(pixel_masks=True), the default: the full-screen passes shade only the pixels they are for, through
   the early depth test (clipgi.render.context.draw_masked) -- the direct light and the composition the surfaces,
   the background pass the sky, the half-resolution sampler the blocks whose even pixel is a surface, and the
-  pixels the upsample finds no block sample for in a pass of their own.
+  pixels the upsample finds no block sample for by a compute shader over their list (ComposePass.fallback_compute;
+  or a masked fragment pass).
 - GBufferPass.lean, the default: each batch draws with the g-buffer shader variant that leaves out the discards
   its material never takes and the weathered-surface rule the scene does not have.
 
@@ -53,6 +54,12 @@ def test_pixel_masks_keep_the_village_frame(gl_context):
     for half in (False, True):
         _check(f"village 320x180, GI, half_res={half}", masked.render_frame(scene, cam, gi=tex, half_res=half),
                plain.render_frame(scene, cam, gi=tex, half_res=half))
+    listed = int(np.frombuffer(masked._compose._fallback_list.read(16), np.uint32)[3])
+    assert 0 < listed < cam.width * cam.height // 2  # the compute fallback had pixels to do
+    masked._compose.fallback_compute = False  # the masked fragment pass instead of the list
+    _check(f"village 320x180, GI, half_res, {listed} fallback pixels by the fragment pass",
+           masked.render_frame(scene, cam, gi=tex, half_res=True), plain.render_frame(scene, cam, gi=tex, half_res=True))
+    masked._compose.fallback_compute = True
     _check("village 320x180, ambient fallback", masked.render_frame(scene, cam), plain.render_frame(scene, cam))
     scene.set_sunsky(clipgi.SunSky(47.0, 8.0, dt.datetime(2024, 6, 21, 9, 0, tzinfo=dt.timezone.utc)))
     _check("village 320x180, Hosek-Wilkie sky", masked.render_frame(scene, cam), plain.render_frame(scene, cam))

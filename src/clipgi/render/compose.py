@@ -163,6 +163,57 @@ void main() { gl_FragDepth = texelFetch(g_color, ivec2(gl_FragCoord.xy), 0).a ==
 MASK_SHADERS = {"background": BACKGROUND_FRAGMENT_SHADER, "half_mask": HALF_MASK_FRAGMENT_SHADER,
                 "fallback_mask": FALLBACK_MASK_FRAGMENT_SHADER}
 
+# The upsample's left-over pixels as a list (ComposePass.fallback_compute): scattered along silhouettes, 2.8 % of
+# the village's pixels touch 8 % of llvmpipe's 4x4 blocks, and a masked fragment pass pays the sampler for every
+# pixel of a touched block; a compute shader over the packed list pays it once per pixel. The list buffer: the
+# indirect dispatch's (groups x, 1, 1), the count, then the pixels (x | y << 16). A new group starts at every
+# 64th entry, so groups x = ceil(count / FALLBACK_GROUP) without a second pass.
+FALLBACK_GROUP = 64
+FALLBACK_LIST_GLSL = """
+layout(std430, binding = 0) buffer FallbackList { uint fb_groups[3]; uint fb_count; uint fb_pixel[]; };
+"""
+
+FALLBACK_COMPACT_SHADER = """
+#version 450
+layout(local_size_x = 8, local_size_y = 8) in;
+""" + FALLBACK_LIST_GLSL + """
+uniform sampler2D g_color;
+uniform ivec2 size;
+void main() {
+    ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+    if (p.x >= size.x || p.y >= size.y) return;
+    if (texelFetch(g_color, p, 0).a == 0.0) {  // alpha 0: the composition found no block sample here
+        uint i = atomicAdd(fb_count, 1u);
+        fb_pixel[i] = uint(p.x) | (uint(p.y) << 16u);
+        if (i % """ + str(FALLBACK_GROUP) + """u == 0u) atomicAdd(fb_groups[0], 1u);
+    }
+}
+"""
+
+FALLBACK_MAIN_GLSL = """
+layout(local_size_x = """ + str(FALLBACK_GROUP) + """) in;
+""" + FALLBACK_LIST_GLSL + """
+layout(rgba16f, binding = 0) uniform writeonly image2D o_image;
+void main() {
+    uint k = gl_GlobalInvocationID.x;
+    if (k >= fb_count) return;
+    uint v = fb_pixel[k];
+    ivec2 p = ivec2(int(v & 0xffffu), int(v >> 16u));
+    g_frag_coord = vec2(p) + 0.5;  // the pixel centre, as gl_FragCoord
+    compose_main();
+    imageStore(o_image, p, o_color);
+}
+"""
+
+
+def compute_compose_source(fragment_source: str) -> str:
+    """The composition fragment shader ``fragment_source`` as a compute shader over the fallback list: its main
+    becomes compose_main, gl_FragCoord a global set per listed pixel, o_color a global stored to the image."""
+    src = fragment_source.replace("layout(location = 0) out vec4 o_color;", "vec4 o_color;\nvec2 g_frag_coord;")
+    src = src.replace("gl_FragCoord.xy", "g_frag_coord").replace("void main() {", "void compose_main() {")
+    assert "gl_FragCoord" not in src and "compose_main" in src
+    return src + FALLBACK_MAIN_GLSL
+
 
 class ComposePass:
     """ComposePass(ctx): programs per sampler source (one with GI, one with the ambient fallback).
@@ -185,12 +236,16 @@ class ComposePass:
         self.half_target = self.half_fbo = None
         self._masks: dict = {}  # name -> (depth texture, size): the mask passes' depth targets
         self._masked: dict = {}  # masked_framebuffer's cache
+        self.fallback_compute = True  # the upsample's left-over pixels by a compute shader over their list
+        self._compact = None  # FALLBACK_COMPACT_SHADER
+        self._fallback_list = None  # its buffer
 
-    def _program(self, glsl: str | None, kind: str = "compose"):
+    def _program(self, glsl: str | None, kind: str = "compose", compute: bool = False):
         """kind: "compose", "compose_half" (upsampling the half-res pass), either + "_masked" (for surface pixels
         only; "compose_half_masked" leaves the upsample's fallback to a pass of its own), "half" (the half-res
-        pass) or one of MASK_SHADERS."""
-        key = (glsl, kind)
+        pass) or one of MASK_SHADERS. compute: the composition as a compute shader over the fallback list
+        (compute_compose_source; vertex array None)."""
+        key = (glsl, kind, compute)
         if key not in self._programs:
             head = f"#define PI {math.pi:.9f}\n#define HALF_DEPTH_TOLERANCE {HALF_DEPTH_TOLERANCE:.9f}\n" \
                    f"#define HALF_NORMAL_COS {HALF_NORMAL_COS:.9f}\n"
@@ -206,8 +261,13 @@ class ComposePass:
             if kind == "half":
                 body = body.replace("#version 450\n", "#version 450\n" + f"#define PI {math.pi:.9f}\n", 1)
                 head = glsl
+            fragment = body.replace("{sampler}", head)
+            if compute:
+                self._programs[key] = self.ctx.compute_shader(compute_compose_source(fragment))
+                self._vaos[key] = None
+                return self._programs[key], None
             prog = self.ctx.program(vertex_shader=FULLSCREEN_VERTEX_SHADER.replace("#version 330", "#version 450"),
-                                    fragment_shader=body.replace("{sampler}", head))
+                                    fragment_shader=fragment)
             self._programs[key] = prog
             self._vaos[key] = self.ctx.vertex_array(prog, [])
         return self._programs[key], self._vaos[key]
@@ -353,7 +413,9 @@ class ComposePass:
             fbo = masked_framebuffer(ctx, self._masked, "compose", [self.target], gbuffer_pass.depth)
             draw_masked(ctx, fbo, bvao, MASK_BACKGROUND)
             draw_masked(ctx, fbo, vao, MASK_SHADE)
-            if half:  # the pixels the upsample left (alpha 0): the full-resolution composition, there only
+            if half and self.fallback_compute:  # the pixels the upsample left (alpha 0), listed and composed
+                self._fallback_by_list(size, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, glsl)
+            elif half:  # ... or by a masked fragment pass (4x4 blocks)
                 mask = self._mask_pass("fallback_mask", size, {"g_color": (self.target, 13)})
                 fprog, fvao = self._program(glsl, "compose_masked")
                 self._set_compose_uniforms(fprog, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, None)
@@ -364,10 +426,39 @@ class ComposePass:
         out = np.frombuffer(self.fbo.read(components=4, dtype="f2"), np.float16).reshape(h, w, 4)[::-1]
         return np.ascontiguousarray(out[..., :3], np.float32)
 
+    def _fallback_by_list(self, size, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, glsl):
+        """The composition of the pixels the upsample found no block sample for (alpha 0 in the target): listed
+        by FALLBACK_COMPACT_SHADER, composed by the compute twin of the composition (an indirect dispatch of the
+        list's groups), stored into the target."""
+        ctx = self.ctx
+        w, h = size
+        need = 16 + 4 * w * h
+        if self._fallback_list is None or self._fallback_list.size < need:
+            if self._fallback_list is not None:
+                self._fallback_list.release()
+            self._fallback_list = ctx.buffer(reserve=need)
+            self._compact = self._compact or ctx.compute_shader(FALLBACK_COMPACT_SHADER)
+        buf = self._fallback_list
+        buf.write(np.array([0, 1, 1, 0], np.uint32).tobytes())  # no groups, y = z = 1, count 0
+        buf.bind_to_storage_buffer(0)
+        self.target.use(13)
+        self._compact["g_color"].value = 13
+        self._compact["size"].value = (w, h)
+        self._compact.run((w + 7) // 8, (h + 7) // 8)
+        ctx.memory_barrier()
+        prog, _ = self._program(glsl, "compose_masked", compute=True)
+        self._set_compose_uniforms(prog, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, None)
+        self.target.bind_to_image(0, read=False, write=True)
+        prog.run_indirect(buf)
+        ctx.memory_barrier()
+
     def release(self):
         release_framebuffers(self._masked)
-        for r in list(self._vaos.values()) + list(self._programs.values()) + [t for t, _ in self._aux.values()] \
-                + [t for t, _ in self._masks.values()]:
+        for r in (self._compact, self._fallback_list):
+            if r is not None:
+                r.release()
+        for r in [v for v in self._vaos.values() if v is not None] + list(self._programs.values()) \
+                + [t for t, _ in self._aux.values()] + [t for t, _ in self._masks.values()]:
             r.release()
         for fbo, tex in ((self.fbo, self.target), (self.half_fbo, self.half_target)):
             if fbo is not None:
