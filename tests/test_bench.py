@@ -69,6 +69,7 @@ def test_frame_pipeline_section(report):
               "display_fps_gpu", "gi_update_fps"):
         assert _positive(p[k]), k
     assert "displayed frame" in markdown(report)
+    assert "vs the 5x target" in markdown(report)  # issue 15's ratio, met or not
 
 
 @pytest.mark.gl

@@ -54,7 +54,8 @@ SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "
 # --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
 QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
 TARGETS = {"update_ms": {"low": 16.0, "medium": 100.0}, "memory_MB_medium": 31.0, "rays_ratio": 2.0,
-           "first_frame_warm_s": 5.0, "mitsuba_ratio": 50.0}
+           "first_frame_warm_s": 5.0, "mitsuba_ratio": 50.0,
+           "frame_pipeline_ratio": 5.0}  # issue 15: the displayed frame vs the NumPy pipeline before
 
 
 def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_room"), frames: int = 120,

@@ -185,6 +185,15 @@ def markdown(res) -> str:
             lines.append(f"| {p['quality']} {p['size'][0]}x{p['size'][1]} | {p['numpy_today_ms']:.1f} ms | "
                          + " | ".join(f"{p['ratio_' + k + '_vs_today']:.2f}x" for k in
                                       ("numpy", "gpu", "gpu_half", "gpu_cached", "gpu_half_cached")) + " |")
+        goal = (res.get("targets") or {}).get("frame_pipeline_ratio", 5.0)
+        for p in fp:
+            if "numpy_today_ms" not in p:
+                continue
+            best = p["ratio_gpu_half_cached_vs_today"]
+            lines.append("")
+            lines.append(f"Issue 15, the displayed frame >= {goal:g}x faster than the NumPy pipeline before "
+                         f"({p['quality']} {p['size'][0]}x{p['size'][1]}, paired): GPU half-res + shadow cache "
+                         f"{best:.2f}x vs the {goal:g}x target: " + ("met." if best >= goal else "**not met**."))
     dyn = res.get("dynamics") or {}
     if dyn.get("wall") and dyn.get("sun"):
         w, su = dyn["wall"], dyn["sun"]
