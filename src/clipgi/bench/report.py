@@ -176,7 +176,8 @@ def markdown(res) -> str:
                          f"{p['gi_update_ms']:.1f} ms ({p['gi_update_fps']:.1f}/s) | "
                          f"{p['gpu_sync_ms']:.2f} ms, {p['gpu_sync_KiB']:.0f} KiB |")
         lines.append("")
-        lines.append("| against the NumPy pipeline as before culling / terrain LOD / PCF early-out | that NumPy | "
+        lines.append("| against the NumPy pipeline as before culling / terrain LOD / PCF early-out / pixel masks / lean "
+                     "g-buffer | that NumPy | "
                      "NumPy now | GPU | GPU half-res | GPU + shadow cache | GPU half-res + shadow cache |")
         lines.append("|---|---|---|---|---|---|---|")
         for p in fp:

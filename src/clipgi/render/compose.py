@@ -6,8 +6,8 @@
 E_direct is the lighting pass's target (left on the GPU), E_indirect the GLSL irradiance sampler over
 clipgi.render.irradiance_textures (or, without GI, the ambient fallback pi * mean sky radiance), E_extra an
 optional per-pixel texture for what the shader cannot compute (area lights' direct light, from the CPU).
-The image goes to an RGBA16F target and only it is read back: 8 bytes a pixel instead of the ~80 the float
-g-buffers and the direct light take.
+The image goes to an RGBA16F target and only it is read back (its RGB widened to float32 by GL: 12 bytes a
+pixel) instead of the ~80 the float g-buffers and the direct light take.
 
 Half-resolution lighting (``half_res=True``): the irradiance sampler runs once per 2x2 block, at the block's
 even pixel (a half-size RGBA32F pass), and each full pixel blends the 1, 2 or 4 nearest block samples
@@ -423,8 +423,9 @@ class ComposePass:
         if not read:
             return None
         w, h = size
-        out = np.frombuffer(self.fbo.read(components=4, dtype="f2"), np.float16).reshape(h, w, 4)[::-1]
-        return np.ascontiguousarray(out[..., :3], np.float32)
+        # RGB as float32 from GL (the half floats widened exactly, as NumPy would, at half its cost)
+        out = np.frombuffer(self.fbo.read(components=3, dtype="f4"), np.float32).reshape(h, w, 3)[::-1]
+        return np.ascontiguousarray(out)
 
     def _fallback_by_list(self, size, gbuffer_pass, lighting_pass, sky, gi, has_extra, uniform, glsl):
         """The composition of the pixels the upsample found no block sample for (alpha 0 in the target): listed
