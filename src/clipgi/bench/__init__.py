@@ -18,7 +18,8 @@ Sections (``--only`` picks some):
   the default and exact hits, frame by frame in one process: median ms and the median per-frame ratio;
 - ``frame_pipeline``: on the village at the frame size, the displayed frame (g-buffer + lighting + compose) of
   the NumPy pipeline and the GPU one (config.frame_pipeline), both every frame in one process: median ms, the
-  median per-frame ratio, the display rate and the GI update rate side by side;
+  median per-frame ratio, the display rate and the GI update rate side by side, and issue 15's ratio (the best
+  GPU variant against the NumPy pipeline before culling, LODs and the lean passes) against its 5x target;
 - ``dynamics``: frames until the light follows a wall blown out of / built back into a sunlit room and a sun
   moved from 30 to 60 degrees, and the GI update's cost in the edit frames (clipgi.bench.dynamics);
 - ``lights``: the village at night with 10, 100 and 1,000 lights: GI update and direct-light pass per frame, and
