@@ -211,7 +211,8 @@ def compute_compose_source(fragment_source: str) -> str:
     becomes compose_main, gl_FragCoord a global set per listed pixel, o_color a global stored to the image."""
     src = fragment_source.replace("layout(location = 0) out vec4 o_color;", "vec4 o_color;\nvec2 g_frag_coord;")
     src = src.replace("gl_FragCoord.xy", "g_frag_coord").replace("void main() {", "void compose_main() {")
-    assert "gl_FragCoord" not in src and "compose_main" in src
+    if "gl_FragCoord" in src or "compose_main" not in src:
+        raise RuntimeError("compute_compose_source: the composition shader no longer has the lines it rewrites")
     return src + FALLBACK_MAIN_GLSL
 
 
