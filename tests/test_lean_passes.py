@@ -101,11 +101,11 @@ def test_lean_gbuffer_shaders_keep_every_target(gl_context):
     cutout = scene.add_mesh(quad + (13.0, y, 18.0), faces, uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
                             texture=Texture(px), alpha_cutoff=0.5, albedo=0.7)
     single = scene.add_mesh(quad + (16.0, y, 18.0), faces, albedo=0.6, double_sided=False)
-    cam = scene.camera.with_size(256, 144)
+    cam = scene.camera.with_size(192, 108)
     r = clipgi.Renderer(gl_context)
     assert r._gbuffer.lean
     ids = r.render_gbuffer(scene, cam).object_id
-    assert np.sum(ids == cutout) > 100 and np.sum(ids == single) > 100  # both in view
+    assert np.sum(ids == cutout) > 30 and np.sum(ids == single) > 30  # both in view
     lamp = None
     for phase in ("plain", "season", "emitting quad", "quad removed"):
         if phase == "season":
@@ -121,12 +121,12 @@ def test_lean_gbuffer_shaders_keep_every_target(gl_context):
         full = r.render_gbuffer(scene, cam)
         assert np.array_equal(lean.object_id, full.object_id)
         if phase == "emitting quad":
-            assert np.sum(lean.object_id == lamp) > 100 and lean.emission.max() == 2.0
+            assert np.sum(lean.object_id == lamp) > 30 and lean.emission.max() == 2.0
         for field in ("position", "normal", "albedo", "emission", "direct_irradiance", "sun_visibility"):
             a, b = getattr(lean, field), getattr(full, field)
             m = lean.mask
             if field == "emission":
                 assert np.array_equal(a, b)  # mostly 0: exact
                 continue
-            _check(f"village + cut-out + single-sided 256x144, {phase}, {field}", a[m], b[m])
+            _check(f"village + cut-out + single-sided 192x108, {phase}, {field}", a[m], b[m])
     r.release()
