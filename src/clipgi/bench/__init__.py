@@ -18,7 +18,8 @@ Sections (``--only`` picks some):
   the default and exact hits, frame by frame in one process: median ms and the median per-frame ratio;
 - ``frame_pipeline``: on the village at the frame size, the displayed frame (g-buffer + lighting + compose) of
   the NumPy pipeline and the GPU one (config.frame_pipeline), both every frame in one process: median ms, the
-  median per-frame ratio, the display rate and the GI update rate side by side;
+  median per-frame ratio, the display rate and the GI update rate side by side, and issue 15's ratio (the best
+  GPU variant against the NumPy pipeline before culling, LODs and the lean passes) against its 5x target;
 - ``dynamics``: frames until the light follows a wall blown out of / built back into a sunlit room and a sun
   moved from 30 to 60 degrees, and the GI update's cost in the edit frames (clipgi.bench.dynamics);
 - ``lights``: the village at night with 10, 100 and 1,000 lights: GI update and direct-light pass per frame, and
@@ -54,7 +55,8 @@ SECTIONS = ("breakdown", "rays", "memory", "first_frame", "mitsuba", "paired", "
 # --quick: clipmaps small enough that a test runs every section in seconds (the numbers mean nothing)
 QUICK_OVERRIDES = {"gbuffer_size": (64, 36), "voxel_resolution": (32, 16, 32), "probe_resolution": (16, 8, 16)}
 TARGETS = {"update_ms": {"low": 16.0, "medium": 100.0}, "memory_MB_medium": 31.0, "rays_ratio": 2.0,
-           "first_frame_warm_s": 5.0, "mitsuba_ratio": 50.0}
+           "first_frame_warm_s": 5.0, "mitsuba_ratio": 50.0,
+           "frame_pipeline_ratio": 5.0}  # issue 15: the displayed frame vs the NumPy pipeline before
 
 
 def run_bench(qualities=("low", "medium"), scenes=("village", "zdm2", "living_room"), frames: int = 120,
