@@ -649,7 +649,7 @@ def test_bounce_at_hit_brings_the_unseen_wall_closer_to_the_furnace_value(gl_con
 def test_each_gather_pass_adds_one_bounce_to_the_unseen_wall(gl_context):
     """clipgi.probes.gather: a gather pass over the teleport's recorded rays is one Jacobi step of the bounce, like
     re-tracing every probe near geometry: after the teleport the unseen wall holds 2 + k bounces with k passes,
-    E / analytic = 1 - rho^(3 + k) (0.9375 for one pass); eight passes (the default) reach the furnace value within
+    E / analytic = 1 - rho^(3 + k) (0.9375 for one pass); eight passes reach the furnace value within
     1.5 % and never exceed it (+1 %)."""
     renderer = clipgi.Renderer(gl_context)
     one = furnace_behind_ratio(renderer, True, 1, teleport_gather_passes=1)[0]

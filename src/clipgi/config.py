@@ -90,10 +90,11 @@ class GIConfig:
     teleport_bounce_passes: int = 0
     # with bounce_at_hit, after the teleport's last pass: this many Jacobi steps of the bounce over that pass's
     # recorded rays (clipgi.probes.gather), each one more bounce for every probe near geometry without re-tracing.
-    # Measured (medium, compact clipmaps): 8 passes reach the furnace value within 1.3 % (tests/test_bounce.py) and
-    # zdm2's teleport from 2 to 10 bounces; thin-wall room 31.6 -> 21.3 % with exact voxel sun shadows, first frame
-    # +0.3-1.7 s (the distinct faces' reads)
-    teleport_gather_passes: int = 8
+    # Measured (medium, compact clipmaps): 8 passes reach the furnace value within 1.3 % (tests/test_bounce.py);
+    # thin-wall room 31.6 -> 21.3 % with the exact voxel sun, zdm2 57 -> 31 %, first frame +0.3-1.7 s; but where the
+    # bounce is already too strong per bounce (the Cornell box, 1.2x Mitsuba's first reflection; zdm2 with the exact
+    # sun, 1.3-1.5x) more bounces overshoot (Cornell 9.9 -> 10.3 % in its 10 % harness test): opt-in
+    teleport_gather_passes: int = 0
     ray_group_size: int = 64  # 1024 directions traced in groups of 64 (clustered for coherence)
     ray_budget: int = 600_000  # rays per frame across all queues (bounded per-frame cost)
     max_distance: float = 35.0  # metres (notes: maximum trace distance 35 m)
@@ -174,9 +175,14 @@ class GIConfig:
     area_light_shadow_offset: float = 1e-4  # m: exact shadow rays start this far off the surface (+ float32 ulps)
     # the sun's shadow rays at VOXELS (fill, refresh, teleport; clipgi.voxels.lighting): "voxels" -- through the
     # voxels, where a window in a wall thinner than a voxel is a tunnel a voxel deep that cuts a slanting sun's
-    # patch; "triangles" -- from the same starts against the real triangles (Embree), voxel_sun_shadow_samples rays
-    # across each voxel face (1 or 4), V their visible fraction
+    # patch (the thin-wall room's floor held half its sun: 47.6 -> 31.6 % with "triangles"); "triangles" -- from the
+    # same starts against the real triangles (Embree), voxel_sun_shadow_samples rays across each voxel face (1 or
+    # 4), V their visible fraction. Paired on the village: the GI update 1.10x the seed layout at low, 1.02x at medium
     voxel_sun_shadows: str = "triangles"
+    # the area lights' shadow rays at voxels, the same choice: "triangles" opens Veach's ajar door to the main
+    # room's voxels lit through it (89 -> 37 %) but brightens the Cornell box (1-bounce already 1.08x Mitsuba's at
+    # its points; 9.9 -> 10.6 % in its 10 % harness test), so it is opt-in
+    voxel_area_light_shadows: str = "voxels"
     voxel_sun_shadow_samples: int = 4
     # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
     border_fade_cells_xz: float = 10.0
@@ -306,8 +312,9 @@ class GIConfig:
                              "direct light and albedo)")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
-        if self.voxel_sun_shadows not in AREA_LIGHT_SHADOWS:
-            raise ValueError(f"voxel_sun_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.voxel_sun_shadows!r}")
+        for name in ("voxel_sun_shadows", "voxel_area_light_shadows"):
+            if getattr(self, name) not in AREA_LIGHT_SHADOWS:
+                raise ValueError(f"{name} must be one of {AREA_LIGHT_SHADOWS}, got {getattr(self, name)!r}")
         if self.voxel_sun_shadow_samples not in SUN_SHADOW_SAMPLES:
             raise ValueError(f"voxel_sun_shadow_samples must be one of {SUN_SHADOW_SAMPLES}, got "
                              f"{self.voxel_sun_shadow_samples!r}")

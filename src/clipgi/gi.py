@@ -211,9 +211,18 @@ class GI:
             args = lighting_args(self.scene, self.config, self.probes, self._sky_cube, area=self.area_lights)
         else:
             args = lighting_args(self.scene, self.config, area=self.area_lights)
-        if self.config.voxel_sun_shadows == "triangles" and np.any(args.sun_irradiance > 0.0) and self._embree_ok():
-            args = replace(args, sun_occluder=self._triangle_occluder(),
-                           sun_samples=int(self.config.voxel_sun_shadow_samples))
+        sun = np.any(args.sun_irradiance > 0.0)
+        area = self.area_lights.count > 0
+        sun = sun and self.config.voxel_sun_shadows == "triangles"
+        area = area and self.config.voxel_area_light_shadows == "triangles"
+        if (sun or area) and self._embree_ok():
+            occluder = self._triangle_occluder()
+            if sun:
+                args = replace(args, sun_occluder=occluder, sun_samples=int(self.config.voxel_sun_shadow_samples))
+            if area:
+                args = replace(args, area_exact=(self.area_lights, occluder, int(self.config.area_light_shadow_rays),
+                                                 float(self.config.area_light_shadow_offset),
+                                                 float(self.voxels.clipmap.cell_sizes[0])))
         return args
 
     def _embree_ok(self) -> bool:

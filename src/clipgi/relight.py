@@ -24,7 +24,7 @@ from .clipmap import finest_cascade
 from .probes.nudge import NUDGE_DIRECTIONS
 from .probes.sampling import sample_irradiance, visibility_mode, visibility_start
 from .trace.area_light import area_light_irradiance, receiver_shift
-from .voxels.lighting import SUN_TRACE, LightingArgs, surface_irradiance
+from .voxels.lighting import SHADOW_IO_COLUMNS, SHADOW_TRACE, LightingArgs, surface_irradiance
 from .voxels.windows import NO_BOXES, NO_PLANES, NO_SPANS
 
 INV_PI = 1.0 / math.pi
@@ -47,7 +47,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                    res, sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                    spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes,
                    probe_res, sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v,
-                   area_n, area_l, area_rays, area_backoff, vis_mode, use_indirect, sun_io):
+                   area_n, area_l, area_rays, area_backoff, vis_mode, use_indirect, shadow_io):
     """Outgoing Lambertian radiance (without emission) of one surface sample; ``vis_mode``: the irradiance
     sampler's visibility mode (clipgi.probes.sampling VIS_*); ``use_indirect`` False: direct light only (the
     voxels' part when probe rays add the bounce at their hit, config.bounce_at_hit)."""
@@ -72,7 +72,7 @@ def relight_sample(px, py, pz, nx, ny, nz, ar, ag, ab, er_d, eg_d, eb_d, have_di
                                         spot_dir, spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge,
                                         probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias,
                                         fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l,
-                                        area_rays, area_backoff, False, vis_mode, SUN_TRACE, sun_io, 0)
+                                        area_rays, area_backoff, False, vis_mode, SHADOW_TRACE, shadow_io, 0)
     return ar * INV_PI * er, ag * INV_PI * eg, ab * INV_PI * eb
 
 
@@ -81,7 +81,7 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
                            light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                            spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                            sky_cube, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n,
-                           area_l, area_rays, area_backoff, vis_mode, use_indirect, sun_io, out):
+                           area_l, area_rays, area_backoff, vis_mode, use_indirect, shadow_io, out):
     for j in prange(pos.shape[0]):
         i = balanced_index(j, pos.shape[0])  # scanline-ordered samples cost unevenly along the image
         r, g, b = relight_sample(pos[i, 0], pos[i, 1], pos[i, 2], nrm[i, 0], nrm[i, 1], nrm[i, 2], alb[i, 0],
@@ -90,7 +90,7 @@ def relight_samples_kernel(pos, nrm, alb, emi, direct, have_direct, alpha, origi
                                  light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge,
                                  probe_origins, probe_cell_sizes, probe_res, sky_cube, normal_bias, fade_xz, fade_y,
                                  cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff,
-                                 vis_mode, use_indirect, sun_io)
+                                 vis_mode, use_indirect, shadow_io)
         out[i, 0] = r + emi[i, 0]
         out[i, 1] = g + emi[i, 1]
         out[i, 2] = b + emi[i, 2]
@@ -124,7 +124,7 @@ def relight_samples(voxels, args: LightingArgs, positions, normals, albedo, emis
                                args.sky_cube, args.normal_bias, args.fade_xz, args.fade_y,
                                args.transmittance_cutoff, args.shadow_bias, args.nudge_min, args.area_v,
                                args.area_n, args.area_l, args.area_rays, args.area_backoff, mode,
-                               bool(args.use_indirect), np.zeros((1, 4)), out)
+                               bool(args.use_indirect), np.zeros((1, SHADOW_IO_COLUMNS)), out)
     return out.astype(np.float32)
 
 

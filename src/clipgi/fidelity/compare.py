@@ -25,16 +25,19 @@ import numpy as np
 from . import metrics
 from .scenes import FidelityScene, shared_scenes_dir
 
-METHODS = ("no_gi", "single_bounce", "low", "medium", "high", "medium_exact")
-GI_METHODS = ("single_bounce", "low", "medium", "high", "medium_exact")
+METHODS = ("no_gi", "single_bounce", "low", "medium", "high", "medium_exact", "medium_bounces")
+GI_METHODS = ("single_bounce", "low", "medium", "high", "medium_exact", "medium_bounces")
 LABELS = {"no_gi": "no GI (constant ambient)",
           "single_bounce": "single bounce (medium, feedback and bounce at hits off)",
           "low": "clipgi low", "medium": "clipgi medium", "high": "clipgi high",
-          "medium_exact": "clipgi medium, exact hits (trace=triangles)", "reference": "Mitsuba 3"}
+          "medium_exact": "clipgi medium, exact hits (trace=triangles)",
+          "medium_bounces": "clipgi medium + 8 gather passes, exact area-light shadows at voxels (opt-in)",
+          "reference": "Mitsuba 3"}
 # each GI method: (preset, config overrides)
 METHOD_SETTINGS = {"single_bounce": ("medium", {"feedback": False, "bounce_at_hit": False}),
                    "low": ("low", {}), "medium": ("medium", {}), "high": ("high", {}),
-                   "medium_exact": ("medium", {"trace": "triangles"})}
+                   "medium_exact": ("medium", {"trace": "triangles"}),
+                   "medium_bounces": ("medium", {"teleport_gather_passes": 8, "voxel_area_light_shadows": "triangles"})}
 AXES = np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
 
 

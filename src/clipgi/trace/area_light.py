@@ -331,12 +331,15 @@ def combine_shadowed(omega, ray_w, occluded, tri_l, shadow_rays, out):
 
 
 def area_irradiance_exact(lights, points, normals, occluder, shadow_rays: int = 8, offset: float = 1e-4,
-                          shift_cell: float = 0.25) -> np.ndarray:
+                          shift_cell: float = 0.25, starts=None) -> np.ndarray:
     """Direct irradiance (N, 3) float64 from ``lights`` at world ``points`` (on surfaces with ``normals``) with
     shadow rays against real triangles: ``occluder`` a clipgi.trace.embree.TriangleOccluder (None: unshadowed).
     ``offset`` (m): the rays start this far along n and stop this far short of the light; ``shift_cell``: the
-    lattice shift is hashed per eighth of this length (the finest voxel, as the voxel variant)."""
+    lattice shift is hashed per eighth of this length (the finest voxel, as the voxel variant). ``starts`` (N, 3):
+    the shadow rays start there instead, toward the same lattice points (a voxel: its centre is the receiver, the
+    rays leave from outside its cube, as in the voxel variant)."""
     p, n = check_points_directions(points, normals, ("points", "normals"))
+    st = None if starts is None else np.asarray(starts, np.float64).reshape(p.shape)
     n = n / np.linalg.norm(n, axis=1, keepdims=True)
     out = np.zeros((len(p), 3))
     if lights.count == 0 or len(p) == 0:
@@ -356,6 +359,14 @@ def area_irradiance_exact(lights, points, normals, occluder, shadow_rays: int = 
         ray_t, ray_w = np.zeros(m, np.float32), np.zeros(m)
         shadow_ray_batch(pc, nc, lights.vertices, lights.normal, s, float(shift_cell), float(offset), omega, ray_o,
                          ray_d, ray_t, ray_w)
+        if st is not None and m:  # the same lattice points q = o + d (t + offset), seen from the given starts
+            q = ray_o + ray_d * (ray_t + offset)[:, None]
+            o = np.repeat(st[a:a + step], lights.count * s, axis=0)
+            dq = q - o
+            ln = np.linalg.norm(dq, axis=1)
+            ray_o = o.astype(np.float32)
+            ray_d = (dq / np.maximum(ln, 1e-12)[:, None]).astype(np.float32)
+            ray_t = np.where(ray_t > 0, ln - offset, 0.0).astype(np.float32)
         occluded = occluder.occluded(ray_o, ray_d, ray_t) if m else np.zeros(0, bool)
         combine_shadowed(omega, ray_w, occluded, lights.radiance, s, out[a:a + step])
     return out

@@ -66,7 +66,7 @@ from ..packing import (
 from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import VIS_VOXELS, sample_irradiance
 from ..scene.area_lights import AreaLights, area_lights
-from ..trace.area_light import area_light_irradiance, receiver_shift
+from ..trace.area_light import area_irradiance_exact, area_light_irradiance, receiver_shift
 from ..trace.light_grid import (
     LightGrid,
     cached_light_grid,
@@ -90,12 +90,17 @@ GRADIENT_MIN = 0.5  # |g| (alpha units, face neighbour weight 1) below which the
 SHEET_MIN = 0.5  # a sheet's normal axis must hold this much less neighbour alpha than the other axes
 OPAQUE = 255
 INV_PI = 1.0 / math.pi
-# how surface_irradiance gets the sun's visibility: a shadow ray through the voxels (SUN_TRACE); or in two passes
-# over a box (sun_shadows_exact), first only recording each ray's start (SUN_COLLECT), then reading the visibility
-# the triangles gave (SUN_GIVEN)
-SUN_TRACE, SUN_COLLECT, SUN_GIVEN = 0, 1, 2
-SUN_SLOTS = 6  # sun rays a voxel may need: one per normal it is lit with (isotropic: six)
-SUN_CHUNK_VOXELS = 1 << 16  # voxels per collect / trace / light round (bounds sun_io at 12 MiB)
+# How surface_irradiance shadows the sun and the area lights (``shadow_mode``): through the voxels (SHADOW_TRACE); or,
+# for those named by the EXACT bits, in two passes over a box (light_box with LightingArgs.sun_occluder /
+# area_exact): first only recording each voxel normal's shadow-ray start (SHADOW_COLLECT), then reading what the
+# real triangles gave there (SHADOW_GIVEN). shadow_io rows: 0-2 the start s, 3 the sun's face axis + 1 (collect) or
+# visibility (given), 4-6 the normal n, 7 area lights wanted (1), 8-10 their exact irradiance (given), 11-13 the
+# receiver p (the voxel centre: the area lights' solid angle is taken there, as through the voxels)
+SHADOW_TRACE, SHADOW_COLLECT, SHADOW_GIVEN = 0, 1, 2
+SHADOW_EXACT_SUN, SHADOW_EXACT_AREA = 4, 8
+SHADOW_IO_COLUMNS = 14
+SHADOW_SLOTS = 6  # normals a voxel may be lit with (isotropic: six), a shadow_io row each
+SHADOW_CHUNK_VOXELS = 1 << 15  # voxels per collect / trace / light round (bounds shadow_io at 21 MiB)
 # the exact rays of one voxel face start at these offsets across it (in cells, along its two other axes): 2 x 2
 SUN_SAMPLE_OFFSETS = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
 SUN_T_MAX = 1.0e5  # m: an exact sun ray's length (the occluder holds the coarsest cascade's triangles)
@@ -139,6 +144,9 @@ class LightingArgs:
     # of the scene's triangles, and how many rays per voxel face (1: its centre; 4: SUN_SAMPLE_OFFSETS)
     sun_occluder: object = None
     sun_samples: int = 1
+    # exact area-light shadows at the voxels (config.voxel_sun_shadows "triangles", area lights present): (AreaLights,
+    # TriangleOccluder, shadow rays per triangle, offset, lattice cell) for trace.area_light.area_irradiance_exact
+    area_exact: tuple | None = None
 
 
 def lighting_args(scene, config, irradiance=None, sky_cube=None, area: AreaLights | None = None) -> LightingArgs:
@@ -241,7 +249,7 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
                        light_intensity, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
                        light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube, use_indirect,
                        normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, indirect_at_face, vis_mode, sun_mode, sun_io, sun_slot):
+                       area_backoff, indirect_at_face, vis_mode, shadow_mode, shadow_io, shadow_slot):
     """Irradiance (RGB) on a surface at voxel centre p with unit normal n (one side). ``indirect_at_face``
     (a voxel centre): the indirect light is sampled where the voxel's cube ends along n, p + n h / (2 max|n_i|),
     not at the centre: a coarse voxel's centre lies up to half its size inside the solid under its surface,
@@ -253,21 +261,29 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
     sx, sy, sz = px + nx * off, py + ny * off, pz + nz * off  # shadow rays start here
     er = eg = eb = 0.0
     cos_s = nx * sun_dir[0] + ny * sun_dir[1] + nz * sun_dir[2]
+    collect = (shadow_mode & 3) == SHADOW_COLLECT
+    given = (shadow_mode & 3) == SHADOW_GIVEN
     if cos_s > 0.0 and (sun_e[0] > 0.0 or sun_e[1] > 0.0 or sun_e[2] > 0.0):
-        if sun_mode == SUN_COLLECT:  # the shadow ray's start and the face's axis, for sun_shadows_exact
-            sun_io[sun_slot, 0], sun_io[sun_slot, 1], sun_io[sun_slot, 2] = sx, sy, sz
-            ax = 0 if abs(nx) == m else (1 if abs(ny) == m else 2)
-            sun_io[sun_slot, 3] = ax + 1.0
-            return 0.0, 0.0, 0.0
-        if sun_mode == SUN_GIVEN:
-            v = sun_io[sun_slot, 3]
-        else:
+        exact = (shadow_mode & SHADOW_EXACT_SUN) != 0
+        v = -1.0
+        if exact and collect:  # the shadow ray's start and the face's axis (light_box's sun_visibility)
+            shadow_io[shadow_slot, 0], shadow_io[shadow_slot, 1], shadow_io[shadow_slot, 2] = sx, sy, sz
+            shadow_io[shadow_slot, 3] = (0 if abs(nx) == m else (1 if abs(ny) == m else 2)) + 1.0
+        elif exact and given:
+            v = shadow_io[shadow_slot, 3]
+        elif not collect:
             v = transmittance_ray(sx, sy, sz, sun_dir[0], sun_dir[1], sun_dir[2], math.inf, alpha, origins,
                                   cell_sizes, res, cutoff, c)
-        er += sun_e[0] * cos_s * v
-        eg += sun_e[1] * cos_s * v
-        eb += sun_e[2] * cos_s * v
-    if sun_mode == SUN_COLLECT:
+        if v >= 0.0:
+            er += sun_e[0] * cos_s * v
+            eg += sun_e[1] * cos_s * v
+            eb += sun_e[2] * cos_s * v
+    if collect:  # nothing else is lit in this pass; the area lights' receiver, when exact
+        if (shadow_mode & SHADOW_EXACT_AREA) != 0 and area_v.shape[0] > 0:
+            shadow_io[shadow_slot, 0], shadow_io[shadow_slot, 1], shadow_io[shadow_slot, 2] = sx, sy, sz
+            shadow_io[shadow_slot, 4], shadow_io[shadow_slot, 5], shadow_io[shadow_slot, 6] = nx, ny, nz
+            shadow_io[shadow_slot, 7] = 1.0
+            shadow_io[shadow_slot, 11], shadow_io[shadow_slot, 12], shadow_io[shadow_slot, 13] = px, py, pz
         return 0.0, 0.0, 0.0
     cell = light_cell(px, py, pz, light_grid[0], light_grid[1])
     for q in range(grid_candidates(cell, light_grid)):
@@ -295,7 +311,11 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
         er += light_intensity[k, 0] * s
         eg += light_intensity[k, 1] * s
         eb += light_intensity[k, 2] * s
-    if area_v.shape[0] > 0:
+    if area_v.shape[0] > 0 and given and (shadow_mode & SHADOW_EXACT_AREA) != 0:
+        er += shadow_io[shadow_slot, 8]
+        eg += shadow_io[shadow_slot, 9]
+        eb += shadow_io[shadow_slot, 10]
+    elif area_v.shape[0] > 0:
         su, sv = receiver_shift(px, py, pz, h)
         ar, ag, ab = area_light_irradiance(px, py, pz, nx, ny, nz, sx, sy, sz, c, area_v, area_n, area_l, area_rays,
                                            su, sv, alpha, origins, cell_sizes, res, cutoff, area_backoff)
@@ -322,18 +342,18 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                      light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, brighter, sun_mode, sun_io, slot):
+                       area_backoff, brighter, shadow_mode, shadow_io, slot):
     """Irradiance for a voxel by normal kind: one-sided, sheet (the darker of +-n, or with ``brighter`` the
     brighter), two-sided (mean of +-n) or isotropic (6 axes). Returns (r, g, b, side): side +1 / -1 when a sheet
-    kept n / -n, else 0. sun_mode / sun_io: surface_irradiance's; the q-th normal evaluated uses row slot + q
-    (at most SUN_SLOTS rows)."""
+    kept n / -n, else 0. shadow_mode / shadow_io: surface_irradiance's; the q-th normal evaluated uses row slot + q
+    (at most SHADOW_SLOTS rows)."""
     if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
         er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                                   spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes,
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                   shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True,
-                                  VIS_VOXELS, sun_mode, sun_io, slot)
+                                  VIS_VOXELS, shadow_mode, shadow_io, slot)
         return er, eg, eb, 0.0
     if kind == NORMAL_SHEET:
         # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance. With
@@ -348,13 +368,13 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                         spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True, VIS_VOXELS, sun_mode, sun_io, slot)
+                                  area_backoff, True, VIS_VOXELS, shadow_mode, shadow_io, slot)
         r2, g2, b2 = surface_irradiance(px, py, pz, -nx, -ny, -nz, c, h, alpha, origins, cell_sizes, res, sun_dir,
                                         sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir,
                                         spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                         probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                         fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True, VIS_VOXELS, sun_mode, sun_io, slot + 1)
+                                  area_backoff, True, VIS_VOXELS, shadow_mode, shadow_io, slot + 1)
         first = 0.2126 * r1 + 0.7152 * g1 + 0.0722 * b1 <= 0.2126 * r2 + 0.7152 * g2 + 0.0722 * b2
         if brighter:
             first = not first
@@ -376,7 +396,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                      spot_cos_inner, spot_cos_outer, light_grid, faces, weight, nudge, probe_origins,
                                      probe_cell_sizes, probe_res, sky_cube, use_indirect, normal_bias, fade_xz,
                                      fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                  area_backoff, True, VIS_VOXELS, sun_mode, sun_io, slot + q)
+                                  area_backoff, True, VIS_VOXELS, shadow_mode, shadow_io, slot + q)
         er += r
         eg += g
         eb += b
@@ -388,17 +408,17 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, vox_albedo, with_albedo, sun_mode, sun_io):
+                       area_backoff, vox_albedo, with_albedo, shadow_mode, shadow_io):
     """Light every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``, reads
     alpha; each iteration owns its voxels: no races). ``with_albedo``: the volume keeps albedo (vox_albedo,
     config.bounce_at_hit); a sheet then keeps its brighter face, whose index goes into its albedo word
     (clipgi.packing.encode_albedo). albedo: (sx,sy,sz,3) per voxel of the box; normals:
-    (sx,sy,sz,3) given normals when use_normals (zero rows fall back to the alpha estimate). sun_mode SUN_COLLECT
-    writes nothing but the sun shadow rays' starts to sun_io (rows SUN_SLOTS * ((i * ny + j) * nz + k) + q over the
-    box's voxels), SUN_GIVEN reads their visibility from there (sun_shadows_exact), SUN_TRACE traces them through
+    (sx,sy,sz,3) given normals when use_normals (zero rows fall back to the alpha estimate). shadow_mode SHADOW_COLLECT
+    writes nothing but the sun shadow rays' starts to shadow_io (rows SHADOW_SLOTS * ((i * ny + j) * nz + k) + q over the
+    box's voxels), SHADOW_GIVEN reads their visibility from there (sun_shadows_exact), SHADOW_TRACE traces them through
     the voxels."""
     h = cell_sizes[c]
-    collect = sun_mode == SUN_COLLECT
+    collect = (shadow_mode & 3) == SHADOW_COLLECT
     for i in prange(box_shape[0]):
         wx = box_lo[0] + i
         qx = wrap(wx, res[0])
@@ -432,8 +452,8 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                                                     faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
                                                     sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                                     shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                                                    area_backoff, with_albedo, sun_mode, sun_io,
-                                                    SUN_SLOTS * ((i * box_shape[1] + j) * box_shape[2] + k))
+                                                    area_backoff, with_albedo, shadow_mode, shadow_io,
+                                                    SHADOW_SLOTS * ((i * box_shape[1] + j) * box_shape[2] + k))
                 if collect:
                     continue
                 ar, ag, ab = albedo[i, j, k, 0], albedo[i, j, k, 1], albedo[i, j, k, 2]
@@ -486,47 +506,66 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
         normals, use = np.zeros((1, 1, 1, 3), np.float32), False
     a = args
 
-    def run(lo_, shape_, nrm, alb, sun_mode, sun_io):
+    def run(lo_, shape_, nrm, alb, shadow_mode, shadow_io):
         light_box_kernel(int(cascade), lo_, shape_, nrm, use, alb, radiance, alpha, origins, cell_sizes, res,
                          a.sun_dir, a.sun_irradiance, a.light_pos, a.light_intensity, a.light_range, a.light_radius,
                          a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, a.light_grid, a.faces, a.weight, a.nudge,
                          a.probe_origins, a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias,
                          a.fade_xz, a.fade_y, a.transmittance_cutoff, a.shadow_bias, a.nudge_min, a.area_v, a.area_n,
-                         a.area_l, a.area_rays, a.area_backoff, volume.albedo, volume.has_albedo, sun_mode, sun_io)
+                         a.area_l, a.area_rays, a.area_backoff, volume.albedo, volume.has_albedo, shadow_mode, shadow_io)
 
     shape = chi - clo
-    if a.sun_occluder is None or not np.any(a.sun_irradiance > 0.0):
-        run(clo, shape, normals, albedo, SUN_TRACE, np.zeros((1, 4)))
-    else:  # exact sun shadows: per chunk of x-slices, the rays' starts, their visibility, then the lighting
-        step = max(1, SUN_CHUNK_VOXELS // int(shape[1] * shape[2]))
+    mode = ((SHADOW_EXACT_SUN if a.sun_occluder is not None and np.any(a.sun_irradiance > 0.0) else 0)
+            | (SHADOW_EXACT_AREA if a.area_exact is not None and a.area_v.shape[0] > 0 else 0))
+    if not mode:
+        run(clo, shape, normals, albedo, SHADOW_TRACE, np.zeros((1, SHADOW_IO_COLUMNS)))
+    else:  # exact shadows: per chunk of x-slices, the rays' starts, what the triangles give there, the lighting
+        step = max(1, SHADOW_CHUNK_VOXELS // int(shape[1] * shape[2]))
         for x0 in range(0, int(shape[0]), step):
             x1 = min(int(shape[0]), x0 + step)
             lo_ = clo + np.array([x0, 0, 0], np.int64)
             shape_ = np.array([x1 - x0, shape[1], shape[2]], np.int64)
             nrm = normals[x0:x1] if use else normals
-            io = np.zeros((SUN_SLOTS * int(np.prod(shape_)), 4))
-            run(lo_, shape_, nrm, albedo[x0:x1], SUN_COLLECT, io)
-            sun_visibility(io, a, float(cell_sizes[cascade]))
-            run(lo_, shape_, nrm, albedo[x0:x1], SUN_GIVEN, io)
+            io = np.zeros((SHADOW_SLOTS * int(np.prod(shape_)), SHADOW_IO_COLUMNS))
+            run(lo_, shape_, nrm, albedo[x0:x1], mode | SHADOW_COLLECT, io)
+            if mode & SHADOW_EXACT_SUN:
+                sun_visibility(io, a, float(cell_sizes[cascade]))
+            if mode & SHADOW_EXACT_AREA:
+                area_exact_irradiance(io, a)
+            run(lo_, shape_, nrm, albedo[x0:x1], mode | SHADOW_GIVEN, io)
     add_emission(volume, cascade, clo, chi)
 
 
-def sun_visibility(sun_io, args: LightingArgs, h: float) -> None:
-    """In place: every recorded row of ``sun_io`` (SUN_COLLECT: ray start x, y, z and the voxel face's axis + 1 in
-    column 3; 0: unused) gets in column 3 the fraction of args.sun_samples rays toward the sun, started across that
-    face (SUN_SAMPLE_OFFSETS cells along its other two axes), that no triangle of args.sun_occluder stops."""
-    rows = np.flatnonzero(sun_io[:, 3] > 0.0)
+def area_exact_irradiance(shadow_io, args: LightingArgs) -> None:
+    """In place: every row of ``shadow_io`` that wants the area lights (SHADOW_COLLECT: column 7) gets in columns 8-10
+    their irradiance for its normal n: the exact polygon irradiance at the receiver p (the voxel centre) times the
+    visibility of the lattice points from the shadow-ray start s, against the real triangles (the estimator of
+    clipgi.trace.area_light with the rays of its voxel variant; args.area_exact = (AreaLights, TriangleOccluder,
+    rays per triangle, offset, lattice cell))."""
+    rows = np.flatnonzero(shadow_io[:, 7] > 0.0)
     if not len(rows):
         return
-    start = sun_io[rows, :3]
-    axis = sun_io[rows, 3].astype(np.int64) - 1
+    lights, occluder, rays, offset, cell = args.area_exact
+    shadow_io[rows, 8:11] = area_irradiance_exact(lights, shadow_io[rows, 11:14], shadow_io[rows, 4:7], occluder,
+                                                  rays, offset, cell, starts=shadow_io[rows, :3])
+
+
+def sun_visibility(shadow_io, args: LightingArgs, h: float) -> None:
+    """In place: every recorded row of ``shadow_io`` (SHADOW_COLLECT: ray start x, y, z and the voxel face's axis + 1 in
+    column 3; 0: unused) gets in column 3 the fraction of args.sun_samples rays toward the sun, started across that
+    face (SUN_SAMPLE_OFFSETS cells along its other two axes), that no triangle of args.sun_occluder stops."""
+    rows = np.flatnonzero(shadow_io[:, 3] > 0.0)
+    if not len(rows):
+        return
+    start = shadow_io[rows, :3]
+    axis = shadow_io[rows, 3].astype(np.int64) - 1
     offsets = SUN_SAMPLE_OFFSETS if int(args.sun_samples) > 1 else np.zeros((1, 2))
     eye = np.eye(3)
     u, v = eye[(axis + 1) % 3], eye[(axis + 2) % 3]
     origins = np.concatenate([start + h * (du * u + dv * v) for du, dv in offsets])
     dirs = np.broadcast_to(np.asarray(args.sun_dir, np.float32), origins.shape)
     hit = args.sun_occluder.occluded(origins, dirs, np.full(len(origins), SUN_T_MAX, np.float32))
-    sun_io[rows, 3] = 1.0 - hit.reshape(len(offsets), len(rows)).mean(axis=0)
+    shadow_io[rows, 3] = 1.0 - hit.reshape(len(offsets), len(rows)).mean(axis=0)
 
 
 def add_emission(volume, cascade=None, lo=None, hi=None) -> None:

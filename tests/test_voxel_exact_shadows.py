@@ -1,0 +1,94 @@
+"""Exact shadows at the voxels (config.voxel_sun_shadows / voxel_area_light_shadows "triangles",
+clipgi.voxels.lighting): where nothing is in the way they light every voxel as the shadow rays through the voxels
+do; where a wall thinner than a voxel has an opening they let the sun's whole patch through it, which the voxel
+rays (a tunnel a voxel deep) do not."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import clipgi
+from clipgi.packing import decode_rgb9e5_array
+from clipgi.scenes import shapes, thin_wall_room
+
+Y = np.array([0.2126, 0.7152, 0.0722])
+SMALL = dict(voxel_resolution=(48, 24, 48), probe_resolution=(24, 12, 24), gbuffer_size=(64, 36), feedback_pixels=0)
+
+
+def _voxels_after_teleport(scene, camera, **kw):
+    gi = clipgi.GI(scene, "medium", **SMALL, **kw)
+    gi.update(camera)
+    out = gi.voxels.radiance.copy(), gi.voxels
+    gi.close()
+    return out
+
+
+def _floor(light: str):
+    """A floor under the sun alone, or under a downward area light alone (so that nothing shadows it)."""
+    s = clipgi.Scene(f"floor, {light}")
+    f = shapes.box((-2.0, -0.2, -2.0), (2.0, 0.0, 2.0))
+    s.add_mesh(f.vertices, f.faces, albedo=(0.5, 0.5, 0.5), normals=f.normals)
+    if light == "lamp":
+        lamp = np.array([[-0.3, 1.5, -0.3], [0.3, 1.5, -0.3], [0.3, 1.5, 0.3], [-0.3, 1.5, 0.3]])
+        s.add_mesh(lamp, np.array([[0, 1, 2], [0, 2, 3]]), albedo=(0.0, 0.0, 0.0), emission=(5.0, 5.0, 5.0))
+        s.sun = None
+    else:
+        s.sun = clipgi.Sun.from_angles(50.0, 30.0, irradiance=(80.0, 80.0, 80.0))
+    s.sky = clipgi.UniformSky((0.0, 0.0, 0.0))
+    return s
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("light", ["sun", "lamp"])
+def test_exact_shadows_equal_voxel_shadows_where_nothing_is_in_the_way(light):
+    """A floor under the sun, or under a downward area light, nothing else: both modes light every voxel alike (the
+    exact area estimator takes the solid angle at the voxel centre and the same lattice points, the rays from the
+    same starts; unoccluded, V = 1 either way): voxel radiance within 1e-3 relative (RGB9E5 rounding)."""
+    s = _floor(light)
+    cam = clipgi.Camera((0.0, 1.0, 1.5), (0.0, 0.0, 0.0), width=64, height=36)
+    exact, vol = _voxels_after_teleport(s, cam, voxel_sun_shadows="triangles", voxel_area_light_shadows="triangles")
+    plain, _ = _voxels_after_teleport(s, cam, voxel_sun_shadows="voxels", voxel_area_light_shadows="voxels")
+    a, b = decode_rgb9e5_array(exact) @ Y, decode_rgb9e5_array(plain) @ Y
+    lit = b > 1e-3
+    assert lit.sum() > 200
+    rel = np.abs(a[lit] - b[lit]) / b[lit]
+    print(f"\n{lit.sum()} lit voxels: exact / voxel shadows, median relative difference {np.median(rel):.2e}, "
+          f"worst {rel.max():.2e}; unlit in one mode only: {int(((a > 1e-3) != lit).sum())}")
+    assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 1e-2
+    assert ((a > 1e-3) != lit).sum() <= 0.01 * lit.sum()
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mode", ["triangles", "voxels"])
+def test_the_floor_patch_through_a_thin_wall_window(mode):
+    """The thin-wall room (10 cm walls, 25 cm voxels at medium), sun at 45 degrees through its 1.2 x 1.2 m window:
+    the light its floor voxels hold, sum of L h^2 over the floor's voxel layer, against the analytic patch
+    rho / pi E_sun A_window |d.z|. Exact shadows: within 20 % (a patch of ~22 voxels lit or not by the 2 x 2 rays
+    across each face); through the voxels the window is a tunnel a voxel deep: under 70 % (it held 51 %)."""
+    scene = thin_wall_room(window=True)
+    m = scene.metadata
+    cam = clipgi.Camera((0.0, 1.6, -2.5), (0.0, 1.2, 2.0), width=64, height=36)
+    radiance, vol = _voxels_after_teleport(scene, cam, voxel_sun_shadows=mode)
+    o, h, res = vol.clipmap.kernel_args()
+    hc = float(h[0])
+    L = decode_rgb9e5_array(radiance[0]) @ Y
+    idx = [o[0, k] + ((np.arange(res[k]) - o[0, k]) % res[k]) for k in range(3)]
+    wx, wy, wz = np.meshgrid(*idx, indexing="ij")
+    lo, hi = m["interior_lo"], m["interior_hi"]
+    floor = ((wx + 0.5) * hc > lo[0]) & ((wx + 0.5) * hc < hi[0]) & ((wz + 0.5) * hc > lo[2]) & \
+        ((wz + 0.5) * hc < hi[2]) & (wy == math.floor(lo[1] / hc - 1e-9))
+    held = float(L[floor].sum()) * hc * hc
+    d = np.asarray(scene.sun.direction, float)
+    d /= np.linalg.norm(d)
+    wlo, whi = m["window"]
+    area = (whi[0] - wlo[0]) * (whi[1] - wlo[1])
+    rho = float(np.asarray(scene.meshes[m["mesh_ids"]["floor"]].material.base_color) @ Y)
+    want = rho / math.pi * float(np.asarray(scene.sun.irradiance) @ Y) * area * abs(d[2])
+    print(f"\n{mode}: the floor's voxels hold {held:.2f} of the patch's {want:.2f} W/sr ({held / want:.2f})")
+    if mode == "triangles":
+        assert held == pytest.approx(want, rel=0.2)
+    else:
+        assert held < 0.7 * want
