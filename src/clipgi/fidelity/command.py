@@ -176,22 +176,20 @@ note, with the presets' rays, queues and feedback.
 
 Where clipgi medium does not beat both baselines (the verdict lines above) and why:
 
-- **Veach, Ajar**: medium beats both baselines, but only just (93 % against 94 % and 100 %), so noise may
-  flip it. The room is lit only by light that got through the gap of the ajar door, and clipgi gets little of
-  it into the room (E / E_ref 0.16). The door stands 7 m from the camera, beyond the finest voxel cascade: in
-  30 cm voxels the door and its frame close the gap (docs/interiors-log.md). Exact hits
-  (`trace="triangles"`) open it for the probe rays: 83 %. At low the finest cascade (20 cm voxels, 19 m
-  wide) reaches the door, gets more through and reads 72 %.
-- **Sauerbraten zdm2**: here the constant ambient wins. The map is one grey surface of albedo 0.8 (the file
-  has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect light nearly
-  uniform, so pi x mean sky radiance is a good guess, while clipgi is too dark (E / E_ref 0.50) and still
-  converging at frame 32 (see the plot): every probe trace adds one bounce (the bounce at hits), about 600
-  probes a frame. Two more teleport passes (`teleport_bounce_passes=2`) read 45.9 % at twice the first frame.
+- **Sauerbraten zdm2**: the constant ambient wins (26.0 % against medium's 34.9 %). The map is one grey surface
+  of albedo 0.8 (the file has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect
+  light nearly uniform, so pi x mean sky radiance is a good guess. Medium is still too dark (E / E_ref 0.78, from
+  0.51 before the exact voxel sun shadows) and converging at frame 32 (the plot): every probe trace adds one bounce.
+  Eight gather passes at the teleport (the opt-in row) overshoot instead (E / E_ref 1.28): bounce by bounce at the
+  teleport clipgi's 2nd-4th bounces are 1.3-1.5x Mitsuba's (docs/interiors-log.md), which many bounces compound.
+
+Veach, Ajar is lit only by light that comes through the gap of the ajar door; the door stands 7 m from the camera,
+beyond the finest voxel cascade, where the door and its frame close the gap in 30 cm voxels (E / E_ref 0.09 at
+medium). Exact area-light shadows at the voxels (the opt-in row) light the main room's voxels through the real gap:
+37.1 %, E / E_ref 0.87. The breakfast room's blinds are what exact hits (`trace="triangles"`) open: 30.3 %.
 
 Leak: the closed thin-wall room (10 cm walls, full sun; the GI acceptance test's points and definition) stays
-dark at medium (25 cm voxels) as the acceptance asks (<= 1 %); at low (50 cm voxels, five times the wall
-thickness) it does not: points inside the floor's 50 cm voxel start their visibility walk under the ground or
-outside the wall (docs/interiors-log.md has the fix, not merged yet), listed as measured.
+dark at low (0.1 %) and medium (0.0 %), within the 1 % asked.
 
 Tungsten comparison (Veach, Ajar and the breakfast room; Bitterli's renders at 1280x720, box-downsampled to
 the table's size, same camera): Tungsten renders the full materials and clipgi and Mitsuba here do not. In
