@@ -211,9 +211,12 @@ def paired_frame_pipelines(scene_name: str, quality: str, frames: int, size: tup
 
 
 def memory(gi) -> dict:
-    tab = gi.memory_table()
+    """The GI state's rows of gi.memory_table() (the seed's slide), and apart from them the scene triangles held
+    for exact shadow rays (scene geometry, not GI state)."""
+    tab = dict(gi.memory_table())
+    tris = int(tab.pop("exact-shadow triangles (not in total)", 0))
     return {"bytes": {k: int(v) for k, v in tab.items()}, "MB": {k: v / 1e6 for k, v in tab.items()},
-            "MiB_total": tab["total"] / 2**20, "seed_MB": SEED_MB}
+            "MiB_total": tab["total"] / 2**20, "seed_MB": SEED_MB, "exact_shadow_triangles_bytes": tris}
 
 
 # -- rays per second -----------------------------------------------------------------------------------
