@@ -137,7 +137,7 @@ class Renderer:
         return Camera(camera.position, camera.target, camera.up, camera.fov_deg, camera.width, camera.height,
                       camera.near, far)
 
-    def _drawset(self, batches, camera):
+    def _drawset(self, batches, camera, terrain_lod: bool | None = None):
         """This frame's culling and terrain LOD choices (clipgi.render.culling); None: draw everything whole."""
         from .culling import DrawSet, instance_levels, lod_levels
 
@@ -146,15 +146,17 @@ class Renderer:
             if b.chunks is not None:
                 lv = levels[b.key] = instance_levels(b.chunks, camera.position)
                 b.chunks.ensure(np.flatnonzero(lv >= 0))
-        if not (self.cull or self.terrain_lod or levels):
+        lod = self.terrain_lod if terrain_lod is None else bool(terrain_lod)
+        if not (self.cull or lod or levels):
             return None
-        if self.terrain_lod:
+        if lod:
             for b in batches:
                 if b.lods is not None:
                     levels[b.key] = lod_levels(b.lods, b.source.cell_size, camera.position)
         return DrawSet(cull=self.cull, levels=levels, buffers=self._indirect)
 
-    def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool, rebase: bool = False):
+    def _draw_gbuffer_and_light(self, scene: Scene, camera: Camera, read: bool, rebase: bool = False,
+                                terrain_lod: bool | None = None):
         """Shadows, g-buffer and direct light on the GPU; (direct, visibility) read back when ``read``. rebase:
         draw relative to render_origin(camera.position) (REBASE_DISTANCE) -- the read-back paths; the GPU
         composition's shaders (render_frame, render_gbuffer_gpu) take world positions."""
@@ -166,7 +168,7 @@ class Renderer:
         bounds = scene.bounds
         raster_cam = self._depth_range_camera(camera, bounds)
         sun = scene.sun
-        drawset = self._drawset(batches, camera)
+        drawset = self._drawset(batches, camera, terrain_lod)
         cascades = []
         if sun is not None and batches:
             cascades = self._shadow.draw(batches, camera, bounds, sun.direction, key=(id(scene), scene.revision),
@@ -184,13 +186,7 @@ class Renderer:
         False: heightmaps at full detail whatever the renderer's setting (None: its setting), for positions that
         must lie on the real surface (a distant chunk's coarser stride is up to its skirt depth off it)."""
         self._check(scene, camera)
-        keep = self.terrain_lod
-        if terrain_lod is not None:
-            self.terrain_lod = bool(terrain_lod)
-        try:
-            direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True, rebase=True)
-        finally:
-            self.terrain_lod = keep
+        direct, vis = self._draw_gbuffer_and_light(scene, camera, read=True, rebase=True, terrain_lod=terrain_lod)
         gb = self._gbuffer.read(camera)
         gb.direct_irradiance = direct
         gb.sun_visibility = vis

@@ -36,6 +36,8 @@ from ..scene.material import Material
 from ..scene.mesh import Mesh
 from ..validation import check_int
 from . import shapes
+from .village import BARK_ALBEDO, PLASTER_ALBEDO
+from .village import ROOF_TILE_ALBEDO as ROOF_ALBEDO
 
 HEIGHTMAP = "terrain-puget-sound/ps_height_1k.png"
 SOURCE_SPACING = 160.0  # m between samples of the data (SOURCE.txt)
@@ -51,13 +53,10 @@ SCALE_RANGE = {"tree": (0.7, 1.5), "rock": (0.5, 2.0), "house": (0.9, 1.2)}
 PLACEMENT_ROUNDS = 64  # rejection rounds per kind before giving up (land is ~95 % of the map: 2-3 are needed)
 PATH_CLEARANCE = 8.0  # m either side of a scripted path kept free of objects
 
-# -- materials (linear RGB) -------------------------------------------------------------------------
+# -- materials (linear RGB); bark, plaster and roof tiles as the village's --------------------------
 GROUND_ALBEDO = (0.14, 0.18, 0.08)
-BARK_ALBEDO = (0.16, 0.11, 0.07)
 LEAVES_ALBEDO = (0.05, 0.13, 0.05)
 ROCK_ALBEDO = (0.30, 0.29, 0.27)
-PLASTER_ALBEDO = (0.62, 0.60, 0.55)
-ROOF_ALBEDO = (0.40, 0.18, 0.12)
 
 # -- light (as the village: sun ~100 W/m^2, sky pi L ~ 20 W/m^2) ------------------------------------
 SUN_ELEVATION_DEG, SUN_AZIMUTH_DEG = 40.0, 135.0
