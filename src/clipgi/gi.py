@@ -37,6 +37,9 @@ from .trace.sky import sky_arrays
 from .validation import check_choice, check_int, check_type
 from .voxels.volume import VoxelVolume
 
+# the exact-shadow occluder holds the coarsest voxel cascade's box grown by this share of its size on each side: the
+# world drive at low rebuilt it at every scroll of that cascade (movement median 22 -> 42 ms with exact voxel sun)
+OCCLUDER_MARGIN = 0.25
 OCCLUDER_BYTES_PER_TRIANGLE = 36  # three float32 vertices (memory_table)
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
 LIGHT_LEVEL_FLOOR = 1e-4  # W/m^2: GI._rescale_probes' ratio of two dark light levels stays near 1
@@ -166,20 +169,22 @@ class GI:
         return self._area
 
     def _triangle_occluder(self):
-        """The scene's triangles inside the coarsest voxel cascade, for exact shadow rays (rebuilt after an edit
-        or when that cascade scrolls)."""
+        """The scene's triangles inside the coarsest voxel cascade's box grown by OCCLUDER_MARGIN on each side, for
+        exact shadow rays and hits (rebuilt after an edit, or when that cascade's box leaves the grown one)."""
         from .trace.embree import TriangleOccluder
         from .voxels.fill import scene_geometry
 
         cm = self.voxels.clipmap
-        c = cm.cascades - 1
-        key = (self.scene.revision, tuple(int(v) for v in cm.origins[c]))
-        if self._occluder is None or self._occluder_key != key:
-            lo, hi = cm.bounds(c)
+        lo, hi = cm.bounds(cm.cascades - 1)
+        held = self._occluder_key
+        if (self._occluder is None or held[0] != self.scene.revision or np.any(lo < held[1])
+                or np.any(hi > held[2])):
+            grow = OCCLUDER_MARGIN * (hi - lo)  # so that a moving camera rebuilds it every few scrolls, not each
+            lo, hi = lo - grow, hi + grow
             tris = scene_geometry(self.scene, self.config).gather(lo, hi, include_heightmaps=True).vertices
             if self._occluder is not None:
                 self._occluder.close()
-            self._occluder, self._occluder_key = TriangleOccluder(tris), key
+            self._occluder, self._occluder_key = TriangleOccluder(tris), (self.scene.revision, lo, hi)
         return self._occluder
 
     def _probe_triangles(self):
