@@ -171,18 +171,11 @@ def wall_edit():
 
 @pytest.mark.slow
 @pytest.mark.gl
-@pytest.mark.xfail(strict=True, reason=(
-    "measured (2026-12-17, medium, compact clipmaps, 160 x 90): 42 % of the open room's 8.67 W/m^2 after 1 "
-    "frame, 63 % after 2, then a slow climb to 82 % at 30 frames (92 % after 150; a fresh GI: 97 % at 30, 102 % "
-    "at 150). The edit's voxels and their sun shadow are right in the edit frame, and the edit re-trace list "
-    "(config.edit_retrace_passes over the edit_retrace_max probes, those in view nearest the camera first) re-traces "
-    "the room's probes in view near the edit; what lags is the room's far corners, out of view and beyond "
-    "config.edit_fast_reach: their probes keep the closed room's 0 at the least converged weight and wait for the "
-    "background refresh. Tried: every unsettled probe in the list (82.6 %), 12 passes of 1,024 a frame (83.2 %), "
-    "each pass replacing instead of blending (82.1 %)"))
 def test_blown_out_wall_lights_the_room_within_30_frames(wall_edit):
     """The sun-facing wall removed: the interior reaches 90 % of the open room's converged irradiance within
-    FRAMES frames."""
+    FRAMES frames. Measured (medium, compact clipmaps, 160 x 90): 90 % at frame 12, 93.8 % at 30 -- the room's
+    probes under cover join the edit re-trace list (GI._under_cover) and each pass replaces their values
+    (config.edit_retrace_replace); before: 81.4 % at 30, the far corners out of view holding the closed room's 0."""
     n = wall_edit["frames_to_open"]
     assert n is not None and n <= FRAMES
 

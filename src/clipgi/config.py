@@ -206,12 +206,19 @@ class GIConfig:
     # the rest keep their values at the least converged blended weight (WEIGHT_VALID: favoured, blended fastest).
     # All 10 m at once sent ~21 k village probes to a queue of ~100 a frame (low), the ones at the edit among them.
     edit_fast_reach: float = 3.0
-    # ... and those (within edit_fast_reach or the edit's sun shadow) are then re-traced this many times more,
+    # (beyond it, out to edit_reach, the probes under cover -- a voxel column up and one down each block the sky,
+    # GI._under_cover -- join the re-trace list below: their light comes by bounces, which build up one a trace)
+    # ... and those (under cover within edit_reach, or in the edit's sun shadow) are then re-traced this many times more,
     # this many a frame with rays_initial rays, outside the queues: with the bounce at the hit each pass adds a
     # bounce, which the queues gave them only every few seconds (the opened sunlit room read 77 % of its new
     # light after 30 frames). 0 = off
     edit_retrace_passes: int = 6
     edit_retrace_per_frame: int = 512
+    # ... each pass's trace replaces the probe's values instead of blending into them, as the teleport's bounce
+    # passes do: blended at 0.24-0.3 a trace, six passes moved the opened room only about half of the way the bounce
+    # recurrence asks (81.7 % of its new light after 30 frames; replaced: 91.7 %, 90 % at frame 24). Geometry
+    # edits only: a light change's passes blend
+    edit_retrace_replace: bool = True
     edit_retrace_max: int = 2048  # the nearest this many to the camera (a pass over all ~10^4 took ~20 frames)
     # --- light changes (sun, sky, lights): the light_change_retrace_max probes in view nearest the camera (the
     # frame's frustum and depth, as the queues see them) take the new light at their next trace (GI.

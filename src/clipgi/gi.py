@@ -44,6 +44,8 @@ OCCLUDER_BYTES_PER_TRIANGLE = 36  # three float32 vertices (memory_table)
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
 LIGHT_LEVEL_FLOOR = 1e-4  # W/m^2: GI._rescale_probes' ratio of two dark light levels stays near 1
 RESCALE_MAX = 1024.0  # GI._rescale_probes scales by at most this factor either way per change
+SHELTER_TRANSMITTANCE = 0.5  # a probe whose column up lets through less of the sky is under cover (GI._under_cover)
+SHELTER_START = 1e-6  # m: a segment this short tells the transmittance of the probe centre's own voxel
 EDIT_LIST_MAX = 32768  # probes an edit re-traces (GI._edit_probes): 1 MiB of ids at most, finest cascade first
 BACKGROUND_LIST_MAX = 16384  # background refresh: probes listed per pass (64 KB at most, in the 31 MiB budget)
 PASSES = ("movement", "feedback", "irradiance_update", "lighting", "gbuffer")
@@ -130,6 +132,7 @@ class GI:
         self._edit_cursor = 0  # times (GI._edit_probes)
         self._material_retrace = False  # a material change waits for its voxel refill, then re-traces (GI._move)
         self._edit_passes = 0
+        self._edit_open_left = False  # the list still holds probes open to the sky (dropped after its first pass)
         self._light_changed = False  # a light change waits for the frame's depth (GI._light_change_probes)
         self._light_list_running = False  # the edit re-trace list holds a light change's probes
         self._level = None  # the light level the probes hold (GI._rescale_probes), set at the teleport
@@ -449,13 +452,15 @@ class GI:
         if not len(ids):
             return
         key = self._probe_distances(ids, pos)
+        open_sky = ~self._under_cover(ids) if not self._light_list_running else np.zeros(len(ids), bool)
         if queue is not None:
             hidden = queue[ids[:, 0], ids[:, 1], ids[:, 2], ids[:, 3]] < 0
-            order = np.lexsort((key, hidden))
+            order = np.lexsort((key, hidden, open_sky))
         else:
-            order = np.argsort(key, kind="stable")
+            order = np.lexsort((key, open_sky))
         self._edit_ids = ids[order[:max(int(self.config.edit_retrace_max), 0)]]
         self._edit_cursor = 0
+        self._edit_open_left = not self._light_list_running  # the open ones leave after the first pass
 
     def _probe_distances(self, ids, pos) -> np.ndarray:
         """Distances (m) from ``pos`` to the centres of the probes with storage ids ``ids`` ((N, 4): cascade, x, y, z)."""
@@ -538,9 +543,22 @@ class GI:
         if self._edit_cursor >= len(self._edit_ids):
             self._edit_cursor = 0
             self._edit_passes -= 1
+            if self._edit_open_left and not self._light_list_running:  # one trace gives an open probe its light
+                self._edit_ids = self._edit_ids[self._under_cover(self._edit_ids)]
+            self._edit_open_left = False
         if self._edit_passes <= 0:  # done: the list goes (its storage ids would go stale as the clipmap scrolls)
             self._edit_ids = self._edit_ids[:0]
             self._light_list_running = False
+        if self.config.edit_retrace_replace and not self._light_list_running:  # a geometry edit's list: each
+            # pass replaces the values, as the teleport's passes do (a light change's blends: a sun moving every
+            # frame would keep the probes in view at a fresh rays_initial estimate)
+            from .probes import WEIGHT_BURIED, WEIGHT_COPIED, WEIGHT_EMPTY
+
+            for c in np.unique(ids[:, 0]):
+                sel = ids[ids[:, 0] == c]
+                w = self.probes.weight[c][sel[:, 1], sel[:, 2], sel[:, 3]]
+                w = np.where((w == WEIGHT_EMPTY) | (w == WEIGHT_BURIED), w, WEIGHT_COPIED)
+                self.probes.weight[c][sel[:, 1], sel[:, 2], sel[:, 3]] = w
         trace_probes(self.probes, self.voxels, ids, self.config.rays_initial, self._sky_map, self.config,
                      occupied=occupied, sky_cube=self._sky_cube, triangles=self._probe_triangles())
         return len(ids)
@@ -588,9 +606,11 @@ class GI:
                     pick = (w > state) & (w != WEIGHT_BURIED)
                     count += int(pick.sum())
                 w[pick] = state
-                if state == WEIGHT_COPIED and self.config.edit_retrace_passes > 0:
+                if state in (WEIGHT_COPIED, WEIGHT_VALID) and pick.any() and self.config.edit_retrace_passes > 0:
                     loc = np.nonzero(pick)
                     sid = np.stack([np.full(len(loc[0]), c)] + [idx[k].reshape(-1)[loc[k]] for k in range(3)], axis=1)
+                    if state == WEIGHT_VALID:  # of the wide ring, those under cover
+                        sid = sid[self._under_cover(sid)]
                     self._edit_ids = np.unique(np.concatenate([self._edit_ids, sid.astype(np.int64)]),
                                                axis=0)[:EDIT_LIST_MAX]
                     self._edit_cursor = 0
@@ -598,6 +618,31 @@ class GI:
                 self.probes.weight[c][idx] = w
                 self.probes.changes.mark_box(c, a, b)
         return count
+
+    def _under_cover(self, ids) -> np.ndarray:
+        """(N,) bool for the probes with storage ids ``ids`` ((N, 4)): under cover, where the voxel columns straight
+        up and straight down from the probe's centre, config.edit_reach long, each let through less than
+        SHELTER_TRANSMITTANCE (a roof above and a floor below), and the centre's own voxel does not (a probe in
+        a wall or slab, nudged out, is not in a room's air). An edit changes such a probe's light through
+        bounces, which build up one a trace, where a probe open to the sky takes most of its new light at its
+        next trace: the edit re-trace list takes them beyond config.edit_fast_reach too, first, every pass
+        (an opened sunlit room 6 m deep, whose far half held the closed room's 0 out of view: 81 % of its new
+        light after 30 frames). Down too: the air under a 0.5 m ground slab filled the list otherwise (4,715
+        probes there against the room's 1,249)."""
+        from .trace.voxel_march import trace_transmittance
+
+        reach = float(self.config.edit_reach)
+        if not len(ids) or not reach > 0:
+            return np.zeros(len(ids), bool)
+        cm = self.probes.clipmap
+        o = cm.origins[ids[:, 0]]
+        centre = (o + np.mod(ids[:, 1:] - o, cm.resolution) + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
+        up = np.tile([0.0, 1.0, 0.0], (len(centre), 1))
+        covered = trace_transmittance(self.voxels, centre, up, t_max=SHELTER_START) >= SHELTER_TRANSMITTANCE
+        for d in (up, -up):
+            covered[covered] = trace_transmittance(self.voxels, centre[covered], d[covered],
+                                                   t_max=reach) < SHELTER_TRANSMITTANCE
+        return covered
 
     def _all_voxel_chunks(self) -> list:
         """Every voxel cascade cut into config.refill_chunks_per_cascade slabs along x, finest first."""
