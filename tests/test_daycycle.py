@@ -66,8 +66,34 @@ def test_a_short_day_is_written_as_video_and_stills(tmp_path):
     imageio = pytest.importorskip("imageio.v2")
     pytest.importorskip("imageio_ffmpeg")
     out = d.render_daycycle(tmp_path / "day.mp4", frames=4, size=(64, 36), gi_frames=1, stills=str(tmp_path / "s"))
-    frames = list(imageio.get_reader(out["path"]))
+    reader = imageio.get_reader(out["path"])
+    try:  # iter_data, not list(reader): ffmpeg 9 (imageio-ffmpeg 0.8.2) reports nframes = inf, and list() of the
+        frames = list(reader.iter_data())  # reader then raised MemoryError sizing itself by len()
+    finally:
+        reader.close()
     assert len(frames) == 4 and frames[0].shape == (36, 64, 3)
-    assert set(out["stills"]) == {"dawn", "noon", "dusk", "night"}
+    assert set(out["stills"]) == {"dawn", "noon", "dusk", "night", "indoor"}
     noon, night = (imageio.imread(out["stills"][k]).astype(float).mean() for k in ("noon", "night"))
     assert night < noon
+    indoor = imageio.imread(out["stills"]["indoor"]).astype(float)
+    assert indoor.shape == (36, 64, 3) and indoor.std() > 1.0  # inside the house: neither black nor uniform
+
+
+def test_the_indoor_camera_stands_inside_the_breached_house():
+    """clipgi.scenes.village_indoor_camera: its eye inside house DEMOLITION_HOUSE's walls, under its eaves, and
+    looking at the side wall village_demolition breaches."""
+    import importlib
+
+    v = importlib.import_module("clipgi.scenes.village")  # the module (clipgi.scenes.village is its function)
+
+    scene = clipgi.scenes.village()
+    cam = clipgi.scenes.village_indoor_camera(scene, 32, 18)
+    info = scene.metadata["houses"][v.DEMOLITION_HOUSE]
+    house_from_world = np.linalg.inv(info["world_from_house"])
+    eye = (house_from_world @ np.array([*cam.position, 1.0]))[:3]
+    spec = v.HOUSES[v.DEMOLITION_HOUSE]
+    t = scene.metadata["wall_thickness"]
+    assert abs(eye[0]) < 0.5 * spec["length"] - t and abs(eye[2]) < 0.5 * spec["depth"] - t
+    assert 0.0 < eye[1] < spec["wall_height"]
+    target = (house_from_world @ np.array([*cam.target, 1.0]))[:3]
+    assert target[0] < eye[0]  # toward local -x, the west side wall

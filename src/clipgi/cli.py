@@ -532,7 +532,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--gi-frames", type=_integer(1, 1000), default=2, help="--daycycle: GI updates per video frame")
     d.add_argument("--fps", type=_integer(1, 240), default=24, help="--daycycle: frames a second")
     d.add_argument("--stills", metavar="PREFIX", type=_path_prefix,
-                   help="--daycycle: also write the dawn, noon, dusk and night frames as PREFIX_<name>.png")
+                   help="--daycycle: also write the dawn, noon, dusk and night frames and a view inside the "
+                        "breached house as PREFIX_<name>.png")
     d.set_defaults(func=cmd_demo)
 
     i = sub.add_parser("info", help="print triangles, materials, lights and bounds of a scene")

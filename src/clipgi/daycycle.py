@@ -41,6 +41,13 @@ LIGHTS_ON_ELEVATION_DEG = -2.0
 EXPOSURE_KEY = 1.2  # stops at E_h = 1 W/m^2 (exposure_for); the village's auto exposure read 1.4 at noon, 0.7 at dawn
 ADAPTATION_FLOOR = 4.0  # W/m^2: below this horizontal irradiance the eye adapts no further
 STILL_HOURS = {"dawn": 5.75, "noon": 13.0, "dusk": 20.75, "night": 22.5}
+# ... and an indoor still: at the first frame from this hour on (after the demolition), inside the breached house
+# (clipgi.scenes.village_indoor_camera), lit by a GI of its own that follows that camera for INDOOR_STILL_FRAMES
+# updates (the video's GI follows the outdoor camera, whose finest cascades do not reach the house), exposed
+# INDOOR_EXPOSURE_STOPS brighter than the outdoor frames (an eye that has stepped inside)
+INDOOR_STILL_HOUR = 18.0
+INDOOR_STILL_FRAMES = 30
+INDOOR_EXPOSURE_STOPS = 1.0
 
 
 @dataclass(frozen=True)
@@ -100,7 +107,8 @@ def render_daycycle(path, frames: int = 240, size=(480, 270), quality: str = "lo
                     fps: int = 24, stills: str | None = None, progress=None) -> dict:
     """Render the day (module docstring) to the video ``path`` (.mp4 through imageio-ffmpeg). ``frames``: video
     frames over DAY_HOURS; ``gi_frames``: GI updates per video frame; ``stills``: a path prefix -- the frames
-    nearest STILL_HOURS are also written as ``{stills}_{name}.png``; ``progress``: called with 1 per frame.
+    nearest STILL_HOURS are also written as ``{stills}_{name}.png``, and the indoor still (INDOOR_STILL_HOUR) as
+    ``{stills}_indoor.png``; ``progress``: called with 1 per frame.
     Returns {"frames", "path", "stills": {name: png path}, "seconds"}."""
     import time
 
@@ -133,6 +141,8 @@ def render_daycycle(path, frames: int = 240, size=(480, 270), quality: str = "lo
     camera = scene.camera.with_size(*size)
     hours = np.linspace(DAY_HOURS[0], DAY_HOURS[1], frames)
     still_at = {name: int(np.argmin(np.abs(hours - h))) for name, h in STILL_HOURS.items()} if stills else {}
+    after = np.flatnonzero(hours >= INDOOR_STILL_HOUR)
+    indoor_at = int(after[0]) if stills and len(after) else -1
     gi = None
     lamps: list[int] = []  # the window lights' ids while they are on
     demolished = False
@@ -168,6 +178,10 @@ def render_daycycle(path, frames: int = 240, size=(480, 270), quality: str = "lo
                 if k == i:
                     written[name] = f"{stills}_{name}.png"
                     write_image(written[name], image, exposure=exposure_for(scene))
+            if i == indoor_at:
+                written["indoor"] = f"{stills}_indoor.png"
+                write_image(written["indoor"], _indoor_still(scene, quality, size),
+                            exposure=exposure_for(scene) + INDOOR_EXPOSURE_STOPS)
             if progress is not None:
                 progress(1)
     finally:
@@ -175,6 +189,21 @@ def render_daycycle(path, frames: int = 240, size=(480, 270), quality: str = "lo
         if gi is not None:
             gi.close()
     return {"frames": frames, "path": str(path), "stills": written, "seconds": time.perf_counter() - t0}
+
+
+def _indoor_still(scene, quality: str, size):
+    """The radiance seen by clipgi.scenes.village_indoor_camera, lit by a GI of its own (INDOOR_STILL_HOUR)."""
+    from .gi import GI
+    from .scenes import village_indoor_camera
+
+    camera = village_indoor_camera(scene, *size)
+    gi = GI(scene, quality, light_change_rescale=True)
+    try:
+        for _ in range(INDOOR_STILL_FRAMES):
+            gi.update(camera)
+        return gi.render(camera)
+    finally:
+        gi.close()
 
 
 __all__ = ["DayState", "day_state", "exposure_for", "horizontal_irradiance", "render_daycycle"]

@@ -20,7 +20,7 @@ from .cornell_box import cornell_box
 from .open_ground import open_ground
 from .puget_sound import puget_sound, puget_sound_path
 from .thin_wall_room import thin_wall_room
-from .village import village, village_construction, village_demolition
+from .village import village, village_construction, village_demolition, village_indoor_camera
 from .village_night import village_night
 
 BUILTINS = {"cornell_box": cornell_box, "village": village, "village_night": village_night,
@@ -39,4 +39,4 @@ def builtin(name: str, **kwargs):
 
 
 __all__ = ["BUILTINS", "builtin", "cornell_box", "open_ground", "puget_sound", "puget_sound_path", "thin_wall_room",
-           "village", "village_construction", "village_demolition", "village_night"]
+           "village", "village_construction", "village_demolition", "village_indoor_camera", "village_night"]

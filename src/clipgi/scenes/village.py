@@ -106,6 +106,11 @@ DOOR_SIZE = (1.0, 2.1)
 DEMOLITION_HOUSE = 0  # whose west side wall (local -x, its own mesh "side_wall", facing the default sun) is blown out
 BREACH_SIZE = (3.2, 2.4)  # width, height of the hole (m), centred along the back wall
 BREACH_SILL = 0.0  # m above the wall's foot: blown out down to the floor
+# village_indoor_camera: house-local eye and target (m; y above the pad) in DEMOLITION_HOUSE's west room, looking
+# at the breached wall, and its field of view
+INDOOR_EYE = (0.6, 1.8, 0.0)
+INDOOR_TARGET = (-5.0, 1.1, 0.0)
+INDOOR_FOV_DEG = 75.0
 # the built wall: a free-standing garden wall beside house 0, in its local frame (x along its length)
 NEW_WALL_X = 9.5  # m from house 0's centre along its length (outside the fence, FENCE_OFFSET = 2.5 m)
 NEW_WALL_SPAN = (-4.0, 4.0)  # m along house 0's depth axis
@@ -520,6 +525,15 @@ def village_demolition(scene: Scene) -> dict:
     y = FLOOR_SLAB[1] + BREACH_SILL + 0.5 * min(BREACH_SIZE[1], spec["wall_height"] - 0.3)
     centre = (w @ np.array([-0.5 * spec["length"] + 0.5 * t, y, 0.0, 1.0]))[:3]
     return {"removed": old, "added": new, "box": box, "breach_centre": centre, "outward": -w[:3, 0]}
+
+
+def village_indoor_camera(scene: Scene, width: int = 320, height: int = 180) -> Camera:
+    """A camera inside house DEMOLITION_HOUSE of a village() scene: in its west room at eye height, looking at the
+    west side wall (the one village_demolition breaches)."""
+    info = _village_house(scene, DEMOLITION_HOUSE)
+    w = info["world_from_house"]
+    eye, target = ((w @ np.array([*p, 1.0]))[:3] for p in (INDOOR_EYE, INDOOR_TARGET))
+    return Camera(tuple(eye), tuple(target), fov_deg=INDOOR_FOV_DEG, width=width, height=height)
 
 
 def village_construction(scene: Scene) -> dict:
