@@ -221,14 +221,27 @@ def tungsten_image(spec: FidelityScene, width: int, height: int) -> np.ndarray |
     return metrics.box_downsample(full[:, :, :3], w // width)
 
 
-def compare_scene(spec: FidelityScene, *, frames: int | None = None, methods=METHODS, width: int | None = None,
-                  points: int | None = None, irradiance_spp: int | None = None, image_spp: int | None = None,
-                  reference: bool = True, seed: int = 0, renderer=None, show_progress: bool | None = None,
-                  log=None, **overrides) -> SceneResult:
-    """Run ``spec`` through every method in ``methods`` and the reference (see the module docstring).
-    ``overrides``: GIConfig fields for every GI method on top of the scene's cells (e.g. smaller clipmaps)."""
-    from ..progress import progress
+def compare_scene(spec: FidelityScene, *, renderer=None, **kw) -> SceneResult:
+    """Run ``spec`` through every method in ``methods`` and the reference (see the module docstring; the keywords
+    are _compare_scene's). The renderer draws the background black below the horizon, as the references do
+    (Renderer.horizon_fill off while it runs)."""
     from ..render import Renderer
+
+    renderer = renderer or Renderer()
+    fill, renderer.horizon_fill = renderer.horizon_fill, False
+    try:
+        return _compare_scene(spec, renderer=renderer, **kw)
+    finally:
+        renderer.horizon_fill = fill
+
+
+def _compare_scene(spec: FidelityScene, *, frames: int | None = None, methods=METHODS, width: int | None = None,
+                   points: int | None = None, irradiance_spp: int | None = None, image_spp: int | None = None,
+                   reference: bool = True, seed: int = 0, renderer=None, show_progress: bool | None = None,
+                   log=None, **overrides) -> SceneResult:
+    """compare_scene's work. ``overrides``: GIConfig fields for every GI method on top of the scene's cells (e.g.
+    smaller clipmaps)."""
+    from ..progress import progress
     from ..render.tonemap import auto_exposure
 
     bad = [m for m in methods if m not in METHODS]
@@ -239,7 +252,6 @@ def compare_scene(spec: FidelityScene, *, frames: int | None = None, methods=MET
         raise ValueError(f"frames must be >= 1, got {frames}")
     log = log or (lambda msg: None)
     t_all = time.perf_counter()
-    renderer = renderer or Renderer()
     with progress(f"Loading {spec.label}", enabled=show_progress):
         t = time.perf_counter()
         scene = spec.build()

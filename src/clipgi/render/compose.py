@@ -33,7 +33,7 @@ from .context import (
     release_framebuffers,
 )
 from .lighting import FULLSCREEN_VERTEX_SHADER
-from .shading import ambient_irradiance
+from .shading import ambient_irradiance, background_radiance
 
 HALF_DEPTH_TOLERANCE = 0.02  # relative view depth
 HALF_NORMAL_COS = 0.95
@@ -380,11 +380,12 @@ class ComposePass:
             prog["half_size"].value = half_size
 
     def draw(self, gbuffer_pass, lighting_pass, sky, gi=None, extra: np.ndarray | None = None, camera=None,
-             read: bool = True, half_res: bool = False, masked: bool = True):
+             read: bool = True, half_res: bool = False, masked: bool = True, horizon_fill: bool = True):
         """Compose into the RGBA16F target; returns the (H, W, 3) float32 image (row 0 top) when ``read``.
         gi: a synced IrradianceTextures (None: ambient fallback); extra: (H, W, 3) more irradiance; camera: for
         the background of a non-uniform sky; half_res: the irradiance at half resolution, upsampled; masked:
-        each pass only on its pixels (both: the class docstring)."""
+        each pass only on its pixels (both: the class docstring); horizon_fill: the background below the horizon
+        (clipgi.render.shading.background_radiance)."""
         size = gbuffer_pass.size
         half = half_res and gi is not None
         half_size = self._half_pass(gbuffer_pass, gi, masked) if half else None
@@ -398,7 +399,7 @@ class ComposePass:
         if not uniform:
             if camera is None:
                 raise ValueError("compose: a camera is needed to look up a non-uniform sky in the background")
-            bg = np.asarray(sky.radiance_in(camera.pixel_directions().reshape(-1, 3)), np.float32)
+            bg = background_radiance(sky, camera.pixel_directions().reshape(-1, 3), horizon_fill)
             self._aux_texture("background", bg.reshape(size[1], size[0], 3)).use(7)
         glsl = None if gi is None else gi.glsl
         kind = ("compose_half" if half else "compose") + ("_masked" if masked else "")

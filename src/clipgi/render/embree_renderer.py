@@ -245,6 +245,7 @@ class EmbreeRenderer(Renderer):
         self.shadow_map_size, self.shadow_cascades = int(shadow_map_size), int(shadow_cascades)
         self.cull, self.terrain_lod = bool(cull), bool(terrain_lod)
         self.pixel_masks = bool(pixel_masks)
+        self.horizon_fill = True  # as Renderer's
         self._scenes: dict[int, _CpuScene] = {}
         self._textures: dict[int, tuple] = {}  # id(Texture) -> (weakref, _MipTexture)
         self._gbuffer_generation = 0

@@ -104,6 +104,7 @@ class Renderer:
         self._scenes: dict[int, GpuScene] = {}
         self.cull, self.terrain_lod = bool(cull), bool(terrain_lod)
         self.pixel_masks = bool(pixel_masks)
+        self.horizon_fill = True  # the background below the horizon (clipgi.render.shading.background_radiance)
         self._indirect: dict = {}  # the draw sets' indirect command buffers
         self.last_drawset = None
         self.last_gbuffer: GBuffer | None = None
@@ -245,7 +246,7 @@ class Renderer:
             e = np.asarray(indirect, np.float32)
             if e.shape != gb.shape + (3,):
                 raise ValueError(f"indirect must be {gb.shape + (3,)} irradiance, a callable or None; got {e.shape}")
-        image = shade(gb, e, scene.sky)
+        image = shade(gb, e, scene.sky, self.horizon_fill)
         return (image, gb) if return_gbuffer else image
 
     @made_current
@@ -271,7 +272,7 @@ class Renderer:
         if self._compose is None:
             self._compose = ComposePass(self.ctx)
         return self._compose.draw(self._gbuffer, self._lighting, scene.sky, gi=gi, extra=e, camera=camera,
-                                  half_res=half_res, masked=self.pixel_masks)
+                                  half_res=half_res, masked=self.pixel_masks, horizon_fill=self.horizon_fill)
 
     # -- lifetime -------------------------------------------------------------------------------------
     def release(self) -> None:

@@ -23,8 +23,32 @@ def ambient_irradiance(sky) -> np.ndarray:
     return (math.pi * np.asarray(sky.mean_radiance, np.float32)).astype(np.float32)
 
 
-def sky_background(gbuffer: GBuffer, sky) -> np.ndarray:
-    """(H, W, 3) sky radiance seen through every pixel (zero without a sky)."""
+# Background pixels below the horizon where the sky has no radiance (the Hosek-Wilkie sky is 0 there, as Mitsuba's
+# sunsky is: the ground is geometry) show the sky's radiance at this elevation in their azimuth, so a terrain that
+# ends short of the horizon does not end in a black band (the day cycle's stills); ``horizon_fill`` False keeps the
+# black (the fidelity harness, whose references have it).
+HORIZON_FILL_ELEVATION_DEG = 0.5
+
+
+def background_radiance(sky, directions, horizon_fill: bool = True) -> np.ndarray:
+    """(N, 3) float32 radiance of ``sky`` along unit ``directions`` (N, 3) as the background shows it (above)."""
+    d = np.asarray(directions, np.float64).reshape(-1, 3)
+    out = np.asarray(sky.radiance_in(d), np.float32).reshape(-1, 3).copy()
+    if horizon_fill:
+        below = (d[:, 1] < 0.0) & ~np.any(out > 0.0, axis=1)
+        if below.any():
+            h = d[below][:, [0, 2]]
+            ln = np.linalg.norm(h, axis=1, keepdims=True)
+            h = np.where(ln > 1e-9, h / np.maximum(ln, 1e-9), [1.0, 0.0])  # straight down: any azimuth
+            e = math.radians(HORIZON_FILL_ELEVATION_DEG)
+            up = np.stack([h[:, 0] * math.cos(e), np.full(len(h), math.sin(e)), h[:, 1] * math.cos(e)], axis=1)
+            out[below] = np.asarray(sky.radiance_in(up), np.float32).reshape(-1, 3)
+    return out
+
+
+def sky_background(gbuffer: GBuffer, sky, horizon_fill: bool = True) -> np.ndarray:
+    """(H, W, 3) sky radiance seen through every pixel (zero without a sky; below the horizon see
+    background_radiance)."""
     h, w = gbuffer.shape
     if sky is None:
         return np.zeros((h, w, 3), np.float32)
@@ -35,14 +59,16 @@ def sky_background(gbuffer: GBuffer, sky) -> np.ndarray:
     dirs = gbuffer.camera.pixel_directions()
     if dirs.shape[:2] != (h, w):
         raise ValueError(f"shade: gbuffer.camera is {dirs.shape[1]}x{dirs.shape[0]} but the g-buffer is {w}x{h}")
-    return np.asarray(sky.radiance_in(dirs.reshape(-1, 3)), np.float32).reshape(h, w, 3)
+    return background_radiance(sky, dirs.reshape(-1, 3), horizon_fill).reshape(h, w, 3)
 
 
-def shade(gbuffer: GBuffer, indirect_irradiance: np.ndarray | None = None, sky=None) -> np.ndarray:
+def shade(gbuffer: GBuffer, indirect_irradiance: np.ndarray | None = None, sky=None,
+          horizon_fill: bool = True) -> np.ndarray:
     """Outgoing radiance (H, W, 3) float32 of a g-buffer.
 
     indirect_irradiance: (H, W, 3) W/m^2, or None for the ambient fallback pi * sky.mean_radiance.
-    sky: a UniformSky / EnvironmentSky for the background and the fallback (None = black).
+    sky: a UniformSky / EnvironmentSky for the background and the fallback (None = black); horizon_fill: see
+    background_radiance.
     ``gbuffer.direct_irradiance`` None counts as zero.
     """
     if not isinstance(gbuffer, GBuffer):
@@ -62,6 +88,6 @@ def shade(gbuffer: GBuffer, indirect_irradiance: np.ndarray | None = None, sky=N
     mask = gbuffer.mask
     out = np.where(mask[..., None], radiance, 0.0).astype(np.float32)
     if not np.all(mask):
-        bg = sky_background(gbuffer, sky)
+        bg = sky_background(gbuffer, sky, horizon_fill)
         out[~mask] = bg[~mask]
     return out
