@@ -245,3 +245,24 @@ def test_light_change_rescale_carries_the_probes_to_the_new_light_level_at_once(
           f"analytic {was:.3f} -> {want:.3f}")
     assert got[True] == pytest.approx(want, rel=0.05)
     assert abs(got[False] - want) > abs(got[True] - want)
+
+
+@pytest.mark.gl
+def test_the_probes_under_cover_are_a_rooms_air_not_the_open_air():
+    """GI._under_cover, which decides the edit re-trace list beyond config.edit_fast_reach: a probe in a closed
+    room's air (roof above, floor below) is under cover; one in the open air beside it and one above its roof
+    are not."""
+    s = clipgi.scenes.thin_wall_room(wall_thickness=0.10, resolution=SIZE)
+    m = s.metadata
+    gi = clipgi.GI(s, "low", gbuffer_size=SIZE, **COMPACT_CLIPMAPS)
+    gi.update(s.camera)
+    cm = gi.probes.clipmap
+    h = cm.cell_sizes[0]
+    centre = 0.5 * (m["interior_lo"] + m["interior_hi"])
+    points = {"room": centre, "open air": np.array([m["outer_hi"][0] + 3.0, centre[1], centre[2]]),
+              "above the roof": np.array([centre[0], m["outer_hi"][1] + 1.5, centre[2]])}
+    cells = {k: np.floor(p / h).astype(np.int64) for k, p in points.items()}
+    ids = np.array([[0, *cm.storage_index(c)] for c in cells.values()], np.int64)
+    got = dict(zip(cells, gi._under_cover(ids)))
+    gi.close()
+    assert got["room"] and not got["open air"] and not got["above the roof"]
