@@ -44,7 +44,7 @@ OCCLUDER_BYTES_PER_TRIANGLE = 36  # three float32 vertices (memory_table)
 TELEPORT_CHUNK = 65536  # probes per trace call during a teleport (bounds the temporary buffers)
 LIGHT_LEVEL_FLOOR = 1e-4  # W/m^2: GI._rescale_probes' ratio of two dark light levels stays near 1
 RESCALE_MAX = 1024.0  # GI._rescale_probes scales by at most this factor either way per change
-SHELTER_TRANSMITTANCE = 0.5  # a probe whose column up lets through less of the sky is under cover (GI._under_cover)
+SHELTER_TRANSMITTANCE = 0.5  # voxel columns up and down that each let through less: under cover (GI._under_cover)
 SHELTER_START = 1e-6  # m: a segment this short tells the transmittance of the probe centre's own voxel
 EDIT_LIST_MAX = 32768  # probes an edit re-traces (GI._edit_probes): 1 MiB of ids at most, finest cascade first
 BACKGROUND_LIST_MAX = 16384  # background refresh: probes listed per pass (64 KB at most, in the 31 MiB budget)
@@ -462,13 +462,16 @@ class GI:
         self._edit_cursor = 0
         self._edit_open_left = not self._light_list_running  # the open ones leave after the first pass
 
-    def _probe_distances(self, ids, pos) -> np.ndarray:
-        """Distances (m) from ``pos`` to the centres of the probes with storage ids ``ids`` ((N, 4): cascade, x, y, z)."""
+    def _probe_centres(self, ids) -> np.ndarray:
+        """(N, 3) world centres of the probes with storage ids ``ids`` ((N, 4): cascade, x, y, z)."""
         cm = self.probes.clipmap
         o = cm.origins[ids[:, 0]]
         cell = o + np.mod(ids[:, 1:] - o, cm.resolution)  # storage -> world cell
-        centre = (cell + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
-        return np.linalg.norm(centre - np.asarray(pos, float), axis=1)
+        return (cell + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
+
+    def _probe_distances(self, ids, pos) -> np.ndarray:
+        """Distances (m) from ``pos`` to the centres of the probes with storage ids ``ids`` ((N, 4): cascade, x, y, z)."""
+        return np.linalg.norm(self._probe_centres(ids) - np.asarray(pos, float), axis=1)
 
     def _light_level(self) -> np.ndarray:
         """(3,) W/m^2: the scene's sun on a level plane plus its sky's upward irradiance (config.light_change_rescale)."""
@@ -634,9 +637,7 @@ class GI:
         reach = float(self.config.edit_reach)
         if not len(ids) or not reach > 0:
             return np.zeros(len(ids), bool)
-        cm = self.probes.clipmap
-        o = cm.origins[ids[:, 0]]
-        centre = (o + np.mod(ids[:, 1:] - o, cm.resolution) + 0.5) * cm.cell_sizes[ids[:, 0]][:, None]
+        centre = self._probe_centres(ids)
         up = np.tile([0.0, 1.0, 0.0], (len(centre), 1))
         covered = trace_transmittance(self.voxels, centre, up, t_max=SHELTER_START) >= SHELTER_TRANSMITTANCE
         for d in (up, -up):
