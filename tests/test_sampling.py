@@ -7,7 +7,7 @@ import pytest
 
 import clipgi
 from clipgi.packing import decode_rgb9e5_array, encode_rgb9e5_array
-from clipgi.probes.sampling import FADE_DONE, irradiance_at
+from clipgi.probes.sampling import FADE_DONE, VISIBILITY_FLOOR, irradiance_at
 from clipgi.probes.volume import IrradianceVolume
 from clipgi.trace.sky import sky_arrays
 
@@ -43,20 +43,27 @@ def border_fade(p, c, origins, cell_sizes, res, fade_xz, fade_y):
 
 def blend_cascades(p, n, sample_c, origins, cell_sizes, res, sky_cube, fade_xz, fade_y):
     """Finest cascade first, faded toward coarser ones near borders, sky for what is left.
-    sample_c(c) -> (irradiance (3,), plain trilinear weight of the probes with data)."""
-    out, remaining = np.zeros(3), 1.0
+    sample_c(c) -> (irradiance (3,), plain trilinear weight of the probes with data[, largest visibility among
+    them]); a cascade whose probes are all hidden (visibility <= VISIBILITY_FLOOR) hands its share on, and the
+    first such fills what no visible cascade took."""
+    out, remaining, hidden = np.zeros(3), 1.0, None
     for c in range(len(origins)):
         f = border_fade(p, c, origins, cell_sizes, res, fade_xz, fade_y)
         if f <= 0:
             continue
-        v, ws = sample_c(c)
+        v, ws, *seen = sample_c(c)
         if ws <= 0:
+            continue
+        if seen and seen[0] <= VISIBILITY_FLOOR:
+            hidden = v if hidden is None else hidden
             continue
         take = remaining * (1.0 if f >= FADE_DONE else f)
         out += take * v
         remaining -= take
         if remaining <= 1e-6:
             return out
+    if hidden is not None:
+        return out + remaining * hidden
     sel = [0 if n[0] >= 0 else 1, 2 if n[1] >= 0 else 3, 4 if n[2] >= 0 else 5]
     return out + remaining * sum(n[a] ** 2 * sky_cube[sel[a]] for a in range(3))
 

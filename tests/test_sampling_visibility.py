@@ -3,6 +3,7 @@ samples, against plain-NumPy references of the same names."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -83,7 +84,7 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels", indoor=None, r
     i0 = np.minimum(np.floor(g).astype(int), r - 2)
     f = g - i0
     sel = [0 if n[0] >= 0 else 1, 2 if n[1] >= 0 else 3, 4 if n[2] >= 0 else 5]
-    acc, wsum, wvis = np.zeros(3), 0.0, 0.0
+    acc, wsum, wvis, seen = np.zeros(3), 0.0, 0.0, 0.0
     for d in np.ndindex(2, 2, 2):
         w = np.prod([f[a] if d[a] else 1 - f[a] for a in range(3)])
         s = tuple(np.mod(o[c] + i0 + d, r))
@@ -102,10 +103,11 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels", indoor=None, r
             vis = 0.0 if np.dot(q - p, n) < 0 else 1.0
         elif dist > 0 and vc >= 0 and t_end > 0:
             vis = float(trace_transmittance(vox, start[None], ((q - start) / dist)[None], t_max=t_end)[0])
+        seen = max(seen, vis)
         w *= max(vis, VISIBILITY_FLOOR)
         acc += w * sum(n[a] ** 2 * faces[c][s][sel[a]] for a in range(3))
         wvis += w
-    return (acc / wvis if wvis > 0 else acc), wsum
+    return (acc / wvis if wvis > 0 else acc), wsum, seen
 
 
 def sample_irradiance(p, n, irr, vox, sky_cube, visibility="voxels", indoor=None):
@@ -122,15 +124,15 @@ def sample_irradiance(p, n, irr, vox, sky_cube, visibility="voxels", indoor=None
     # by blending a unit sky, is what they left)
     probes = blend_cascades(p, n, sample_c, o, h, r, np.zeros_like(sky_cube), CFG.border_fade_cells_xz,
                             CFG.border_fade_cells_y)
-    left = blend_cascades(p, np.array([1.0, 0, 0]), lambda c: (np.zeros(3), sample_c(c)[1]), o, h, r,
+    left = blend_cascades(p, np.array([1.0, 0, 0]), lambda c: (np.zeros(3), *sample_c(c)[1:]), o, h, r,
                           np.ones_like(sky_cube), CFG.border_fade_cells_xz, CFG.border_fade_cells_y)[0]
     return probes / (1.0 - left) if left < 1.0 else np.zeros(3)
 
 
-def world_with_wall(seed=0):
+def world_with_wall(seed=0, cfg=CFG):
     """Random probe values, a solid wall slab through the middle of the voxels, some nudged probes."""
     rng = np.random.default_rng(seed)
-    vox = VoxelVolume(CFG)
+    vox = VoxelVolume(cfg)
     vox.clipmap.recenter((0.1, 0.3, -0.2))
     o, h, r = vox.clipmap.kernel_args()
     for c in range(2):
@@ -140,7 +142,7 @@ def world_with_wall(seed=0):
             if -0.1 <= x < 0.15:  # a wall around x = 0, one fine voxel thick
                 vox.alpha[c][w] = 255
     vox.alpha[0][rng.random(vox.alpha[0].shape) < 0.02] = 200  # clutter
-    irr = IrradianceVolume(CFG)
+    irr = IrradianceVolume(cfg)
     irr.clipmap.recenter((0.1, 0.3, -0.2))
     irr.faces[:] = encode_rgb9e5_array(rng.uniform(0, 4, irr.faces.shape + (3,)))
     irr.weight[:] = rng.choice([0, 3, 3, 3, 200, WEIGHT_BURIED], irr.weight.shape).astype(np.uint8)
@@ -248,6 +250,34 @@ def test_probes_behind_a_wall_have_no_say():
     e_plain = irradiance_at(irr, p, [[1.0, 0, 0]], np.zeros((6, 3)))
     print("dark side of the wall: plain trilinear", e_plain[0], "visibility-weighted", e_vis[0])
     assert e_plain[0, 0] > 0.3 and e_vis[0, 0] < 10.0 * VISIBILITY_FLOOR * 2  # 10 = the bright value
+
+
+def test_a_cascade_whose_probes_are_all_hidden_hands_its_share_on():
+    """A point beside a wall two fine voxels thick: the finest cascade's one probe with data lies inside the wall
+    (hidden, bright), the one on the point's side is empty; the coarse cascade has a visible probe (dim). The point
+    reads the coarse cascade, not the floored blend of hidden probes (the eaves' bright lines: a wall-top point
+    whose walk crossed wall and roof voxels, every finest probe hidden, read the probes nudged into the walls)."""
+    tall = dataclasses.replace(CFG, voxel_resolution=(16, 16, 16), probe_resolution=(8, 8, 8))  # no fade in y at the point
+    irr, vox, _ = world_with_wall(cfg=tall)
+    vo, vh, vr = vox.clipmap.kernel_args()
+    for w in np.ndindex(*vr):
+        if 0.25 <= (vo[0, 0] + np.mod(w[0] - vo[0, 0], vr[0]) + 0.5) * vh[0] < 0.5:
+            vox.alpha[0][w] = 255  # the wall now spans x = 0 .. 0.5 m in the fine voxels
+    o, h, r = irr.clipmap.kernel_args()
+    irr.nudge[:] = 0
+    for c in range(2):
+        for w in np.ndindex(*r):
+            x = (o[c, 0] + np.mod(w[0] - o[c, 0], r[0]) + 0.5) * h[c]
+            irr.weight[c][w] = 0 if (c == 0 and x > 0.6) else 3
+            irr.faces[c][w] = encode_rgb9e5_array(np.full(3, 1.0 if c == 1 else 10.0))
+    p, n = np.array([[0.55, 0.3, -0.2]]), np.array([[1.0, 0, 0]])
+    e = irradiance_at(irr, p, n, np.zeros((6, 3)), vox)
+    want = sample_irradiance(p[0], n[0], irr, vox, np.zeros((6, 3)))
+    plain = irradiance_at(irr, p, n, np.zeros((6, 3)))
+    print("all-hidden finest cascade: kernel", e[0], "reference", want, "plain trilinear", plain[0])
+    np.testing.assert_allclose(e[0], 1.0, rtol=1e-2)
+    np.testing.assert_allclose(e[0], want, rtol=1e-5)
+    assert plain[0, 0] > 5.0  # the finest cascade alone, as the old rule read it
 
 
 # ---- relighting g-buffer samples (clipgi.relight) --------------------------------------------------

@@ -11,7 +11,10 @@ One implementation serves shading, g-buffer feedback, voxel lighting and ``GI.ir
    voxel segment from the sample point (moved just outside its own voxel along the normal) to the probe,
    floored at VISIBILITY_FLOOR (the segment ends VISIBILITY_END_VOXELS short of the probe). A probe on the other side of a wall then has (almost) no say, so light
    does not leak through walls thinner than a probe cell (the seed's "Interiors and outdoors: trilinear
-   filtering" problem) -- and where every probe is hidden the floor makes it plain trilinear again.
+   filtering" problem). A cascade whose probes are all hidden hands its share to the next coarser one (at the
+   top of a wall under a roof the walk along the normal crosses wall and roof voxels, and the finest probes
+   there lie in the walls: bright lines along the eaves); only where no cascade has a visible probe does the
+   floor make it plain trilinear again, with the first all-hidden cascade.
    The cheap alternative (VIS_PLANE, config.feedback_visibility "plane") walks no voxels: only a probe whose
    ray origin lies behind the sample's tangent plane, (o - x) . n < 0, is floored -- the probes inside a thick
    floor or wall under the surface, which see its inside (a probe nudged into a hollow 2 m ground box read
@@ -79,9 +82,10 @@ def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, r
     """Trilinear ambient-cube irradiance of cascade c at world (x, y, z) for unit normal n, without
     visibility (probe-to-probe copies). Returns (r, g, b, w_sum); w_sum is the trilinear weight of the
     non-empty probes (0: nothing there)."""
-    return sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, weight, origins, cell_sizes, res,
-                                  normal_bias, VIS_NONE, 0.0, 0.0, 0.0, weight, origins, cell_sizes, res, 0.0, 0.0,
-                                  NUDGE_DIRECTIONS, NO_PLANES, NO_SPANS, NO_BOXES, -1)
+    r, g, b, wsum, _ = sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, weight, origins, cell_sizes,
+                                              res, normal_bias, VIS_NONE, 0.0, 0.0, 0.0, weight, origins, cell_sizes,
+                                              res, 0.0, 0.0, NUDGE_DIRECTIONS, NO_PLANES, NO_SPANS, NO_BOXES, -1)
+    return r, g, b, wsum
 
 
 @jit
@@ -94,8 +98,9 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     VISIBILITY_FLOOR; with VIS_PLANE only a probe whose rays start behind the plane through (x, y, z) normal
     to n is floored. With indoor volumes (in_planes, in_spans, in_boxes; clipgi.voxels.windows arrays) only the
     probes whose rays start in the sample's ``region`` count (module docstring).
-    w_sum stays the plain trilinear weight of the non-empty probes of the region (it says whether there is
-    data)."""
+    Returns (r, g, b, w_sum, seen): w_sum stays the plain trilinear weight of the non-empty probes of the region
+    (it says whether there is data); ``seen`` is the largest visibility among them (1 without visibility; at
+    most VISIBILITY_FLOOR: every probe hidden)."""
     h = cell_sizes[c]
     gx = (x + nx * normal_bias * h) / h - origins[c, 0] - 0.5
     gy = (y + ny * normal_bias * h) / h - origins[c, 1] - 0.5
@@ -112,6 +117,7 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     r = g = b = 0.0
     wsum = 0.0
     wvis = 0.0
+    seen = 0.0
     # the visibility segments' start cascade: the same for every corner
     use_vis = vis_mode != VIS_NONE
     vc = finest_cascade(vx, vy, vz, v_origins, v_cell_sizes, v_res, 0.0) if vis_mode == VIS_VOXELS else -1
@@ -151,7 +157,10 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
                     if t_end > 0.0:
                         vis = segment_transmittance(vx, vy, vz, vwx, vwy, vwz, qx / dist, qy / dist, qz / dist,
                                                     t_end, alpha, vc, v_origins, v_cell_sizes, v_res, vis_cutoff)
+            seen = max(seen, vis)
             w *= max(vis, VISIBILITY_FLOOR)
+        else:
+            seen = 1.0
         ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
         bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])
         cx, cy, cz = decode_rgb9e5(faces[c, sx, sy, sz, face_z])
@@ -161,7 +170,7 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
         wvis += w
     if wvis > 0.0:
         r, g, b = r / wvis, g / wvis, b / wvis
-    return r, g, b, wsum
+    return r, g, b, wsum, seen
 
 
 @jit
@@ -290,15 +299,20 @@ def sample_irradiance_from(x, y, z, nx, ny, nz, vx, vy, vz, faces, weight, nudge
         region = containing_volume(x + nx * push, y + ny * push, z + nz * push, in_planes, in_spans, in_boxes)
     r = g = b = 0.0
     remaining = 1.0  # weight still to distribute to coarser cascades / the sky
+    hidden, hr, hg, hb = False, 0.0, 0.0, 0.0  # the first cascade with data whose probes were all hidden
     for c in range(origins.shape[0]):
         f = border_fade(x, y, z, c, origins, cell_sizes, res, fade_xz, fade_y)
         if f <= 0.0:
             continue
-        cr, cg, cb, ws = sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes,
-                                                res, normal_bias, vis_mode, vx, vy, vz, alpha, v_origins,
-                                                v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs, in_planes,
-                                                in_spans, in_boxes, region)
+        cr, cg, cb, ws, seen = sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins,
+                                                      cell_sizes, res, normal_bias, vis_mode, vx, vy, vz, alpha,
+                                                      v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
+                                                      nudge_dirs, in_planes, in_spans, in_boxes, region)
         if ws <= 0.0:
+            continue
+        if seen <= VISIBILITY_FLOOR:  # every probe hidden: the next cascade's share (the first such kept)
+            if not hidden:
+                hidden, hr, hg, hb = True, cr, cg, cb
             continue
         take = remaining * (1.0 if f >= FADE_DONE else f)
         r += take * cr
@@ -307,6 +321,8 @@ def sample_irradiance_from(x, y, z, nx, ny, nz, vx, vy, vz, faces, weight, nudge
         remaining -= take
         if remaining <= 1e-6:
             return r, g, b
+    if hidden:  # all-hidden cascades and no visible probe for what is left: plain trilinear (floored) as before
+        return r + remaining * hr, g + remaining * hg, b + remaining * hb
     if region >= 0:  # indoors: the cascades that had probes of the room share the whole weight, never the sky
         got = 1.0 - remaining
         return (r / got, g / got, b / got) if got > 0.0 else (0.0, 0.0, 0.0)

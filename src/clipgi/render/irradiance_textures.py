@@ -230,8 +230,9 @@ float gi_border_fade(vec3 x, int c) {
     return min(min(dxz / max(gi_fade_xz, 1e-6), dy / max(gi_fade_y, 1e-6)), 1.0);
 }
 
-// clipgi.probes.sampling.sample_cascade_visible (VIS_VOXELS); .w = trilinear weight of non-empty probes
-vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region) {
+// clipgi.probes.sampling.sample_cascade_visible (VIS_VOXELS); .w = trilinear weight of non-empty probes, seen =
+// the largest visibility among them
+vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region, out float seen) {
     float h = gi_p_cell[c];
     ivec3 org = gi_p_origin[c];
     vec3 g = (x + n * (gi_normal_bias * h)) / h - vec3(org) - 0.5;
@@ -244,6 +245,7 @@ vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region) {
     vec3 wn = n * n;
     vec3 e = vec3(0.0);
     float wsum = 0.0, wvis = 0.0;
+    seen = 0.0;
     int start = min(c, GI_VC - 1);
     for (int corner = 0; corner < 8; ++corner) {
         ivec3 dc = ivec3(corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
@@ -272,6 +274,7 @@ vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region) {
             float t_end = dist - {end_voxels} * gi_v_cell[vc];
             if (t_end > 0.0) vis = gi_transmittance(v, q / dist, t_end, vc);
         }
+        seen = max(seen, vis);
         w *= max(vis, {vis_floor});
         int zf = 6 * st.z, cx = c * gi_p_res.x + st.x;
         vec3 ea = texelFetch(gi_faces, ivec3(zf + face_x, st.y, cx), 0).rgb;
@@ -299,16 +302,25 @@ vec3 gi_irradiance(vec3 x, vec3 n) {
     int region = gi_indoor_count > 0 ? gi_region(x + n * ({region_push} * gi_p_cell[0])) : -1;
     vec3 e = vec3(0.0);
     float remaining = 1.0;
+    bool hidden = false;  // the first cascade with data whose probes were all hidden
+    vec3 e_hidden = vec3(0.0);
     for (int c = 0; c < GI_PC; ++c) {
         float f = gi_border_fade(x, c);
         if (f <= 0.0) continue;
-        vec4 s = gi_sample_cascade(x, n, c, v, vc, region);
+        float seen;
+        vec4 s = gi_sample_cascade(x, n, c, v, vc, region, seen);
         if (s.w <= 0.0) continue;
+        if (seen <= {vis_floor}) {  // every probe hidden: the next cascade's share
+            if (!hidden) e_hidden = s.rgb;
+            hidden = true;
+            continue;
+        }
         float take = remaining * (f >= {fade_done} ? 1.0 : f);
         e += take * s.rgb;
         remaining -= take;
         if (remaining <= 1e-6) return e;
     }
+    if (hidden) return e + remaining * e_hidden;  // no visible probe for what is left: the floored blend
     if (region >= 0) return remaining < 1.0 ? e / (1.0 - remaining) : vec3(0.0);  // indoors: never the sky
     return e + remaining * gi_sky_irradiance(n);
 }
