@@ -6,7 +6,7 @@ exactly 0 (no path gets into a closed room).
 
 With the room declared an indoor volume (scene.add_indoor_volume) the leak must stay <= 0.5 %: the sampler
 blends only the room's probes inside it, and the feedback lets only the room's own pixels light its walls.
-Without a volume they must stay <= 1 %; one room at low does not yet (LEAK_AT_LOW_IN_THE_FLOORS_VOXEL)."""
+Without a volume they must stay <= 1 % (every room and walk at both presets, in the slow suite)."""
 
 from __future__ import annotations
 
@@ -93,23 +93,19 @@ def test_indoor_rooms_do_not_leak_over_sizes_offsets_and_walks_in(quality, size,
 
 
 # Without a volume the sheet face keeps them dark (clipgi.packing.encode_albedo: a wall voxel's radiance is its
-# sunlit outer face's, seen from outside only, and the feedback blends only samples of that face into it).
-# Measured on the north walk, rooms in ROOMS' order: low 0.033 / 7.1 / 0.31 %, medium 0.004 / 0.09 / 0.045 %;
-# before the sheet face 153 / 7.1 / 13.7 % and 106 / 0.1 / 82 %. The second room at low still leaks: its interior
-# points 30 cm above the floor share the floor's 50 cm voxel, and their visibility walk along the normal
-# leaves through the floor (docs/interiors-log.md).
-LEAK_AT_LOW_IN_THE_FLOORS_VOXEL = "interior points share the floor's 50 cm voxel at low (docs/interiors-log.md)"
-NO_VOLUME_CASES = [pytest.param(q, size, offset, marks=pytest.mark.xfail(reason=LEAK_AT_LOW_IN_THE_FLOORS_VOXEL,
-                                                                         strict=True))
-                   if (q, k) == ("low", 1) else (q, size, offset)
-                   for k, (size, offset) in enumerate(ROOMS) for q in ("low", "medium")]
-
-
+# sunlit outer face's, seen from outside only, and the feedback blends only samples of that face into it), and the
+# sampler gives a hidden probe no weight at all while another probe is visible (clipgi.probes.sampling).
+# Measured on the north walk, rooms in ROOMS' order: low 0.000 / 0.000 / 0.000 %, medium 0.000 / 0.000 / 0.000 %;
+# before the sheet face 153 / 7.1 / 13.7 % and 106 / 0.1 / 82 %; with the sheet face but hidden probes floored at
+# 1e-3 of their weight, 0.033 / 7.1 / 0.30 % and 0.004 / 0.09 / 0.045 % (the second room's corner 30 cm from three
+# walls at low: its one visible probe had a trilinear weight of 0.01, the seven outside ones 0.99;
+# docs/interiors-log.md).
 @pytest.mark.slow
-@pytest.mark.parametrize("quality,size,offset", NO_VOLUME_CASES)
-def test_closed_rooms_do_not_leak_without_a_volume(quality, size, offset):
-    leak, _ = room_leak(quality, size, offset)
-    print(f"{quality} room {size} offset {offset} voxels: leak {100 * leak:.3f} %")
+@pytest.mark.parametrize("quality", ["low", "medium"])
+@pytest.mark.parametrize("size,offset,path", CASES)
+def test_closed_rooms_do_not_leak_without_a_volume(quality, size, offset, path):
+    leak, _ = room_leak(quality, size, offset, path)
+    print(f"{quality} room {size} offset {offset} voxels, from the {path}: leak {100 * leak:.3f} %")
     assert leak <= LEAK_MAX
 
 

@@ -85,6 +85,7 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels", indoor=None, r
     f = g - i0
     sel = [0 if n[0] >= 0 else 1, 2 if n[1] >= 0 else 3, 4 if n[2] >= 0 else 5]
     acc, wsum, wvis, seen = np.zeros(3), 0.0, 0.0, 0.0
+    acc_floor, wfloor = np.zeros(3), 0.0  # the blend with floored visibilities, for a cascade with every probe hidden
     for d in np.ndindex(2, 2, 2):
         w = np.prod([f[a] if d[a] else 1 - f[a] for a in range(3)])
         s = tuple(np.mod(o[c] + i0 + d, r))
@@ -104,9 +105,11 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels", indoor=None, r
         elif dist > 0 and vc >= 0 and t_end > 0:
             vis = float(trace_transmittance(vox, start[None], ((q - start) / dist)[None], t_max=t_end)[0])
         seen = max(seen, vis)
-        w *= max(vis, VISIBILITY_FLOOR)
-        acc += w * sum(n[a] ** 2 * faces[c][s][sel[a]] for a in range(3))
-        wvis += w
+        e = sum(n[a] ** 2 * faces[c][s][sel[a]] for a in range(3))
+        acc, wvis = acc + w * vis * e, wvis + w * vis
+        acc_floor, wfloor = acc_floor + w * max(vis, VISIBILITY_FLOOR) * e, wfloor + w * max(vis, VISIBILITY_FLOOR)
+    if seen <= VISIBILITY_FLOOR:
+        acc, wvis = acc_floor, wfloor
     return (acc / wvis if wvis > 0 else acc), wsum, seen
 
 

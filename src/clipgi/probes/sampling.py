@@ -8,15 +8,19 @@ One implementation serves shading, g-buffer feedback, voxel lighting and ``GI.ir
    the 8 surrounding probes, with the sample point pushed ``normal_bias`` cells along the normal
    (notes: normal-biased trilinear) and empty / buried probes left out of the filter; with the voxel scene
    at hand each probe's trilinear weight is also multiplied by its *visibility*: the transmittance of the
-   voxel segment from the sample point (moved just outside its own voxel along the normal) to the probe,
-   floored at VISIBILITY_FLOOR (the segment ends VISIBILITY_END_VOXELS short of the probe). A probe on the other side of a wall then has (almost) no say, so light
-   does not leak through walls thinner than a probe cell (the seed's "Interiors and outdoors: trilinear
-   filtering" problem). A cascade whose probes are all hidden hands its share to the next coarser one (at the
-   top of a wall under a roof the walk along the normal crosses wall and roof voxels, and the finest probes
-   there lie in the walls: bright lines along the eaves); only where no cascade has a visible probe does the
-   floor make it plain trilinear again, with the first all-hidden cascade.
+   voxel segment from the sample point (moved just outside its own voxel along the normal) to the probe (the
+   segment ends VISIBILITY_END_VOXELS short of the probe). A probe on the other side of a wall then has no say,
+   so light does not leak through walls thinner than a probe cell (the seed's "Interiors and outdoors:
+   trilinear filtering" problem) -- not even when the one probe on the point's side has a small trilinear
+   weight (a floor of 1e-3 on the hidden probes' weights, as before, let a room corner 30 cm from three 10 cm
+   walls read the outside through the seven probes beyond them: 1.39 W/m² in a closed dark room). A cascade
+   whose probes are all hidden (visibility <= VISIBILITY_FLOOR) hands its share to the next coarser one (at
+   the top of a wall under a roof the walk along the normal crosses wall and roof voxels, and the finest
+   probes there lie in the walls: bright lines along the eaves); only where no cascade has a visible probe is
+   the first all-hidden cascade's blend used, each probe's visibility floored at VISIBILITY_FLOOR (plain
+   trilinear where all are fully hidden).
    The cheap alternative (VIS_PLANE, config.feedback_visibility "plane") walks no voxels: only a probe whose
-   ray origin lies behind the sample's tangent plane, (o - x) . n < 0, is floored -- the probes inside a thick
+   ray origin lies behind the sample's tangent plane, (o - x) . n < 0, is hidden -- the probes inside a thick
    floor or wall under the surface, which see its inside (a probe nudged into a hollow 2 m ground box read
    81 % of the sky's irradiance);
 3. near the cascade's border (``fade_xz`` / ``fade_y`` cells) blend with the next coarser cascade;
@@ -48,7 +52,7 @@ from .nudge import NUDGE_DIRECTIONS, nudged_position
 from .volume import WEIGHT_BURIED, WEIGHT_EMPTY
 
 FADE_DONE = 0.9999  # notes: cascade 0 alone when its border fade weight is above 0.9999
-VISIBILITY_FLOOR = 1e-3  # a hidden probe keeps this much of its trilinear weight (1000:1 against leaks)
+VISIBILITY_FLOOR = 1e-3  # a cascade whose probes all have at most this visibility is hidden (module docstring)
 VISIBILITY_BIAS_VOXELS = 0.05  # the visibility segment starts this far (in voxels) beyond the sample's voxel
 # ... and ends this far (in voxels of the start's cascade) short of the probe: a probe's ray origin is in free
 # space by construction, but it may lie exactly on a voxel face (5 cm probes over 2.5 cm voxels put every centre
@@ -94,9 +98,9 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
                            nudge_dirs, in_planes, in_spans, in_boxes, region):
     """As sample_cascade; with ``vis_mode`` VIS_VOXELS each probe's weight is scaled by the voxel
     transmittance from (vx, vy, vz) (the sample point just outside its voxel) to where the probe's rays start
-    (its centre, or where it was nudged out of a wall: ``nudge`` codes, clipgi.probes.nudge), floored at
-    VISIBILITY_FLOOR; with VIS_PLANE only a probe whose rays start behind the plane through (x, y, z) normal
-    to n is floored. With indoor volumes (in_planes, in_spans, in_boxes; clipgi.voxels.windows arrays) only the
+    (its centre, or where it was nudged out of a wall: ``nudge`` codes, clipgi.probes.nudge); with VIS_PLANE
+    only a probe whose rays start behind the plane through (x, y, z) normal to n is hidden (visibility 0). When
+    every probe is hidden the visibilities are floored at VISIBILITY_FLOOR instead. With indoor volumes (in_planes, in_spans, in_boxes; clipgi.voxels.windows arrays) only the
     probes whose rays start in the sample's ``region`` count (module docstring).
     Returns (r, g, b, w_sum, seen): w_sum stays the plain trilinear weight of the non-empty probes of the region
     (it says whether there is data); ``seen`` is the largest visibility among them (1 without visibility; at
@@ -114,9 +118,11 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     face_y = 2 if ny >= 0.0 else 3
     face_z = 4 if nz >= 0.0 else 5
     wx, wy, wz = nx * nx, ny * ny, nz * nz
-    r = g = b = 0.0
+    r = g = b = 0.0  # the blend with each probe's weight scaled by its visibility ...
+    fr = fg = fb = 0.0  # ... and by its visibility floored at VISIBILITY_FLOOR (used when every probe is hidden)
     wsum = 0.0
     wvis = 0.0
+    wfloor = 0.0
     seen = 0.0
     # the visibility segments' start cascade: the same for every corner
     use_vis = vis_mode != VIS_NONE
@@ -144,8 +150,8 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
         if in_spans.shape[0] > 0 and containing_volume(ox, oy, oz, in_planes, in_spans, in_boxes) != region:
             continue  # indoors vs outdoors: another region's probe never blends in
         wsum += w
+        vis = 1.0
         if use_vis:
-            vis = 1.0
             if vis_mode == VIS_PLANE:  # hidden when its rays start behind the sample's tangent plane
                 if (ox - x) * nx + (oy - y) * ny + (oz - z) * nz < 0.0:
                     vis = 0.0
@@ -158,16 +164,20 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
                         vis = segment_transmittance(vx, vy, vz, vwx, vwy, vwz, qx / dist, qy / dist, qz / dist,
                                                     t_end, alpha, vc, v_origins, v_cell_sizes, v_res, vis_cutoff)
             seen = max(seen, vis)
-            w *= max(vis, VISIBILITY_FLOOR)
         else:
             seen = 1.0
         ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
         bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])
         cx, cy, cz = decode_rgb9e5(faces[c, sx, sy, sz, face_z])
-        r += w * (wx * ax + wy * bx + wz * cx)
-        g += w * (wx * ay + wy * by + wz * cy)
-        b += w * (wx * az + wy * bz + wz * cz)
-        wvis += w
+        er = wx * ax + wy * bx + wz * cx
+        eg = wx * ay + wy * by + wz * cy
+        eb = wx * az + wy * bz + wz * cz
+        wv = w * vis
+        r, g, b, wvis = r + wv * er, g + wv * eg, b + wv * eb, wvis + wv
+        wf = w * max(vis, VISIBILITY_FLOOR)
+        fr, fg, fb, wfloor = fr + wf * er, fg + wf * eg, fb + wf * eb, wfloor + wf
+    if seen <= VISIBILITY_FLOOR:  # every probe hidden: the floored blend (the caller hands the share on)
+        r, g, b, wvis = fr, fg, fb, wfloor
     if wvis > 0.0:
         r, g, b = r / wvis, g / wvis, b / wvis
     return r, g, b, wsum, seen

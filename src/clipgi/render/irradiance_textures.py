@@ -244,7 +244,8 @@ vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region, out fl
     int face_z = n.z >= 0.0 ? 4 : 5;
     vec3 wn = n * n;
     vec3 e = vec3(0.0);
-    float wsum = 0.0, wvis = 0.0;
+    vec3 e_floor = vec3(0.0);
+    float wsum = 0.0, wvis = 0.0, wfloor = 0.0;
     seen = 0.0;
     int start = min(c, GI_VC - 1);
     for (int corner = 0; corner < 8; ++corner) {
@@ -275,14 +276,18 @@ vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region, out fl
             if (t_end > 0.0) vis = gi_transmittance(v, q / dist, t_end, vc);
         }
         seen = max(seen, vis);
-        w *= max(vis, {vis_floor});
         int zf = 6 * st.z, cx = c * gi_p_res.x + st.x;
         vec3 ea = texelFetch(gi_faces, ivec3(zf + face_x, st.y, cx), 0).rgb;
         vec3 eb = texelFetch(gi_faces, ivec3(zf + face_y, st.y, cx), 0).rgb;
         vec3 ec = texelFetch(gi_faces, ivec3(zf + face_z, st.y, cx), 0).rgb;
-        e += w * (wn.x * ea + wn.y * eb + wn.z * ec);
-        wvis += w;
+        vec3 ep = wn.x * ea + wn.y * eb + wn.z * ec;
+        e += (w * vis) * ep;
+        wvis += w * vis;
+        float wf = w * max(vis, {vis_floor});  // the floored blend, for a cascade with every probe hidden
+        e_floor += wf * ep;
+        wfloor += wf;
     }
+    if (seen <= {vis_floor}) { e = e_floor; wvis = wfloor; }
     if (wvis > 0.0) e /= wvis;
     return vec4(e, wsum);
 }
