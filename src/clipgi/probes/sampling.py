@@ -100,8 +100,9 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     transmittance from (vx, vy, vz) (the sample point just outside its voxel) to where the probe's rays start
     (its centre, or where it was nudged out of a wall: ``nudge`` codes, clipgi.probes.nudge); with VIS_PLANE
     only a probe whose rays start behind the plane through (x, y, z) normal to n is hidden (visibility 0). When
-    every probe is hidden the visibilities are floored at VISIBILITY_FLOOR instead. With indoor volumes (in_planes, in_spans, in_boxes; clipgi.voxels.windows arrays) only the
-    probes whose rays start in the sample's ``region`` count (module docstring).
+    every probe is hidden the visibilities are floored at VISIBILITY_FLOOR instead. With indoor volumes
+    (in_planes, in_spans, in_boxes; clipgi.voxels.windows arrays) only the probes whose rays start in the sample's
+    ``region`` count (module docstring).
     Returns (r, g, b, w_sum, seen): w_sum stays the plain trilinear weight of the non-empty probes of the region
     (it says whether there is data); ``seen`` is the largest visibility among them (1 without visibility; at
     most VISIBILITY_FLOOR: every probe hidden)."""
@@ -163,9 +164,7 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
                     if t_end > 0.0:
                         vis = segment_transmittance(vx, vy, vz, vwx, vwy, vwz, qx / dist, qy / dist, qz / dist,
                                                     t_end, alpha, vc, v_origins, v_cell_sizes, v_res, vis_cutoff)
-            seen = max(seen, vis)
-        else:
-            seen = 1.0
+        seen = max(seen, vis)  # 1 without visibility
         ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
         bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])
         cx, cy, cz = decode_rgb9e5(faces[c, sx, sy, sz, face_z])
