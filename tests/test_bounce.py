@@ -189,6 +189,7 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
             break
     if s is None:
         return np.zeros(3)
+    hv = v_cell_sizes[vc]
     direct = _rgb9e5(radiance[s]) / (alpha[s] / 255.0)
     if _sheet_face(albedo[s]) >= 0 and np.dot(FACE_NORMALS[_sheet_face(albedo[s])], n) <= 0:
         direct = np.zeros(3)  # a sheet seen from the side its radiance does not belong to
@@ -196,7 +197,9 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
     for a in range(3):
         if n[a] ** 2 < 1e-6:
             continue
-        e += n[a] ** 2 * face_irradiance(*p, 2 * a + (0 if n[a] >= 0 else 1), faces, weight, nudge, p_origins,
+        q = (w + 0.5) * hv  # the centre of the surface voxel's face that n_a points through (as face_centre
+        q[a] += 0.5 * hv * (1.0 if n[a] >= 0 else -1.0)  # rounds it: the point lies on a voxel boundary)
+        e += n[a] ** 2 * face_irradiance(*q, 2 * a + (0 if n[a] >= 0 else 1), faces, weight, nudge, p_origins,
                                          p_cell_sizes, p_res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes,
                                          v_res, nudge_min, nudge_dirs)
     return direct + _albedo(albedo[s]) / math.pi * e
@@ -489,7 +492,10 @@ def surface_world(seed):
     """Voxelized surfaces: the floor (y < y0, y0 off the voxel faces so the hair push sometimes lands in an empty
     voxel and the 0.5-voxel push finds the surface) and a tilted half-space (x + y < c); random partial and
     solid alpha, direct light and albedo per voxel; random probes."""
-    wd, rng = random_world(seed, 0.45, 0.25)
+    # probes of 0.4463 m: no voxel face centre (a multiple of 1/16 m here) lies on a probe cascade's trilinear margin
+    # within the box (the first would be ~280 m out), where the kernel's fastmath rounding and the twin's decide
+    # the cascade differently (with 0.45 m probes, every 2.25 m)
+    wd, rng = random_world(seed, 0.4463, 0.25)
     wd.alpha[:] = 0
     lo, hi = wd.vcm.bounds(0)
     y0 = rng.uniform(lo[1] + 0.5, hi[1] - 0.5)
@@ -576,6 +582,27 @@ def test_hit_radiance_of_a_known_voxel():
     wd.weight[:] = WEIGHT_EMPTY
     np.testing.assert_allclose(hits_mod.hit_radiance(0.1, 0.0, 0.1, 0.0, -1.0, 0.0, 0, 1, 0, 0, *hit_args(wd)),
                                direct, rtol=1e-9)
+
+
+def test_hit_radiance_inside_a_floor_voxel_reads_the_irradiance_on_its_face():
+    """An exact hit lies inside its surface's voxel (here 10 cm under the top face of a floor of 12.5 cm voxels,
+    normal +y). E is read at the centre of that voxel's top face, as the voxel tracer reads it for a ray entering
+    there; read
+    at the hit itself, the cross test's walks started inside the floor and met its solid voxels along x and z
+    for every probe: E was 0, and every bounce of the exact-hit mode went missing at such hits (zdm2 at medium,
+    6 bounce passes: E / E_ref 0.58 before, 0.89 after)."""
+    wd = corner_world()
+    s = (0, *np.mod(np.floor(np.array([0.1, -0.1, 0.1]) / 0.125).astype(int), wd.vcm.resolution))
+    assert wd.alpha[s] == 255
+    wd.radiance[s] = 0
+    wd.albedo[s] = encode_albedo_array(np.array([0.5, 0.5, 0.5]))
+    rho = _albedo(wd.albedo[s])
+    args = hit_args(wd)
+    got = np.array(hits_mod.hit_radiance(0.1, -0.1, 0.1, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0, *args))
+    e_face = np.array(face_irradiance(0.0625, 0.0, 0.0625, 2, *wd.args()))  # the voxel's top face, its centre
+    print("hit inside the floor voxel:", got, "rho / pi x E on its top face:", rho / math.pi * e_face)
+    assert np.all(e_face > 1.0)
+    np.testing.assert_allclose(got, rho / math.pi * e_face, rtol=1e-9)
 
 
 def test_hit_radiance_at_a_cascade_border_reads_no_voxel_from_the_far_side():

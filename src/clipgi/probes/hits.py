@@ -13,9 +13,15 @@ door ajar or a gap between blinds that the conservative voxels close stays open.
   (sun, punctual and area lights with their shadows, computed at fill and refined by the g-buffer feedback;
   none when v is a sheet whose radiance is its other face's, clipgi.packing.encode_albedo);
   rho(v) its albedo (clipgi.voxels.volume, config.bounce_at_hit);
-- E: the ambient cube of the irradiance volume at x for the hit's own normal, each of its three faces read as
-  the bounce reads one (clipgi.probes.bounce.face_irradiance: plane and cross tests keep probes across walls
-  out).
+- E: the ambient cube of the irradiance volume for the hit's own normal, each of its three faces read as the
+  bounce reads one (clipgi.probes.bounce.face_irradiance: plane and cross tests keep probes across walls out), at
+  the centre of the face of v that n_a points through -- where the voxel tracer reads it for a ray entering there.
+  Read at x itself, inside v, the cross test's walks started in v (a floor's voxel) and met the solid voxels beside
+  it along the surface: every probe was left out and E read 0 at most hits (zdm2, medium, 6 bounce passes at the
+  teleport: E / E_ref 0.58 before, 0.89 after; the Cornell box 16.7 -> 8.7 %). As in the voxel tracer, each face
+  is read once per batch and thread (the bounce cache, under the same keys) and only the rays of
+  config.bounce_ray_stride carry the bounce: reading three faces on every hit, uncached, took 64 % of a medium
+  village frame.
 
 A hit whose voxel is empty (inside a window volume, or a triangle the voxels miss) returns no light. Partial
 coverage (alpha-masked foliage, fences) is not seen by Embree's opaque hits: the voxel tracer remains the
@@ -26,11 +32,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .._jit import jit
 from ..clipmap import wrap
 from ..packing import albedo_sheet_face, along_face, decode_albedo, decode_rgb9e5
 from .addressing import voxel_cascade_at
-from .bounce import face_irradiance
+from .bounce import BOUNCE_CACHE_MIX, face_centre, face_irradiance
 
 SURFACE_HAIR_CELLS = 1e-3  # the voxel of a surface: the hit moved this far (voxels) against its normal
 SURFACE_PUSH_CELLS = 0.5  # ... or this far, when that voxel is empty (a face just in front of its voxel)
@@ -39,47 +47,56 @@ INV_PI = 1.0 / math.pi
 
 @jit
 def _voxel_of_surface(x, y, z, nx, ny, nz, start, alpha, v_origins, v_cell_sizes, v_res):
-    """(cascade, flat storage index) of the voxel holding the surface at x with normal n; (-1, -1) if none."""
+    """(cascade, flat storage index, world cell x, y, z) of the voxel holding the surface at x with normal n;
+    cascade and index -1 if none."""
     for push in (SURFACE_HAIR_CELLS, SURFACE_PUSH_CELLS):
         vc = voxel_cascade_at(x, y, z, start, v_origins, v_cell_sizes, v_res)
         if vc < 0:
-            return -1, -1
+            return -1, -1, 0, 0, 0
         h = v_cell_sizes[vc] * push
         px, py, pz = x - nx * h, y - ny * h, z - nz * h
         vc = voxel_cascade_at(px, py, pz, vc, v_origins, v_cell_sizes, v_res)  # the pushed point's, at a border
         if vc < 0:
-            return -1, -1
+            return -1, -1, 0, 0, 0
         hv = v_cell_sizes[vc]
-        qx = wrap(math.floor(px / hv), v_res[0])
-        qy = wrap(math.floor(py / hv), v_res[1])
-        qz = wrap(math.floor(pz / hv), v_res[2])
+        wx, wy, wz = math.floor(px / hv), math.floor(py / hv), math.floor(pz / hv)
+        qx, qy, qz = wrap(wx, v_res[0]), wrap(wy, v_res[1]), wrap(wz, v_res[2])
         if alpha[vc, qx, qy, qz] != 0:
-            return vc, ((vc * v_res[0] + qx) * v_res[1] + qy) * v_res[2] + qz
-    return -1, -1
+            return vc, ((vc * v_res[0] + qx) * v_res[1] + qy) * v_res[2] + qz, wx, wy, wz
+    return -1, -1, 0, 0, 0
 
 
 @jit
-def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
-                 radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
-                 nudge_dirs):
-    """Radiance (RGB) leaving the surface hit at x toward a ray along d, for the triangle's geometric normal g
-    (either side, any length): see the module docstring."""
+def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res):
+    """The surface hit at x by a ray along d, for the triangle's geometric normal g (either side, any length):
+    (vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb) -- its voxel v (cascade vc, flat storage index k, world cell w;
+    vc -1: none, nothing is returned), the unit normal n turned toward the ray, and L_direct(v) (module docstring)."""
     ln = math.sqrt(gx * gx + gy * gy + gz * gz)
     if ln <= 0.0:
-        return 0.0, 0.0, 0.0
+        return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     nx, ny, nz = gx / ln, gy / ln, gz / ln
     if nx * dx + ny * dy + nz * dz > 0.0:  # the side the ray came from
         nx, ny, nz = -nx, -ny, -nz
-    vc, k = _voxel_of_surface(x, y, z, nx, ny, nz, start, alpha, v_origins, v_cell_sizes, v_res)
+    vc, k, wx, wy, wz = _voxel_of_surface(x, y, z, nx, ny, nz, start, alpha, v_origins, v_cell_sizes, v_res)
     if vc < 0:
-        return 0.0, 0.0, 0.0
+        return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     a = alpha.flat[k] * (1.0 / 255.0)
     lr, lg, lb = decode_rgb9e5(radiance.flat[k])
     lr, lg, lb = lr / a, lg / a, lb / a
     sheet = albedo_sheet_face(albedo.flat[k])
     if sheet >= 0 and along_face(sheet, nx, ny, nz) <= 0.0:  # a sheet's radiance is its other face's
         lr = lg = lb = 0.0
-    rr, rg, rb = decode_albedo(albedo.flat[k])
+    return vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb
+
+
+@jit
+def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p_cell_sizes, p_res, albedo,
+               alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min, nudge_dirs, cache_keys,
+               cache_values, tid):
+    """rho(v) / pi x sum_a n_a^2 E_face(a, sign n_a), each face read at the centre of v's face that n_a points
+    through (module docstring) and remembered in thread ``tid``'s row of the bounce cache under the voxel tracer's
+    key for that face (clipgi.probes.bounce.bounce_face: k * 6 + face)."""
+    hv = v_cell_sizes[vc]
     er = eg = eb = 0.0
     for axis in range(3):
         na = nx if axis == 0 else (ny if axis == 1 else nz)
@@ -87,9 +104,35 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
         if w < 1e-6:
             continue
         face = 2 * axis + (0 if na >= 0.0 else 1)
-        fr, fg, fb = face_irradiance(x, y, z, face, faces, weight, nudge, p_origins, p_cell_sizes, p_res, sky_cube,
-                                     normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
+        key = k * 6 + face
+        slot = (key * BOUNCE_CACHE_MIX) & (cache_keys.shape[1] - 1)
+        if cache_keys[tid, slot] == key:
+            fr, fg, fb = cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2]
+        else:
+            cx, cy, cz = face_centre(wx, wy, wz, face, hv)
+            fr, fg, fb = face_irradiance(cx, cy, cz, face, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
+                                         sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
+                                         nudge_dirs)
+            cache_keys[tid, slot] = key
+            cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2] = fr, fg, fb
         er += w * fr
         eg += w * fg
         eb += w * fb
-    return lr + rr * INV_PI * er, lg + rg * INV_PI * eg, lb + rb * INV_PI * eb
+    rr, rg, rb = decode_albedo(albedo.flat[k])
+    return rr * INV_PI * er, rg * INV_PI * eg, rb * INV_PI * eb
+
+
+@jit
+def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
+                 radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
+                 nudge_dirs):
+    """Radiance (RGB) leaving the surface hit at x toward a ray along d, for the triangle's geometric normal g
+    (either side, any length): L_direct(v) + the bounce (module docstring), with a one-entry cache of its own."""
+    vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb = hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha,
+                                                            albedo, v_origins, v_cell_sizes, v_res)
+    if vc < 0:
+        return 0.0, 0.0, 0.0
+    br, bg, bb = hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
+                            albedo, alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
+                            nudge_dirs, np.full((1, 1), -1, np.int64), np.zeros((1, 1, 3)), 0)
+    return lr + br, lg + bg, lb + bb

@@ -61,7 +61,7 @@ from ..trace.directions import probe_ray_set
 from ..trace.sky import map_sky_cube, sky_radiance
 from ..trace.voxel_march import march_ray_bounce, occupied_bounds
 from .bounce import bounce_cache, bounce_radiance
-from .hits import hit_radiance
+from .hits import hit_bounce, hit_surface
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
 from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
@@ -238,10 +238,12 @@ def probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, 
 @pjit
 def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces, weight, nudge, p_origins,
                       p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky, sky_cube,
-                      normal_bias, nudge_min, nudge_dirs, buried_fraction, traced, status, sky_vis):
+                      normal_bias, nudge_min, nudge_dirs, buried_fraction, bweights, cache_keys, cache_values,
+                      traced, status, sky_vis):
     """Exact-hit mode: every probe's rays, hit against the triangles (t_hit (N * R,) inf: none, ng their
-    geometric normals), shaded by hit_radiance; misses take the sky and count as T = 1 in sky_vis
-    (as in trace_probes_kernel)."""
+    geometric normals), shaded as clipgi.probes.hits.hit_radiance says: the direct light on every ray, the bounce
+    on the rays bweights carries (config.bounce_ray_stride, as the voxel tracer's) through the per-thread bounce
+    cache; misses take the sky and count as T = 1 in sky_vis (as in trace_probes_kernel)."""
     n_rays = dirs.shape[0]
     for i in prange(ids.shape[0]):
         traced[i] = 0.0
@@ -249,6 +251,7 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
             continue
         ox, oy, oz = origins_in[i, 0], origins_in[i, 1], origins_in[i, 2]
         start = min(ids[i, 0], v_origins.shape[0] - 1)
+        tid = numba.get_thread_id()  # the bounce cache's row
         blocked = 0
         for r in range(n_rays):
             k = i * n_rays + r
@@ -260,11 +263,17 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
             if t <= near_in[i]:
                 blocked += 1
             dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
-            lr, lg, lb = hit_radiance(ox + dx * t, oy + dy * t, oz + dz * t, dx, dy, dz, ng[k, 0], ng[k, 1],
-                                      ng[k, 2], start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
-                                      radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube,
-                                      normal_bias, nudge_min, nudge_dirs)
+            vc, kv, wx, wy, wz, nx, ny, nz, lr, lg, lb = hit_surface(
+                ox + dx * t, oy + dy * t, oz + dz * t, dx, dy, dz, ng[k, 0], ng[k, 1], ng[k, 2], start, radiance,
+                alpha, albedo, v_origins, v_cell_sizes, v_res)
+            if vc < 0:
+                continue
             accumulate_ray(traced, i, r, fweights, lr, lg, lb)
+            if bweights[r, 0] >= 0.0:
+                br, bg, bb = hit_bounce(vc, kv, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p_cell_sizes,
+                                        p_res, albedo, alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias,
+                                        nudge_min, nudge_dirs, cache_keys, cache_values, tid)
+                accumulate_ray(traced, i, r, bweights, br, bg, bb)
         if blocked >= buried_fraction * n_rays:
             status[i] = STATUS_BURIED
 
@@ -372,7 +381,9 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
             shade_hits_kernel(ids, dirs, fw, t_hit, ng, origins_out, near, faces, weight, volume.nudge, p_origins,
                               p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_along,
                               sky_cube, float(cfg.normal_bias_cells), float(cfg.probe_nudge_min_voxels),
-                              NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction), traced, status, sky_vis)
+                              NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction),
+                              bounce_weights(fw, cfg.bounce_ray_stride), *bounce_cache(numba.get_num_threads()),
+                              traced, status, sky_vis)
         if cfg.probe_sky_control_variate:  # module docstring: E_f += v_f R_f, clamped at 0
             fix = sky_residual(fw, sky_along, map_sky_cube(sky) if target is None else target)
             traced += sky_vis[:, :, None] * fix[None]
