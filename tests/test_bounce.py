@@ -189,6 +189,16 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
             break
     if s is None:
         return np.zeros(3)
+    ax = int(np.argmax(np.abs(n)))  # hidden: the voxel across the face along the normal's largest axis is solid:
+    for step in range(2):  # lit from that voxel instead; nothing when it is hidden too
+        u = w.copy()
+        u[ax] += 1 if n[ax] >= 0 else -1
+        if not (np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res))
+                and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8):
+            break
+        if step > 0:
+            return np.zeros(3)
+        w, s = u, (vc, *np.mod(u, v_res))
     hv = v_cell_sizes[vc]
     direct = _rgb9e5(radiance[s]) / (alpha[s] / 255.0)
     if _sheet_face(albedo[s]) >= 0 and np.dot(FACE_NORMALS[_sheet_face(albedo[s])], n) <= 0:
@@ -196,6 +206,10 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
     e = np.zeros(3)
     for a in range(3):
         if n[a] ** 2 < 1e-6:
+            continue
+        u = w.copy()
+        u[a] += 1 if n[a] >= 0 else -1  # the voxel across that face: solid -> no bounce from it
+        if np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res)) and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8:
             continue
         q = (w + 0.5) * hv  # the centre of the surface voxel's face that n_a points through (as face_centre
         q[a] += 0.5 * hv * (1.0 if n[a] >= 0 else -1.0)  # rounds it: the point lies on a voxel boundary)
@@ -627,7 +641,7 @@ RHO = 0.5
 BEHIND = np.array([[0.3, 0.5, 0.0], [0.7, 0.3, 0.0], [0.5, 0.7, 0.0]])  # on the front wall, behind the camera
 
 
-def furnace_behind_ratio(renderer, bounce_at_hit, frames, **overrides):
+def furnace_behind_ratio(renderer, bounce_at_hit, frames, trace="voxels", **overrides):
     """A closed 1 m box of albedo RHO whose walls all emit L = 1 (inward): the analytic irradiance on the walls
     is pi L / (1 - rho). The camera stands at the front wall looking at the back one; returns E / analytic on
     the front wall, which it never sees, right after the teleport and after ``frames`` frames."""
@@ -637,7 +651,7 @@ def furnace_behind_ratio(renderer, bounce_at_hit, frames, **overrides):
     cam = clipgi.Camera((0.5, 0.5, 0.05), (0.5, 0.5, 1.0), fov_deg=70, width=64, height=64)
     gi = clipgi.GI(s, "medium", voxel_cell_size=0.05, probe_cell_size=0.1, voxel_resolution=(64, 32, 64),
                    probe_resolution=(32, 16, 32), gbuffer_size=(64, 64), feedback_pixels=2048, renderer=renderer,
-                   bounce_at_hit=bounce_at_hit, **overrides)
+                   bounce_at_hit=bounce_at_hit, trace=trace, **overrides)
     out = []
     for f in range(frames):
         gi.update(cam)
@@ -648,22 +662,24 @@ def furnace_behind_ratio(renderer, bounce_at_hit, frames, **overrides):
 
 
 @pytest.mark.gl
+@pytest.mark.parametrize("trace", ["voxels", "triangles"])
 @pytest.mark.parametrize("background", [True, False], ids=["background-refresh", "no-background-refresh"])
-def test_bounce_at_hit_brings_the_unseen_wall_closer_to_the_furnace_value(gl_context, background):
+def test_bounce_at_hit_brings_the_unseen_wall_closer_to_the_furnace_value(gl_context, background, trace):
     """After the teleport both paths hold two bounces on the unseen wall: E / analytic = (1 + rho + rho^2)
     (1 - rho) = 1 - rho^3 = 0.875. Twelve frames later the bounce at the hit (every probe trace adds one more
     bounce from the volume's current values, seen or not) must be closer to 1 than the seed's path (bounces
     only through the voxels the feedback or the refresh relights), by at least 0.015 of the analytic value, and
     never above it (+1 %: no light is created). Without the background refresh the seed's path cannot reach the
-    unseen wall at all: it stays at the teleport's 0.875."""
+    unseen wall at all: it stays at the teleport's 0.875. The same for exact hits (trace="triangles", medium's
+    tracer), against the same seed path (the voxels)."""
     renderer = clipgi.Renderer(gl_context)
     kw = {} if background else {"background_probes_per_frame": 0, "background_voxel_slabs": 0}
     kw["teleport_gather_passes"] = 0  # the frames' bounces, from the teleport's two (the gather: the next test)
     frames = 12
-    on = furnace_behind_ratio(renderer, True, frames, **kw)
+    on = furnace_behind_ratio(renderer, True, frames, trace=trace, **kw)
     off = furnace_behind_ratio(renderer, False, frames, **kw)
     two_bounces = 1 - RHO ** 3
-    print(f"unseen wall E / analytic (background refresh {'on' if background else 'off'}): after the teleport "
+    print(f"unseen wall E / analytic ({trace}, background refresh {'on' if background else 'off'}): after the teleport "
           f"bounce_at_hit {on[0]:.4f} / seed path {off[0]:.4f}; after {frames} frames {on[1]:.4f} / {off[1]:.4f}")
     assert on[0] == pytest.approx(two_bounces, abs=0.015) and off[0] == pytest.approx(two_bounces, abs=0.015)
     assert abs(1 - on[1]) < abs(1 - off[1]) - 0.015

@@ -125,8 +125,15 @@ class GIConfig:
     # what probe rays hit (seed: "Using HW RT caps to improve quality"): "voxels" -- the DDA through the voxel
     # clipmap (clipgi.trace.voxel_march); "triangles" -- the scene's real triangles through Embree
     # (clipgi.probes.hits: exact hit points and normals, narrow gaps stay open), lit from the voxel under the hit
-    # plus the irradiance volume's bounce there. Needs bounce_at_hit.
-    trace: str = "voxels"
+    # plus the irradiance volume's bounce there. Needs bounce_at_hit. Medium and high hit the triangles: the
+    # coarse voxels, conservative, are fatter than what they hold, so rays beyond the finest cascade miss the sky
+    # and meet lit voxel faces instead (zdm2, medium, voxels: the sky's direct light at the table's points 0.42 of
+    # Mitsuba's, the sun's first reflection 1.83x; triangles 1.00 and 1.27x). `clipgi compare`, medium, voxels ->
+    # triangles (32 spp images): Cornell 9.9 -> 9.7 %, thin-wall 31.8 -> 24.9, village 3.9 -> 2.0, sunsky village
+    # 8.8 -> 5.3, breakfast 60.8 -> 30.4, Veach 88.9 -> 76.2; worse: living room 20.8 -> 22.0, zdm2 35.0 -> 46.8
+    # (E / E_ref 0.78 -> 0.58: its two errors no longer cancel, and it lacks bounces); GI update, paired: 1.20x
+    # the seed layout at medium (low 1.28x: low keeps the voxels).
+    trace: str = "triangles"
     # --- g-buffer feedback (seed: "constantly updated with stochastically chosen 32k g-buffer pixels")
     feedback: bool = True  # False (with bounce_at_hit False: single bounce): the voxels keep their fill-time light
     feedback_pixels: int = 32768
@@ -315,8 +322,9 @@ class GIConfig:
         if self.trace not in TRACE_MODES:
             raise ValueError(f"trace must be one of {TRACE_MODES}, got {self.trace!r}")
         if self.trace == "triangles" and not self.bounce_at_hit:
-            raise ValueError("trace='triangles' needs bounce_at_hit=True (the hits are lit from the voxels' "
-                             "direct light and albedo)")
+            raise ValueError("trace='triangles' (the medium and high presets' probe tracer) needs bounce_at_hit=True "
+                             "(the hits are lit from the voxels' direct light and albedo); with bounce_at_hit=False "
+                             "pass trace='voxels' too")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
         for name in ("voxel_sun_shadows", "voxel_area_light_shadows"):
@@ -373,7 +381,8 @@ _PRESET_OVERRIDES: dict[str, dict] = {
     # 72.6, Veach 72.1 -> 72.0, breakfast 126.7 -> 127.1 (each below its reference's noise, 0.4-9 %).
     "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=256, queue_intersecting=48,
                 queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=4096, ray_budget=60_000,
-                background_probes_per_frame=32, background_voxel_slabs=64, feedback_visibility="plane"),
+                background_probes_per_frame=32, background_voxel_slabs=64, feedback_visibility="plane",
+                trace="voxels"),
     "medium": dict(),
     # high: 2048 rays per probe (the seed: "1024-2048 rays depending on settings"), more feedback.
     "high": dict(rays_intersecting=2048, rays_free=2048, queue_intersecting=768, feedback_pixels=65536,

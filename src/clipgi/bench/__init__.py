@@ -29,7 +29,8 @@ Sections (``--only`` picks some):
   g-buffer median and p95, GI memory at the start and end, never-computed probes in view (clipgi.bench.world;
   ``--frames`` caps the frames per path; the default is the whole path).
 
-Qualities are the presets, or ``medium_exact`` / ``low_exact`` (the preset with ``trace="triangles"``).
+Qualities are the presets, or ``medium_voxels`` / ``low_exact`` (the preset with the other probe tracer:
+``trace="voxels"`` / ``trace="triangles"``).
 
 Before, between and after the sections the bench reads a host gauge (clipgi.bench.gauge: a fixed workload
 no clipgi change touches), so a report says how busy the shared machine was while it ran.

@@ -58,11 +58,13 @@ def _timed_render(gi, camera) -> tuple[float, float]:
 
 
 # bench "qualities" beyond the presets: (preset, config overrides)
-VARIANTS = {"medium_exact": ("medium", {"trace": "triangles"}), "low_exact": ("low", {"trace": "triangles"})}
+VARIANTS = {"medium_voxels": ("medium", {"trace": "voxels"}), "low_exact": ("low", {"trace": "triangles"})}
 # the paired section: each quality's GI update against the seed's layout (voxels keep lit colour, no bounce at
-# probe hits: what clipgi ran before issue 14) and against exact hits, frame by frame in one process
-PAIRED_VARIANTS = {"seed layout (bounce_at_hit=False)": {"bounce_at_hit": False}, "default": {},
-                   "exact hits (trace=triangles)": {"trace": "triangles"}}
+# probe hits, rays through the voxels: what clipgi ran before issue 14) and against the other tracer (medium's
+# probe rays hit the triangles, low's the voxels), frame by frame in one process
+PAIRED_VARIANTS = {"seed layout (bounce_at_hit=False)": {"bounce_at_hit": False, "trace": "voxels"}, "default": {},
+                   "exact hits (trace=triangles)": {"trace": "triangles"},
+                   "voxel tracer (trace=voxels)": {"trace": "voxels"}}
 
 
 def make_gi(scene, quality: str, async_update: bool = False, **overrides):
@@ -113,10 +115,17 @@ def paired_updates(scene_name: str, quality: str, frames: int, size: tuple[int, 
                    overrides: dict | None = None) -> dict:
     """GI updates of several config variants on one fly-through, in one process, frame by frame in turn (so
     each frame of every variant meets the same host load): per variant the median update ms and the median of
-    the per-frame ratio to the first variant (frames after the first, the teleport)."""
+    the per-frame ratio to the first variant (frames after the first, the teleport). A variant whose config is an
+    earlier one's (the default at this quality) is left out."""
     variants = PAIRED_VARIANTS if variants is None else variants
     scene = load_scene(scene_name)
-    gis = {name: make_gi(scene, quality, **(kw | (overrides or {}))) for name, kw in variants.items()}
+    gis = {}
+    for name, kw in variants.items():
+        gi = make_gi(scene, quality, **(kw | (overrides or {})))
+        if any(gi.config == other.config for other in gis.values()):  # e.g. exact hits at medium: the default
+            gi.close()
+            continue
+        gis[name] = gi
     cams = fly_through(scene, scene_name, frames, *size)
     ms = {name: [] for name in gis}
     try:

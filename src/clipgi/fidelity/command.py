@@ -22,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--all", action="store_true", help="every scene of the fidelity table, plus the leak test")
     p.add_argument("--frames", type=int, help="GI frames per method (default: the scene's, 16)")
     p.add_argument("--methods", default=None,
-                   help="comma-separated subset of no_gi,single_bounce,low,medium,high,medium_exact,medium_bounces "
+                   help="comma-separated subset of no_gi,single_bounce,low,medium,high,medium_voxels,medium_bounces "
                         "(default: all)")
     p.add_argument("--width", type=int, help="comparison image width in pixels (height from the camera)")
     p.add_argument("--points", type=int, help="irradiance sample points (default 128)")

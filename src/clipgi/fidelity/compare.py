@@ -7,7 +7,8 @@ Methods (the table's rows):
 - ``single_bounce``: ``GI(scene, "medium", feedback=False, bounce_at_hit=False)`` -- voxels keep their
   fill-time light and probe rays add no bounce at their hits;
 - ``low`` / ``medium`` / ``high``: ``GI(scene, quality)`` with the scene's cell sizes (scenes.py);
-- ``medium_exact``: ``GI(scene, "medium", trace="triangles")`` -- probe rays hit the real triangles.
+- ``medium_voxels``: ``GI(scene, "medium", trace="voxels")`` -- probe rays through the voxels (the low preset's
+  tracer, and medium's before its probe rays hit the real triangles).
 
 Irradiance is compared at ``points`` visible, non-emissive g-buffer pixels with ``reference_irradiance``
 (which, like ``gi.irradiance``, excludes the direct sun and punctual lights); images (``gi.render`` and the
@@ -25,19 +26,20 @@ import numpy as np
 from . import metrics
 from .scenes import FidelityScene, shared_scenes_dir
 
-METHODS = ("no_gi", "single_bounce", "low", "medium", "high", "medium_exact", "medium_bounces")
-GI_METHODS = ("single_bounce", "low", "medium", "high", "medium_exact", "medium_bounces")
+METHODS = ("no_gi", "single_bounce", "low", "medium", "high", "medium_voxels", "medium_bounces")
+GI_METHODS = ("single_bounce", "low", "medium", "high", "medium_voxels", "medium_bounces")
 LABELS = {"no_gi": "no GI (constant ambient)",
           "single_bounce": "single bounce (medium, feedback and bounce at hits off)",
           "low": "clipgi low", "medium": "clipgi medium", "high": "clipgi high",
-          "medium_exact": "clipgi medium, exact hits (trace=triangles)",
-          "medium_bounces": "clipgi medium + 8 gather passes, exact area-light shadows at voxels (opt-in)",
+          "medium_voxels": "clipgi medium, voxel tracer (trace=voxels)",
+          "medium_bounces": "clipgi medium, voxel tracer + 8 gather passes, exact area-light shadows at voxels (opt-in)",
           "reference": "Mitsuba 3"}
 # each GI method: (preset, config overrides)
-METHOD_SETTINGS = {"single_bounce": ("medium", {"feedback": False, "bounce_at_hit": False}),
+METHOD_SETTINGS = {"single_bounce": ("medium", {"feedback": False, "bounce_at_hit": False, "trace": "voxels"}),
                    "low": ("low", {}), "medium": ("medium", {}), "high": ("high", {}),
-                   "medium_exact": ("medium", {"trace": "triangles"}),
-                   "medium_bounces": ("medium", {"teleport_gather_passes": 8, "voxel_area_light_shadows": "triangles"})}
+                   "medium_voxels": ("medium", {"trace": "voxels"}),
+                   "medium_bounces": ("medium", {"trace": "voxels", "teleport_gather_passes": 8,
+                                                 "voxel_area_light_shadows": "triangles"})}
 AXES = np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
 
 

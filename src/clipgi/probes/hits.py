@@ -18,7 +18,10 @@ door ajar or a gap between blinds that the conservative voxels close stays open.
   the centre of the face of v that n_a points through -- where the voxel tracer reads it for a ray entering there.
   Read at x itself, inside v, the cross test's walks started in v (a floor's voxel) and met the solid voxels beside
   it along the surface: every probe was left out and E read 0 at most hits (zdm2, medium, 6 bounce passes at the
-  teleport: E / E_ref 0.58 before, 0.89 after; the Cornell box 16.7 -> 8.7 %). As in the voxel tracer, each face
+  teleport: E / E_ref 0.58 before, 0.89 after; the Cornell box 16.7 -> 8.7 %). A face across which the neighbour
+  voxel is solid gives no bounce: no voxel ray could enter there (a floor voxel under a 10 cm wall standing in the
+  same voxel column), and read from inside the wall's voxel the cross test walked out of a closed room (2.8 % of
+  the sunlit exterior inside the 10 cm room at medium). As in the voxel tracer, each face
   is read once per batch and thread (the bounce cache, under the same keys) and only the rays of
   config.bounce_ray_stride carry the bounce: reading three faces on every hit, uncached, took 64 % of a medium
   village frame.
@@ -39,6 +42,7 @@ from ..clipmap import wrap
 from ..packing import albedo_sheet_face, along_face, decode_albedo, decode_rgb9e5
 from .addressing import voxel_cascade_at
 from .bounce import BOUNCE_CACHE_MIX, face_centre, face_irradiance
+from .sampling import SOLID_ALPHA8
 
 SURFACE_HAIR_CELLS = 1e-3  # the voxel of a surface: the hit moved this far (voxels) against its normal
 SURFACE_PUSH_CELLS = 0.5  # ... or this far, when that voxel is empty (a face just in front of its voxel)
@@ -67,6 +71,14 @@ def _voxel_of_surface(x, y, z, nx, ny, nz, start, alpha, v_origins, v_cell_sizes
 
 
 @jit
+def _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
+    """Is world voxel u of cascade vc inside its box and solid (alpha >= SOLID_ALPHA8)?"""
+    return (0 <= ux - v_origins[vc, 0] < v_res[0] and 0 <= uy - v_origins[vc, 1] < v_res[1]
+            and 0 <= uz - v_origins[vc, 2] < v_res[2]
+            and alpha[vc, wrap(ux, v_res[0]), wrap(uy, v_res[1]), wrap(uz, v_res[2])] >= SOLID_ALPHA8)
+
+
+@jit
 def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res):
     """The surface hit at x by a ray along d, for the triangle's geometric normal g (either side, any length):
     (vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb) -- its voxel v (cascade vc, flat storage index k, world cell w;
@@ -80,6 +92,22 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
     vc, k, wx, wy, wz = _voxel_of_surface(x, y, z, nx, ny, nz, start, alpha, v_origins, v_cell_sizes, v_res)
     if vc < 0:
         return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    # hidden in the voxels: the voxel u across v's face along the normal's largest axis is solid (the strip of a
+    # room's floor inside the voxel column of a 10 cm wall: v then also holds the wall's foot and the sunlit ground
+    # outside, and its light is theirs). No voxel ray reaches v from this side: the hit is lit as the voxel tracer
+    # would light it, from u (the wall's voxel, whose sheet face keeps the outside's light out); nothing when u is
+    # hidden too
+    ax = 0 if abs(nx) >= abs(ny) and abs(nx) >= abs(nz) else (1 if abs(ny) >= abs(nz) else 2)
+    na = nx if ax == 0 else (ny if ax == 1 else nz)
+    step = 1 if na >= 0.0 else -1
+    for _ in range(2):
+        ux, uy, uz = wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0)
+        if not _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
+            break
+        if _ > 0:
+            return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        wx, wy, wz = ux, uy, uz
+        k = ((vc * v_res[0] + wrap(ux, v_res[0])) * v_res[1] + wrap(uy, v_res[1])) * v_res[2] + wrap(uz, v_res[2])
     a = alpha.flat[k] * (1.0 / 255.0)
     lr, lg, lb = decode_rgb9e5(radiance.flat[k])
     lr, lg, lb = lr / a, lg / a, lb / a
@@ -94,7 +122,7 @@ def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p
                alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min, nudge_dirs, cache_keys,
                cache_values, tid):
     """rho(v) / pi x sum_a n_a^2 E_face(a, sign n_a), each face read at the centre of v's face that n_a points
-    through (module docstring) and remembered in thread ``tid``'s row of the bounce cache under the voxel tracer's
+    through, none across which the neighbour voxel is solid (module docstring) and remembered in thread ``tid``'s row of the bounce cache under the voxel tracer's
     key for that face (clipgi.probes.bounce.bounce_face: k * 6 + face)."""
     hv = v_cell_sizes[vc]
     er = eg = eb = 0.0
@@ -104,6 +132,13 @@ def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p
         if w < 1e-6:
             continue
         face = 2 * axis + (0 if na >= 0.0 else 1)
+        # the voxel across that face: solid (a wall standing on the floor voxel hit, in the same voxel column)
+        # means no ray of the voxel tracer could enter there, and a read from inside it would let the cross test
+        # walk out of the room (a closed 10 cm room at medium: 2.8 % of the exterior): no bounce from this face
+        step = 1 if na >= 0.0 else -1
+        if _solid(wx + (step if axis == 0 else 0), wy + (step if axis == 1 else 0), wz + (step if axis == 2 else 0), vc,
+                  alpha, v_origins, v_res):
+            continue
         key = k * 6 + face
         slot = (key * BOUNCE_CACHE_MIX) & (cache_keys.shape[1] - 1)
         if cache_keys[tid, slot] == key:
