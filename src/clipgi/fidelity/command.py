@@ -176,20 +176,22 @@ note, with the presets' rays, queues and feedback.
 
 Where clipgi medium does not beat both baselines (the verdict lines above) and why:
 
-- **Sauerbraten zdm2**: the constant ambient wins (26.0 % against medium's 34.9 %). The map is one grey surface
+- **Sauerbraten zdm2**: the constant ambient wins (26.0 % against medium's 46.8 %). The map is one grey surface
   of albedo 0.8 (the file has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect
-  light nearly uniform, so pi x mean sky radiance is a good guess. Medium is still too dark (E / E_ref 0.78, from
-  0.51 before the exact voxel sun shadows) and converging at frame 32 (the plot): every probe trace adds one bounce.
-  Eight gather passes at the teleport (the opt-in row) overshoot instead (E / E_ref 1.28): bounce by bounce at the
-  teleport clipgi's 2nd-4th bounces are 1.3-1.5x Mitsuba's (docs/interiors-log.md), which many bounces compound.
+  light nearly uniform, so pi x mean sky radiance is a good guess. Medium (exact hits) is too dark (E / E_ref 0.58)
+  and converging at frame 32 (the plot): every probe trace adds one bounce, and hits the voxels hide behind thick
+  walls return nothing. Medium's old voxel tracer read 35.0 % at E / E_ref 0.78 by two errors that cancel (its fat
+  coarse voxels block half the sky's direct light and show lit faces where the sky is: docs/interiors-log.md,
+  session 7); with eight gather passes at the teleport (the opt-in row) it overshoots (E / E_ref 1.28).
 
 Veach, Ajar is lit only by light that comes through the gap of the ajar door; the door stands 7 m from the camera,
-beyond the finest voxel cascade, where the door and its frame close the gap in 30 cm voxels (E / E_ref 0.09 at
-medium). Exact area-light shadows at the voxels (the opt-in row) light the main room's voxels through the real gap:
-37.1 %, E / E_ref 0.87. The breakfast room's blinds are what exact hits (`trace="triangles"`) open: 30.3 %.
+beyond the finest voxel cascade, where the door and its frame close the gap in 30 cm voxels. The exact hits see
+through the gap (E / E_ref 0.09 -> 0.26 at medium), but the main room's voxels, lit through the closed voxel gap,
+stay dark; exact area-light shadows at the voxels (the opt-in row) light them through the real gap: 37.3 %,
+E / E_ref 0.87. The breakfast room's blinds are what the exact hits open: 60.8 % with the voxel tracer, 30.4 %.
 
 Leak: the closed thin-wall room (10 cm walls, full sun; the GI acceptance test's points and definition) stays
-dark at low (0.1 %) and medium (0.0 %), within the 1 % asked.
+dark at low and medium (0.0 %), within the 1 % asked.
 
 Tungsten comparison (Veach, Ajar and the breakfast room; Bitterli's renders at 1280x720, box-downsampled to
 the table's size, same camera): Tungsten renders the full materials and clipgi and Mitsuba here do not. In
