@@ -15,7 +15,8 @@ Sections (``--only`` picks some):
 - ``first_frame``: process start to the first rendered frame with a cold and a warm numba cache;
 - ``mitsuba``: a converged clipgi frame vs the time Mitsuba 3 needs to reach the same image error;
 - ``paired``: on the village, each quality's GI update with the seed's voxel layout (no bounce at probe hits),
-  the default and exact hits, frame by frame in one process: median ms and the median per-frame ratio;
+  the default and the other probe tracer (exact hits at low, the voxels at medium), frame by frame in one
+  process: median ms and the median per-frame ratio;
 - ``frame_pipeline``: on the village at the frame size, the displayed frame (g-buffer + lighting + compose) of
   the NumPy pipeline and the GPU one (config.frame_pipeline), both every frame in one process: median ms, the
   median per-frame ratio, the display rate and the GI update rate side by side, and issue 15's ratio (the best
