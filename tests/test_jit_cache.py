@@ -22,6 +22,15 @@ def test_the_cache_folder_is_named_by_the_sources_and_flags():
     assert jit_mod.CACHE_NAME == f"clipgi-{jit_mod.source_stamp()}"
 
 
+def test_the_stamp_is_the_same_in_every_process():
+    """Not seeded by the string hash (FASTMATH is a set: its repr's order varied, and every process compiled
+    every kernel into a new folder)."""
+    code = "import clipgi._jit as j; print(j.CACHE_NAME)"
+    names = {subprocess.run([sys.executable, "-c", code], env=dict(os.environ, PYTHONHASHSEED=str(seed)),
+                            capture_output=True, text=True, check=True).stdout.strip() for seed in (1, 2, 3)}
+    assert names == {jit_mod.CACHE_NAME}
+
+
 def test_changing_any_source_file_changes_the_stamp(tmp_path):
     """A copy of the package: editing one module (a constant only, not a kernel) gives another cache folder."""
     pkg = Path(jit_mod.__file__).resolve().parent

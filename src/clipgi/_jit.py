@@ -17,7 +17,9 @@ FLAGS = dict(cache=True, nogil=True, fastmath=FASTMATH, error_model="numpy")
 
 def source_stamp() -> str:
     """A hash of every source file of the package and of FLAGS: the name of this build's kernel cache."""
-    h = hashlib.sha1(repr(sorted(FLAGS.items(), key=str)).encode())
+    # sets sorted: a set's repr follows the process's string-hash seed, which would name a new folder every run
+    flags = sorted((k, sorted(v) if isinstance(v, (set, frozenset)) else v) for k, v in FLAGS.items())
+    h = hashlib.sha1(repr(flags).encode())
     root = Path(__file__).resolve().parent
     for f in sorted(root.rglob("*.py")):
         h.update(f.relative_to(root).as_posix().encode())
