@@ -100,11 +100,11 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
     ax = 0 if abs(nx) >= abs(ny) and abs(nx) >= abs(nz) else (1 if abs(ny) >= abs(nz) else 2)
     na = nx if ax == 0 else (ny if ax == 1 else nz)
     step = 1 if na >= 0.0 else -1
-    for _ in range(2):
+    for moved in range(2):
         ux, uy, uz = wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0)
         if not _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
             break
-        if _ > 0:
+        if moved:  # u is hidden too
             return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         wx, wy, wz = ux, uy, uz
         k = ((vc * v_res[0] + wrap(ux, v_res[0])) * v_res[1] + wrap(uy, v_res[1])) * v_res[2] + wrap(uz, v_res[2])
@@ -122,8 +122,9 @@ def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p
                alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min, nudge_dirs, cache_keys,
                cache_values, tid):
     """rho(v) / pi x sum_a n_a^2 E_face(a, sign n_a), each face read at the centre of v's face that n_a points
-    through, none across which the neighbour voxel is solid (module docstring) and remembered in thread ``tid``'s row of the bounce cache under the voxel tracer's
-    key for that face (clipgi.probes.bounce.bounce_face: k * 6 + face)."""
+    through, none across which the neighbour voxel is solid (module docstring); each remembered in thread
+    ``tid``'s row of the bounce cache under the voxel tracer's key for that face (clipgi.probes.bounce.bounce_face:
+    k * 6 + face)."""
     hv = v_cell_sizes[vc]
     er = eg = eb = 0.0
     for axis in range(3):
