@@ -190,7 +190,7 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
     if s is None:
         return np.zeros(3)
     ax = int(np.argmax(np.abs(n)))  # hidden: the voxel across the face along the normal's largest axis is solid:
-    for step in range(2):  # lit from that voxel instead; nothing when it is hidden too
+    for step in range(2 if vc < hits_mod.HIDDEN_HIT_CASCADES else 0):  # lit from that voxel; nothing when hidden too
         u = w.copy()
         u[ax] += 1 if n[ax] >= 0 else -1
         if not (np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res))
@@ -209,7 +209,8 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
             continue
         u = w.copy()
         u[a] += 1 if n[a] >= 0 else -1  # the voxel across that face: solid -> no bounce from it
-        if np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res)) and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8:
+        if (vc < hits_mod.HIDDEN_HIT_CASCADES and np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res))
+                and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8):  # (in the finest cascades only)
             continue
         q = (w + 0.5) * hv  # the centre of the surface voxel's face that n_a points through (as face_centre
         q[a] += 0.5 * hv * (1.0 if n[a] >= 0 else -1.0)  # rounds it: the point lies on a voxel boundary)
@@ -619,6 +620,25 @@ def test_hit_radiance_inside_a_floor_voxel_reads_the_irradiance_on_its_face():
     np.testing.assert_allclose(got, rho / math.pi * e_face, rtol=1e-9)
 
 
+def test_hit_radiance_in_a_coarse_cascade_keeps_its_own_voxel_beside_a_solid_neighbour():
+    """The hidden-hit rule (a floor voxel with a solid voxel above it is lit from that voxel) holds in the finest
+    voxel cascade only (hits.HIDDEN_HIT_CASCADES): coarser voxels are fatter than the walls they hold, a solid
+    neighbour there says nothing about the hit being hidden, and zdm2 lost a third of its bounce to it."""
+    wd = corner_world()
+    o, h, r = wd.vcm.kernel_args()
+    wd.albedo[:] = encode_albedo_array(np.zeros(wd.albedo.shape + (3,)))  # no bounce: the direct light alone
+    args = hit_args(wd)
+    for c, x, want in ((0, 0.1, 5.0), (1, 3.1, 1.0)):
+        floor = (c, *np.mod(np.floor(np.array([x, -0.001, x]) / h[c]).astype(int), r))
+        above = (c, *np.mod(np.floor(np.array([x, 0.001, x]) / h[c]).astype(int), r))
+        wd.radiance[floor] = encode_rgb9e5_array(np.ones(3))
+        wd.alpha[above] = 255
+        wd.radiance[above] = encode_rgb9e5_array(np.full(3, 5.0))
+        got = np.array(hits_mod.hit_radiance(x, 0.0, x, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0, *args))
+        np.testing.assert_allclose(got, hit_radiance(x, 0.0, x, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0, *args), rtol=1e-9)
+        np.testing.assert_allclose(got, want, rtol=1e-6)
+
+
 def test_hit_radiance_at_a_cascade_border_reads_no_voxel_from_the_far_side():
     """A hit on cascade 0's lower x face (x = -2, its box is [-2, 2)), normal +x: the voxel behind the surface
     (world cell -17) lies outside cascade 0 -- and in cascade 1 it is empty. Its storage index, -17 mod 32 = 15,
@@ -644,7 +664,9 @@ BEHIND = np.array([[0.3, 0.5, 0.0], [0.7, 0.3, 0.0], [0.5, 0.7, 0.0]])  # on the
 def furnace_behind_ratio(renderer, bounce_at_hit, frames, trace="voxels", **overrides):
     """A closed 1 m box of albedo RHO whose walls all emit L = 1 (inward): the analytic irradiance on the walls
     is pi L / (1 - rho). The camera stands at the front wall looking at the back one; returns E / analytic on
-    the front wall, which it never sees, right after the teleport and after ``frames`` frames."""
+    the front wall, which it never sees, right after the teleport and after ``frames`` frames. The teleport holds
+    two bounces unless ``teleport_bounce_passes`` (medium's 4) is given."""
+    overrides.setdefault("teleport_bounce_passes", 0)
     b = box((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
     s = clipgi.Scene("furnace")
     s.add_mesh(b.vertices, np.asarray(b.faces)[:, ::-1], albedo=(RHO,) * 3, emission=(1.0, 1.0, 1.0))
@@ -686,6 +708,20 @@ def test_bounce_at_hit_brings_the_unseen_wall_closer_to_the_furnace_value(gl_con
     assert on[1] > on[0] + 0.015 and on[1] <= 1.01
     if not background:
         assert off[1] == pytest.approx(off[0], abs=0.005)
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("trace", ["voxels", "triangles"])
+def test_each_teleport_bounce_pass_adds_one_bounce_to_the_unseen_wall(gl_context, trace):
+    """config.teleport_bounce_passes (4 at medium and high): each pass re-traces the probes near geometry before the
+    teleport's last one, one bounce more everywhere, seen or not: k passes leave 2 + k bounces on the unseen wall,
+    E / analytic = 1 - rho^(3 + k) (0.9375 for one, 0.992 for four), never above the furnace value (+1 %)."""
+    renderer = clipgi.Renderer(gl_context)
+    for k in (1, 4):
+        got = furnace_behind_ratio(renderer, True, 1, trace=trace, teleport_bounce_passes=k)[0]
+        print(f"unseen wall E / analytic right after the teleport ({trace}): {k} bounce passes {got:.4f} "
+              f"(1 - rho^{3 + k} = {1 - RHO ** (3 + k):.4f})")
+        assert got == pytest.approx(1 - RHO ** (3 + k), abs=0.015) and got <= 1.01
 
 
 @pytest.mark.gl

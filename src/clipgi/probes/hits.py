@@ -21,7 +21,8 @@ door ajar or a gap between blinds that the conservative voxels close stays open.
   teleport: E / E_ref 0.58 before, 0.89 after; the Cornell box 16.7 -> 8.7 %). A face across which the neighbour
   voxel is solid gives no bounce: no voxel ray could enter there (a floor voxel under a 10 cm wall standing in the
   same voxel column), and read from inside the wall's voxel the cross test walked out of a closed room (2.8 % of
-  the sunlit exterior inside the 10 cm room at medium). As in the voxel tracer, each face
+  the sunlit exterior inside the 10 cm room at medium). Both rules hold in the finest voxel cascade only
+  (HIDDEN_HIT_CASCADES). As in the voxel tracer, each face
   is read once per batch and thread (the bounce cache, under the same keys) and only the rays of
   config.bounce_ray_stride carry the bounce: reading three faces on every hit, uncached, took 64 % of a medium
   village frame.
@@ -47,6 +48,12 @@ from .sampling import SOLID_ALPHA8
 SURFACE_HAIR_CELLS = 1e-3  # the voxel of a surface: the hit moved this far (voxels) against its normal
 SURFACE_PUSH_CELLS = 0.5  # ... or this far, when that voxel is empty (a face just in front of its voxel)
 INV_PI = 1.0 / math.pi
+# the hidden-hit rule and the bounce faces' solid-neighbour test (hit_surface, hit_bounce) apply in this many of the
+# finest voxel cascades. Coarser voxels are fatter than the walls they hold (conservative), so a solid neighbour
+# there is no sign that the hit is hidden: applied in every cascade the rules took zdm2's light (medium, 6 bounce
+# passes at the teleport, the table's points) to E / E_ref 0.734 (27.6 % error); in the finest only 0.846
+# (17.5 %), in the two finest 0.754. The closed rooms the rules keep dark are near the camera, in the finest
+HIDDEN_HIT_CASCADES = 1
 
 
 @jit
@@ -100,7 +107,7 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
     ax = 0 if abs(nx) >= abs(ny) and abs(nx) >= abs(nz) else (1 if abs(ny) >= abs(nz) else 2)
     na = nx if ax == 0 else (ny if ax == 1 else nz)
     step = 1 if na >= 0.0 else -1
-    for moved in range(2):
+    for moved in range(2 if vc < HIDDEN_HIT_CASCADES else 0):
         ux, uy, uz = wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0)
         if not _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
             break
@@ -137,8 +144,8 @@ def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p
         # means no ray of the voxel tracer could enter there, and a read from inside it would let the cross test
         # walk out of the room (a closed 10 cm room at medium: 2.8 % of the exterior): no bounce from this face
         step = 1 if na >= 0.0 else -1
-        if _solid(wx + (step if axis == 0 else 0), wy + (step if axis == 1 else 0), wz + (step if axis == 2 else 0), vc,
-                  alpha, v_origins, v_res):
+        if vc < HIDDEN_HIT_CASCADES and _solid(wx + (step if axis == 0 else 0), wy + (step if axis == 1 else 0),
+                                               wz + (step if axis == 2 else 0), vc, alpha, v_origins, v_res):
             continue
         key = k * 6 + face
         slot = (key * BOUNCE_CACHE_MIX) & (cache_keys.shape[1] - 1)
