@@ -83,11 +83,13 @@ class GIConfig:
     # frame at medium in the village)
     rays_teleport_first: int = 16
     # with bounce_at_hit, this many more teleport passes over the probes near geometry (rays_teleport_first rays)
-    # before the last one: each adds a bounce everywhere, seen or not, before the first frame. Measured on zdm2
-    # (albedo 0.8, compact clipmaps, 32 frames): 0 -> 2 passes, irradiance error 56.8 -> 45.9 %, E/E_ref 0.50 ->
-    # 0.64, first frame 3.2 -> 6.8 s (over the 5 s target: off in every preset); Veach and the thin-wall room do
-    # not move (93 %, 64 %: not a bounce count there)
-    teleport_bounce_passes: int = 0
+    # before the last one: each adds a bounce everywhere, seen or not, before the first frame. With the voxel
+    # tracer (zdm2, compact clipmaps, 32 frames) 0 -> 2 passes read 56.8 -> 45.9 %, first frame 3.2 -> 6.8 s: off
+    # at low. With exact hits (medium, high), `clipgi compare`, 0 / 2 / 4 / 6 passes: zdm2 40.9 / 25.2 / 20.2 /
+    # 18.4 % (E / E_ref 0.64 / 0.81 / 0.86 / 0.88), living room 21.7 / 16.7 / 16.4, thin-wall room 24.9 / 19.1 /
+    # 18.6, Veach 32.1 / 26.3 / 24.7 (E / E_ref 0.97 / 1.09 / 1.12), Cornell box 8.0 / - / 7.7, breakfast room
+    # 31.5 / - / 32.7, village 2.1 / - / 2.1. Cost: the first frame (the village at medium, busy host) 9.0 -> 16.6 s
+    teleport_bounce_passes: int = 4
     # with bounce_at_hit, after the teleport's last pass: this many Jacobi steps of the bounce over that pass's
     # recorded rays (clipgi.probes.gather), each one more bounce for every probe near geometry without re-tracing.
     # Measured (medium, compact clipmaps): 8 passes reach the furnace value within 1.3 % (tests/test_bounce.py);
@@ -187,9 +189,11 @@ class GIConfig:
     # 4), V their visible fraction. Paired on the village: the GI update 1.10x the seed layout at low, 1.02x at medium
     voxel_sun_shadows: str = "triangles"
     # the area lights' shadow rays at voxels, the same choice: "triangles" opens Veach's ajar door to the main
-    # room's voxels lit through it (89 -> 37 %) but brightens the Cornell box (1-bounce already 1.08x Mitsuba's at
-    # its points; 9.9 -> 10.6 % in its 10 % harness test), so it is opt-in
-    voxel_area_light_shadows: str = "voxels"
+    # room's voxels lit through it, which the voxels' own shadow rays close. `clipgi compare`, voxels -> triangles:
+    # medium (exact hits) Veach 76.4 -> 32.1 % (E / E_ref 0.26 -> 0.97), Cornell box 9.7 -> 8.0 % (0.955 ->
+    # 0.979); low Veach 68.6 -> 71.1 % (0.35 -> 0.90), Cornell 11.7 -> 11.5 %. (With medium's old voxel tracer it
+    # brightened the Cornell box, whose first reflection there was already 1.2x Mitsuba's: 9.9 -> 10.6 %.)
+    voxel_area_light_shadows: str = "triangles"
     voxel_sun_shadow_samples: int = 4
     # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
     border_fade_cells_xz: float = 10.0
@@ -382,7 +386,7 @@ _PRESET_OVERRIDES: dict[str, dict] = {
     "low": dict(voxel_cell_size=0.5, probe_cell_size=0.9, queue_initial=256, queue_intersecting=48,
                 queue_free=16, rays_intersecting=512, rays_free=512, feedback_pixels=4096, ray_budget=60_000,
                 background_probes_per_frame=32, background_voxel_slabs=64, feedback_visibility="plane",
-                trace="voxels"),
+                trace="voxels", teleport_bounce_passes=0),
     "medium": dict(),
     # high: 2048 rays per probe (the seed: "1024-2048 rays depending on settings"), more feedback.
     "high": dict(rays_intersecting=2048, rays_free=2048, queue_intersecting=768, feedback_pixels=65536,

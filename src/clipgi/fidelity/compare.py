@@ -32,14 +32,14 @@ LABELS = {"no_gi": "no GI (constant ambient)",
           "single_bounce": "single bounce (medium, feedback and bounce at hits off)",
           "low": "clipgi low", "medium": "clipgi medium", "high": "clipgi high",
           "medium_voxels": "clipgi medium, voxel tracer (trace=voxels)",
-          "medium_bounces": "clipgi medium, voxel tracer + 8 gather passes, exact area-light shadows at voxels (opt-in)",
+          "medium_bounces": "clipgi medium, voxel tracer, 8 gather passes instead of the 4 bounce passes (opt-in)",
           "reference": "Mitsuba 3"}
 # each GI method: (preset, config overrides)
 METHOD_SETTINGS = {"single_bounce": ("medium", {"feedback": False, "bounce_at_hit": False, "trace": "voxels"}),
                    "low": ("low", {}), "medium": ("medium", {}), "high": ("high", {}),
                    "medium_voxels": ("medium", {"trace": "voxels"}),
-                   "medium_bounces": ("medium", {"trace": "voxels", "teleport_gather_passes": 8,
-                                                 "voxel_area_light_shadows": "triangles"})}
+                   "medium_bounces": ("medium", {"trace": "voxels", "teleport_bounce_passes": 0,
+                                                 "teleport_gather_passes": 8})}
 AXES = np.array([[0, 1, 0], [0, -1, 0], [1, 0, 0], [-1, 0, 0], [0, 0, 1], [0, 0, -1]], float)
 
 
