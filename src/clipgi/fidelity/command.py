@@ -174,21 +174,21 @@ presets' clipmaps for 60 frames (compact ones put the back half of the box into 
 18.9 %). The cell sizes are the presets' (low = 2x coarser) or, for small interiors, the ones in each scene's
 note, with the presets' rays, queues and feedback.
 
-Where clipgi medium does not beat both baselines (the verdict lines above) and why:
+Where clipgi medium does not beat both baselines (the verdict lines above): it beats them in every scene since
+2026-12-18. What is left against issue 14's bars, and why (docs/interiors-log.md, session 8):
 
-- **Sauerbraten zdm2**: the constant ambient wins (26.0 % against medium's 46.8 %). The map is one grey surface
-  of albedo 0.8 (the file has no materials) under a uniform sky: many bounces (x 1 / (1 - 0.8)) make the indirect
-  light nearly uniform, so pi x mean sky radiance is a good guess. Medium (exact hits) is too dark (E / E_ref 0.58)
-  and converging at frame 32 (the plot): every probe trace adds one bounce, and hits the voxels hide behind thick
-  walls return nothing. Medium's old voxel tracer read 35.0 % at E / E_ref 0.78 by two errors that cancel (its fat
-  coarse voxels block half the sky's direct light and show lit faces where the sky is: docs/interiors-log.md,
-  session 7); with eight gather passes at the teleport (the opt-in row) it overshoots (E / E_ref 1.28).
-
-Veach, Ajar is lit only by light that comes through the gap of the ajar door; the door stands 7 m from the camera,
-beyond the finest voxel cascade, where the door and its frame close the gap in 30 cm voxels. The exact hits see
-through the gap (E / E_ref 0.09 -> 0.26 at medium), but the main room's voxels, lit through the closed voxel gap,
-stay dark; exact area-light shadows at the voxels (the opt-in row) light them through the real gap: 37.3 %,
-E / E_ref 0.87. The breakfast room's blinds are what the exact hits open: 60.8 % with the voxel tracer, 30.4 %.
+- **Sauerbraten zdm2** (20.2 %, E / E_ref 0.86; the constant ambient 26.0 %): one grey surface of albedo 0.8 (the
+  file has no materials) under a uniform sky needs many bounces (x 1 / (1 - 0.8)); medium adds four at the
+  teleport (`teleport_bounce_passes`) and one with each probe trace. Medium's voxel tracer reads 25.8 % at
+  E / E_ref 1.18: its fat coarse voxels block half the sky's direct light and show lit faces where the sky is
+  (session 7), and the bounces compound the second; with eight gather passes instead (the opt-in row), 1.28.
+- **Veach, Ajar** (24.7 %, E / E_ref 1.12) is lit only by light that comes through the gap of the ajar door; the
+  door stands 7 m from the camera, where the door and its frame close the gap in 30 cm voxels. The exact hits see
+  through it, and the voxels' own area-light shadow rays trace the triangles (`voxel_area_light_shadows`, on since
+  2026-12-18), so the main room's voxels are lit through the real gap.
+- **Breakfast room** (32.7 %, E / E_ref 1.00): the exact hits open the blinds (64.5 % with the voxel tracer); what
+  is left does not fall with frames (33.2 % at 64): the blinds' sun stripes light surfaces a probe cell (18 cm)
+  away, and the light they bounce changes over less than that.
 
 Leak: the closed thin-wall room (10 cm walls, full sun; the GI acceptance test's points and definition) stays
 dark at low and medium (0.0 %), within the 1 % asked.
