@@ -52,7 +52,7 @@ INV_PI = 1.0 / math.pi
 # finest voxel cascades. Coarser voxels are fatter than the walls they hold (conservative), so a solid neighbour
 # there is no sign that the hit is hidden: applied in every cascade the rules took zdm2's light (medium, 6 bounce
 # passes at the teleport, the table's points) to E / E_ref 0.734 (27.6 % error); in the finest only 0.846
-# (17.5 %), in the two finest 0.754. The closed rooms the rules keep dark are near the camera, in the finest
+# (17.5 %), in the two finest 0.754. The closed rooms the rules keep dark are near the camera, in the finest.
 HIDDEN_HIT_CASCADES = 1
 
 
@@ -104,17 +104,18 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
     # outside, and its light is theirs). No voxel ray reaches v from this side: the hit is lit as the voxel tracer
     # would light it, from u (the wall's voxel, whose sheet face keeps the outside's light out); nothing when u is
     # hidden too
-    ax = 0 if abs(nx) >= abs(ny) and abs(nx) >= abs(nz) else (1 if abs(ny) >= abs(nz) else 2)
-    na = nx if ax == 0 else (ny if ax == 1 else nz)
-    step = 1 if na >= 0.0 else -1
-    for moved in range(2 if vc < HIDDEN_HIT_CASCADES else 0):
-        ux, uy, uz = wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0)
-        if not _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
-            break
-        if moved:  # u is hidden too
-            return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        wx, wy, wz = ux, uy, uz
-        k = ((vc * v_res[0] + wrap(ux, v_res[0])) * v_res[1] + wrap(uy, v_res[1])) * v_res[2] + wrap(uz, v_res[2])
+    if vc < HIDDEN_HIT_CASCADES:
+        ax = 0 if abs(nx) >= abs(ny) and abs(nx) >= abs(nz) else (1 if abs(ny) >= abs(nz) else 2)
+        na = nx if ax == 0 else (ny if ax == 1 else nz)
+        step = 1 if na >= 0.0 else -1
+        for moved in range(2):
+            ux, uy, uz = wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0)
+            if not _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
+                break
+            if moved:  # u is hidden too
+                return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            wx, wy, wz = ux, uy, uz
+            k = ((vc * v_res[0] + wrap(ux, v_res[0])) * v_res[1] + wrap(uy, v_res[1])) * v_res[2] + wrap(uz, v_res[2])
     a = alpha.flat[k] * (1.0 / 255.0)
     lr, lg, lb = decode_rgb9e5(radiance.flat[k])
     lr, lg, lb = lr / a, lg / a, lb / a
