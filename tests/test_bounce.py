@@ -165,6 +165,30 @@ def _sheet_face(v):
     return (v >> 12) & 7 if v >> 15 else -1
 
 
+def _solid_twin(u, vc, alpha, v_origins, v_res):
+    return bool(np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res)) and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8)
+
+
+def _walk_back(p, b, w, vc, alpha, v_origins, v_cell_sizes, v_res):
+    """NumPy reference of clipgi.probes.hits._walk_back: from p (in solid voxel w) along b over solid voxels, the
+    last solid one before an empty one; None after HIDDEN_WALK_CELLS steps in solid voxels. The next face on each
+    axis is at distance (boundary - p_a) / b_a; the smallest is crossed (x before y before z on ties)."""
+    h = v_cell_sizes[vc]
+    w = w.copy()
+    with np.errstate(divide="ignore"):
+        t = np.where(b != 0, ((w + (b > 0)) * h - p) / np.where(b != 0, b, 1.0), np.inf)
+        dt = np.where(b != 0, h / np.abs(np.where(b != 0, b, 1.0)), np.inf)
+    for _ in range(hits_mod.HIDDEN_WALK_CELLS):
+        a = int(np.argmin(t))  # first minimum: the kernel's tie order
+        u = w.copy()
+        u[a] += 1 if b[a] > 0 else -1
+        t[a] += dt[a]
+        if not _solid_twin(u, vc, alpha, v_origins, v_res):
+            return w
+        w = u
+    return None
+
+
 def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
                  radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
                  nudge_dirs):
@@ -189,16 +213,14 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
             break
     if s is None:
         return np.zeros(3)
-    ax = int(np.argmax(np.abs(n)))  # hidden: the voxel across the face along the normal's largest axis is solid:
-    for step in range(2 if vc < hits_mod.HIDDEN_HIT_CASCADES else 0):  # lit from that voxel; nothing when hidden too
-        u = w.copy()
-        u[ax] += 1 if n[ax] >= 0 else -1
-        if not (np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res))
-                and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8):
-            break
-        if step > 0:
+    ax = int(np.argmax(np.abs(n)))  # hidden: the voxel across the face along the normal's largest axis is solid
+    u = w.copy()
+    u[ax] += 1 if n[ax] >= 0 else -1
+    if vc < hits_mod.HIDDEN_HIT_CASCADES and _solid_twin(u, vc, alpha, v_origins, v_res):
+        w = _walk_back(p, -d, w, vc, alpha, v_origins, v_cell_sizes, v_res)  # lit from where a voxel ray stops
+        if w is None:
             return np.zeros(3)
-        w, s = u, (vc, *np.mod(u, v_res))
+        s = (vc, *np.mod(w, v_res))
     hv = v_cell_sizes[vc]
     direct = _rgb9e5(radiance[s]) / (alpha[s] / 255.0)
     if _sheet_face(albedo[s]) >= 0 and np.dot(FACE_NORMALS[_sheet_face(albedo[s])], n) <= 0:
@@ -637,6 +659,35 @@ def test_hit_radiance_in_a_coarse_cascade_keeps_its_own_voxel_beside_a_solid_nei
         got = np.array(hits_mod.hit_radiance(x, 0.0, x, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0, *args))
         np.testing.assert_allclose(got, hit_radiance(x, 0.0, x, 0.0, -1.0, 0.0, 0.0, 1.0, 0.0, 0, *args), rtol=1e-9)
         np.testing.assert_allclose(got, want, rtol=1e-6)
+
+
+def test_a_hidden_hit_is_lit_from_where_a_voxel_ray_would_stop():
+    """The hidden-hit rule's walk back (hits._walk_back): a floor voxel v (light 1) under a solid voxel u (5), under
+    another solid voxel (7). A ray straight down enters v through u, and u through the one above it: lit as the
+    voxel tracer would stop, from the topmost (before the walk, such a hit returned nothing). A shallow ray that
+    came into v through its open side (the floor voxel beside it removed) is lit from v itself (before: from u)."""
+    wd = corner_world()
+    o, h, r = wd.vcm.kernel_args()
+    wd.albedo[:] = encode_albedo_array(np.zeros(wd.albedo.shape + (3,)))  # no bounce: the direct light alone
+    args = hit_args(wd)
+
+    def cell(wx, wy, wz):
+        return (0, *np.mod(np.array([wx, wy, wz]), r))
+    for c, value in ((cell(0, -1, 0), 1.0), (cell(0, 0, 0), 5.0), (cell(0, 1, 0), 7.0)):
+        wd.alpha[c] = 255
+        wd.radiance[c] = encode_rgb9e5_array(np.full(3, value))
+    wd.alpha[cell(1, -1, 0)] = 0  # the side of v open
+
+    def both(p, d):
+        got = np.array(hits_mod.hit_radiance(*p, *d, 0.0, 1.0, 0.0, 0, *args))
+        np.testing.assert_allclose(got, hit_radiance(*p, *d, 0.0, 1.0, 0.0, 0, *args), rtol=1e-9)
+        return got
+    np.testing.assert_allclose(both((0.1, 0.0, 0.1), (0.0, -1.0, 0.0)), 7.0, rtol=1e-6)
+    d = np.array([-0.9, -0.1, 0.0]) / np.linalg.norm([-0.9, -0.1, 0.0])
+    np.testing.assert_allclose(both((0.1, -0.05, 0.1), d), 1.0, rtol=1e-6)
+    wd.alpha[cell(0, 2, 0)] = wd.alpha[cell(0, 3, 0)] = 255  # a column of solid voxels longer than the walk
+    args = hit_args(wd)
+    assert np.all(both((0.1, 0.0, 0.1), (0.0, -1.0, 0.0)) == 0.0)
 
 
 def test_hit_radiance_at_a_cascade_border_reads_no_voxel_from_the_far_side():

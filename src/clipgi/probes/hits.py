@@ -54,6 +54,7 @@ INV_PI = 1.0 / math.pi
 # passes at the teleport, the table's points) to E / E_ref 0.734 (27.6 % error); in the finest only 0.846
 # (17.5 %), in the two finest 0.754. The closed rooms the rules keep dark are near the camera, in the finest.
 HIDDEN_HIT_CASCADES = 1
+HIDDEN_WALK_CELLS = 3  # the longest walk back along a hidden hit's ray over solid voxels (hit_surface)
 
 
 @jit
@@ -86,6 +87,39 @@ def _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
 
 
 @jit
+def _walk_back(x, y, z, bx, by, bz, wx, wy, wz, vc, alpha, v_origins, v_cell_sizes, v_res):
+    """(found, world cell) of the first solid voxel of cascade vc that a ray arriving at x (inside solid world
+    voxel w) entered from an empty one: an Amanatides-Woo walk from x along b (the reversed ray) while the voxels
+    stay solid, at most HIDDEN_WALK_CELLS steps."""
+    h = v_cell_sizes[vc]
+    sx = 1 if bx > 0.0 else -1
+    sy = 1 if by > 0.0 else -1
+    sz = 1 if bz > 0.0 else -1
+    # t_a: the distance along b to the next cell face on axis a; dt_a: between faces (as clipgi.trace.voxel_march steps)
+    tx = ((wx + (sx > 0)) * h - x) / bx if bx != 0.0 else math.inf
+    ty = ((wy + (sy > 0)) * h - y) / by if by != 0.0 else math.inf
+    tz = ((wz + (sz > 0)) * h - z) / bz if bz != 0.0 else math.inf
+    dtx = h / abs(bx) if bx != 0.0 else math.inf
+    dty = h / abs(by) if by != 0.0 else math.inf
+    dtz = h / abs(bz) if bz != 0.0 else math.inf
+    for _ in range(HIDDEN_WALK_CELLS):
+        ux, uy, uz = wx, wy, wz
+        if tx <= ty and tx <= tz:
+            ux += sx
+            tx += dtx
+        elif ty <= tz:
+            uy += sy
+            ty += dty
+        else:
+            uz += sz
+            tz += dtz
+        if not _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
+            return True, wx, wy, wz
+        wx, wy, wz = ux, uy, uz
+    return False, wx, wy, wz
+
+
+@jit
 def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res):
     """The surface hit at x by a ray along d, for the triangle's geometric normal g (either side, any length):
     (vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb) -- its voxel v (cascade vc, flat storage index k, world cell w;
@@ -101,21 +135,22 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
         return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     # hidden in the voxels: the voxel u across v's face along the normal's largest axis is solid (the strip of a
     # room's floor inside the voxel column of a 10 cm wall: v then also holds the wall's foot and the sunlit ground
-    # outside, and its light is theirs). No voxel ray reaches v from this side: the hit is lit as the voxel tracer
-    # would light it, from u (the wall's voxel, whose sheet face keeps the outside's light out); nothing when u is
-    # hidden too
+    # outside, and its light is theirs). The hit is then lit from the voxel a voxel ray would have stopped in: the
+    # walk back along the ray from v over solid voxels (at most HIDDEN_WALK_CELLS) ends in the first one the ray
+    # entered from an empty voxel -- v itself when the ray came in through an open face of v (a floor beside a
+    # thick wall, seen from the room), u or the floor beside v when v's open faces all look outside. None when
+    # the walk stays in solid voxels
     if vc < HIDDEN_HIT_CASCADES:
         ax = 0 if abs(nx) >= abs(ny) and abs(nx) >= abs(nz) else (1 if abs(ny) >= abs(nz) else 2)
         na = nx if ax == 0 else (ny if ax == 1 else nz)
         step = 1 if na >= 0.0 else -1
-        for moved in range(2):
-            ux, uy, uz = wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0)
-            if not _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
-                break
-            if moved:  # u is hidden too
+        if _solid(wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0), vc,
+                  alpha, v_origins, v_res):
+            ok, wx, wy, wz = _walk_back(x, y, z, -dx, -dy, -dz, wx, wy, wz, vc, alpha, v_origins, v_cell_sizes,
+                                        v_res)
+            if not ok:
                 return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-            wx, wy, wz = ux, uy, uz
-            k = ((vc * v_res[0] + wrap(ux, v_res[0])) * v_res[1] + wrap(uy, v_res[1])) * v_res[2] + wrap(uz, v_res[2])
+            k = ((vc * v_res[0] + wrap(wx, v_res[0])) * v_res[1] + wrap(wy, v_res[1])) * v_res[2] + wrap(wz, v_res[2])
     a = alpha.flat[k] * (1.0 / 255.0)
     lr, lg, lb = decode_rgb9e5(radiance.flat[k])
     lr, lg, lb = lr / a, lg / a, lb / a
