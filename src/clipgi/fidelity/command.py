@@ -168,27 +168,33 @@ constant ambient pi x mean sky radiance (zero in the two scenes without a sky: C
 its irradiance error is therefore exactly 100 %). *ms / frame* is the median `gi.update` (with its g-buffer)
 after the first frame; *time* is the whole run of that row, teleport init included.
 
-Settings: every GI row but the Cornell box's uses compact clipmaps (96 x 48 x 96 voxels, 48 x 24 x 48 probes,
-0.42x the presets, see `fidelity/scenes.py`) so that the table fits in 30 minutes; the Cornell box runs the
-presets' clipmaps for 60 frames (compact ones put the back half of the box into the 15 cm probe cascade:
-18.9 %). The cell sizes are the presets' (low = 2x coarser) or, for small interiors, the ones in each scene's
-note, with the presets' rays, queues and feedback.
+Settings: every GI row runs the presets' clipmaps (128 x 64 x 128 voxels, 64 x 32 x 64 probes), as users run
+them. Until 2026-12-18 every row but the Cornell box's used compact clipmaps (0.42x the counts, see
+`fidelity/scenes.py`) to save teleport time; they put the living room's side walls, 4 m from the camera, into the
+finest probe cascade's 10-cell border fade, where the coarser cascade's probes take over (fade weight 0.08 there):
+compact -> presets, medium, the same points and references, both with session 9's hidden-hit walk: living room
+16.4 -> 9.5 %, zdm2 19.1 -> 18.7 %, Veach 24.7 -> 32.8 % (E / E_ref 1.12 -> 1.04); breakfast room 32.7 % (before
+the walk) -> 28.3 %. The table now takes ~40 minutes on a busy 2-core host. The cell sizes are the presets' (low = 2x coarser) or, for small interiors, the ones in each
+scene's note, with the presets' rays, queues and feedback; the Cornell box runs 60 frames.
 
 Where clipgi medium does not beat both baselines (the verdict lines above): it beats them in every scene since
-2026-12-18. What is left against issue 14's bars, and why (docs/interiors-log.md, session 8):
+2026-12-18, and since the presets' clipmaps every medium row is within issue 14's bars. How close, and why
+(docs/interiors-log.md, sessions 8 and 9):
 
-- **Sauerbraten zdm2** (20.2 %, E / E_ref 0.86; the constant ambient 26.0 %): one grey surface of albedo 0.8 (the
+- **Sauerbraten zdm2** (18.7 %, E / E_ref 0.87; the constant ambient 26.0 %): one grey surface of albedo 0.8 (the
   file has no materials) under a uniform sky needs many bounces (x 1 / (1 - 0.8)); medium adds four at the
-  teleport (`teleport_bounce_passes`) and one with each probe trace. Medium's voxel tracer reads 25.8 % at
-  E / E_ref 1.18: its fat coarse voxels block half the sky's direct light and show lit faces where the sky is
-  (session 7), and the bounces compound the second; with eight gather passes instead (the opt-in row), 1.28.
-- **Veach, Ajar** (24.7 %, E / E_ref 1.12) is lit only by light that comes through the gap of the ajar door; the
-  door stands 7 m from the camera, where the door and its frame close the gap in 30 cm voxels. The exact hits see
-  through it, and the voxels' own area-light shadow rays trace the triangles (`voxel_area_light_shadows`, on since
-  2026-12-18), so the main room's voxels are lit through the real gap.
-- **Breakfast room** (32.7 %, E / E_ref 1.00): the exact hits open the blinds (64.5 % with the voxel tracer); what
-  is left does not fall with frames (33.2 % at 64): the blinds' sun stripes light surfaces a probe cell (18 cm)
-  away, and the light they bounce changes over less than that.
+  teleport (`teleport_bounce_passes`) and one with each probe trace. A hidden hit in the finest voxel cascade is
+  lit from the voxel a voxel ray would have stopped in (`probes/hits.py`; 20.2 -> 19.1 % on compact clipmaps).
+  Medium's voxel tracer reads 21.1 % at E / E_ref 1.12: its fat coarse voxels block half the sky's direct light
+  and show lit faces where the sky is (session 7); with eight gather passes instead (the opt-in row), 1.20.
+- **Veach, Ajar** (32.8 %, E / E_ref 1.04) is lit only by light that comes through the gap of the ajar door; the
+  exact hits see through it, and the voxels' own area-light shadow rays trace the triangles
+  (`voxel_area_light_shadows`), so the main room's voxels are lit through the real gap. 16 frames are few for
+  it: the presets' larger probe cascades hold more probes to converge than the compact ones did (24.7 %).
+- **Breakfast room** (28.3 %, E / E_ref 1.01): the exact hits open the blinds (48.9 % with the voxel tracer). It
+  is still converging at frame 16 and noisy from frame to frame (the same run: 36.0 / 33.1 / 40.4 / 33.7 / 28.3 %
+  at frames 1 / 4 / 8 / 12 / 16, then 26.1 / 24.7 / 23.9 / 23.2 % at 20-32): the blinds' sun stripes light
+  surfaces a probe cell (18 cm) away, and the light they bounce changes over less than that.
 
 Leak: the closed thin-wall room (10 cm walls, full sun; the GI acceptance test's points and definition) stays
 dark at low and medium (0.0 %), within the 1 % asked.

@@ -19,13 +19,15 @@ from ..config import preset, small_scene_cells
 from ..scene import Camera, Scene
 
 REPO = Path(__file__).resolve().parents[3]
-# Compact clipmaps for every table run: 96 x 48 x 96 voxels and 48 x 24 x 48 probes, 0.42x the presets'
-# counts with the presets' balance kept (at medium cells the finest voxel cascade spans 24 m, the probe one
-# 21.6 m; the presets: 32 m and 28.8 m). The teleport init traces every probe and re-voxelizes everything
-# twice, and dominates a run (50-100 s per method with the presets' clipmaps on a shared 2-core CPU). Cell
-# sizes, rays, queues and feedback stay the preset's, so the quality at a point stays; the cascades reach less
-# far. Measured on the closed thin-wall room: leak 0.0 % like the presets (halving both, to 64 / 32, leaks
-# 5 %: the 10-cell border fade then reaches into a 6 m room).
+# Compact clipmaps: 96 x 48 x 96 voxels and 48 x 24 x 48 probes, 0.42x the presets' counts with the presets'
+# balance kept (at medium cells the finest voxel cascade spans 24 m, the probe one 21.6 m; the presets: 32 m and
+# 28.8 m). The table's rows used them until 2026-12-18, to save teleport time; they are kept for the leak row
+# and the dynamics bench. They do not keep the quality at a point: they reach less far, and a room's walls then
+# lie in the finest probe cascade's 10-cell border fade, where the coarser cascade's probes take over (the living
+# room's side walls at x = +-4 m, 4.3 m from the camera: fade weight 0.08 there; compact -> presets, medium, the
+# table's points: living room 16.4 -> 9.5 %, breakfast room 32.7 -> 28.3 %, zdm2 19.1 -> 18.7 %). Measured on the
+# closed thin-wall room: leak 0.0 % like the presets (halving both, to 64 / 32, leaks 5 %: the 10-cell border
+# fade then reaches into a 6 m room).
 COMPACT_CLIPMAPS = {"voxel_resolution": (96, 48, 96), "probe_resolution": (48, 24, 48)}
 
 
@@ -53,8 +55,8 @@ class FidelityScene:
     files: tuple[str, ...] = ()  # shared files it needs (relative to the scenes folder)
     tungsten: str | None = None  # Tungsten reference EXR (relative to the scenes folder)
     note: str = ""
-    # further GIConfig overrides for every GI method
-    config: dict = field(default_factory=lambda: dict(COMPACT_CLIPMAPS))
+    # further GIConfig overrides for every GI method (none: the presets' clipmaps, as users run them)
+    config: dict = field(default_factory=dict)
 
     def missing(self) -> str | None:
         """Why the scene cannot be built here (a missing shared file), or None."""
@@ -178,8 +180,8 @@ def _zdm2_camera(scene):
 
 
 SCENES: tuple[FidelityScene, ...] = (
-    # the preset clipmaps, not the compact ones: those put the back half of the box (1.1-1.4 m from the camera)
-    # into the second probe cascade (15 cm probes), 18.9 % instead of 13.1 % on the small test's settings
+    # the compact clipmaps would put the back half of the box (1.1-1.4 m from the camera) into the second probe
+    # cascade (15 cm probes): 18.9 % instead of 13.1 % on the small test's settings
     FidelityScene("cornell_box", "Cornell box (measured)", _cornell, voxel_cell_size=0.025, probe_cell_size=0.05,
                   width=128, irradiance_spp=65536, frames=60, config={},
                   note="0.55 m box: 2.5 cm voxels, 5 cm probes at medium; preset clipmaps, 60 frames"),
