@@ -130,7 +130,11 @@ def test_scene_cells_scale_with_quality():
     assert "voxel_resolution" not in med and "voxel_resolution" not in low  # the box runs the preset clipmaps
     assert low["voxel_cell_size"] == pytest.approx(0.05) and low["probe_cell_size"] == pytest.approx(0.1)
     room = scenes.get("living_room").cells(None, "low")
-    assert room["voxel_resolution"] == scenes.COMPACT_CLIPMAPS["voxel_resolution"]  # the others: compact
+    assert room["voxel_cell_size"] == pytest.approx(0.2)
+    for s in scenes.SCENES:  # every row runs the presets' clipmaps: the compact ones moved the living room's
+        for q in ("low", "medium"):  # walls into the border fade (fidelity/scenes.py)
+            cells = s.cells(None, q) if s.voxel_cell_size is not None else s.config
+            assert "voxel_resolution" not in cells and "probe_resolution" not in cells, s.name
     assert {s.name for s in scenes.SCENES} == {"cornell_box", "thin_wall_room", "village", "village_sunsky",
                                                "living_room", "zdm2", "veach_ajar", "breakfast_room"}
 
