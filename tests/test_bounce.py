@@ -166,6 +166,7 @@ def _sheet_face(v):
 
 
 def _solid_twin(u, vc, alpha, v_origins, v_res):
+    """NumPy reference of clipgi.probes.hits._solid: world voxel u of cascade vc inside its box and solid."""
     return bool(np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res)) and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8)
 
 
@@ -231,8 +232,7 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
             continue
         u = w.copy()
         u[a] += 1 if n[a] >= 0 else -1  # the voxel across that face: solid -> no bounce from it
-        if (vc < hits_mod.HIDDEN_HIT_CASCADES and np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res))
-                and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8):  # (in the finest cascades only)
+        if vc < hits_mod.HIDDEN_HIT_CASCADES and _solid_twin(u, vc, alpha, v_origins, v_res):  # finest only
             continue
         q = (w + 0.5) * hv  # the centre of the surface voxel's face that n_a points through (as face_centre
         q[a] += 0.5 * hv * (1.0 if n[a] >= 0 else -1.0)  # rounds it: the point lies on a voxel boundary)

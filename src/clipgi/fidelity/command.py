@@ -174,8 +174,9 @@ them. Until 2026-12-18 every row but the Cornell box's used compact clipmaps (0.
 finest probe cascade's 10-cell border fade, where the coarser cascade's probes take over (fade weight 0.08 there):
 compact -> presets, medium, the same points and references, both with session 9's hidden-hit walk: living room
 16.4 -> 9.5 %, zdm2 19.1 -> 18.7 %, Veach 24.7 -> 32.8 % (E / E_ref 1.12 -> 1.04); breakfast room 32.7 % (before
-the walk) -> 28.3 %. The table now takes ~40 minutes on a busy 2-core host. The cell sizes are the presets' (low = 2x coarser) or, for small interiors, the ones in each
-scene's note, with the presets' rays, queues and feedback; the Cornell box runs 60 frames.
+the walk) -> 28.3 %. The table now takes ~40 minutes on a busy 2-core host. The cell sizes are the presets'
+(low = 2x coarser) or, for small interiors, the ones in each scene's note, with the presets' rays, queues and
+feedback; the Cornell box runs 60 frames.
 
 Where clipgi medium does not beat both baselines (the verdict lines above): it beats them in every scene since
 2026-12-18, and since the presets' clipmaps every medium row is within issue 14's bars. How close, and why
