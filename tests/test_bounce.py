@@ -12,7 +12,7 @@ import pytest
 
 import clipgi
 from clipgi.clipmap import Clipmap
-from clipgi.packing import encode_albedo_array, encode_rgb9e5_array
+from clipgi.packing import encode_albedo_array, encode_rgb9e5_array, get_sheet_dark, put_sheet_dark
 from clipgi.probes import bounce as bounce_mod
 from clipgi.probes import hits as hits_mod
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
@@ -165,6 +165,12 @@ def _sheet_face(v):
     return (v >> 12) & 7 if v >> 15 else -1
 
 
+def _sheet_dark_twin(table, flat):
+    """NumPy reference of clipgi.packing.get_sheet_dark, decoded: the RGB stored for voxel ``flat`` or None."""
+    w = int(table[((flat * 0x9E3779B1) >> 12) & (len(table) - 1)])
+    return _rgb9e5(np.uint32(w & 0xFFFFFFFF)) if (w >> 32) == flat + 1 else None
+
+
 def _solid_twin(u, vc, alpha, v_origins, v_res):
     """NumPy reference of clipgi.probes.hits._solid: world voxel u of cascade vc inside its box and solid."""
     return bool(np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res)) and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8)
@@ -192,7 +198,7 @@ def _walk_back(p, b, w, vc, alpha, v_origins, v_cell_sizes, v_res):
 
 def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
                  radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
-                 nudge_dirs):
+                 nudge_dirs, sheet_dark):
     """NumPy reference of clipgi.probes.hits.hit_radiance: L_direct(v) + rho(v) / pi x sum_a n_a^2 E_face."""
     p, d, g = np.array([x, y, z]), np.array([dx, dy, dz]), np.array([gx, gy, gz], np.float64)
     ln = np.linalg.norm(g)
@@ -225,7 +231,8 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
     hv = v_cell_sizes[vc]
     direct = _rgb9e5(radiance[s]) / (alpha[s] / 255.0)
     if _sheet_face(albedo[s]) >= 0 and np.dot(FACE_NORMALS[_sheet_face(albedo[s])], n) <= 0:
-        direct = np.zeros(3)  # a sheet seen from the side its radiance does not belong to
+        direct = _sheet_dark_twin(sheet_dark, int(np.ravel_multi_index(s, alpha.shape)))  # the other face's
+        direct = np.zeros(3) if direct is None else direct / (alpha[s] / 255.0)  # light: the darker-face table
     e = np.zeros(3)
     for a in range(3):
         if n[a] ** 2 < 1e-6:
@@ -255,6 +262,7 @@ class World:
         self.weight = np.full((2, *p_res), 3, np.uint8)
         self.nudge = np.zeros((2, *p_res), np.uint8)
         self.alpha = np.zeros((2, *v_res), np.uint8)
+        self.sheet_dark = np.zeros(64, np.uint64)  # the sheets' darker faces (empty unless a test stores some)
         self.radiance = np.zeros((2, *v_res), np.uint32)
         self.albedo = np.zeros((2, *v_res), np.uint16)
 
@@ -551,7 +559,8 @@ def surface_world(seed):
 
 def hit_args(wd):
     faces, weight, nudge, po, ph, pr, sky, nb, alpha, vo, vh, vr, nmin, ndirs = wd.args()
-    return (faces, weight, nudge, po, ph, pr, wd.radiance, alpha, wd.albedo, vo, vh, vr, sky, nb, nmin, ndirs)
+    return (faces, weight, nudge, po, ph, pr, wd.radiance, alpha, wd.albedo, vo, vh, vr, sky, nb, nmin, ndirs,
+            wd.sheet_dark)
 
 
 def random_hits(wd, rng, y0, cx, n):
@@ -688,6 +697,33 @@ def test_a_hidden_hit_is_lit_from_where_a_voxel_ray_would_stop():
     wd.alpha[cell(0, 2, 0)] = wd.alpha[cell(0, 3, 0)] = 255  # a column of solid voxels longer than the walk
     args = hit_args(wd)
     assert np.all(both((0.1, 0.0, 0.1), (0.0, -1.0, 0.0)) == 0.0)
+
+
+def test_a_sheet_seen_from_its_other_side_reads_its_darker_face():
+    """A sheet voxel (a wall thinner than the voxel, both faces in it) keeps its brighter face's light in
+    ``radiance``; the other face's comes from the darker-face table (VoxelVolume.sheet_dark): a closed lamp-lit
+    room in daylight read 0.55 of Mitsuba while its walls' inner faces returned no direct light. Without an entry
+    (or with its slot taken by another voxel) that side reads none, as before."""
+    wd = corner_world()
+    o, h, r = wd.vcm.kernel_args()
+    wall = (0, *np.mod(np.floor(np.array([0.1, 0.3, 0.1]) / h[0]).astype(int), r))
+    wd.alpha[wall] = 255
+    wd.radiance[wall] = encode_rgb9e5_array(np.full(3, 5.0))  # the +y face's (kept)
+    wd.albedo[:] = encode_albedo_array(np.zeros(wd.albedo.shape + (3,)))  # no bounce: the direct light alone
+    wd.albedo[wall] = encode_albedo_array(np.zeros(3), np.array(2))  # a sheet that kept face +y
+    args = hit_args(wd)
+
+    def both(d):
+        p = (0.1, 0.3, 0.1)
+        got = np.array(hits_mod.hit_radiance(*p, *d, 0.0, 1.0, 0.0, 0, *args))
+        np.testing.assert_allclose(got, hit_radiance(*p, *d, 0.0, 1.0, 0.0, 0, *args), rtol=1e-9)
+        return got
+    np.testing.assert_allclose(both((0.0, -1.0, 0.0)), 5.0, rtol=1e-6)  # from above: the kept face
+    assert np.all(both((0.0, 1.0, 0.0)) == 0.0)  # from below, no entry: nothing
+    flat = int(np.ravel_multi_index(wall, wd.alpha.shape))
+    put_sheet_dark(wd.sheet_dark, flat, int(encode_rgb9e5_array(np.full(3, 2.0))))
+    assert get_sheet_dark(wd.sheet_dark, flat + 1) == -1  # another voxel finds no entry of its own
+    np.testing.assert_allclose(both((0.0, 1.0, 0.0)), 2.0, rtol=1e-6)  # from below: the darker face
 
 
 def test_hit_radiance_at_a_cascade_border_reads_no_voxel_from_the_far_side():

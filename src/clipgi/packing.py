@@ -234,3 +234,31 @@ def sheet_face(nx, ny, nz):
     if ay >= az:
         return 2 if ny > 0.0 else 3
     return 4 if nz > 0.0 else 5
+
+
+# -- the sheets' darker faces (clipgi.voxels.volume.VoxelVolume.sheet_dark) --------------------------------------
+SHEET_DARK_MIX = 0x9E3779B1  # Fibonacci hashing of a voxel's flat storage index into a slot ...
+# ... taking the product's bits from SHEET_DARK_SHIFT up: its low bits depend on the index's low bits only (z and
+# y: a ceiling's voxels all fell into a few slots and the table kept 432 of a room's ~1,100 sheets)
+SHEET_DARK_SHIFT = 12
+
+
+@jit
+def _sheet_dark_slot(flat, n):
+    return ((flat * SHEET_DARK_MIX) >> SHEET_DARK_SHIFT) & (n - 1)
+
+
+@jit
+def put_sheet_dark(table, flat, value):
+    """Store RGB9E5 ``value`` for the voxel of flat storage index ``flat`` (one 64-bit word: index + 1 high,
+    value low; a colliding voxel's entry is replaced)."""
+    table[_sheet_dark_slot(flat, table.shape[0])] = (np.uint64(flat + 1) << np.uint64(32)) | np.uint64(value)
+
+
+@jit
+def get_sheet_dark(table, flat):
+    """The RGB9E5 value stored for voxel ``flat``, or -1 when its slot holds another voxel (or nothing)."""
+    w = table[_sheet_dark_slot(flat, table.shape[0])]
+    if (w >> np.uint64(32)) != np.uint64(flat + 1):
+        return -1
+    return np.int64(w & np.uint64(0xFFFFFFFF))

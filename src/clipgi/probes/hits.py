@@ -40,7 +40,7 @@ import numpy as np
 
 from .._jit import jit
 from ..clipmap import wrap
-from ..packing import albedo_sheet_face, along_face, decode_albedo, decode_rgb9e5
+from ..packing import albedo_sheet_face, along_face, decode_albedo, decode_rgb9e5, get_sheet_dark
 from .addressing import voxel_cascade_at
 from .bounce import BOUNCE_CACHE_MIX, face_centre, face_irradiance
 from .sampling import SOLID_ALPHA8
@@ -120,7 +120,8 @@ def _walk_back(x, y, z, bx, by, bz, wx, wy, wz, vc, alpha, v_origins, v_cell_siz
 
 
 @jit
-def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res):
+def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res,
+                sheet_dark):
     """The surface hit at x by a ray along d, for the triangle's geometric normal g (either side, any length):
     (vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb) -- its voxel v (cascade vc, flat storage index k, world cell w;
     vc -1: none, nothing is returned), the unit normal n turned toward the ray, and L_direct(v) (module docstring)."""
@@ -155,8 +156,13 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
     lr, lg, lb = decode_rgb9e5(radiance.flat[k])
     lr, lg, lb = lr / a, lg / a, lb / a
     sheet = albedo_sheet_face(albedo.flat[k])
-    if sheet >= 0 and along_face(sheet, nx, ny, nz) <= 0.0:  # a sheet's radiance is its other face's
-        lr = lg = lb = 0.0
+    if sheet >= 0 and along_face(sheet, nx, ny, nz) <= 0.0:  # a sheet's radiance is its other face's: this
+        v = get_sheet_dark(sheet_dark, k)  # face's is in the darker-face table (none when its slot was taken)
+        if v < 0:
+            lr = lg = lb = 0.0
+        else:
+            lr, lg, lb = decode_rgb9e5(v)
+            lr, lg, lb = lr / a, lg / a, lb / a
     return vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb
 
 
@@ -204,11 +210,11 @@ def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p
 @jit
 def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
                  radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
-                 nudge_dirs):
+                 nudge_dirs, sheet_dark):
     """Radiance (RGB) leaving the surface hit at x toward a ray along d, for the triangle's geometric normal g
     (either side, any length): L_direct(v) + the bounce (module docstring), with a one-entry cache of its own."""
     vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb = hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha,
-                                                            albedo, v_origins, v_cell_sizes, v_res)
+                                                            albedo, v_origins, v_cell_sizes, v_res, sheet_dark)
     if vc < 0:
         return 0.0, 0.0, 0.0
     br, bg, bb = hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p_cell_sizes, p_res,

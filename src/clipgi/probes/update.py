@@ -239,7 +239,7 @@ def probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, 
 def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces, weight, nudge, p_origins,
                       p_cell_sizes, p_res, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res, sky, sky_cube,
                       normal_bias, nudge_min, nudge_dirs, buried_fraction, bweights, cache_keys, cache_values,
-                      traced, status, sky_vis):
+                      traced, status, sky_vis, sheet_dark):
     """Exact-hit mode: every probe's rays, hit against the triangles (t_hit (N * R,) inf: none, ng their
     geometric normals), shaded as clipgi.probes.hits.hit_radiance says: the direct light on every ray, the bounce
     on the rays bweights carries (config.bounce_ray_stride, as the voxel tracer's) through the per-thread bounce
@@ -265,7 +265,7 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
             dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
             vc, kv, wx, wy, wz, nx, ny, nz, lr, lg, lb = hit_surface(
                 ox + dx * t, oy + dy * t, oz + dz * t, dx, dy, dz, ng[k, 0], ng[k, 1], ng[k, 2], start, radiance,
-                alpha, albedo, v_origins, v_cell_sizes, v_res)
+                alpha, albedo, v_origins, v_cell_sizes, v_res, sheet_dark)
             if vc < 0:
                 continue
             accumulate_ray(traced, i, r, fweights, lr, lg, lb)
@@ -383,7 +383,7 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
                               sky_cube, float(cfg.normal_bias_cells), float(cfg.probe_nudge_min_voxels),
                               NUDGE_DIRECTIONS, float(cfg.probe_buried_fraction),
                               bounce_weights(fw, cfg.bounce_ray_stride), *bounce_cache(numba.get_num_threads()),
-                              traced, status, sky_vis)
+                              traced, status, sky_vis, voxels.sheet_dark)
         if cfg.probe_sky_control_variate:  # module docstring: E_f += v_f R_f, clamped at 0
             fix = sky_residual(fw, sky_along, map_sky_cube(sky) if target is None else target)
             traced += sky_vis[:, :, None] * fix[None]

@@ -62,6 +62,7 @@ from ..packing import (
     encode_albedo_dither,
     encode_rgb9e5,
     sheet_face,
+    put_sheet_dark,
 )
 from ..probes.nudge import NUDGE_DIRECTIONS
 from ..probes.sampling import VIS_VOXELS, sample_irradiance
@@ -104,6 +105,10 @@ SHADOW_CHUNK_VOXELS = 1 << 15  # voxels per collect / trace / light round (bound
 # the exact rays of one voxel face start at these offsets across it (in cells, along its two other axes): 2 x 2
 SUN_SAMPLE_OFFSETS = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
 SUN_T_MAX = 1.0e5  # m: an exact sun ray's length (the occluder holds the coarsest cascade's triangles)
+# the sheets' darker faces are kept (VoxelVolume.sheet_dark) in this many of the finest voxel cascades: the rooms
+# near the camera. In every cascade the coarse cascades' sheets (a 0.5 m ground slab in 0.75 m voxels: ~18,000)
+# took the table's 2^14 slots from the room's (a closed lamp-lit room in daylight: 0.636 of Mitsuba)
+SHEET_DARK_CASCADES = 1
 
 
 @dataclass
@@ -344,9 +349,9 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
                        area_backoff, brighter, shadow_mode, shadow_io, slot):
     """Irradiance for a voxel by normal kind: one-sided, sheet (the darker of +-n, or with ``brighter`` the
-    brighter), two-sided (mean of +-n) or isotropic (6 axes). Returns (r, g, b, side): side +1 / -1 when a sheet
-    kept n / -n, else 0. shadow_mode / shadow_io: surface_irradiance's; the q-th normal evaluated uses row slot + q
-    (at most SHADOW_SLOTS rows)."""
+    brighter), two-sided (mean of +-n) or isotropic (6 axes). Returns (r, g, b, side, dr, dg, db): side +1 / -1
+    when a sheet kept n / -n, else 0; d the face a sheet did not keep (0 for the other kinds). shadow_mode /
+    shadow_io: surface_irradiance's; the q-th normal evaluated uses row slot + q (at most SHADOW_SLOTS rows)."""
     if kind == NORMAL_GIVEN or kind == NORMAL_ONE_SIDED:
         er, eg, eb = surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes, res, sun_dir, sun_e,
                                   light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
@@ -354,7 +359,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
                                   probe_res, sky_cube, use_indirect, normal_bias, fade_xz, fade_y, cutoff,
                                   shadow_bias, nudge_min, area_v, area_n, area_l, area_rays, area_backoff, True,
                                   VIS_VOXELS, shadow_mode, shadow_io, slot)
-        return er, eg, eb, 0.0
+        return er, eg, eb, 0.0, 0.0, 0.0, 0.0
     if kind == NORMAL_SHEET:
         # A sheet thinner than a voxel (a 10 cm wall at 25 cm voxels) has two faces but one radiance. With
         # ``brighter`` (the voxels keep albedo and the face: config.bounce_at_hit) it keeps the brighter face and
@@ -379,8 +384,8 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
         if brighter:
             first = not first
         if first:
-            return r1, g1, b1, 1.0
-        return r2, g2, b2, -1.0
+            return r1, g1, b1, 1.0, r2, g2, b2
+        return r2, g2, b2, -1.0, r1, g1, b1
     er = eg = eb = 0.0
     n_dirs = 2 if kind == NORMAL_TWO_SIDED else 6
     for q in range(n_dirs):
@@ -400,7 +405,7 @@ def voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_si
         er += r
         eg += g
         eb += b
-    return er / n_dirs, eg / n_dirs, eb / n_dirs, 0.0
+    return er / n_dirs, eg / n_dirs, eb / n_dirs, 0.0, 0.0, 0.0, 0.0
 
 
 @pjit
@@ -408,7 +413,7 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                      sun_dir, sun_e, light_pos, light_intensity, light_range, light_radius, spot_dir, spot_cos_inner,
                      spot_cos_outer, light_grid, faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res, sky_cube,
                      use_indirect, normal_bias, fade_xz, fade_y, cutoff, shadow_bias, nudge_min, area_v, area_n, area_l, area_rays,
-                       area_backoff, vox_albedo, with_albedo, shadow_mode, shadow_io):
+                       area_backoff, vox_albedo, with_albedo, shadow_mode, shadow_io, sheet_dark):
     """Light every voxel of world cells [box_lo, box_lo + box_shape) of cascade c (writes ``radiance``, reads
     alpha; each iteration owns its voxels: no races). ``with_albedo``: the volume keeps albedo (vox_albedo,
     config.bounce_at_hit); a sheet then keeps its brighter face, whose index goes into its albedo word
@@ -446,7 +451,7 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                 if kind == NORMAL_UNKNOWN:  # no triangle normal: estimate from the neighbours
                     nx, ny, nz, kind = alpha_normal(c, wx, wy, wz, alpha, origins, res)
                 px, py, pz = (wx + 0.5) * h, (wy + 0.5) * h, (wz + 0.5) * h
-                er, eg, eb, side = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes,
+                er, eg, eb, side, dr, dg, db = voxel_irradiance(px, py, pz, nx, ny, nz, kind, c, h, alpha, origins, cell_sizes,
                                                     res, sun_dir, sun_e, light_pos, light_intensity, light_range,
                                                     light_radius, spot_dir, spot_cos_inner, spot_cos_outer, light_grid,
                                                     faces, weight, nudge, probe_origins, probe_cell_sizes, probe_res,
@@ -462,6 +467,9 @@ def light_box_kernel(c, box_lo, box_shape, normals, use_normals, albedo, radianc
                     vox_albedo[c, qx, qy, qz] = encode_albedo_dither(ar, ag, ab, face, cell_dither(c, wx, wy, wz))
                 s = a8 * (1.0 / 255.0) * INV_PI
                 radiance[c, qx, qy, qz] = encode_rgb9e5(s * ar * er, s * ag * eg, s * ab * eb)
+                if with_albedo and side != 0.0 and c < SHEET_DARK_CASCADES:  # the face the sheet did not keep
+                    flat = ((c * res[0] + qx) * res[1] + qy) * res[2] + qz
+                    put_sheet_dark(sheet_dark, flat, encode_rgb9e5(s * ar * dr, s * ag * dg, s * ab * db))
 
 
 @jit
@@ -512,7 +520,8 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
                          a.spot_dir, a.spot_cos_inner, a.spot_cos_outer, a.light_grid, a.faces, a.weight, a.nudge,
                          a.probe_origins, a.probe_cell_sizes, a.probe_res, a.sky_cube, a.use_indirect, a.normal_bias,
                          a.fade_xz, a.fade_y, a.transmittance_cutoff, a.shadow_bias, a.nudge_min, a.area_v, a.area_n,
-                         a.area_l, a.area_rays, a.area_backoff, volume.albedo, volume.has_albedo, shadow_mode, shadow_io)
+                         a.area_l, a.area_rays, a.area_backoff, volume.albedo, volume.has_albedo, shadow_mode, shadow_io,
+                         volume.sheet_dark)
 
     shape = chi - clo
     mode = ((SHADOW_EXACT_SUN if a.sun_occluder is not None and np.any(a.sun_irradiance > 0.0) else 0)

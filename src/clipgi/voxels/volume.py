@@ -38,6 +38,7 @@ from ..changelog import ChangeLog
 from ..clipmap import Clipmap, Slab
 from ..config import GIConfig
 
+SHEET_DARK_SLOTS = 1 << 14  # the sheets' darker-face table (VoxelVolume.sheet_dark): 128 KiB
 DIRTY_MAX_BOXES = 4096  # more dirty boxes than this between two takes collapse into "everything changed"
 
 
@@ -52,6 +53,12 @@ class VoxelVolume:
         # diffuse albedo (RGB565, clipgi.packing) when probe rays add the bounce at their hit
         # (config.bounce_at_hit); else a one-voxel stand-in no kernel reads
         self.albedo = np.zeros(shape if config.bounce_at_hit else (1, 1, 1, 1), np.uint16)
+        # the darker faces of sheets (voxels holding both faces of a wall thinner than them, which keep the brighter
+        # face's light in ``radiance``): a direct-mapped table of SHEET_DARK_SLOTS words, each the voxel's flat
+        # storage index + 1 in the high 32 bits and the darker face's premultiplied radiance (RGB9E5) in the low
+        # ones (0: empty); written by the lighting, read by the exact hits from the sheet's other side
+        # (clipgi.probes.hits). A voxel that lost its slot to another reads no direct light from that side.
+        self.sheet_dark = np.zeros(SHEET_DARK_SLOTS if config.bounce_at_hit else 1, np.uint64)
         self.emissive_cells = np.zeros((0, 4), np.int64)
         self.emissive_radiance = np.zeros((0, 3), np.float32)
         self._dirty: list[np.ndarray] = []  # (K, 6) world boxes (lo xyz, hi xyz) whose occupancy changed
@@ -82,7 +89,7 @@ class VoxelVolume:
 
     def memory_bytes(self) -> int:
         return int(self.radiance.nbytes + self.alpha.nbytes + (self.albedo.nbytes if self.has_albedo else 0)
-                   + self.emissive_cells.nbytes + self.emissive_radiance.nbytes)
+                   + self.sheet_dark.nbytes + self.emissive_cells.nbytes + self.emissive_radiance.nbytes)
 
     # -- dirty regions ---------------------------------------------------------------------------
     def mark_dirty(self, lo=None, hi=None) -> None:
@@ -145,6 +152,7 @@ class VoxelVolume:
         self.radiance[:] = 0
         self.alpha[:] = 0
         self.albedo[:] = 0
+        self.sheet_dark[:] = 0
         self.emissive_cells = np.zeros((0, 4), np.int64)
         self.emissive_radiance = np.zeros((0, 3), np.float32)
 
