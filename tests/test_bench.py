@@ -8,7 +8,7 @@ import pytest
 
 from clipgi.bench import SECTIONS, run_bench
 from clipgi.bench.measure import rel_mse
-from clipgi.bench.report import markdown, update_readme
+from clipgi.bench.report import markdown, paired_table, update_readme
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +58,16 @@ def test_paired_updates(report):
     assert list(v)[0].startswith("seed layout") and v[list(v)[0]]["ratio_median"] == pytest.approx(1.0)
     assert all(_positive(x["median_ms"]) and _positive(x["ratio_median"]) for x in v.values())
     assert "paired in one process" in markdown(report)
+
+
+def test_paired_table_shows_a_variant_a_quality_left_out():
+    """Medium's default traces the triangles, so its paired run leaves the exact-hit variant out; the table then
+    says so in that cell (it raised KeyError on the union of both presets)."""
+    row = {"median_ms": 10.0, "ratio_median": 1.0}
+    paired = [{"quality": "low", "frames": 4, "variants": {"seed": row, "default": row, "exact": row}},
+              {"quality": "medium", "frames": 4, "variants": {"seed": row, "default": row}}]
+    text = "\n".join(paired_table(paired))
+    assert "| seed | default | exact |" in text and "| medium (4 frames) | 10.0 ms / 1.00x | 10.0 ms / 1.00x | = default |" in text
 
 
 @pytest.mark.gl

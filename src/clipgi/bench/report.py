@@ -87,6 +87,19 @@ def _met(x):
     return "–" if x is None else ("yes" if x else "**no**")
 
 
+def paired_table(paired: list[dict]) -> list[str]:
+    """The paired section's markdown rows: one per quality, one column per variant (median ms / median ratio)."""
+    # a quality leaves out a variant whose config is its default (exact hits at medium): the union of names
+    names = list(dict.fromkeys(n for p in paired for n in p["variants"]))
+    lines = ["| GI update, paired in one process (village), median ms / median ratio to the first | "
+             + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+    for p in paired:
+        v = p["variants"]
+        lines.append(f"| {p['quality']} ({p['frames']} frames) | " + " | ".join(
+            f"{v[n]['median_ms']:.1f} ms / {v[n]['ratio_median']:.2f}x" if n in v else "= default"
+            for n in names) + " |")
+    return lines
+
 def markdown(res) -> str:
     lines = []
     lines.append("| target | measured | goal | met | what limits it |")
@@ -147,14 +160,7 @@ def markdown(res) -> str:
     paired = res.get("paired") or []
     if paired:
         lines.append("")
-        names = list(paired[0]["variants"])
-        lines.append("| GI update, paired in one process (village), median ms / median ratio to the first | "
-                     + " | ".join(names) + " |")
-        lines.append("|---|" + "---|" * len(names))
-        for p in paired:
-            lines.append(f"| {p['quality']} ({p['frames']} frames) | " + " | ".join(
-                f"{p['variants'][n]['median_ms']:.1f} ms / {p['variants'][n]['ratio_median']:.2f}x" for n in names)
-                + " |")
+        lines.extend(paired_table(paired))
     fp = res.get("frame_pipeline") or []
     if fp:
         lines.append("")
