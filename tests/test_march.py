@@ -86,6 +86,46 @@ def transmittance_ray(o, d, t_max, alpha, origins, cell_sizes, res, cutoff, star
     return march_ray(o, d, t_max, rad, alpha, origins, cell_sizes, res, SKY, cutoff, start_cascade)[3]
 
 
+def closes_opening(c, w, alpha, origins, res, full_axes):
+    """Reference: opaque, and opaque on both sides along at least full_axes axes (outside the box: not opaque)."""
+    def opaque(u):
+        g = np.asarray(u) - origins[c]
+        if np.any(g < 0) or np.any(g >= res):
+            return False
+        q = np.mod(u, res)
+        return alpha[c, q[0], q[1], q[2]] == 255
+    if not opaque(w):
+        return False
+    e = np.eye(3, dtype=np.int64)
+    return sum(opaque(w + e[a]) and opaque(w - e[a]) for a in range(3)) >= full_axes
+
+
+def closed_opening_ray(o, d, t_max, c, alpha, origins, cell_sizes, res, full_axes):
+    """Reference: the voxels of cascade c along the ray from every boundary crossing (midpoints of the sorted
+    crossings), the box's exit ending the walk; True at a closing voxel after the first empty one."""
+    o, d = np.asarray(o, float), np.asarray(d, float)
+    h = cell_sizes[c]
+    lo, hi = origins[c] * h, (origins[c] + res) * h
+    t_end = min(t_max, _box_exit(o, d, lo, hi, 0.0))
+    ts = [0.0, t_end]
+    for a in range(3):
+        if d[a] != 0:
+            k = np.arange(math.floor(lo[a] / h) - 1, math.ceil(hi[a] / h) + 2)
+            tk = (k * h - o[a]) / d[a]
+            ts += tk[(tk > 0) & (tk < t_end)].tolist()
+    left = False
+    for t0, t1 in itertools.pairwise(np.unique(ts)):
+        w = np.floor((o + d * 0.5 * (t0 + t1)) / h).astype(np.int64)
+        if not _inside(o + d * 0.5 * (t0 + t1), c, origins, cell_sizes, res):
+            return False
+        q = np.mod(w, res)
+        if alpha[c, q[0], q[1], q[2]] == 0:
+            left = True
+        elif left and closes_opening(c, w, alpha, origins, res, full_axes):
+            return True
+    return False
+
+
 # -- fixtures -------------------------------------------------------------------------------------
 def random_volume(seed, density=0.15, centre=(-13.3, -2.1, 7.7)):
     cfg = preset("medium", voxel_resolution=(16, 8, 16), voxel_cascades=2, transmittance_cutoff=CUTOFF)
@@ -417,3 +457,48 @@ def test_a_sheets_radiance_is_seen_from_its_own_face_only():
             np.testing.assert_allclose(L, expect, rtol=2e-3, err_msg=f"face {face}, ray {o} -> {d}")
             np.testing.assert_allclose(A, rho, rtol=1e-6)  # the albedo composites from every side
             assert hit_face >= 0
+
+
+def test_closed_opening_rays_match_reference_and_step_over_their_own_surface():
+    """closed_opening_ray (the voxel tracer's gate on exact sun rays at voxels, clipgi.voxels.lighting) equals its
+    reference on random voxels (runs of opaque ones), from empty and from opaque starts, and across the box."""
+    from clipgi.trace.voxel_march import closed_opening_ray as kernel, closes_opening as kernel_closes
+
+    v, rng = random_volume(5, density=0.0)
+    _, alpha, org, cs, res = v.kernel_args()
+    alpha[:] = np.where(rng.random(alpha.shape) < 0.45, 255, np.where(rng.random(alpha.shape) < 0.1, 128, 0))
+    cells = org[0] + rng.integers(0, res, (200, 3))
+    for w in cells:
+        for full in (1, 2, 3):
+            assert kernel_closes(0, *w, alpha, org, res, full) == closes_opening(0, w, alpha, org, res, full)
+    o, d = random_rays(v, rng, 400)
+    d[:20, 1:] = 0.0  # along x
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    t_max = rng.choice([0.3, 2.0, math.inf], len(o))
+    got = np.array([kernel(*o[i], *d[i], t_max[i], 0, alpha, org, cs, res, 2) for i in range(len(o))])
+    ref = np.array([closed_opening_ray(o[i], d[i], t_max[i], 0, alpha, org, cs, res, 2) for i in range(len(o))])
+    np.testing.assert_array_equal(got, ref)
+    assert 0.1 < got.mean() < 0.9
+
+
+def test_a_closed_slab_stops_the_ray_its_edge_and_its_own_surface_do_not():
+    """A slab of opaque voxels one voxel thick: a ray that starts in it (its own surface) and leaves is not stopped;
+    one that crosses it from outside is, but not through its edge row (an opening's edge: both neighbours
+    opaque along one axis only)."""
+    from clipgi.trace.voxel_march import closed_opening_ray
+
+    v, _ = random_volume(0, density=0.0)
+    _, alpha, org, cs, res = v.kernel_args()
+    h = cs[0]
+    g = org[0] + res // 2  # the slab: y = g[1], x, z from the box's start to g
+    for x in range(org[0, 0], g[0] + 1):
+        for z in range(org[0, 2], org[0, 2] + res[2]):
+            alpha[0, x % res[0], g[1] % res[1], z % res[2]] = 255
+    up = np.array([0.0, 1.0, 0.0])
+    inside = (np.array([g[0] - 2, g[1], g[2]]) + 0.5) * h
+    below = inside - [0.0, 1.5 * h, 0.0]
+    edge = np.array([g[0] + 0.5, g[1] - 1.5, g[2] + 0.5]) * h
+    assert not closed_opening_ray(*inside, *up, math.inf, 0, alpha, org, cs, res, 2)
+    assert closed_opening_ray(*below, *up, math.inf, 0, alpha, org, cs, res, 2)
+    assert not closed_opening_ray(*edge, *up, math.inf, 0, alpha, org, cs, res, 2)
+    assert not closed_opening_ray(*below, *up, 0.4 * h, 0, alpha, org, cs, res, 2)  # stops short of it

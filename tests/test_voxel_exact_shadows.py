@@ -92,3 +92,57 @@ def test_the_floor_patch_through_a_thin_wall_window(mode):
         assert held == pytest.approx(want, rel=0.2)
     else:
         assert held < 0.7 * want
+
+
+def _sun_rows(starts, normals, sun_dir, triangles, samples):
+    """sun_visibility on hand-made shadow_io rows (start, face axis + 1, n) against ``triangles``, h = 0.25 m."""
+    from types import SimpleNamespace
+
+    from clipgi.trace.embree import TriangleOccluder, embree_available
+    from clipgi.voxels.lighting import SHADOW_IO_COLUMNS, sun_visibility
+
+    if embree_available():
+        pytest.skip(embree_available())
+    io = np.zeros((len(starts), SHADOW_IO_COLUMNS))
+    io[:, :3] = starts
+    io[:, 3] = np.argmax(np.abs(normals), axis=1) + 1.0
+    io[:, 4:7] = normals
+    d = np.asarray(sun_dir, float) / np.linalg.norm(sun_dir)
+    args = SimpleNamespace(sun_occluder=TriangleOccluder(np.asarray(triangles, float)), sun_samples=samples,
+                           sun_dir=d, shadow_bias=0.25, sun_closed_voxels=False)
+    sun_visibility(io, args, 0.25)
+    return io[:, 3]
+
+
+def _quad(x0, x1, y, z0, z1):
+    """Two triangles of the horizontal rectangle [x0, x1] x [z0, z1] at height y."""
+    a, b, c, d = (x0, y, z0), (x1, y, z0), (x1, y, z1), (x0, y, z1)
+    return [[a, b, c], [a, c, d]]
+
+
+@pytest.mark.parametrize("samples", [1, 4])
+def test_sun_rays_start_on_the_surface_not_a_voxel_in_front(samples):
+    """A floor 2 cm above the bottom of its 25 cm voxel (off the grid), and a slab from 35 to 50 cm up beyond
+    x = 0.4 m; sun up and along +x at 45 degrees. From the floor the ray passes under the slab's edge and into it:
+    dark. From the start half a voxel out of the voxel's centre (31 cm up) it passed over the slab: the voxel was
+    lit. Moved onto the floor the start sees what the floor sees."""
+    slab = _quad(0.4, 3.0, 0.35, -1.0, 1.0) + _quad(0.4, 3.0, 0.5, -1.0, 1.0)
+    floor = _quad(-2.0, 0.3, 0.02, -1.0, 1.0)
+    start = np.array([[0.125, 0.125 + 0.125 + 0.0625, 0.125]])  # voxel centre + n (h / 2 + bias)
+    v = _sun_rows(start, np.array([[0.0, 1.0, 0.0]]), (1.0, 1.0, 0.0), floor + slab, samples)
+    assert v[0] == 0.0
+    open_sky = _sun_rows(start, np.array([[0.0, 1.0, 0.0]]), (-1.0, 1.0, 0.0), floor + slab, samples)
+    assert open_sky[0] == 1.0  # the other way nothing is in the way
+
+
+def test_sun_samples_past_the_surface_edge_do_not_count():
+    """A floor ending at x = 0.125 m, half way across its voxel [0, 0.25], under a roof that covers it exactly
+    (x < 0.125, 1 m up); sun nearly overhead. Of the 2 x 2 samples across the voxel's top face, the two over the
+    floor are shadowed, and the two past its edge hold no surface and would see the sun beside the roof: they do
+    not count, V = 0 (it read 1/2). A face with no surface under any sample keeps every sample: V = 1."""
+    floor = _quad(-2.0, 0.125, 0.1, -1.0, 1.0)
+    roof = _quad(-2.0, 0.125, 1.0, -1.0, 1.0)
+    n = np.array([[0.0, 1.0, 0.0]] * 2)
+    starts = np.array([[0.125, 0.3125, 0.125], [1.125, 0.3125, 0.125]])
+    v = _sun_rows(starts, n, (0.0, 1.0, 0.0), floor + roof, 4)
+    assert v[0] == 0.0 and v[1] == 1.0

@@ -7,11 +7,16 @@ session 9.
   default sun and sky outside (``--outside dark``: none; ``sun`` / ``sky``: only that one), walls ``--wall`` m.
 
     python tools/unseen_rooms.py [sunlit|lamp ...] [--frames 300] [--outside both|dark|sun|sky] [--wall 0.10]
-        [--band]
+        [--offset X Y Z] [--spp N] [--band | --sun-flux]
 
 Prints each room's irradiance error and E / E_ref at the table's kind of points (``compare_scene``, medium, the
 presets' clipmaps), per surface for the lamp room; ``--band``: the dark band instead (13 x 13 floor points, the
 outer ring 10 cm from the walls, 30 frames, Mitsuba 4,096 spp): band mean / room mean for clipgi and Mitsuba.
+``--offset``: the room moved by (X, Y, Z) m, off the voxel grid (docs/interiors-log.md, sessions 10-11: a window
+room moved by (0.13, 0, 0.41) read 1.19x Mitsuba). ``--sun-flux``: no Mitsuba; the sun flux that the voxels of the
+finest cascade hold on the room's inner surfaces (sum of V cos(n, sun) h^2 over sun_visibility's rows of the voxels
+whose centre lies within half a voxel of the room's inside) against the real triangles' lit area inside the room
+(sum of A cos over ~1 cm^2 samples with a shadow ray each), per face direction; the window's reveals are left out.
 """
 
 from __future__ import annotations
@@ -30,17 +35,97 @@ OUTSIDE = {"both": {}, "dark": dict(sun_irradiance=(0, 0, 0), sky_radiance=(0, 0
            "sun": dict(sky_radiance=(0, 0, 0)), "sky": dict(sun_irradiance=(0, 0, 0))}
 
 
-def sunlit_room() -> clipgi.Scene:
-    s = thin_wall_room(0.15, size=(4.0, 2.8, 5.0), window=True, window_size=(1.0, 1.4), window_offset=0.6)
-    b = shapes.box((-0.4, 0.15, -0.4), (0.4, 0.95, 0.4))
+def sunlit_room(offset=(0.0, 0.0, 0.0)) -> clipgi.Scene:
+    off = np.asarray(offset, float)
+    s = thin_wall_room(0.15, size=(4.0, 2.8, 5.0), window=True, window_size=(1.0, 1.4), window_offset=0.6,
+                       offset=tuple(off))
+    b = shapes.box(np.array([-0.4, 0.15, -0.4]) + off, np.array([0.4, 0.95, 0.4]) + off)
     s.add_mesh(b.vertices, b.faces, albedo=(0.5, 0.4, 0.3))
     return s
 
 
-def lamp_room(outside: str = "both", wall: float = 0.10) -> clipgi.Scene:
-    s = thin_wall_room(wall, size=(5.0, 2.7, 4.0), **OUTSIDE[outside])
-    s.add_point_light((0.0, wall + 2.7 - 0.3, 0.0), (40.0, 40.0, 40.0))
+def lamp_room(outside: str = "both", wall: float = 0.10, offset=(0.0, 0.0, 0.0)) -> clipgi.Scene:
+    off = np.asarray(offset, float)
+    s = thin_wall_room(wall, size=(5.0, 2.7, 4.0), offset=tuple(off), **OUTSIDE[outside])
+    s.add_point_light(tuple(np.array([0.0, wall + 2.7 - 0.3, 0.0]) + off), (40.0, 40.0, 40.0))
     return s
+
+
+FACES = ("+x", "-x", "+y", "-y", "+z", "-z")
+
+
+def _face_class(n) -> np.ndarray:
+    """0..5 (FACES) of each row's largest axis and its sign."""
+    a = np.argmax(np.abs(n), axis=1)
+    return a * 2 + (n[np.arange(len(n)), a] < 0)
+
+
+def sun_flux(scene) -> None:
+    """Print the finest voxel cascade's sun flux on the room's inner surfaces against the real triangles'
+    (module docstring, ``--sun-flux``)."""
+    from clipgi.voxels import lighting
+    from clipgi.voxels.fill import scene_geometry
+
+    rows = []
+    visibility = lighting.sun_visibility
+
+    def recording(io, args, h):  # the exact sun rows of every lit box, after sun_visibility filled in V
+        visibility(io, args, h)
+        r = np.flatnonzero(io[:, 3] > 0.0)
+        rows.append((h, io[r, :3].copy(), io[r, 4:7].copy(), io[r, 3].copy()))
+
+    lighting.sun_visibility = recording
+    try:
+        gi = clipgi.GI(scene, "medium")
+        gi.update(scene.camera)
+    finally:
+        lighting.sun_visibility = visibility
+    sun = np.asarray(scene.sun.direction, float)
+    sun /= np.linalg.norm(sun)
+    lo, hi = np.array(scene.metadata["interior_lo"]), np.array(scene.metadata["interior_hi"])
+    box = lo - 1e-3, hi + 1e-3  # the room's inner surfaces (not its window's reveals, nor the walls' outer faces)
+    h0 = min(r[0] for r in rows)
+    start = np.concatenate([r[1] for r in rows if r[0] == h0])
+    n = np.concatenate([r[2] for r in rows if r[0] == h0])
+    v = np.concatenate([r[3] for r in rows if r[0] == h0])
+    # a voxel lit more than once (the teleport's fill, then a relight of its box) counts once: its last row
+    key = np.round(np.c_[start, n] * 1e4).astype(np.int64)
+    _, last = np.unique(key[::-1], axis=0, return_index=True)
+    last = len(key) - 1 - last
+    start, n, v = start[last], n[last], v[last]
+    tris = scene_geometry(scene, gi.config).gather(lo - 1.0, hi + 1.0, include_heightmaps=False).vertices
+    cross = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
+    area = 0.5 * np.linalg.norm(cross, axis=1)
+    rng = np.random.default_rng(0)
+    pts, nrm, w = [], [], []
+    for i in np.flatnonzero(area > 1e-9):
+        k = int(min(max(4, area[i] / 1e-4), 200_000))  # ~1 cm^2 a sample
+        r1, r2 = np.sqrt(rng.random(k)), rng.random(k)
+        p = tris[i, 0] * (1 - r1)[:, None] + tris[i, 1] * (r1 * (1 - r2))[:, None] + tris[i, 2] * (r1 * r2)[:, None]
+        pts.append(p), nrm.append(np.repeat(cross[i][None] / (2 * area[i]), k, 0)), w.append(np.full(k, area[i] / k))
+    p, pn, pw = np.concatenate(pts), np.concatenate(nrm), np.concatenate(w)
+    cos = pn @ sun
+    keep = np.all((p > box[0]) & (p < box[1]), axis=1) & (cos > 0.0)
+    p, pn, pw, cos = p[keep], pn[keep], pw[keep], cos[keep]
+    lit = ~gi._triangle_occluder().occluded(p + pn * 1e-3, np.broadcast_to(sun, p.shape).astype(np.float32),
+                                              np.full(len(p), 1e5, np.float32))
+    vcos = n @ sun
+    # the voxel of each row: its start is the centre + n (h / 2 max|n_i| + a bias under h / 2)
+    centre = (np.floor((start - n * (0.5 * h0 / np.max(np.abs(n), axis=1))[:, None]) / h0) + 0.5) * h0
+    inside = np.all((centre > lo - 0.5 * h0 + 1e-6) & (centre < hi + 0.5 * h0 - 1e-6), axis=1) & (vcos > 0.0)
+    cp, cv = _face_class(pn), _face_class(n)
+    total_true = total_vox = 0.0
+    for f, name in enumerate(FACES):
+        true = float(np.sum((pw * cos * lit)[cp == f]))
+        sel = inside & (cv == f)
+        vox = float(np.sum(v[sel] * vcos[sel])) * h0 * h0
+        total_true, total_vox = total_true + true, total_vox + vox
+        if true > 0.0 or vox > 0.0:
+            print(f"  {name}: the real surfaces' lit A cos {true:.3f} m^2, the voxels' {vox:.3f} m^2 "
+                  f"({sel.sum()} voxel faces)")
+    print(f"sun flux on the room's inner surfaces: voxels / real {total_vox / max(total_true, 1e-12):.3f} "
+          f"({total_vox:.3f} / {total_true:.3f} m^2, {h0:g} m voxels)", flush=True)
+    gi.close()
 
 
 def per_surface(scene, points, e, ref) -> str:
@@ -78,14 +163,25 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--outside", default="both", choices=sorted(OUTSIDE))
     ap.add_argument("--wall", type=float, default=0.10, help="the lamp room's wall thickness (m)")
-    ap.add_argument("--band", action="store_true")
+    ap.add_argument("--offset", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
+                    help="move the room off the voxel grid by this much (m)")
+    ap.add_argument("--spp", type=int, default=None, help="Mitsuba's samples per point (default: the table's)")
+    mode = ap.add_mutually_exclusive_group()
+    mode.add_argument("--band", action="store_true")
+    mode.add_argument("--sun-flux", action="store_true")
     a = ap.parse_args(argv)
     for name in a.rooms:
-        build = sunlit_room if name == "sunlit" else (lambda: lamp_room(a.outside, a.wall))
+        build = (lambda: sunlit_room(a.offset)) if name == "sunlit" else (lambda: lamp_room(a.outside, a.wall,
+                                                                                           a.offset))
         if a.band:
             band(name, build())
             continue
-        r = compare.compare_scene(FidelityScene(name, name, build, frames=a.frames, config={}), methods=("medium",))
+        if a.sun_flux:
+            sun_flux(build())
+            continue
+        spp = {} if a.spp is None else {"irradiance_spp": a.spp}
+        r = compare.compare_scene(FidelityScene(name, name, build, frames=a.frames, config={}, **spp),
+                                  methods=("medium",))
         m = r.method("medium")
         extra = f"; {per_surface(build(), r.positions, m.irradiance.mean(1), r.reference.irradiance.mean(1))}" \
             if name == "lamp" else ""

@@ -186,7 +186,10 @@ class GIConfig:
     # voxels, where a window in a wall thinner than a voxel is a tunnel a voxel deep that cuts a slanting sun's
     # patch (the thin-wall room's floor held half its sun: 47.6 -> 31.6 % with "triangles"); "triangles" -- from the
     # same starts against the real triangles (Embree), voxel_sun_shadow_samples rays across each voxel face (1 or
-    # 4), V their visible fraction. Paired on the village: the GI update 1.10x the seed layout at low, 1.02x at medium
+    # 4), V their visible fraction. Paired on the village: the GI update 1.10x the seed layout at low, 1.02x at medium.
+    # Each ray starts on the real surface its voxel holds (a sunlit room moved 13 / 41 cm off the voxel grid, 300
+    # frames: 19.3 -> 12.7 %, E / E_ref 1.188 -> 1.113), and with trace "voxels" it also stops in the voxels' closed
+    # openings (a 30 cm window at low without a window volume stays closed to the sun as to the probes)
     voxel_sun_shadows: str = "triangles"
     # the area lights' shadow rays at voxels, the same choice: "triangles" opens Veach's ajar door to the main
     # room's voxels lit through it, which the voxels' own shadow rays close. `clipgi compare`, voxels -> triangles:

@@ -226,7 +226,8 @@ class GI:
         if (sun or area) and self._embree_ok():
             occluder = self._triangle_occluder()
             if sun:
-                args = replace(args, sun_occluder=occluder, sun_samples=int(self.config.voxel_sun_shadow_samples))
+                args = replace(args, sun_occluder=occluder, sun_samples=int(self.config.voxel_sun_shadow_samples),
+                               sun_closed_voxels=self.config.trace == "voxels")
             if area:
                 args = replace(args, area_exact=(self.area_lights, occluder, int(self.config.area_light_shadow_rays),
                                                  float(self.config.area_light_shadow_offset),

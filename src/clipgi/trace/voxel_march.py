@@ -353,6 +353,73 @@ def segment_transmittance(ox, oy, oz, wx, wy, wz, dx, dy, dz, t_max, alpha, c, o
 
 
 @jit
+def closes_opening(c, wx, wy, wz, alpha, origins, res, full_axes):
+    """Does world voxel w of cascade c close an opening: opaque (255), with both face neighbours opaque along at
+    least ``full_axes`` of its axes (inside a wall or slab of voxels, not at an edge)? Neighbours outside the box
+    count as not opaque."""
+    if alpha[c, wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])] != 255:
+        return False
+    full = 0
+    for ax in range(3):
+        both = True
+        for s in (-1, 1):
+            ux = wx + (s if ax == 0 else 0)
+            uy = wy + (s if ax == 1 else 0)
+            uz = wz + (s if ax == 2 else 0)
+            if not (0 <= ux - origins[c, 0] < res[0] and 0 <= uy - origins[c, 1] < res[1]
+                    and 0 <= uz - origins[c, 2] < res[2]):
+                both = False
+            elif alpha[c, wrap(ux, res[0]), wrap(uy, res[1]), wrap(uz, res[2])] != 255:
+                both = False
+        if both:
+            full += 1
+    return full >= full_axes
+
+
+@jit
+def closed_opening_ray(ox, oy, oz, dx, dy, dz, t_max, c, alpha, origins, cell_sizes, res, full_axes):
+    """Does the ray o + t d, t < t_max, meet a voxel of cascade c that closes an opening (closes_opening) once it
+    has left the voxels it starts in? The walk (Amanatides-Woo, in cascade c's box only: past it, False) first
+    steps over the non-empty voxels around o -- the ray's own surface, a slab whose voxels all close it -- and
+    answers True at the first closing voxel after an empty one."""
+    h = cell_sizes[c]
+    wx, wy, wz = math.floor(ox / h), math.floor(oy / h), math.floor(oz / h)
+    lx, ly, lz = origins[c, 0], origins[c, 1], origins[c, 2]
+    sx, tnx, tdx = _axis_setup(ox, dx, wx, 0, h)  # world cells: origin 0
+    sy, tny, tdy = _axis_setup(oy, dy, wy, 0, h)
+    sz, tnz, tdz = _axis_setup(oz, dz, wz, 0, h)
+    left_start = False
+    t = 0.0
+    while t < t_max:  # t: the entry distance of voxel w
+        if not (lx <= wx < lx + res[0] and ly <= wy < ly + res[1] and lz <= wz < lz + res[2]):
+            return False
+        if alpha[c, wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])] == 0:
+            left_start = True
+        elif left_start and closes_opening(c, wx, wy, wz, alpha, origins, res, full_axes):
+            return True
+        if tnx <= tny and tnx <= tnz:
+            t = tnx
+            tnx += tdx
+            wx += sx
+        elif tny <= tnz:
+            t = tny
+            tny += tdy
+            wy += sy
+        else:
+            t = tnz
+            tnz += tdz
+            wz += sz
+    return False
+
+
+@pjit
+def closed_opening_rays(ray_origins, dirs, t_max, c, alpha, origins, cell_sizes, res, full_axes, out):
+    for i in prange(ray_origins.shape[0]):
+        out[i] = closed_opening_ray(ray_origins[i, 0], ray_origins[i, 1], ray_origins[i, 2], dirs[i, 0], dirs[i, 1],
+                                    dirs[i, 2], t_max, c, alpha, origins, cell_sizes, res, full_axes)
+
+
+@jit
 def _row_occupied(words, c, qx, qy):
     """Does storage row (c, qx, qy) hold any alpha? ``words``: the alpha read 8 voxels at a time (a uint64
     view) where the rows allow it."""

@@ -14,7 +14,11 @@ Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage
   fraction): a window in a wall thinner than a voxel is a tunnel one voxel deep for the voxel rays, which cuts
   a slanting sun's patch on the floor (the thin-wall room at medium: 25 cm voxels, a 10 cm wall, the sun at 45
   degrees: the voxels held 6.6 of the patch's 13.1 W/sr of light) -- the seed lights new voxels from the sun's
-  shadow map, i.e. from the real geometry, too.
+  shadow map, i.e. from the real geometry, too. Those rays start on the real surface the voxel holds
+  (surface_starts: off the voxel grid the start above is up to a voxel in front of it, and saw the sun through
+  the window over a sill), and, where the probe rays march the voxels (config.trace "voxels"), they also stop in
+  a voxel that closes an opening (clipgi.trace.voxel_march.closed_opening_ray): a window the voxels close is
+  closed to the sun as to the sky.
 - point / spot lights: every light whose range reaches the voxel, found through the light grid
   (clipgi.trace.light_grid: the candidates of the voxel centre's cell, plus the unlimited lights, which every
   voxel evaluates); the sum equals the sum over all lights. Binning replaced the seed's "most important
@@ -77,7 +81,7 @@ from ..trace.light_grid import (
     punctual_arrays,
     spot_factor,
 )
-from ..trace.voxel_march import transmittance_ray
+from ..trace.voxel_march import closed_opening_rays, transmittance_ray
 from .windows import NO_BOXES, NO_PLANES, NO_SPANS
 
 NORMAL_GIVEN = 0  # the caller's normal (triangles / terrain)
@@ -104,6 +108,13 @@ SHADOW_SLOTS = 6  # normals a voxel may be lit with (isotropic: six), a shadow_i
 SHADOW_CHUNK_VOXELS = 1 << 15  # voxels per collect / trace / light round (bounds shadow_io at 21 MiB)
 # the exact rays of one voxel face start at these offsets across it (in cells, along its two other axes): 2 x 2
 SUN_SAMPLE_OFFSETS = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
+# the back ray that finds a shadow ray's surface (surface_starts) reaches this many cells past the voxel's far side:
+# a surface on that side lies exactly at the ray's end (a floor on the voxel grid), where float32 hits or misses it
+SURFACE_START_MARGIN = 0.05
+# with the voxel tracer (LightingArgs.sun_closed_voxels) an exact sun ray that passes the triangles is still stopped
+# by a voxel that closes an opening: opaque, with both face neighbours opaque along this many of its axes (inside
+# a wall or slab of voxels, not at an opening's edge, where the voxels' tunnel is only deeper than the real one)
+CLOSED_FULL_AXES = 2
 SUN_T_MAX = 1.0e5  # m: an exact sun ray's length (the occluder holds the coarsest cascade's triangles)
 # the sheets' darker faces are kept (VoxelVolume.sheet_dark) in this many of the finest voxel cascades: the rooms
 # near the camera. In every cascade the coarse cascades' sheets (a 0.5 m ground slab in 0.75 m voxels: ~18,000)
@@ -149,6 +160,10 @@ class LightingArgs:
     # of the scene's triangles, and how many rays per voxel face (1: its centre; 4: SUN_SAMPLE_OFFSETS)
     sun_occluder: object = None
     sun_samples: int = 1
+    # ... and whether those rays also stop in the voxels' closed openings (closed_opening_ray): the probe rays march
+    # the voxels (config.trace "voxels"), so a window the voxels close is closed to them; the sun coming in there
+    # would light a room whose sky the probes never see (a 30 cm window at low, no window volume)
+    sun_closed_voxels: bool = False
     # exact area-light shadows at the voxels (config.voxel_sun_shadows "triangles", area lights present): (AreaLights,
     # TriangleOccluder, shadow rays per triangle, offset, lattice cell) for trace.area_light.area_irradiance_exact
     area_exact: tuple | None = None
@@ -271,9 +286,10 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
     if cos_s > 0.0 and (sun_e[0] > 0.0 or sun_e[1] > 0.0 or sun_e[2] > 0.0):
         exact = (shadow_mode & SHADOW_EXACT_SUN) != 0
         v = -1.0
-        if exact and collect:  # the shadow ray's start and the face's axis (light_box's sun_visibility)
+        if exact and collect:  # the shadow ray's start, the face's axis and n (light_box's sun_visibility)
             shadow_io[shadow_slot, 0], shadow_io[shadow_slot, 1], shadow_io[shadow_slot, 2] = sx, sy, sz
             shadow_io[shadow_slot, 3] = (0 if abs(nx) == m else (1 if abs(ny) == m else 2)) + 1.0
+            shadow_io[shadow_slot, 4], shadow_io[shadow_slot, 5], shadow_io[shadow_slot, 6] = nx, ny, nz
         elif exact and given:
             v = shadow_io[shadow_slot, 3]
         elif not collect:
@@ -538,7 +554,7 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
             io = np.zeros((SHADOW_SLOTS * int(np.prod(shape_)), SHADOW_IO_COLUMNS))
             run(lo_, shape_, nrm, albedo[x0:x1], mode | SHADOW_COLLECT, io)
             if mode & SHADOW_EXACT_SUN:
-                sun_visibility(io, a, float(cell_sizes[cascade]))
+                sun_visibility(io, a, float(cell_sizes[cascade]), volume, cascade)
             if mode & SHADOW_EXACT_AREA:
                 area_exact_irradiance(io, a)
             run(lo_, shape_, nrm, albedo[x0:x1], mode | SHADOW_GIVEN, io)
@@ -559,22 +575,59 @@ def area_exact_irradiance(shadow_io, args: LightingArgs) -> None:
                                                   rays, offset, cell, starts=shadow_io[rows, :3])
 
 
-def sun_visibility(shadow_io, args: LightingArgs, h: float) -> None:
-    """In place: every recorded row of ``shadow_io`` (SHADOW_COLLECT: ray start x, y, z and the voxel face's axis + 1 in
-    column 3; 0: unused) gets in column 3 the fraction of args.sun_samples rays toward the sun, started across that
-    face (SUN_SAMPLE_OFFSETS cells along its other two axes), that no triangle of args.sun_occluder stops."""
+def surface_starts(start, n, args: LightingArgs, h: float):
+    """Shadow-ray starts moved onto the real surface, and whether each found one. A voxel's rays start half a voxel
+    (and a bias) out from its centre along n, which lies up to a voxel in front of the surface the voxel holds when
+    the surface is off the voxel grid -- and a ray from there sees through an opening above the surface (a wall
+    under a window, lit through the window: a sunlit room moved 13 / 41 cm off the grid read 1.19x Mitsuba). A ray
+    back along -n over the voxel's depth (and SURFACE_START_MARGIN) finds the surface; the start moves to it, plus
+    the bias. None found: the start is not over the voxel's surface (a face sample past the surface's edge),
+    unchanged, flagged False."""
+    n = np.asarray(n, np.float64)
+    m = np.max(np.abs(n), axis=1)
+    depth = h * (1.0 / np.maximum(m, 1e-6) + float(args.shadow_bias) + SURFACE_START_MARGIN)
+    t, _ = args.sun_occluder.intersect(start, -n, depth.astype(np.float32))
+    found = np.isfinite(t)
+    out = np.array(start, np.float64)
+    back = t[found].astype(np.float64) - h * float(args.shadow_bias)
+    out[found] -= n[found] * np.maximum(back, 0.0)[:, None]
+    return out, found
+
+
+def sun_visibility(shadow_io, args: LightingArgs, h: float, volume=None, cascade: int = 0) -> None:
+    """In place: every recorded row of ``shadow_io`` (SHADOW_COLLECT: ray start x, y, z, the voxel face's axis + 1 in
+    column 3 and n in columns 4-6; 0: unused) gets in column 3 the fraction of args.sun_samples rays toward the sun,
+    started across that face (SUN_SAMPLE_OFFSETS cells along its other two axes) and moved onto the real surface
+    (surface_starts), that no triangle of args.sun_occluder stops. A sample with no surface under it (past the
+    surface's edge: beside a sill it would see the sun through the opening) does not count; a face with no sample
+    over a surface keeps its unmoved starts, every sample counting. (Counted as unlit instead, such samples took V
+    to 1/4 on the edge voxels of a plain floor in the sun, whose diagonal normal's samples miss its faces.) With
+    args.sun_closed_voxels, a ray the triangles let through that meets a voxel of ``volume``'s cascade ``cascade``
+    closing an opening (clipgi.trace.voxel_march.closed_opening_ray, CLOSED_FULL_AXES) counts as stopped."""
     rows = np.flatnonzero(shadow_io[:, 3] > 0.0)
     if not len(rows):
         return
     start = shadow_io[rows, :3]
     axis = shadow_io[rows, 3].astype(np.int64) - 1
+    n = shadow_io[rows, 4:7]
     offsets = SUN_SAMPLE_OFFSETS if int(args.sun_samples) > 1 else np.zeros((1, 2))
     eye = np.eye(3)
     u, v = eye[(axis + 1) % 3], eye[(axis + 2) % 3]
     origins = np.concatenate([start + h * (du * u + dv * v) for du, dv in offsets])
+    origins, on = surface_starts(origins, np.tile(n, (len(offsets), 1)), args, h)
+    on = on.reshape(len(offsets), len(rows))
+    none = ~on.any(axis=0)
+    on[:, none] = True  # no surface found under any sample: every sample counts, unmoved
     dirs = np.broadcast_to(np.asarray(args.sun_dir, np.float32), origins.shape)
     hit = args.sun_occluder.occluded(origins, dirs, np.full(len(origins), SUN_T_MAX, np.float32))
-    shadow_io[rows, 3] = 1.0 - hit.reshape(len(offsets), len(rows)).mean(axis=0)
+    if args.sun_closed_voxels and volume is not None:  # ... nor, for the voxel tracer, a voxel closing an opening
+        _, alpha, v_origins, cell_sizes, res = volume.kernel_args()
+        free = np.flatnonzero(~hit)
+        closed = np.zeros(len(free), np.bool_)
+        closed_opening_rays(np.ascontiguousarray(origins[free]), np.ascontiguousarray(dirs[free], np.float64),
+                            math.inf, int(cascade), alpha, v_origins, cell_sizes, res, CLOSED_FULL_AXES, closed)
+        hit[free[closed]] = True
+    shadow_io[rows, 3] = ((~hit.reshape(len(offsets), len(rows))) & on).sum(axis=0) / on.sum(axis=0)
 
 
 def add_emission(volume, cascade=None, lo=None, hi=None) -> None:
