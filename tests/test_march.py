@@ -86,8 +86,8 @@ def transmittance_ray(o, d, t_max, alpha, origins, cell_sizes, res, cutoff, star
     return march_ray(o, d, t_max, rad, alpha, origins, cell_sizes, res, SKY, cutoff, start_cascade)[3]
 
 
-def closes_opening(c, w, alpha, origins, res, full_axes):
-    """Reference: opaque, and opaque on both sides along at least full_axes axes (outside the box: not opaque)."""
+def closing_axis(c, w, alpha, origins, res, full_axes):
+    """Reference: None (not closing), -1 (every axis full), or the one axis not full."""
     def opaque(u):
         g = np.asarray(u) - origins[c]
         if np.any(g < 0) or np.any(g >= res):
@@ -95,18 +95,22 @@ def closes_opening(c, w, alpha, origins, res, full_axes):
         q = np.mod(u, res)
         return alpha[c, q[0], q[1], q[2]] == 255
     if not opaque(w):
-        return False
+        return None
     e = np.eye(3, dtype=np.int64)
-    return sum(opaque(w + e[a]) and opaque(w - e[a]) for a in range(3)) >= full_axes
+    full = [opaque(w + e[a]) and opaque(w - e[a]) for a in range(3)]
+    if sum(full) < full_axes:
+        return None
+    return full.index(False) if sum(full) == 2 else -1
 
 
 def closed_opening_ray(o, d, t_max, c, alpha, origins, cell_sizes, res, full_axes):
     """Reference: the voxels of cascade c along the ray from every boundary crossing (midpoints of the sorted
-    crossings), the box's exit ending the walk; True at a closing voxel after the first empty one."""
+    crossings), the box's exit ending the walk; True at a closing voxel after the first empty one, if every axis of
+    it is full or the ray crosses its mid-plane across the open axis inside it."""
     o, d = np.asarray(o, float), np.asarray(d, float)
     h = cell_sizes[c]
     lo, hi = origins[c] * h, (origins[c] + res) * h
-    t_end = min(t_max, _box_exit(o, d, lo, hi, 0.0))
+    t_end = _box_exit(o, d, lo, hi, 0.0)
     ts = [0.0, t_end]
     for a in range(3):
         if d[a] != 0:
@@ -115,14 +119,24 @@ def closed_opening_ray(o, d, t_max, c, alpha, origins, cell_sizes, res, full_axe
             ts += tk[(tk > 0) & (tk < t_end)].tolist()
     left = False
     for t0, t1 in itertools.pairwise(np.unique(ts)):
-        w = np.floor((o + d * 0.5 * (t0 + t1)) / h).astype(np.int64)
+        if t0 >= t_max:
+            return False
         if not _inside(o + d * 0.5 * (t0 + t1), c, origins, cell_sizes, res):
             return False
+        w = np.floor((o + d * 0.5 * (t0 + t1)) / h).astype(np.int64)
         q = np.mod(w, res)
         if alpha[c, q[0], q[1], q[2]] == 0:
             left = True
-        elif left and closes_opening(c, w, alpha, origins, res, full_axes):
+            continue
+        a = closing_axis(c, w, alpha, origins, res, full_axes) if left else None
+        if a == -1:
             return True
+        if a is not None:
+            if d[a] == 0:
+                return True
+            t_mid = ((w[a] + 0.5) * h - o[a]) / d[a]
+            if t0 <= t_mid <= t1:
+                return True
     return False
 
 
@@ -462,15 +476,17 @@ def test_a_sheets_radiance_is_seen_from_its_own_face_only():
 def test_closed_opening_rays_match_reference_and_step_over_their_own_surface():
     """closed_opening_ray (the voxel tracer's gate on exact sun rays at voxels, clipgi.voxels.lighting) equals its
     reference on random voxels (runs of opaque ones), from empty and from opaque starts, and across the box."""
-    from clipgi.trace.voxel_march import closed_opening_ray as kernel, closes_opening as kernel_closes
+    from clipgi.trace.voxel_march import CLOSING_ALL, CLOSING_NONE, closed_opening_ray as kernel, closing_axis as kernel_axis
 
     v, rng = random_volume(5, density=0.0)
     _, alpha, org, cs, res = v.kernel_args()
-    alpha[:] = np.where(rng.random(alpha.shape) < 0.45, 255, np.where(rng.random(alpha.shape) < 0.1, 128, 0))
+    alpha[:] = np.where(rng.random(alpha.shape) < 0.6, 255, np.where(rng.random(alpha.shape) < 0.1, 128, 0))
     cells = org[0] + rng.integers(0, res, (200, 3))
     for w in cells:
         for full in (1, 2, 3):
-            assert kernel_closes(0, *w, alpha, org, res, full) == closes_opening(0, w, alpha, org, res, full)
+            ref = closing_axis(0, w, alpha, org, res, full)
+            assert kernel_axis(0, *w, alpha, org, res, full) == (CLOSING_NONE if ref is None else
+                                                                 CLOSING_ALL if ref == -1 else ref)
     o, d = random_rays(v, rng, 400)
     d[:20, 1:] = 0.0  # along x
     d /= np.linalg.norm(d, axis=1, keepdims=True)
@@ -502,3 +518,10 @@ def test_a_closed_slab_stops_the_ray_its_edge_and_its_own_surface_do_not():
     assert closed_opening_ray(*below, *up, math.inf, 0, alpha, org, cs, res, 2)
     assert not closed_opening_ray(*edge, *up, math.inf, 0, alpha, org, cs, res, 2)
     assert not closed_opening_ray(*below, *up, 0.4 * h, 0, alpha, org, cs, res, 2)  # stops short of it
+    # slanting across the slab's row next to the edge row: it crosses that voxel's mid-plane (y = (g_y + 1/2) h)
+    # inside it from below the slab's middle voxels, not when it enters it past the mid-plane from the edge row
+    slant = np.array([-1.0, 1.0, 0.0]) / math.sqrt(2.0)
+    through = np.array([g[0] - 1 + 0.9, g[1] - 0.25, g[2] + 0.5]) * h  # at y mid x = g_x - 1 + 0.15: inside
+    clip = np.array([g[0] + 1.2, g[1] - 0.25, g[2] + 0.5]) * h  # over the edge voxel (x g_x) at y mid: goes on
+    assert closed_opening_ray(*through, *slant, math.inf, 0, alpha, org, cs, res, 2)
+    assert not closed_opening_ray(*clip, *slant, 2.0 * h, 0, alpha, org, cs, res, 2)

@@ -60,7 +60,8 @@ HIT_TRANSMITTANCE = 0.5  # t_hit: where T first drops below this
 SWITCH_EPS_CELLS = 1e-7  # cascade switch: locate the exit point this far (in cells) past the boundary
 INF = math.inf
 OCCUPIED_ALL = 1 << 40  # _steps_in_occupied: no bound along an axis the ray does not move on
-NO_OCCUPIED_BOUNDS = np.zeros((1, 6), np.int64)  # for walks without occupied bounds (use_occupied False)
+NO_OCCUPIED_BOUNDS = np.zeros((1, 6), np.int64)
+CLOSING_NONE, CLOSING_ALL = -2, -1  # closing_axis: not closing; closing with every axis full (else the open axis)  # for walks without occupied bounds (use_occupied False)
 
 
 @jit
@@ -353,13 +354,16 @@ def segment_transmittance(ox, oy, oz, wx, wy, wz, dx, dy, dz, t_max, alpha, c, o
 
 
 @jit
-def closes_opening(c, wx, wy, wz, alpha, origins, res, full_axes):
-    """Does world voxel w of cascade c close an opening: opaque (255), with both face neighbours opaque along at
-    least ``full_axes`` of its axes (inside a wall or slab of voxels, not at an edge)? Neighbours outside the box
-    count as not opaque."""
+def closing_axis(c, wx, wy, wz, alpha, origins, res, full_axes):
+    """How world voxel w of cascade c closes an opening: opaque (255), with both face neighbours opaque along at
+    least ``full_axes`` of its axes (inside a wall or slab of voxels, not at an edge; neighbours outside the box
+    count as not opaque). CLOSING_NONE: it does not; CLOSING_ALL: every axis full (inside a solid); else the one
+    axis that is not full -- the sheet's normal, across which closed_opening_ray asks for its mid-plane."""
     if alpha[c, wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])] != 255:
-        return False
+        return CLOSING_NONE
     full = 0
+    open_axis = CLOSING_ALL
+    n_open = 0
     for ax in range(3):
         both = True
         for s in (-1, 1):
@@ -373,15 +377,29 @@ def closes_opening(c, wx, wy, wz, alpha, origins, res, full_axes):
                 both = False
         if both:
             full += 1
-    return full >= full_axes
+        else:
+            open_axis = ax
+            n_open += 1
+    if full < full_axes:
+        return CLOSING_NONE
+    return open_axis if n_open == 1 else CLOSING_ALL
+
+
+@jit
+def closes_opening(c, wx, wy, wz, alpha, origins, res, full_axes):
+    """closing_axis(...) != CLOSING_NONE."""
+    return closing_axis(c, wx, wy, wz, alpha, origins, res, full_axes) != CLOSING_NONE
 
 
 @jit
 def closed_opening_ray(ox, oy, oz, dx, dy, dz, t_max, c, alpha, origins, cell_sizes, res, full_axes):
-    """Does the ray o + t d, t < t_max, meet a voxel of cascade c that closes an opening (closes_opening) once it
-    has left the voxels it starts in? The walk (Amanatides-Woo, in cascade c's box only: past it, False) first
-    steps over the non-empty voxels around o -- the ray's own surface, a slab whose voxels all close it -- and
-    answers True at the first closing voxel after an empty one."""
+    """Does the ray o + t d, t < t_max, meet a voxel of cascade c that closes an opening (closing_axis) once it has
+    left the voxels it starts in? The walk (Amanatides-Woo, in cascade c's box only: past it, False) first steps
+    over the non-empty voxels around o -- the ray's own surface, a slab whose voxels all close it -- and answers
+    True at the first closing voxel after an empty one whose mid-plane across its open axis (the sheet's normal)
+    the ray crosses inside it: a ray that only clips its corner -- the voxels of a thin wall are deeper than the
+    wall, and a slanting ray through a real opening beside them can enter the next voxel row -- goes on. A
+    voxel full on every axis stops it anywhere."""
     h = cell_sizes[c]
     wx, wy, wz = math.floor(ox / h), math.floor(oy / h), math.floor(oz / h)
     lx, ly, lz = origins[c, 0], origins[c, 1], origins[c, 2]
@@ -395,8 +413,19 @@ def closed_opening_ray(ox, oy, oz, dx, dy, dz, t_max, c, alpha, origins, cell_si
             return False
         if alpha[c, wrap(wx, res[0]), wrap(wy, res[1]), wrap(wz, res[2])] == 0:
             left_start = True
-        elif left_start and closes_opening(c, wx, wy, wz, alpha, origins, res, full_axes):
-            return True
+        elif left_start:
+            a = closing_axis(c, wx, wy, wz, alpha, origins, res, full_axes)
+            if a == CLOSING_ALL:
+                return True
+            if a >= 0:  # the mid-plane x_a = (w_a + 1/2) h, crossed at t_mid, inside [t, t_exit]?
+                da = dx if a == 0 else (dy if a == 1 else dz)
+                if da == 0.0:
+                    return True  # along the sheet, inside it
+                oa = ox if a == 0 else (oy if a == 1 else oz)
+                wa = wx if a == 0 else (wy if a == 1 else wz)
+                t_mid = ((wa + 0.5) * h - oa) / da
+                if t <= t_mid <= min(tnx, min(tny, tnz)):
+                    return True
         if tnx <= tny and tnx <= tnz:
             t = tnx
             tnx += tdx
