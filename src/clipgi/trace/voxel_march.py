@@ -386,12 +386,6 @@ def closing_axis(c, wx, wy, wz, alpha, origins, res, full_axes):
 
 
 @jit
-def closes_opening(c, wx, wy, wz, alpha, origins, res, full_axes):
-    """closing_axis(...) != CLOSING_NONE."""
-    return closing_axis(c, wx, wy, wz, alpha, origins, res, full_axes) != CLOSING_NONE
-
-
-@jit
 def closed_opening_ray(ox, oy, oz, dx, dy, dz, t_max, c, alpha, origins, cell_sizes, res, full_axes):
     """Does the ray o + t d, t < t_max, meet a voxel of cascade c that closes an opening (closing_axis) once it has
     left the voxels it starts in? The walk (Amanatides-Woo, in cascade c's box only: past it, False) first steps
