@@ -69,8 +69,8 @@ def sun_flux(scene) -> None:
     rows = []
     visibility = lighting.sun_visibility
 
-    def recording(io, args, h):  # the exact sun rows of every lit box, after sun_visibility filled in V
-        visibility(io, args, h)
+    def recording(io, args, h, *rest):  # the exact sun rows of every lit box, after sun_visibility filled in V
+        visibility(io, args, h, *rest)
         r = np.flatnonzero(io[:, 3] > 0.0)
         rows.append((h, io[r, :3].copy(), io[r, 4:7].copy(), io[r, 3].copy()))
 

@@ -60,8 +60,8 @@ HIT_TRANSMITTANCE = 0.5  # t_hit: where T first drops below this
 SWITCH_EPS_CELLS = 1e-7  # cascade switch: locate the exit point this far (in cells) past the boundary
 INF = math.inf
 OCCUPIED_ALL = 1 << 40  # _steps_in_occupied: no bound along an axis the ray does not move on
-NO_OCCUPIED_BOUNDS = np.zeros((1, 6), np.int64)
-CLOSING_NONE, CLOSING_ALL = -2, -1  # closing_axis: not closing; closing with every axis full (else the open axis)  # for walks without occupied bounds (use_occupied False)
+NO_OCCUPIED_BOUNDS = np.zeros((1, 6), np.int64)  # for walks without occupied bounds (use_occupied False)
+CLOSING_NONE, CLOSING_ALL = -2, -1  # closing_axis: not closing; closing with every axis full (else the open axis)
 
 
 @jit
