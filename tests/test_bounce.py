@@ -72,17 +72,24 @@ def _axis_blocked(q, axis, target, vc, alpha, v_origins, v_cell_sizes, v_res):
     return False
 
 
-def face_irradiance(x, y, z, face, faces, weight, nudge, origins, cell_sizes, res, sky_cube, normal_bias, alpha,
-                    v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs):
+def face_irradiance(x, y, z, face, *args):
     """NumPy reference of clipgi.probes.bounce.face_irradiance, probe by probe from the module docstring."""
-    p = np.array([x, y, z], np.float64)
+    return face_irradiance_depth(x, y, z, 0.0, face, *args)
+
+
+def face_irradiance_depth(x, y, z, depth, face, faces, weight, nudge, origins, cell_sizes, res, sky_cube, normal_bias,
+                          alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs):
+    """NumPy reference of clipgi.probes.bounce.face_irradiance_depth: face_irradiance of the point ``depth`` behind
+    the face centre (x, y, z) -- the trilinear point and the plane there, the cross test from the face's."""
+    f0 = np.array([x, y, z], np.float64)
     axis, sign = face // 2, (1.0 if face % 2 == 0 else -1.0)
     n = np.zeros(3)
     n[axis] = sign
-    vc = finest_cascade(p, v_origins, v_cell_sizes, v_res)
-    q = p
+    p = f0 - n * depth
+    vc = finest_cascade(f0, v_origins, v_cell_sizes, v_res)
+    q = f0
     if vc >= 0:  # the centre of the voxel in front of the face
-        q = p + n * (0.5 * v_cell_sizes[vc])
+        q = f0 + n * (0.5 * v_cell_sizes[vc])
         vc = finest_cascade(q, v_origins, v_cell_sizes, v_res)
     for c in range(len(origins)):
         h = cell_sizes[c]
@@ -176,16 +183,19 @@ def _solid_twin(u, vc, alpha, v_origins, v_res):
     return bool(np.all((u >= v_origins[vc]) & (u < v_origins[vc] + v_res)) and alpha[(vc, *np.mod(u, v_res))] >= SOLID_ALPHA8)
 
 
-def _walk_back(p, b, w, vc, alpha, v_origins, v_cell_sizes, v_res):
+def _walk_back(p, b, w, vc, alpha, v_origins, v_cell_sizes, v_res, t_limit=math.inf):
     """NumPy reference of clipgi.probes.hits._walk_back: from p (in solid voxel w) along b over solid voxels, the
-    last solid one before an empty one; None after HIDDEN_WALK_CELLS steps in solid voxels. The next face on each
-    axis is at distance (boundary - p_a) / b_a; the smallest is crossed (x before y before z on ties)."""
+    last solid one before an empty one; None after HIDDEN_WALK_CELLS steps in solid voxels; the voxel the walk is
+    in when its next face lies at or beyond t_limit (the ray's origin is in it). The next face on each axis is at
+    distance (boundary - p_a) / b_a; the smallest is crossed (x before y before z on ties)."""
     h = v_cell_sizes[vc]
     w = w.copy()
     with np.errstate(divide="ignore"):
         t = np.where(b != 0, ((w + (b > 0)) * h - p) / np.where(b != 0, b, 1.0), np.inf)
         dt = np.where(b != 0, h / np.abs(np.where(b != 0, b, 1.0)), np.inf)
     for _ in range(hits_mod.HIDDEN_WALK_CELLS):
+        if t.min() >= t_limit:
+            return w
         a = int(np.argmin(t))  # first minimum: the kernel's tie order
         u = w.copy()
         u[a] += 1 if b[a] > 0 else -1
@@ -243,9 +253,14 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
             continue
         q = (w + 0.5) * hv  # the centre of the surface voxel's face that n_a points through (as face_centre
         q[a] += 0.5 * hv * (1.0 if n[a] >= 0 else -1.0)  # rounds it: the point lies on a voxel boundary)
-        e += n[a] ** 2 * face_irradiance(*q, 2 * a + (0 if n[a] >= 0 else 1), faces, weight, nudge, p_origins,
-                                         p_cell_sizes, p_res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes,
-                                         v_res, nudge_min, nudge_dirs)
+        # read at the hit's depth behind that face, in DEPTH_LEVELS steps (the first: on the face itself)
+        level = min(max(int((q[a] - p[a]) * (1.0 if n[a] >= 0 else -1.0) / hv * hits_mod.DEPTH_LEVELS), 0),
+                    hits_mod.DEPTH_LEVELS - 1)
+        depth = (level + 0.5) / hits_mod.DEPTH_LEVELS * hv if level > 0 else 0.0
+        TALLY[f"hit depth level {'0' if level == 0 else '>0'}"] += 1
+        e += n[a] ** 2 * face_irradiance_depth(*q, depth, 2 * a + (0 if n[a] >= 0 else 1), faces, weight, nudge,
+                                               p_origins, p_cell_sizes, p_res, sky_cube, normal_bias, alpha,
+                                               v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
     return direct + _albedo(albedo[s]) / math.pi * e
 
 
@@ -353,6 +368,27 @@ def test_face_irradiance_matches_reference_on_random_worlds(seed, cells):
           f"blended of {len(got)}; probes {dict(TALLY)}")
     assert all(TALLY[f"{k} {v}"] >= 5 for k in ("centre", "nudged") for v in ("behind", "blocked", "kept"))
     assert sky.sum() >= 10 and zero.sum() >= 3 and (~sky & ~zero).sum() >= 40
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_face_irradiance_depth_matches_reference_on_random_worlds(seed):
+    """face_irradiance_depth (the exact hits' read at the real surface's depth behind a voxel face): random
+    points, faces and depths up to a voxel over random worlds, kernel = twin; depth 0 is face_irradiance itself,
+    and some reads change with the depth (the trilinear point and the plane move, the cross test does not)."""
+    wd, rng = random_world(seed, 0.45, 0.25)
+    pts, face = random_points(wd, rng, 400)
+    depth = rng.uniform(0.0, 0.25, len(pts))
+    depth[:20] = 0.0
+    changed = 0
+    for p, f, dep in zip(pts, face, depth):
+        got = np.array(bounce_mod.face_irradiance_depth(*map(float, p), float(dep), int(f), *wd.args()))
+        np.testing.assert_allclose(got, face_irradiance_depth(*p, dep, int(f), *wd.args()), rtol=1e-9, atol=1e-12)
+        flat = kernel_face(wd, p, f)
+        if dep == 0.0:
+            assert np.array_equal(got, flat)
+        changed += not np.allclose(got, flat)
+    print(f"seed {seed}: {changed} of {len(pts)} reads change with the depth")
+    assert changed >= 25
 
 
 def test_face_irradiance_matches_reference_on_voxel_faces_and_probe_planes():
@@ -697,6 +733,51 @@ def test_a_hidden_hit_is_lit_from_where_a_voxel_ray_would_stop():
     wd.alpha[cell(0, 2, 0)] = wd.alpha[cell(0, 3, 0)] = 255  # a column of solid voxels longer than the walk
     args = hit_args(wd)
     assert np.all(both((0.1, 0.0, 0.1), (0.0, -1.0, 0.0)) == 0.0)
+
+
+def test_a_hidden_hit_of_a_ray_that_started_in_solid_voxels_is_lit_from_its_first_voxel():
+    """An exact-hit probe ray may start inside solid voxels (hits.exact_origins: in front of the real surface
+    inside a wall's fatter voxels). Its hidden hit walks back only as far as its origin: in the column of the
+    previous test, a ray from inside u (5) down to v is lit from u, not from the voxel above it (7), which the ray
+    never crossed -- read past the origin, the walk took the light of a wall's sunlit outer voxels (a probe in a
+    room's top corner read 4.6x Mitsuba)."""
+    wd = corner_world()
+    o, h, r = wd.vcm.kernel_args()
+    wd.albedo[:] = encode_albedo_array(np.zeros(wd.albedo.shape + (3,)))
+
+    def cell(wx, wy, wz):
+        return (0, *np.mod(np.array([wx, wy, wz]), r))
+    for c, value in ((cell(0, -1, 0), 1.0), (cell(0, 0, 0), 5.0), (cell(0, 1, 0), 7.0)):
+        wd.alpha[c] = 255
+        wd.radiance[c] = encode_rgb9e5_array(np.full(3, value))
+    faces, weight, nudge, po, ph, pr, radiance, alpha, albedo, vo, vh, vr, sky, nb, nmin, ndirs, dark = hit_args(wd)
+    p, d = np.array([0.1, 0.0, 0.1]), np.array([0.0, -1.0, 0.0])
+    for t_hit, want in ((0.06, 5.0), (0.2, 7.0), (math.inf, 7.0)):  # origin in u; in the voxel above; no limit
+        out = hits_mod.hit_surface(*p, *d, 0.0, 1.0, 0.0, 0, radiance, alpha, albedo, vo, vh, vr, dark, t_hit)
+        assert out[0] == 0
+        np.testing.assert_allclose(out[8:], want, rtol=1e-6)
+        w = _walk_back(p, -d, np.floor(p / h[0] - [0, 1e-3, 0]).astype(np.int64), 0, alpha, vo, vh, vr, t_hit)
+        assert tuple(w) == tuple(out[2:5])
+
+
+def test_exact_origins_stop_in_front_of_the_real_surface_or_reach_the_centre():
+    """clipgi.probes.hits.exact_origins against a real occluder: a wall's face at z = 0.3. A nudged probe whose
+    centre lies behind that face (in the wall) starts EXACT_ORIGIN_GAP in front of it; one whose centre is in the
+    open (between the nudge point and the wall) starts at its centre; probes not nudged, or buried, keep theirs."""
+    from clipgi.trace.embree import TriangleOccluder
+
+    wall = box((-2.0, -2.0, 0.3), (2.0, 2.0, 0.45))
+    occ = TriangleOccluder(wall.vertices[wall.faces], threads=1)
+    origins = np.array([[0.0, 0.0, 0.05], [0.5, 0.0, 0.05], [1.0, 0.0, 0.05], [1.5, 0.0, 0.05]])
+    centres = np.array([[0.0, 0.0, 0.40], [0.5, 0.0, 0.25], [1.0, 0.0, 0.40], [1.5, 0.0, 0.40]])
+    codes = np.array([9, 9, 0, 9], np.uint8)
+    live = np.array([True, True, True, False])
+    before = origins.copy()
+    moved = hits_mod.exact_origins(occ, origins, centres, codes, live)
+    assert moved == 2
+    np.testing.assert_allclose(origins[0], [0.0, 0.0, 0.3 - hits_mod.EXACT_ORIGIN_GAP], atol=1e-5)
+    np.testing.assert_allclose(origins[1], centres[1], atol=1e-12)
+    assert np.array_equal(origins[2:], before[2:])
 
 
 def test_a_sheet_seen_from_its_other_side_reads_its_darker_face():

@@ -282,6 +282,9 @@ class GIConfig:
     probe_nudge_max_voxels: float = 1.25
     probe_buried_fraction: float = 0.97  # this share of rays blocked within probe_buried_voxels: buried
     probe_buried_voxels: float = 1.5
+    # exact hits (trace "triangles"): a nudged probe's rays start just in front of the real surface between its
+    # voxel nudge point and its centre, or at its centre (clipgi.probes.hits.exact_origins); False: at the nudge point
+    probe_exact_origins: bool = True
     probe_brightness_floor: float = 1e-3  # W/m^2: relative face difference of darker probes uses this
     probe_intersect_margin_cells: float = 0.5  # "intersecting" = geometry within the probe's trilinear support
     probe_occlusion_cells: float = 2.0  # a probe this many probe cells behind the depth buffer is occluded

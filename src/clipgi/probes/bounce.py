@@ -102,12 +102,29 @@ def face_irradiance(x, y, z, face, faces, weight, nudge, origins, cell_sizes, re
     (x, y, z) on a voxel face with that outward normal, from the irradiance volume as it is now, weighting
     probes by the plane and cross tests of the module docstring (alpha, v_*: the voxel scene). Returns
     (r, g, b)."""
+    return face_irradiance_depth(x, y, z, 0.0, face, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
+                                 normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs)
+
+
+@jit
+def face_irradiance_depth(fx0, fy0, fz0, depth, face, faces, weight, nudge, origins, cell_sizes, res, sky_cube,
+                          normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min, nudge_dirs):
+    """face_irradiance of a surface ``depth`` m behind the voxel face centred at f0 (inside its voxel, where an
+    exact hit found the real surface, clipgi.probes.hits): the trilinear point and the face's plane move there,
+    the cross test still starts in the voxel in front of the face."""
     axis = face >> 1
     sign = 1.0 if (face & 1) == 0 else -1.0
     n_vc = v_origins.shape[0]
+    x, y, z = fx0, fy0, fz0
+    if axis == 0:
+        x -= sign * depth
+    elif axis == 1:
+        y -= sign * depth
+    else:
+        z -= sign * depth
     # the cross test's start: the centre of the voxel in front of the face, along its normal
-    vc = finest_cascade(x, y, z, v_origins, v_cell_sizes, v_res, 0.0)
-    qx, qy, qz = x, y, z
+    vc = finest_cascade(fx0, fy0, fz0, v_origins, v_cell_sizes, v_res, 0.0)
+    qx, qy, qz = fx0, fy0, fz0
     if vc >= 0:
         off = sign * 0.5 * v_cell_sizes[vc]
         if axis == 0:

@@ -22,10 +22,16 @@ door ajar or a gap between blinds that the conservative voxels close stays open.
   voxel is solid gives no bounce: no voxel ray could enter there (a floor voxel under a 10 cm wall standing in the
   same voxel column), and read from inside the wall's voxel the cross test walked out of a closed room (2.8 % of
   the sunlit exterior inside the 10 cm room at medium). Both rules hold in the finest voxel cascade only
-  (HIDDEN_HIT_CASCADES). As in the voxel tracer, each face
-  is read once per batch and thread (the bounce cache, under the same keys) and only the rays of
+  (HIDDEN_HIT_CASCADES). The trilinear point and the face's plane (not the cross test) move to the hit's depth
+  behind that face, in DEPTH_LEVELS steps of the voxel (bounce.face_irradiance_depth): off the voxel grid a
+  wall's conservative voxels reach up to a voxel in front of it, and E read on the voxel face was E that far into
+  the room (the moved window rooms of docs/interiors-log.md, session 13). Each face and depth level is read once
+  per batch and thread (the bounce cache, keyed (k * 6 + face) * DEPTH_LEVELS + level) and only the rays of
   config.bounce_ray_stride carry the bounce: reading three faces on every hit, uncached, took 64 % of a medium
   village frame.
+- the ray origin: a probe nudged out of solid voxels starts its rays back toward its centre, just in front of the
+  real surface (exact_origins, config.probe_exact_origins), so its light is measured where the trilinear filter
+  weights it; such an origin may lie inside the wall's voxels, so the hidden-hit walk never goes back past it.
 
 A hit whose voxel is empty (inside a window volume, or a triangle the voxels miss) returns no light. Partial
 coverage (alpha-masked foliage, fences) is not seen by Embree's opaque hits: the voxel tracer remains the
@@ -42,7 +48,7 @@ from .._jit import jit
 from ..clipmap import wrap
 from ..packing import albedo_sheet_face, along_face, decode_albedo, decode_rgb9e5, get_sheet_dark
 from .addressing import voxel_cascade_at
-from .bounce import BOUNCE_CACHE_MIX, face_centre, face_irradiance
+from .bounce import BOUNCE_CACHE_MIX, face_centre, face_irradiance_depth
 from .sampling import SOLID_ALPHA8
 
 SURFACE_HAIR_CELLS = 1e-3  # the voxel of a surface: the hit moved this far (voxels) against its normal
@@ -54,6 +60,8 @@ INV_PI = 1.0 / math.pi
 # passes at the teleport, the table's points) to E / E_ref 0.734 (27.6 % error); in the finest only 0.846
 # (17.5 %), in the two finest 0.754. The closed rooms the rules keep dark are near the camera, in the finest.
 HIDDEN_HIT_CASCADES = 1
+DEPTH_LEVELS = 8  # hit_bounce reads E at the real surface's depth inside its voxel, in this many steps
+EXACT_ORIGIN_GAP = 0.005  # m: exact_origins stops a probe's rays' origin this far in front of a real surface
 HIDDEN_WALK_CELLS = 3  # the longest walk back along a hidden hit's ray over solid voxels (hit_surface)
 
 
@@ -87,10 +95,12 @@ def _solid(ux, uy, uz, vc, alpha, v_origins, v_res):
 
 
 @jit
-def _walk_back(x, y, z, bx, by, bz, wx, wy, wz, vc, alpha, v_origins, v_cell_sizes, v_res):
+def _walk_back(x, y, z, bx, by, bz, wx, wy, wz, vc, alpha, v_origins, v_cell_sizes, v_res, t_limit):
     """(found, world cell) of the first solid voxel of cascade vc that a ray arriving at x (inside solid world
     voxel w) entered from an empty one: an Amanatides-Woo walk from x along b (the reversed ray) while the voxels
-    stay solid, at most HIDDEN_WALK_CELLS steps."""
+    stay solid, at most HIDDEN_WALK_CELLS steps, and never past the ray's origin, ``t_limit`` back along b: a ray
+    that started in solid voxels (exact_origins puts a probe's origin in front of the real surface, inside the
+    wall's fatter voxels) is lit from the voxel it started in, where a voxel ray would have stopped."""
     h = v_cell_sizes[vc]
     sx = 1 if bx > 0.0 else -1
     sy = 1 if by > 0.0 else -1
@@ -103,6 +113,8 @@ def _walk_back(x, y, z, bx, by, bz, wx, wy, wz, vc, alpha, v_origins, v_cell_siz
     dty = h / abs(by) if by != 0.0 else math.inf
     dtz = h / abs(bz) if bz != 0.0 else math.inf
     for _ in range(HIDDEN_WALK_CELLS):
+        if min(tx, ty, tz) >= t_limit:  # the origin lies in this voxel
+            return True, wx, wy, wz
         ux, uy, uz = wx, wy, wz
         if tx <= ty and tx <= tz:
             ux += sx
@@ -121,7 +133,7 @@ def _walk_back(x, y, z, bx, by, bz, wx, wy, wz, vc, alpha, v_origins, v_cell_siz
 
 @jit
 def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo, v_origins, v_cell_sizes, v_res,
-                sheet_dark):
+                sheet_dark, t_hit):
     """The surface hit at x by a ray along d, for the triangle's geometric normal g (either side, any length):
     (vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb) -- its voxel v (cascade vc, flat storage index k, world cell w;
     vc -1: none, nothing is returned), the unit normal n turned toward the ray, and L_direct(v) (module docstring)."""
@@ -148,7 +160,7 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
         if _solid(wx + (step if ax == 0 else 0), wy + (step if ax == 1 else 0), wz + (step if ax == 2 else 0), vc,
                   alpha, v_origins, v_res):
             ok, wx, wy, wz = _walk_back(x, y, z, -dx, -dy, -dz, wx, wy, wz, vc, alpha, v_origins, v_cell_sizes,
-                                        v_res)
+                                        v_res, t_hit)
             if not ok:
                 return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
             k = ((vc * v_res[0] + wrap(wx, v_res[0])) * v_res[1] + wrap(wy, v_res[1])) * v_res[2] + wrap(wz, v_res[2])
@@ -169,11 +181,11 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
 @jit
 def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p_cell_sizes, p_res, albedo,
                alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min, nudge_dirs, cache_keys,
-               cache_values, tid):
-    """rho(v) / pi x sum_a n_a^2 E_face(a, sign n_a), each face read at the centre of v's face that n_a points
-    through, none across which the neighbour voxel is solid (module docstring); each remembered in thread
-    ``tid``'s row of the bounce cache under the voxel tracer's key for that face (clipgi.probes.bounce.bounce_face:
-    k * 6 + face)."""
+               cache_values, tid, hx, hy, hz):
+    """rho(v) / pi x sum_a n_a^2 E_face(a, sign n_a), each face read on v's face that n_a points through at the
+    depth of the hit h behind it (DEPTH_LEVELS steps; the first level on the face's centre itself), none across
+    which the neighbour voxel is solid (module docstring); each remembered in thread ``tid``'s row of the bounce
+    cache under the key (k * 6 + face) * DEPTH_LEVELS + level."""
     hv = v_cell_sizes[vc]
     er = eg = eb = 0.0
     for axis in range(3):
@@ -189,15 +201,19 @@ def hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p
         if vc < HIDDEN_HIT_CASCADES and _solid(wx + (step if axis == 0 else 0), wy + (step if axis == 1 else 0),
                                                wz + (step if axis == 2 else 0), vc, alpha, v_origins, v_res):
             continue
-        key = k * 6 + face
+        # the real surface's depth behind that face, in DEPTH_LEVELS steps of the voxel (part of the key)
+        cx, cy, cz = face_centre(wx, wy, wz, face, hv)
+        behind = ((cx - hx) if axis == 0 else ((cy - hy) if axis == 1 else (cz - hz))) * step
+        level = min(max(int(behind / hv * DEPTH_LEVELS), 0), DEPTH_LEVELS - 1)
+        key = (k * 6 + face) * DEPTH_LEVELS + level
         slot = (key * BOUNCE_CACHE_MIX) & (cache_keys.shape[1] - 1)
         if cache_keys[tid, slot] == key:
             fr, fg, fb = cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2]
         else:
-            cx, cy, cz = face_centre(wx, wy, wz, face, hv)
-            fr, fg, fb = face_irradiance(cx, cy, cz, face, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
-                                         sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res, nudge_min,
-                                         nudge_dirs)
+            depth = (level + 0.5) / DEPTH_LEVELS * hv if level > 0 else 0.0
+            fr, fg, fb = face_irradiance_depth(cx, cy, cz, depth, face, faces, weight, nudge, p_origins, p_cell_sizes,
+                                               p_res, sky_cube, normal_bias, alpha, v_origins, v_cell_sizes, v_res,
+                                               nudge_min, nudge_dirs)
             cache_keys[tid, slot] = key
             cache_values[tid, slot, 0], cache_values[tid, slot, 1], cache_values[tid, slot, 2] = fr, fg, fb
         er += w * fr
@@ -214,10 +230,43 @@ def hit_radiance(x, y, z, dx, dy, dz, gx, gy, gz, start, faces, weight, nudge, p
     """Radiance (RGB) leaving the surface hit at x toward a ray along d, for the triangle's geometric normal g
     (either side, any length): L_direct(v) + the bounce (module docstring), with a one-entry cache of its own."""
     vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb = hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha,
-                                                            albedo, v_origins, v_cell_sizes, v_res, sheet_dark)
+                                                            albedo, v_origins, v_cell_sizes, v_res, sheet_dark,
+                                                            math.inf)
     if vc < 0:
         return 0.0, 0.0, 0.0
     br, bg, bb = hit_bounce(vc, k, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p_cell_sizes, p_res,
                             albedo, alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias, nudge_min,
-                            nudge_dirs, np.full((1, 1), -1, np.int64), np.zeros((1, 1, 3)), 0)
+                            nudge_dirs, np.full((1, 1), -1, np.int64), np.zeros((1, 1, 3)), 0, x, y, z)
     return lr + br, lg + bg, lb + bb
+
+
+def exact_origins(triangles, origins, centres, codes, live, gap: float = EXACT_ORIGIN_GAP) -> int:
+    """Exact-hit mode: move each nudged probe's ray origin (codes != 0, ``live``) from its voxel nudge point back
+    toward its centre, as far as the real triangles allow -- to ``gap`` m in front of the first triangle a ray
+    from the nudge point to the centre hits, or to the centre itself when none does. In place on ``origins``
+    ((N, 3) world); returns how many moved.
+
+    Why: the trilinear filter weights a probe as if its light were measured at its centre. The conservative
+    voxels of a wall off the voxel grid are up to a voxel thicker than the wall, on each side, so the voxel
+    nudge puts a probe whose centre lies in the wall up to a voxel in front of the real surface (a 15 cm wall
+    moved 0.41 m off the 25 cm grid: 18.5 cm, against 4 cm on the grid), where it sees more of the room than
+    the wall does; every read near the wall then comes out too bright (the moved window room: probes 1.05x
+    Mitsuba, the bounce's reads at its walls 1.17x, against 0.98x and 1.05x on the grid). The segment back to
+    the centre crosses no triangle, so the origin stays on the nudge point's side of every real surface: the
+    sampler's and the bounce's visibility tests keep using the nudge point (the code), only the rays move."""
+    idx = np.flatnonzero((codes != 0) & live)
+    if not len(idx):
+        return 0
+    o = origins[idx]
+    d = centres[idx] - o
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    keep = dist > gap
+    idx, o, d, dist = idx[keep], o[keep], d[keep], dist[keep]
+    if not len(idx):
+        return 0
+    u = d / dist[:, None]
+    t, _ng = triangles.intersect(triangles.local(o), u.astype(np.float32), dist.astype(np.float32), local=True)
+    # a triangle in between: just in front of it; none: the centre itself
+    move = np.where(np.isfinite(t), np.maximum(t.astype(np.float64) - gap, 0.0), dist)
+    origins[idx] = o + u * move[:, None]
+    return int(np.count_nonzero(move > 0.0))

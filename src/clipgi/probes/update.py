@@ -61,7 +61,7 @@ from ..trace.directions import probe_ray_set
 from ..trace.sky import map_sky_cube, sky_radiance
 from ..trace.voxel_march import march_ray_bounce, occupied_bounds
 from .bounce import bounce_cache, bounce_radiance
-from .hits import hit_bounce, hit_surface
+from .hits import exact_origins, hit_bounce, hit_surface
 from .addressing import check_probe_ids, probe_position, voxel_cascade_at, voxel_kernel_args
 from .nudge import NUDGE_DIRECTIONS, alpha_threshold8, nudge_origin_code
 from .volume import FACE_COUNT, WEIGHT_BURIED, WEIGHT_CONVERGED, WEIGHT_COPIED, WEIGHT_EMPTY, WEIGHT_VALID
@@ -223,13 +223,17 @@ def trace_probes_kernel(ids, dirs, fweights, faces, weight, p_origins, p_cell_si
 
 @pjit
 def probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res, nudge_alpha8,
-                         nudge_min, nudge_max, nudge_dirs, buried_voxels, origins_out, codes, near_out, status):
-    """Exact-hit mode, before the rays: each probe's ray origin, nudge code and burial distance."""
+                         nudge_min, nudge_max, nudge_dirs, buried_voxels, origins_out, codes, near_out, status,
+                         centres_out):
+    """Exact-hit mode, before the rays: each probe's ray origin, nudge code, burial distance and centre."""
     for i in prange(ids.shape[0]):
         ok, ox, oy, oz, code, _s, near = probe_ray_origin(ids, i, p_origins, p_cell_sizes, p_res, alpha,
                                                           v_origins, v_cell_sizes, v_res, nudge_alpha8, nudge_min,
                                                           nudge_max, nudge_dirs, buried_voxels)
         origins_out[i, 0], origins_out[i, 1], origins_out[i, 2] = ox, oy, oz
+        c, sx, sy, sz = ids[i, 0], ids[i, 1], ids[i, 2], ids[i, 3]
+        centres_out[i, 0], centres_out[i, 1], centres_out[i, 2] = probe_position(c, sx, sy, sz, p_origins,
+                                                                                 p_cell_sizes, p_res)
         codes[i] = code
         near_out[i] = near
         status[i] = STATUS_BLENDED if ok else STATUS_BURIED
@@ -265,14 +269,15 @@ def shade_hits_kernel(ids, dirs, fweights, t_hit, ng, origins_in, near_in, faces
             dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
             vc, kv, wx, wy, wz, nx, ny, nz, lr, lg, lb = hit_surface(
                 ox + dx * t, oy + dy * t, oz + dz * t, dx, dy, dz, ng[k, 0], ng[k, 1], ng[k, 2], start, radiance,
-                alpha, albedo, v_origins, v_cell_sizes, v_res, sheet_dark)
+                alpha, albedo, v_origins, v_cell_sizes, v_res, sheet_dark, t)
             if vc < 0:
                 continue
             accumulate_ray(traced, i, r, fweights, lr, lg, lb)
             if bweights[r, 0] >= 0.0:
                 br, bg, bb = hit_bounce(vc, kv, wx, wy, wz, nx, ny, nz, faces, weight, nudge, p_origins, p_cell_sizes,
                                         p_res, albedo, alpha, v_origins, v_cell_sizes, v_res, sky_cube, normal_bias,
-                                        nudge_min, nudge_dirs, cache_keys, cache_values, tid)
+                                        nudge_min, nudge_dirs, cache_keys, cache_values, tid, ox + dx * t,
+                                        oy + dy * t, oz + dz * t)
                 accumulate_ray(traced, i, r, bweights, br, bg, bb)
         if blocked >= buried_fraction * n_rays:
             status[i] = STATUS_BURIED
@@ -372,8 +377,12 @@ def trace_probes(volume, voxels, ids, ray_count: int, sky_map, config=None, rota
             if not with_bounce:
                 raise ValueError("exact hits (triangles) need voxels that keep albedo (config.bounce_at_hit)")
             near = np.zeros(len(ids))
+            centres = np.empty((len(ids), 3), np.float64)
             probe_origins_kernel(ids, p_origins, p_cell_sizes, p_res, alpha, v_origins, v_cell_sizes, v_res,
-                                 *origin_args, float(cfg.probe_buried_voxels), origins_out, codes, near, status)
+                                 *origin_args, float(cfg.probe_buried_voxels), origins_out, codes, near, status,
+                                 centres)
+            if cfg.probe_exact_origins:
+                exact_origins(triangles, origins_out, centres, codes, status != STATUS_BURIED)
             o = np.repeat(triangles.local(origins_out), n, axis=0)  # relative to the occluder's origin, in float64
             d = np.tile(dirs.astype(np.float32), (len(ids), 1))
             t_hit, ng = triangles.intersect(o, d, float(cfg.max_distance), local=True)
