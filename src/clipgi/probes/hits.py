@@ -136,7 +136,9 @@ def hit_surface(x, y, z, dx, dy, dz, gx, gy, gz, start, radiance, alpha, albedo,
                 sheet_dark, t_hit):
     """The surface hit at x by a ray along d, for the triangle's geometric normal g (either side, any length):
     (vc, k, wx, wy, wz, nx, ny, nz, lr, lg, lb) -- its voxel v (cascade vc, flat storage index k, world cell w;
-    vc -1: none, nothing is returned), the unit normal n turned toward the ray, and L_direct(v) (module docstring)."""
+    vc -1: none, nothing is returned), the unit normal n turned toward the ray, and L_direct(v) (module docstring).
+    t_hit: the hit's distance from the ray's origin (math.inf: not known), which the hidden-hit walk back never
+    goes past (_walk_back)."""
     ln = math.sqrt(gx * gx + gy * gy + gz * gz)
     if ln <= 0.0:
         return -1, -1, 0, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
