@@ -86,8 +86,10 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels", indoor=None, r
     sel = [0 if n[0] >= 0 else 1, 2 if n[1] >= 0 else 3, 4 if n[2] >= 0 else 5]
     acc, wsum, wvis, seen = np.zeros(3), 0.0, 0.0, 0.0
     acc_floor, wfloor = np.zeros(3), 0.0  # the blend with floored visibilities, for a cascade with every probe hidden
+    corners = {}  # d -> (trilinear weight, visibility: 0 for a probe without data / buried / of another region, e)
     for d in np.ndindex(2, 2, 2):
         w = np.prod([f[a] if d[a] else 1 - f[a] for a in range(3)])
+        corners[d] = (w, 0.0, np.zeros(3))
         s = tuple(np.mod(o[c] + i0 + d, r))
         if w <= 0 or irr.weight[c][s] in (0, WEIGHT_BURIED):
             continue
@@ -102,12 +104,21 @@ def sample_cascade(p, n, c, irr, vox, start, visibility="voxels", indoor=None, r
         t_end = dist - VISIBILITY_END_VOXELS * vox.clipmap.cell_sizes[max(vc, 0)]
         if visibility == "plane":  # behind the tangent plane through p: hidden
             vis = 0.0 if np.dot(q - p, n) < 0 else 1.0
-        elif dist > 0 and vc >= 0 and t_end > 0:
+        elif visibility == "voxels" and dist > 0 and vc >= 0 and t_end > 0:
             vis = float(trace_transmittance(vox, start[None], ((q - start) / dist)[None], t_max=t_end)[0])
         seen = max(seen, vis)
         e = sum(n[a] ** 2 * faces[c][s][sel[a]] for a in range(3))
-        acc, wvis = acc + w * vis * e, wvis + w * vis
+        corners[d] = (w, vis, e)
         acc_floor, wfloor = acc_floor + w * max(vis, VISIBILITY_FLOOR) * e, wfloor + w * max(vis, VISIBILITY_FLOOR)
+    # each corner keeps w * vis plus what its partner across the normal's dominant axis hides, w_p (1 - vis_p),
+    # times its own visibility (sampling._pair_weights)
+    axis = int(np.argmax(np.abs(n)))  # ties: the first axis, as the kernel
+    for d, (w, vis, e) in corners.items():
+        pd = list(d)
+        pd[axis] = 1 - pd[axis]
+        wp, vp, _ = corners[tuple(pd)]
+        we = w * vis + (wp * (1.0 - vp) * vis if visibility != "none" else 0.0)  # plain trilinear: no transfer
+        acc, wvis = acc + we * e, wvis + we
     if seen <= VISIBILITY_FLOOR:
         acc, wvis = acc_floor, wfloor
     return (acc / wvis if wvis > 0 else acc), wsum, seen
@@ -203,7 +214,7 @@ def test_indoor_sampler_matches_numpy_reference(seed, visibility):
         vox_open = VoxelVolume(CFG)
         vox_open.clipmap.recenter((0.1, 0.3, -0.2))
         irr.nudge[:] = 0
-        want = np.array([sample_irradiance(p, n, irr, vox_open, cube, "voxels", indoor) for p, n in zip(pts, nrm)])
+        want = np.array([sample_irradiance(p, n, irr, vox_open, cube, "none", indoor) for p, n in zip(pts, nrm)])
     else:
         want = np.array([sample_irradiance(p, n, irr, vox, cube, visibility, indoor) for p, n in zip(pts, nrm)])
     close = np.isclose(got, want, rtol=2e-5, atol=2e-5).all(axis=1)
@@ -253,6 +264,35 @@ def test_probes_behind_a_wall_have_no_say():
     e_plain = irradiance_at(irr, p, [[1.0, 0, 0]], np.zeros((6, 3)))
     print("dark side of the wall: plain trilinear", e_plain[0], "visibility-weighted", e_vis[0])
     assert e_plain[0, 0] > 0.3 and e_vis[0, 0] < 10.0 * VISIBILITY_FLOOR * 2  # 10 = the bright value
+
+
+def test_a_hidden_probe_hands_its_weight_to_the_probe_in_front_of_it():
+    """Probe light that varies only with height (E = 3 + the probe centre's y in metres), one probe of the trilinear cell hidden
+    behind the surface (buried, the corner a floor and a wall share): the point still reads the plain height
+    interpolation -- the hidden weight goes to the probe in front of it at its own height, not to all seven
+    (then the upper probes' share grew from 1 - f_y to the lower ones' loss: a wall's base beside a 30 cm floor
+    read 2x Mitsuba)."""
+    irr, vox, _ = world_with_wall()
+    vox.alpha[:] = 0  # open voxels: only the buried probe is hidden
+    o, h, r = irr.clipmap.kernel_args()
+    irr.nudge[:] = 0
+    irr.weight[:] = 3
+    for c in range(2):
+        for w in np.ndindex(*r):
+            wy = o[c, 1] + np.mod(w[1] - o[c, 1], r[1])
+            irr.faces[c][w] = encode_rgb9e5_array(np.full(3, 3.0 + (wy + 0.5) * h[c]))
+    p, n = np.array([[0.3, 0.4, -0.2]]), np.array([[1.0, 0.0, 0.0]])
+    g = (p[0] + n[0] * CFG.normal_bias_cells * h[0]) / h[0] - o[0] - 0.5
+    i0, f = np.floor(g).astype(int), g - np.floor(g)
+    assert 0.2 < f[1] < 0.8 and f[0] > 0.2  # a real share of both heights, and of the probe behind
+    want = irradiance_at(irr, p, n, np.zeros((6, 3)), vox)  # no probe hidden: the height interpolation
+    behind_low = tuple(np.mod(o[0] + i0 + (0, 0, 0), r))  # x-behind (dx = 0 for n = +x), the lower layer
+    irr.weight[0][behind_low] = WEIGHT_BURIED
+    e = irradiance_at(irr, p, n, np.zeros((6, 3)), vox)
+    ref = sample_irradiance(p[0], n[0], irr, vox, np.zeros((6, 3)))
+    print("no probe hidden", want[0, 0], "one hidden", e[0, 0], "reference", ref[0])
+    np.testing.assert_allclose(e, want, rtol=1e-5)
+    np.testing.assert_allclose(e[0], ref, rtol=1e-5)
 
 
 def test_a_cascade_whose_probes_are_all_hidden_hands_its_share_on():

@@ -159,7 +159,9 @@ def band(name, scene) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("rooms", nargs="*", default=["sunlit", "lamp"], choices=["sunlit", "lamp"])
+    # no choices=: Python 3.11's argparse checks a positional nargs="*" list (its default, or none given) against
+    # them as one value and refuses it
+    ap.add_argument("rooms", nargs="*", metavar="{sunlit,lamp}", help="the rooms (default: both)")
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--outside", default="both", choices=sorted(OUTSIDE))
     ap.add_argument("--wall", type=float, default=0.10, help="the lamp room's wall thickness (m)")
@@ -171,6 +173,9 @@ def main(argv=None) -> int:
     mode.add_argument("--sun-flux", action="store_true")
     a = ap.parse_args(argv)
     for name in a.rooms:
+        if name not in ("sunlit", "lamp"):
+            ap.error(f"unknown room {name!r}: choose from sunlit, lamp")
+    for name in a.rooms or ["sunlit", "lamp"]:
         build = (lambda: sunlit_room(a.offset)) if name == "sunlit" else (lambda: lamp_room(a.outside, a.wall,
                                                                                            a.offset))
         if a.band:

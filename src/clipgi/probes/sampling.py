@@ -18,7 +18,9 @@ One implementation serves shading, g-buffer feedback, voxel lighting and ``GI.ir
    the top of a wall under a roof the walk along the normal crosses wall and roof voxels, and the finest
    probes there lie in the walls: bright lines along the eaves); only where no cascade has a visible probe is
    the first all-hidden cascade's blend used, each probe's visibility floored at VISIBILITY_FLOOR (plain
-   trilinear where all are fully hidden).
+   trilinear where all are fully hidden). The weight a hidden probe loses goes first to its partner across the
+   normal's dominant axis (the probe in front of it, _pair_weights), so a point at the base of a wall keeps its
+   share of the probes at its own height instead of handing it to the probes a cell up.
    The cheap alternative (VIS_PLANE, config.feedback_visibility "plane") walks no voxels: only a probe whose
    ray origin lies behind the sample's tangent plane, (o - x) . n < 0, is hidden -- the probes inside a thick
    floor or wall under the surface, which see its inside (a probe nudged into a hollow 2 m ground box read
@@ -93,6 +95,71 @@ def sample_cascade(x, y, z, nx, ny, nz, c, faces, weight, origins, cell_sizes, r
 
 
 @jit
+def _pair_weights(oka, wa, va, okb, wb, vb, use_vis):
+    """The blend weights of a pair of trilinear corners that differ along the normal's dominant axis, a probe in
+    front of the surface and one behind it (or beside it, in a wall): each keeps w * vis, and with visibility the
+    part of its partner's trilinear weight that its partner's visibility hides, w_p * (1 - vis_p), moves to it
+    scaled by its own visibility. Renormalising the hidden weight over all eight corners (as before) shifted it
+    to the probes along the surface as well, away from the surface: the base of a wall beside a 30 cm floor read
+    the probes 45 cm up as much as those at the floor (2x Mitsuba there). A probe without data, buried or of
+    another region hides its whole weight; a pair hidden on both sides leaves its weight to the renormalisation.
+    Returns (weight of a, weight of b)."""
+    if not oka:
+        va = 0.0
+    if not okb:
+        vb = 0.0
+    ea, eb = wa * va, wb * vb
+    if use_vis:
+        ha = wa * (1.0 - va)
+        hb = wb * (1.0 - vb)
+        ea += hb * va
+        eb += ha * vb
+    return ea, eb
+
+
+@jit
+def _corner_light(corner, fx, fy, fz, ix, iy, iz, c, faces, weight, nudge, origins, h, res, face_x, face_y, face_z,
+                  wx, wy, wz, use_vis, vis_mode, x, y, z, nx, ny, nz, vx, vy, vz, vc, vwx, vwy, vwz, alpha,
+                  v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs, in_planes, in_spans, in_boxes,
+                  region):
+    """One trilinear corner of sample_cascade_visible: (ok, trilinear weight, visibility, r, g, b); ok is False for
+    a probe without data, buried, or of another region (then the rest is 0)."""
+    dx, dy, dz, w, sx, sy, sz = trilinear_corner(corner, fx, fy, fz, ix, iy, iz, c, origins, res)
+    if w <= 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+    w8 = weight[c, sx, sy, sz]
+    if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:  # nothing there / buried in a wall
+        return False, w, 0.0, 0.0, 0.0, 0.0
+    # where its rays start: the probe centre, world cell (origin + i + d) at (cell + 0.5) * h; then its nudge
+    ox = (origins[c, 0] + ix + dx + 0.5) * h
+    oy = (origins[c, 1] + iy + dy + 0.5) * h
+    oz = (origins[c, 2] + iz + dz + 0.5) * h
+    if use_vis:
+        start = min(c, v_origins.shape[0] - 1)
+        ox, oy, oz = nudged_position(ox, oy, oz, nudge[c, sx, sy, sz], start, v_origins, v_cell_sizes, v_res,
+                                     nudge_min, nudge_dirs)
+    if in_spans.shape[0] > 0 and containing_volume(ox, oy, oz, in_planes, in_spans, in_boxes) != region:
+        return False, w, 0.0, 0.0, 0.0, 0.0  # indoors vs outdoors: another region's probe never blends in
+    vis = 1.0
+    if use_vis:
+        if vis_mode == VIS_PLANE:  # hidden when its rays start behind the sample's tangent plane
+            if (ox - x) * nx + (oy - y) * ny + (oz - z) * nz < 0.0:
+                vis = 0.0
+        else:
+            qx, qy, qz = ox - vx, oy - vy, oz - vz
+            dist = math.sqrt(qx * qx + qy * qy + qz * qz)
+            if dist > 0.0 and vc >= 0:  # the segment stops VISIBILITY_END_VOXELS short of the probe
+                t_end = dist - VISIBILITY_END_VOXELS * v_cell_sizes[vc]
+                if t_end > 0.0:
+                    vis = segment_transmittance(vx, vy, vz, vwx, vwy, vwz, qx / dist, qy / dist, qz / dist,
+                                                t_end, alpha, vc, v_origins, v_cell_sizes, v_res, vis_cutoff)
+    ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
+    bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])
+    cx, cy, cz = decode_rgb9e5(faces[c, sx, sy, sz, face_z])
+    return (True, w, vis, wx * ax + wy * bx + wz * cx, wx * ay + wy * by + wz * cy, wx * az + wy * bz + wz * cz)
+
+
+@jit
 def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins, cell_sizes, res, normal_bias,
                            vis_mode, vx, vy, vz, alpha, v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min,
                            nudge_dirs, in_planes, in_spans, in_boxes, region):
@@ -133,48 +200,33 @@ def sample_cascade_visible(x, y, z, nx, ny, nz, c, faces, weight, nudge, origins
     if vc >= 0:
         hv = v_cell_sizes[vc]
         vwx, vwy, vwz = math.floor(vx / hv), math.floor(vy / hv), math.floor(vz / hv)
+    # the pair axis: the normal's dominant one (see _pair_weights)
+    bit = 1 if (abs(nx) >= abs(ny) and abs(nx) >= abs(nz)) else (2 if abs(ny) >= abs(nz) else 4)
     for corner in range(8):
-        dx, dy, dz, w, sx, sy, sz = trilinear_corner(corner, fx, fy, fz, ix, iy, iz, c, origins, res)
-        if w <= 0.0:
+        if corner & bit:
             continue
-        w8 = weight[c, sx, sy, sz]
-        if w8 == WEIGHT_EMPTY or w8 == WEIGHT_BURIED:  # nothing there / buried in a wall
-            continue
-        # where its rays start: the probe centre, world cell (origin + i + d) at (cell + 0.5) * h; then its nudge
-        ox = (origins[c, 0] + ix + dx + 0.5) * h
-        oy = (origins[c, 1] + iy + dy + 0.5) * h
-        oz = (origins[c, 2] + iz + dz + 0.5) * h
-        if use_vis:
-            start = min(c, v_origins.shape[0] - 1)
-            ox, oy, oz = nudged_position(ox, oy, oz, nudge[c, sx, sy, sz], start, v_origins, v_cell_sizes, v_res,
-                                         nudge_min, nudge_dirs)
-        if in_spans.shape[0] > 0 and containing_volume(ox, oy, oz, in_planes, in_spans, in_boxes) != region:
-            continue  # indoors vs outdoors: another region's probe never blends in
-        wsum += w
-        vis = 1.0
-        if use_vis:
-            if vis_mode == VIS_PLANE:  # hidden when its rays start behind the sample's tangent plane
-                if (ox - x) * nx + (oy - y) * ny + (oz - z) * nz < 0.0:
-                    vis = 0.0
-            else:
-                qx, qy, qz = ox - vx, oy - vy, oz - vz
-                dist = math.sqrt(qx * qx + qy * qy + qz * qz)
-                if dist > 0.0 and vc >= 0:  # the segment stops VISIBILITY_END_VOXELS short of the probe
-                    t_end = dist - VISIBILITY_END_VOXELS * v_cell_sizes[vc]
-                    if t_end > 0.0:
-                        vis = segment_transmittance(vx, vy, vz, vwx, vwy, vwz, qx / dist, qy / dist, qz / dist,
-                                                    t_end, alpha, vc, v_origins, v_cell_sizes, v_res, vis_cutoff)
-        seen = max(seen, vis)  # 1 without visibility
-        ax, ay, az = decode_rgb9e5(faces[c, sx, sy, sz, face_x])
-        bx, by, bz = decode_rgb9e5(faces[c, sx, sy, sz, face_y])
-        cx, cy, cz = decode_rgb9e5(faces[c, sx, sy, sz, face_z])
-        er = wx * ax + wy * bx + wz * cx
-        eg = wx * ay + wy * by + wz * cy
-        eb = wx * az + wy * bz + wz * cz
-        wv = w * vis
-        r, g, b, wvis = r + wv * er, g + wv * eg, b + wv * eb, wvis + wv
-        wf = w * max(vis, VISIBILITY_FLOOR)
-        fr, fg, fb, wfloor = fr + wf * er, fg + wf * eg, fb + wf * eb, wfloor + wf
+        oka, wa, va, ar, ag, ab = _corner_light(corner, fx, fy, fz, ix, iy, iz, c, faces, weight, nudge, origins,
+                                                 h, res, face_x, face_y, face_z, wx, wy, wz, use_vis, vis_mode, x, y,
+                                                 z, nx, ny, nz, vx, vy, vz, vc, vwx, vwy, vwz, alpha, v_origins,
+                                                 v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs, in_planes,
+                                                 in_spans, in_boxes, region)
+        okb, wb, vb, br, bg, bb = _corner_light(corner | bit, fx, fy, fz, ix, iy, iz, c, faces, weight, nudge,
+                                                 origins, h, res, face_x, face_y, face_z, wx, wy, wz, use_vis,
+                                                 vis_mode, x, y, z, nx, ny, nz, vx, vy, vz, vc, vwx, vwy, vwz, alpha,
+                                                 v_origins, v_cell_sizes, v_res, vis_cutoff, nudge_min, nudge_dirs,
+                                                 in_planes, in_spans, in_boxes, region)
+        ea, eb_ = _pair_weights(oka, wa, va, okb, wb, vb, use_vis)
+        r, g, b, wvis = r + ea * ar + eb_ * br, g + ea * ag + eb_ * bg, b + ea * ab + eb_ * bb, wvis + ea + eb_
+        if oka:
+            wsum += wa
+            seen = max(seen, va)
+            wf = wa * max(va, VISIBILITY_FLOOR)
+            fr, fg, fb, wfloor = fr + wf * ar, fg + wf * ag, fb + wf * ab, wfloor + wf
+        if okb:
+            wsum += wb
+            seen = max(seen, vb)
+            wf = wb * max(vb, VISIBILITY_FLOOR)
+            fr, fg, fb, wfloor = fr + wf * br, fg + wf * bg, fb + wf * bb, wfloor + wf
     if seen <= VISIBILITY_FLOOR:  # every probe hidden: the floored blend (the caller hands the share on)
         r, g, b, wvis = fr, fg, fb, wfloor
     if wvis > 0.0:

@@ -248,9 +248,14 @@ vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region, out fl
     float wsum = 0.0, wvis = 0.0, wfloor = 0.0;
     seen = 0.0;
     int start = min(c, GI_VC - 1);
+    float cw[8], cv[8];  // each corner's trilinear weight and visibility (0: no data, buried, another region)
+    vec3 ce[8];
     for (int corner = 0; corner < 8; ++corner) {
         ivec3 dc = ivec3(corner & 1, (corner >> 1) & 1, (corner >> 2) & 1);
         float w = (dc.x == 1 ? f.x : 1.0 - f.x) * (dc.y == 1 ? f.y : 1.0 - f.y) * (dc.z == 1 ? f.z : 1.0 - f.z);
+        cw[corner] = max(w, 0.0);
+        cv[corner] = 0.0;
+        ce[corner] = vec3(0.0);
         if (w <= 0.0) continue;
         ivec3 cell = org + i + dc;  // world cell of the probe
         ivec3 st = ivec3(gi_wrap(cell.x, gi_p_res.x), gi_wrap(cell.y, gi_p_res.y), gi_wrap(cell.z, gi_p_res.z));
@@ -281,11 +286,21 @@ vec4 gi_sample_cascade(vec3 x, vec3 n, int c, vec3 v, int vc, int region, out fl
         vec3 eb = texelFetch(gi_faces, ivec3(zf + face_y, st.y, cx), 0).rgb;
         vec3 ec = texelFetch(gi_faces, ivec3(zf + face_z, st.y, cx), 0).rgb;
         vec3 ep = wn.x * ea + wn.y * eb + wn.z * ec;
-        e += (w * vis) * ep;
-        wvis += w * vis;
+        cv[corner] = vis;
+        ce[corner] = ep;
         float wf = w * max(vis, {vis_floor});  // the floored blend, for a cascade with every probe hidden
         e_floor += wf * ep;
         wfloor += wf;
+    }
+    // sampling._pair_weights: each corner keeps w vis, plus what its partner across the normal's dominant axis
+    // hides, w_p (1 - vis_p), times its own visibility
+    vec3 an = abs(n);
+    int bit = (an.x >= an.y && an.x >= an.z) ? 1 : (an.y >= an.z ? 2 : 4);
+    for (int corner = 0; corner < 8; ++corner) {
+        int p = corner ^ bit;
+        float we = cw[corner] * cv[corner] + cw[p] * (1.0 - cv[p]) * cv[corner];
+        e += we * ce[corner];
+        wvis += we;
     }
     if (seen <= {vis_floor}) { e = e_floor; wvis = wfloor; }
     if (wvis > 0.0) e /= wvis;
