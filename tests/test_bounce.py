@@ -12,7 +12,13 @@ import pytest
 
 import clipgi
 from clipgi.clipmap import Clipmap
-from clipgi.packing import encode_albedo_array, encode_rgb9e5_array, get_sheet_dark, put_sheet_dark
+from clipgi.packing import (
+    SHEET_DARK_PROBES,
+    encode_albedo_array,
+    encode_rgb9e5_array,
+    get_sheet_dark,
+    put_sheet_dark,
+)
 from clipgi.probes import bounce as bounce_mod
 from clipgi.probes import hits as hits_mod
 from clipgi.probes.nudge import NUDGE_DIRECTIONS, NUDGE_MAX_STEPS, NUDGE_STEP_VOXELS
@@ -173,9 +179,16 @@ def _sheet_face(v):
 
 
 def _sheet_dark_twin(table, flat):
-    """NumPy reference of clipgi.packing.get_sheet_dark, decoded: the RGB stored for voxel ``flat`` or None."""
-    w = int(table[((flat * 0x9E3779B1) >> 12) & (len(table) - 1)])
-    return _rgb9e5(np.uint32(w & 0xFFFFFFFF)) if (w >> 32) == flat + 1 else None
+    """NumPy reference of clipgi.packing.get_sheet_dark, decoded: the RGB stored for voxel ``flat`` or None (its
+    home slot and the next SHEET_DARK_PROBES - 1, up to the first empty one)."""
+    home = ((flat * 0x9E3779B1) >> 12) & (len(table) - 1)
+    for q in range(SHEET_DARK_PROBES):
+        w = int(table[(home + q) % len(table)])
+        if (w >> 32) == flat + 1:
+            return _rgb9e5(np.uint32(w & 0xFFFFFFFF))
+        if w == 0:
+            return None
+    return None
 
 
 def _solid_twin(u, vc, alpha, v_origins, v_res):
@@ -805,6 +818,28 @@ def test_a_sheet_seen_from_its_other_side_reads_its_darker_face():
     put_sheet_dark(wd.sheet_dark, flat, int(encode_rgb9e5_array(np.full(3, 2.0))))
     assert get_sheet_dark(wd.sheet_dark, flat + 1) == -1  # another voxel finds no entry of its own
     np.testing.assert_allclose(both((0.0, 1.0, 0.0)), 2.0, rtol=1e-6)  # from below: the darker face
+
+
+def test_the_darker_face_table_keeps_colliding_sheets():
+    """Voxels whose home slots coincide all keep their entry (linear probing over SHEET_DARK_PROBES slots): with one
+    slot a closed 10 cm-walled lamp room in daylight lost 6.1 % of its sheets' inner faces to collisions. Past that
+    many, the home slot's entry is replaced, and every lookup still finds its own value or none."""
+    table = np.zeros(64, np.uint64)
+    home = lambda f: ((f * 0x9E3779B1) >> 12) & 63  # noqa: E731 -- the table's hash (packing._sheet_dark_slot)
+    same = [f for f in range(200_000) if home(f) == home(7)][: SHEET_DARK_PROBES + 2]
+    for i, f in enumerate(same):
+        put_sheet_dark(table, f, 100 + i)
+    for i, f in enumerate(same[:SHEET_DARK_PROBES]):
+        want = 100 + i if i > 0 else -1  # the first was replaced by the ninth and tenth, which share its slot
+        assert get_sheet_dark(table, f) == want, (i, f)
+    assert get_sheet_dark(table, same[-1]) == 100 + len(same) - 1  # the last put holds the home slot
+    assert get_sheet_dark(table, same[-2]) == -1  # ... replacing the one before it
+    put_sheet_dark(table, same[3], 7)  # an update finds its own entry, in place
+    assert get_sheet_dark(table, same[3]) == 7 and np.count_nonzero(table) == SHEET_DARK_PROBES
+    for f in same:
+        twin = _sheet_dark_twin(table, f)
+        got = get_sheet_dark(table, f)
+        assert (twin is None) == (got == -1)
 
 
 def test_hit_radiance_at_a_cascade_border_reads_no_voxel_from_the_far_side():

@@ -146,3 +146,53 @@ def test_sun_samples_past_the_surface_edge_do_not_count():
     starts = np.array([[0.125, 0.3125, 0.125], [1.125, 0.3125, 0.125]])
     v = _sun_rows(starts, n, (0.0, 1.0, 0.0), floor + roof, 4)
     assert v[0] == 0.0 and v[1] == 1.0
+
+
+def _lamp_floor(kind: str):
+    """A 4 x 4 m slab whose top (y = 0.02) lies 10.5 cm under its voxels' centres (25 cm voxels), a point or spot
+    light 0.6 m over it, nothing else lit."""
+    s = clipgi.Scene(f"floor under a {kind} light")
+    f = shapes.box((-2.0, -0.3, -2.0), (2.0, 0.02, 2.0))
+    s.add_mesh(f.vertices, f.faces, albedo=(0.5, 0.5, 0.5), normals=f.normals)
+    s.sun = None
+    s.sky = clipgi.UniformSky((0.0, 0.0, 0.0))
+    if kind == "point":
+        s.add_point_light((0.1, 0.62, -0.05), (20.0, 20.0, 20.0))
+    else:
+        s.add_spot_light((0.1, 0.62, -0.05), (0.3, -1.0, 0.0), (20.0, 20.0, 20.0), inner_angle_deg=25.0,
+                         outer_angle_deg=50.0)
+    return s
+
+
+@pytest.mark.parametrize("kind", ["point", "spot"])
+def test_point_and_spot_lights_light_the_real_surface_under_each_voxel(kind):
+    """config.voxel_punctual_light_shadows "triangles": a floor voxel's direct light is I f cos / d^2 taken on the
+    real surface under its face's centre (lighting.punctual_exact_irradiance), within RGB9E5 rounding; "voxels"
+    takes it from the voxel centre, 10.5 cm above the surface here (up to 1.5x as bright under the lamp)."""
+    s = _lamp_floor(kind)
+    cam = clipgi.Camera((0.0, 1.0, 1.5), (0.0, 0.0, 0.0), width=64, height=36)
+    exact, vol = _voxels_after_teleport(s, cam, voxel_punctual_light_shadows="triangles")
+    plain, _ = _voxels_after_teleport(s, cam, voxel_punctual_light_shadows="voxels")
+    o, h, r = vol.clipmap.kernel_args()
+    light = (list(s.point_lights.values()) + list(s.spot_lights.values()))[0]
+    lp = np.asarray(light.position, float)
+    # the floor's top voxels (y in [0, 0.25)) within 1.2 m of the light's foot, away from the slab's edges
+    xs = np.arange(-1.125, 1.2, 0.25) + 0.1
+    pts = np.array([(x, 0.125, z) for x in np.floor(xs / h[0]) * h[0] + 0.125 for z in np.arange(-1.125, 1.2, 0.25)])
+    w = np.floor(pts / h[0]).astype(int)
+    st = np.mod(w, r)
+    surf = np.c_[pts[:, 0], np.full(len(pts), 0.02), pts[:, 2]]  # the real surface under each voxel's centre
+    d = lp - surf
+    dist = np.linalg.norm(d, axis=1)
+    f = 1.0 if kind == "point" else light.falloff(-(d / dist[:, None]) @ (np.asarray(light.direction) /
+                                                                         np.linalg.norm(light.direction)))
+    want = 0.5 / math.pi * 20.0 * f * (d[:, 1] / dist) / dist ** 2
+    got = decode_rgb9e5_array(exact[0][st[:, 0], st[:, 1], st[:, 2]]).mean(1) / (vol.alpha[0][st[:, 0], st[:, 1], st[:, 2]] / 255.0)
+    old = decode_rgb9e5_array(plain[0][st[:, 0], st[:, 1], st[:, 2]]).mean(1) / (vol.alpha[0][st[:, 0], st[:, 1], st[:, 2]] / 255.0)
+    lit = want > 0.05 * want.max()
+    print(f"\n{lit.sum()} floor voxels: exact / analytic {np.median(got[lit] / want[lit]):.4f} "
+          f"(worst {np.max(np.abs(got[lit] / want[lit] - 1)):.2e}); from the voxel centre "
+          f"{np.median(old[lit] / want[lit]):.3f} (max {np.max(old[lit] / want[lit]):.3f})")
+    assert lit.sum() > 20
+    np.testing.assert_allclose(got[lit], want[lit], rtol=5e-3)  # RGB9E5: 9-bit mantissas
+    assert np.max(old[lit] / want[lit]) > 1.2  # the centre is nearer the light: what the exact rays fix

@@ -197,6 +197,12 @@ class GIConfig:
     # 0.979); low Veach 68.6 -> 71.1 % (0.35 -> 0.90), Cornell 11.7 -> 11.5 %. (With medium's old voxel tracer it
     # brightened the Cornell box, whose first reflection there was already 1.2x Mitsuba's: 9.9 -> 10.6 %.)
     voxel_area_light_shadows: str = "triangles"
+    # point and spot lights at voxels, the same choice: "voxels" -- I cos / d^2 from the voxel's centre, shadowed
+    # through the voxels; "triangles" -- from the real surface the voxel holds (surface_starts), shadowed against
+    # the real triangles, one ray per light in range. The centre lies up to half a voxel behind the surface and the
+    # voxel shadow ray starts in the wall's protruding voxels: a closed lamp-lit room's wall voxels held 0.76-0.93
+    # of the lamp's light on the real walls (docs/interiors-log.md, session 14)
+    voxel_punctual_light_shadows: str = "triangles"
     voxel_sun_shadow_samples: int = 4
     # --- rendering (notes "Rendering": border fades, normal-biased trilinear)
     border_fade_cells_xz: float = 10.0
@@ -337,7 +343,7 @@ class GIConfig:
                              "pass trace='voxels' too")
         if self.area_light_shadows not in AREA_LIGHT_SHADOWS:
             raise ValueError(f"area_light_shadows must be one of {AREA_LIGHT_SHADOWS}, got {self.area_light_shadows!r}")
-        for name in ("voxel_sun_shadows", "voxel_area_light_shadows"):
+        for name in ("voxel_sun_shadows", "voxel_area_light_shadows", "voxel_punctual_light_shadows"):
             if getattr(self, name) not in AREA_LIGHT_SHADOWS:
                 raise ValueError(f"{name} must be one of {AREA_LIGHT_SHADOWS}, got {getattr(self, name)!r}")
         if self.voxel_sun_shadow_samples not in SUN_SHADOW_SAMPLES:

@@ -223,8 +223,11 @@ class GI:
         area = self.area_lights.count > 0
         sun = sun and self.config.voxel_sun_shadows == "triangles"
         area = area and self.config.voxel_area_light_shadows == "triangles"
-        if (sun or area) and self._embree_ok():
+        punctual = len(args.light_pos) > 0 and self.config.voxel_punctual_light_shadows == "triangles"
+        if (sun or area or punctual) and self._embree_ok():
             occluder = self._triangle_occluder()
+            if punctual:
+                args = replace(args, punctual_occluder=occluder)
             if sun:
                 args = replace(args, sun_occluder=occluder, sun_samples=int(self.config.voxel_sun_shadow_samples),
                                sun_closed_voxels=self.config.trace == "voxels")

@@ -241,6 +241,10 @@ SHEET_DARK_MIX = 0x9E3779B1  # Fibonacci hashing of a voxel's flat storage index
 # ... taking the product's bits from SHEET_DARK_SHIFT up: its low bits depend on the index's low bits only (z and
 # y: a ceiling's voxels all fell into a few slots and the table kept 432 of a room's ~1,100 sheets)
 SHEET_DARK_SHIFT = 12
+# ... and a voxel whose slot is taken goes to the next free one of this many (linear probing): with one slot a
+# closed 10 cm-walled lamp room in daylight lost the darker face of 94 of its 1,552 sheets (6.1 %) to collisions,
+# and its probes read 0.955x those of the same room at night
+SHEET_DARK_PROBES = 8
 
 
 @jit
@@ -251,14 +255,31 @@ def _sheet_dark_slot(flat, n):
 @jit
 def put_sheet_dark(table, flat, value):
     """Store RGB9E5 ``value`` for the voxel of flat storage index ``flat`` (one 64-bit word: index + 1 high,
-    value low; a colliding voxel's entry is replaced)."""
-    table[_sheet_dark_slot(flat, table.shape[0])] = (np.uint64(flat + 1) << np.uint64(32)) | np.uint64(value)
+    value low) in the first of the SHEET_DARK_PROBES slots from its own that is empty or already its; when all
+    hold other voxels, its own slot's entry is replaced."""
+    n = table.shape[0]
+    home = _sheet_dark_slot(flat, n)
+    key = np.uint64(flat + 1)
+    slot = home
+    for q in range(SHEET_DARK_PROBES):
+        k = (home + q) & (n - 1)
+        owner = table[k] >> np.uint64(32)
+        if owner == key or owner == np.uint64(0):
+            slot = k
+            break
+    table[slot] = (key << np.uint64(32)) | np.uint64(value)
 
 
 @jit
 def get_sheet_dark(table, flat):
-    """The RGB9E5 value stored for voxel ``flat``, or -1 when its slot holds another voxel (or nothing)."""
-    w = table[_sheet_dark_slot(flat, table.shape[0])]
-    if (w >> np.uint64(32)) != np.uint64(flat + 1):
-        return -1
-    return np.int64(w & np.uint64(0xFFFFFFFF))
+    """The RGB9E5 value stored for voxel ``flat``, or -1 when none of its SHEET_DARK_PROBES slots holds it."""
+    n = table.shape[0]
+    home = _sheet_dark_slot(flat, n)
+    key = np.uint64(flat + 1)
+    for q in range(SHEET_DARK_PROBES):
+        w = table[(home + q) & (n - 1)]
+        if (w >> np.uint64(32)) == key:
+            return np.int64(w & np.uint64(0xFFFFFFFF))
+        if w == np.uint64(0):
+            return -1  # an empty slot ends the run: put would have used it
+    return -1

@@ -23,7 +23,10 @@ Outgoing Lambertian radiance of a voxel with albedo rho, unit normal n, coverage
   (clipgi.trace.light_grid: the candidates of the voxel centre's cell, plus the unlimited lights, which every
   voxel evaluates); the sum equals the sum over all lights. Binning replaced the seed's "most important
   lights in the area" (a cap of 8 per region), which left out most of a street of lamps. f_k is the spot cone
-  falloff (smoothstep in cos, as SpotLight.falloff).
+  falloff (smoothstep in cos, as SpotLight.falloff). With config.voxel_punctual_light_shadows "triangles"
+  (LightingArgs.punctual_occluder) d_k, l_k and V_k are taken instead on the real surface the voxel holds, against
+  the real triangles (punctual_exact_irradiance): from the centre a wall voxel's light came from up to half a voxel
+  behind the wall.
 - area lights (clipgi.scene.area_lights, emissive triangles when the scene has few): exact polygon
   irradiance x voxel shadow-ray visibility (clipgi.trace.area_light), from the same shadow-ray start;
   their emission is then not in the voxels (fill leaves them out of the emissive table).
@@ -100,12 +103,13 @@ INV_PI = 1.0 / math.pi
 # area_exact): first only recording each voxel normal's shadow-ray start (SHADOW_COLLECT), then reading what the
 # real triangles gave there (SHADOW_GIVEN). shadow_io rows: 0-2 the start s, 3 the sun's face axis + 1 (collect) or
 # visibility (given), 4-6 the normal n, 7 area lights wanted (1), 8-10 their exact irradiance (given), 11-13 the
-# receiver p (the voxel centre: the area lights' solid angle is taken there, as through the voxels)
+# receiver p (the voxel centre: the area lights' solid angle is taken there, as through the voxels), 14 point and
+# spot lights wanted (1), 15-17 their exact irradiance (given: punctual_exact_irradiance)
 SHADOW_TRACE, SHADOW_COLLECT, SHADOW_GIVEN = 0, 1, 2
-SHADOW_EXACT_SUN, SHADOW_EXACT_AREA = 4, 8
-SHADOW_IO_COLUMNS = 14
+SHADOW_EXACT_SUN, SHADOW_EXACT_AREA, SHADOW_EXACT_PUNCTUAL = 4, 8, 16
+SHADOW_IO_COLUMNS = 18
 SHADOW_SLOTS = 6  # normals a voxel may be lit with (isotropic: six), a shadow_io row each
-SHADOW_CHUNK_VOXELS = 1 << 15  # voxels per collect / trace / light round (bounds shadow_io at 21 MiB)
+SHADOW_CHUNK_VOXELS = 1 << 15  # voxels per collect / trace / light round (bounds shadow_io at 27 MiB)
 # the exact rays of one voxel face start at these offsets across it (in cells, along its two other axes): 2 x 2
 SUN_SAMPLE_OFFSETS = np.array([[-0.25, -0.25], [0.25, -0.25], [-0.25, 0.25], [0.25, 0.25]])
 # the back ray that finds a shadow ray's surface (surface_starts) reaches this many cells past the voxel's far side:
@@ -116,6 +120,7 @@ SURFACE_START_MARGIN = 0.05
 # a wall or slab of voxels, not at an opening's edge, where the voxels' tunnel is only deeper than the real one)
 CLOSED_FULL_AXES = 2
 SUN_T_MAX = 1.0e5  # m: an exact sun ray's length (the occluder holds the coarsest cascade's triangles)
+PUNCTUAL_SHADOW_GAP = 1e-3  # m: an exact point / spot light's shadow ray stops this far short of a light of no radius
 # the sheets' darker faces are kept (VoxelVolume.sheet_dark) in this many of the finest voxel cascades: the rooms
 # near the camera. In every cascade the coarse cascades' sheets (a 0.5 m ground slab in 0.75 m voxels: ~18,000)
 # took the table's 2^14 slots from the room's (a closed lamp-lit room in daylight: 0.636 of Mitsuba)
@@ -167,6 +172,9 @@ class LightingArgs:
     # exact area-light shadows at the voxels (config.voxel_sun_shadows "triangles", area lights present): (AreaLights,
     # TriangleOccluder, shadow rays per triangle, offset, lattice cell) for trace.area_light.area_irradiance_exact
     area_exact: tuple | None = None
+    # exact point / spot light shadows at the voxels (config.voxel_punctual_light_shadows "triangles", lights
+    # present): the TriangleOccluder their rays and surface starts use (punctual_exact_irradiance)
+    punctual_occluder: object = None
 
 
 def lighting_args(scene, config, irradiance=None, sky_cube=None, area: AreaLights | None = None) -> LightingArgs:
@@ -299,15 +307,24 @@ def surface_irradiance(px, py, pz, nx, ny, nz, c, h, alpha, origins, cell_sizes,
             er += sun_e[0] * cos_s * v
             eg += sun_e[1] * cos_s * v
             eb += sun_e[2] * cos_s * v
-    if collect:  # nothing else is lit in this pass; the area lights' receiver, when exact
-        if (shadow_mode & SHADOW_EXACT_AREA) != 0 and area_v.shape[0] > 0:
+    exact_punctual = (shadow_mode & SHADOW_EXACT_PUNCTUAL) != 0 and light_pos.shape[0] > 0
+    if collect:  # nothing else is lit in this pass; the area lights' receiver and the punctual lights', when exact
+        area = (shadow_mode & SHADOW_EXACT_AREA) != 0 and area_v.shape[0] > 0
+        if area or exact_punctual:
             shadow_io[shadow_slot, 0], shadow_io[shadow_slot, 1], shadow_io[shadow_slot, 2] = sx, sy, sz
             shadow_io[shadow_slot, 4], shadow_io[shadow_slot, 5], shadow_io[shadow_slot, 6] = nx, ny, nz
-            shadow_io[shadow_slot, 7] = 1.0
             shadow_io[shadow_slot, 11], shadow_io[shadow_slot, 12], shadow_io[shadow_slot, 13] = px, py, pz
+        if area:
+            shadow_io[shadow_slot, 7] = 1.0
+        if exact_punctual:
+            shadow_io[shadow_slot, 14] = 1.0
         return 0.0, 0.0, 0.0
+    if exact_punctual and given:  # the real surface's light, against the real triangles
+        er += shadow_io[shadow_slot, 15]
+        eg += shadow_io[shadow_slot, 16]
+        eb += shadow_io[shadow_slot, 17]
     cell = light_cell(px, py, pz, light_grid[0], light_grid[1])
-    for q in range(grid_candidates(cell, light_grid)):
+    for q in range(0 if (exact_punctual and given) else grid_candidates(cell, light_grid)):
         k = grid_light(q, cell, light_grid)
         lx, ly, lz = light_pos[k, 0] - px, light_pos[k, 1] - py, light_pos[k, 2] - pz
         d2 = lx * lx + ly * ly + lz * lz
@@ -541,7 +558,8 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
 
     shape = chi - clo
     mode = ((SHADOW_EXACT_SUN if a.sun_occluder is not None and np.any(a.sun_irradiance > 0.0) else 0)
-            | (SHADOW_EXACT_AREA if a.area_exact is not None and a.area_v.shape[0] > 0 else 0))
+            | (SHADOW_EXACT_AREA if a.area_exact is not None and a.area_v.shape[0] > 0 else 0)
+            | (SHADOW_EXACT_PUNCTUAL if a.punctual_occluder is not None and len(a.light_pos) > 0 else 0))
     if not mode:
         run(clo, shape, normals, albedo, SHADOW_TRACE, np.zeros((1, SHADOW_IO_COLUMNS)))
     else:  # exact shadows: per chunk of x-slices, the rays' starts, what the triangles give there, the lighting
@@ -557,6 +575,8 @@ def light_box(volume, cascade: int, lo, hi, args: LightingArgs, albedo, normals=
                 sun_visibility(io, a, float(cell_sizes[cascade]), volume, cascade)
             if mode & SHADOW_EXACT_AREA:
                 area_exact_irradiance(io, a)
+            if mode & SHADOW_EXACT_PUNCTUAL:
+                punctual_exact_irradiance(io, a, float(cell_sizes[cascade]))
             run(lo_, shape_, nrm, albedo[x0:x1], mode | SHADOW_GIVEN, io)
     add_emission(volume, cascade, clo, chi)
 
@@ -575,18 +595,68 @@ def area_exact_irradiance(shadow_io, args: LightingArgs) -> None:
                                                   rays, offset, cell, starts=shadow_io[rows, :3])
 
 
-def surface_starts(start, n, args: LightingArgs, h: float):
+def punctual_exact_irradiance(shadow_io, args: LightingArgs, h: float) -> None:
+    """In place: every row of ``shadow_io`` that wants the point and spot lights (SHADOW_COLLECT: column 14) gets in
+    columns 15-17 their irradiance on the real surface its voxel holds: the shadow-ray start s moved onto that
+    surface (surface_starts, s = x + bias n; where none lies under it s stays and x is the voxel centre, as through
+    the voxels), and for each light k in range
+
+        E += I_k f_k max(0, n . l_k) / d_k^2 V_k,    V_k: no triangle between s and the light (short of its radius)
+
+    (d_k, l_k from x; f_k the spot cone, clipgi.trace.light_grid.spot_factor). Through the voxels (SHADOW_TRACE) the
+    same sum is taken from the voxel's centre, up to half a voxel behind the surface, with a shadow ray that starts
+    in the conservative voxels a wall pushes in front of it."""
+    rows = np.flatnonzero(shadow_io[:, 14] > 0.0)
+    if not len(rows):
+        return
+    occluder = args.punctual_occluder
+    n = shadow_io[rows, 4:7]
+    s, found = surface_starts(shadow_io[rows, :3], n, args, h, occluder)
+    # the receiver: the surface point (the start less its bias), or the voxel centre where no surface was found
+    x = np.where(found[:, None], s - n * (h * float(args.shadow_bias)), shadow_io[rows, 11:14])
+    e = np.zeros((len(rows), 3))
+    for k in range(len(args.light_pos)):
+        to = np.asarray(args.light_pos[k], np.float64) - x
+        d = np.sqrt(np.einsum("ij,ij->i", to, to))
+        live = (d > 0.0) & (d <= args.light_range[k])
+        ln = np.zeros_like(to)
+        ln[live] = to[live] / d[live, None]
+        cos = np.einsum("ij,ij->i", n, ln)
+        live &= cos > 0.0
+        f = np.ones(len(rows))
+        if args.spot_cos_outer[k] >= -1.0:  # a spot: smoothstep in the cosine (SpotLight.falloff)
+            ca = -(ln @ np.asarray(args.spot_dir[k], np.float64))
+            t = np.clip((ca - args.spot_cos_outer[k]) / max(args.spot_cos_inner[k] - args.spot_cos_outer[k], 1e-6),
+                        0.0, 1.0)
+            f = t * t * (3.0 - 2.0 * t)
+            live &= f > 0.0
+        idx = np.flatnonzero(live)
+        if not len(idx):
+            continue
+        # the shadow ray from the (biased) start, stopping short of the light itself
+        ray = np.asarray(args.light_pos[k], np.float64) - s[idx]
+        t_ray = np.sqrt(np.einsum("ij,ij->i", ray, ray))
+        t_max = t_ray - max(float(args.light_radius[k]), PUNCTUAL_SHADOW_GAP)
+        hit = occluder.occluded(s[idx], (ray / np.maximum(t_ray, 1e-12)[:, None]).astype(np.float32),
+                                t_max.astype(np.float32))
+        lit = idx[~hit]
+        w = f[lit] * cos[lit] / (d[lit] * d[lit])
+        e[lit] += w[:, None] * np.asarray(args.light_intensity[k], np.float64)[None, :]
+    shadow_io[rows, 15:18] = e
+
+
+def surface_starts(start, n, args: LightingArgs, h: float, occluder=None):
     """Shadow-ray starts moved onto the real surface, and whether each found one. A voxel's rays start half a voxel
     (and a bias) out from its centre along n, which lies up to a voxel in front of the surface the voxel holds when
     the surface is off the voxel grid -- and a ray from there sees through an opening above the surface (a wall
     under a window, lit through the window: a sunlit room moved 13 / 41 cm off the grid read 1.19x Mitsuba). A ray
     back along -n over the voxel's depth (and SURFACE_START_MARGIN) finds the surface; the start moves to it, plus
     the bias. None found: the start is not over the voxel's surface (a face sample past the surface's edge),
-    unchanged, flagged False."""
+    unchanged, flagged False. ``occluder``: the triangles (default: args.sun_occluder)."""
     n = np.asarray(n, np.float64)
     m = np.max(np.abs(n), axis=1)
     depth = h * (1.0 / np.maximum(m, 1e-6) + float(args.shadow_bias) + SURFACE_START_MARGIN)
-    t, _ = args.sun_occluder.intersect(start, -n, depth.astype(np.float32))
+    t, _ = (args.sun_occluder if occluder is None else occluder).intersect(start, -n, depth.astype(np.float32))
     found = np.isfinite(t)
     out = np.array(start, np.float64)
     back = t[found].astype(np.float64) - h * float(args.shadow_bias)
