@@ -595,6 +595,59 @@ def area_exact_irradiance(shadow_io, args: LightingArgs) -> None:
                                                   rays, offset, cell, starts=shadow_io[rows, :3])
 
 
+@jit
+def punctual_pair_weight(x, y, z, nx, ny, nz, k, light_pos, light_range, spot_dir, spot_cos_inner, spot_cos_outer):
+    """f_k max(0, n . l_k) / d_k^2 of light k at receiver (x, y, z) with unit normal n, 0 when out of range, behind
+    the surface or outside the cone (punctual_exact_irradiance)."""
+    lx, ly, lz = light_pos[k, 0] - x, light_pos[k, 1] - y, light_pos[k, 2] - z
+    d2 = lx * lx + ly * ly + lz * lz
+    d = math.sqrt(d2)
+    if d <= 0.0 or d > light_range[k]:
+        return 0.0
+    lx, ly, lz = lx / d, ly / d, lz / d
+    cos_l = nx * lx + ny * ly + nz * lz
+    if cos_l <= 0.0:
+        return 0.0
+    return spot_factor(k, lx, ly, lz, spot_dir, spot_cos_inner, spot_cos_outer) * cos_l / d2
+
+
+@pjit
+def pair_count_kernel(x, n, light_pos, light_range, spot_dir, spot_cos_inner, spot_cos_outer, light_grid, count):
+    """count[i] = how many candidate lights of receiver i (its light-grid cell's) light it (weight > 0)."""
+    for i in prange(x.shape[0]):
+        cell = light_cell(x[i, 0], x[i, 1], x[i, 2], light_grid[0], light_grid[1])
+        c = 0
+        for q in range(grid_candidates(cell, light_grid)):
+            k = grid_light(q, cell, light_grid)
+            if punctual_pair_weight(x[i, 0], x[i, 1], x[i, 2], n[i, 0], n[i, 1], n[i, 2], k, light_pos, light_range,
+                                    spot_dir, spot_cos_inner, spot_cos_outer) > 0.0:
+                c += 1
+        count[i] = c
+
+
+@pjit
+def pair_fill_kernel(x, n, s, first, light_pos, light_range, light_radius, spot_dir, spot_cos_inner, spot_cos_outer,
+                     light_grid, gap, row, light, weight, dirs, t_max):
+    """The pairs pair_count_kernel counted, receiver i's from first[i]: its row, the light, the weight, and the
+    shadow ray from start s[i] toward the light (unit direction, length stopping max(radius, gap) short of it)."""
+    for i in prange(x.shape[0]):
+        cell = light_cell(x[i, 0], x[i, 1], x[i, 2], light_grid[0], light_grid[1])
+        j = first[i]
+        for q in range(grid_candidates(cell, light_grid)):
+            k = grid_light(q, cell, light_grid)
+            w = punctual_pair_weight(x[i, 0], x[i, 1], x[i, 2], n[i, 0], n[i, 1], n[i, 2], k, light_pos, light_range,
+                                     spot_dir, spot_cos_inner, spot_cos_outer)
+            if w <= 0.0:
+                continue
+            rx, ry, rz = light_pos[k, 0] - s[i, 0], light_pos[k, 1] - s[i, 1], light_pos[k, 2] - s[i, 2]
+            t = math.sqrt(rx * rx + ry * ry + rz * rz)
+            row[j], light[j], weight[j] = i, k, w
+            if t > 0.0:
+                dirs[j, 0], dirs[j, 1], dirs[j, 2] = rx / t, ry / t, rz / t
+            t_max[j] = t - max(light_radius[k], gap)
+            j += 1
+
+
 def punctual_exact_irradiance(shadow_io, args: LightingArgs, h: float) -> None:
     """In place: every row of ``shadow_io`` that wants the point and spot lights (SHADOW_COLLECT: column 14) gets in
     columns 15-17 their irradiance on the real surface its voxel holds: the shadow-ray start s moved onto that
@@ -603,45 +656,34 @@ def punctual_exact_irradiance(shadow_io, args: LightingArgs, h: float) -> None:
 
         E += I_k f_k max(0, n . l_k) / d_k^2 V_k,    V_k: no triangle between s and the light (short of its radius)
 
-    (d_k, l_k from x; f_k the spot cone, clipgi.trace.light_grid.spot_factor). Through the voxels (SHADOW_TRACE) the
+    (d_k, l_k from x; f_k the spot cone, clipgi.trace.light_grid.spot_factor; the candidates of x's light-grid cell,
+    as the voxel kernel takes its centre's). Through the voxels (SHADOW_TRACE) the
     same sum is taken from the voxel's centre, up to half a voxel behind the surface, with a shadow ray that starts
     in the conservative voxels a wall pushes in front of it."""
     rows = np.flatnonzero(shadow_io[:, 14] > 0.0)
     if not len(rows):
         return
     occluder = args.punctual_occluder
-    n = shadow_io[rows, 4:7]
+    n = np.ascontiguousarray(shadow_io[rows, 4:7])
     s, found = surface_starts(shadow_io[rows, :3], n, args, h, occluder)
     # the receiver: the surface point (the start less its bias), or the voxel centre where no surface was found
-    x = np.where(found[:, None], s - n * (h * float(args.shadow_bias)), shadow_io[rows, 11:14])
+    x = np.ascontiguousarray(np.where(found[:, None], s - n * (h * float(args.shadow_bias)), shadow_io[rows, 11:14]))
+    s = np.ascontiguousarray(s)
+    # the (row, light) pairs that can light a row: its light-grid cell's candidates in range, in front, in the cone
+    count = np.zeros(len(rows), np.int64)
+    pair_count_kernel(x, n, args.light_pos, args.light_range, args.spot_dir, args.spot_cos_inner,
+                      args.spot_cos_outer, args.light_grid, count)
+    first = np.concatenate([[0], np.cumsum(count)])
+    m = int(first[-1])
     e = np.zeros((len(rows), 3))
-    for k in range(len(args.light_pos)):
-        to = np.asarray(args.light_pos[k], np.float64) - x
-        d = np.sqrt(np.einsum("ij,ij->i", to, to))
-        live = (d > 0.0) & (d <= args.light_range[k])
-        ln = np.zeros_like(to)
-        ln[live] = to[live] / d[live, None]
-        cos = np.einsum("ij,ij->i", n, ln)
-        live &= cos > 0.0
-        f = np.ones(len(rows))
-        if args.spot_cos_outer[k] >= -1.0:  # a spot: smoothstep in the cosine (SpotLight.falloff)
-            ca = -(ln @ np.asarray(args.spot_dir[k], np.float64))
-            t = np.clip((ca - args.spot_cos_outer[k]) / max(args.spot_cos_inner[k] - args.spot_cos_outer[k], 1e-6),
-                        0.0, 1.0)
-            f = t * t * (3.0 - 2.0 * t)
-            live &= f > 0.0
-        idx = np.flatnonzero(live)
-        if not len(idx):
-            continue
-        # the shadow ray from the (biased) start, stopping short of the light itself
-        ray = np.asarray(args.light_pos[k], np.float64) - s[idx]
-        t_ray = np.sqrt(np.einsum("ij,ij->i", ray, ray))
-        t_max = t_ray - max(float(args.light_radius[k]), PUNCTUAL_SHADOW_GAP)
-        hit = occluder.occluded(s[idx], (ray / np.maximum(t_ray, 1e-12)[:, None]).astype(np.float32),
-                                t_max.astype(np.float32))
-        lit = idx[~hit]
-        w = f[lit] * cos[lit] / (d[lit] * d[lit])
-        e[lit] += w[:, None] * np.asarray(args.light_intensity[k], np.float64)[None, :]
+    if m:
+        row, light = np.zeros(m, np.int64), np.zeros(m, np.int64)
+        weight, dirs, t_max = np.zeros(m), np.zeros((m, 3), np.float32), np.zeros(m, np.float32)
+        pair_fill_kernel(x, n, s, first, args.light_pos, args.light_range, args.light_radius, args.spot_dir,
+                         args.spot_cos_inner, args.spot_cos_outer, args.light_grid, PUNCTUAL_SHADOW_GAP, row, light,
+                         weight, dirs, t_max)
+        lit = ~occluder.occluded(s[row], dirs, t_max)  # one batch of shadow rays, from the (biased) starts
+        np.add.at(e, row[lit], weight[lit, None] * args.light_intensity[light[lit]])
     shadow_io[rows, 15:18] = e
 
 
